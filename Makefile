@@ -1,0 +1,178 @@
+# nbvmap — one non-recursive build for everything.
+#
+#   make [all]        libraries and programs (build/nbvmap, build/nbvsim)
+#   make test         every cmocka test (unit + integration), after the core purity check
+#   make bench        benchmarks (tests/bench), prints numbers, asserts nothing
+#   make run          a SIL mission on the default bundled world
+#   make fuzz         every libFuzzer target for FUZZ_SECONDS (needs clang)
+#   make hdr-check    every header compiles on its own
+#   make fmt / fmt-check, make deps, make clean
+#
+# Variables: BUILD=dir (default build), CC=gcc|clang, SANITIZE=address,undefined, V=1,
+# OPT (default -O2 -g), PREFIX/DESTDIR for install.
+#
+# Layout rule (SPEC 1): firmware -> {drivers, sim, core}; sim -> {drivers, core};
+# drivers -> core; core -> nothing. Every .c of a directory goes into that directory's
+# library, except the program entry points listed in PROGS.
+
+BUILD    ?= build
+CC       ?= cc
+OPT      ?= -O2 -g
+SANITIZE ?=
+PREFIX   ?= /usr/local
+DESTDIR  ?=
+FUZZ_SECONDS ?= 20
+FUZZ_CC  ?= clang
+
+ifeq ($(V),1)
+Q :=
+else
+Q := @
+endif
+
+WARN := -std=c11 -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wstrict-prototypes \
+	-Wmissing-prototypes -Wvla -Wwrite-strings -Wformat=2 -fno-common -Werror
+CPPFLAGS += -I. -D_DEFAULT_SOURCE -D_POSIX_C_SOURCE=200809L
+SERIAL_CFLAGS := $(shell pkg-config --cflags libserialport 2>/dev/null)
+SERIAL_LIBS   := $(shell pkg-config --libs libserialport 2>/dev/null || echo -lserialport)
+CMOCKA_LIBS   := $(shell pkg-config --libs cmocka 2>/dev/null || echo -lcmocka)
+
+ifneq ($(SANITIZE),)
+SANFLAGS := -fsanitize=$(SANITIZE) -fno-sanitize-recover=all -fno-omit-frame-pointer
+endif
+
+CFLAGS  += $(WARN) $(OPT) $(SANFLAGS) $(SERIAL_CFLAGS) -MMD -MP
+LDFLAGS += $(SANFLAGS)
+LDLIBS  += $(SERIAL_LIBS) -lutil -lpthread -lm
+
+.DELETE_ON_ERROR:
+.SECONDARY:
+.PHONY: all test bench run fuzz hdr-check fmt fmt-check deps deps-check clean check-core \
+	install
+
+PROGS := $(basename $(notdir $(wildcard firmware/nbvmap.c firmware/nbvsim.c)))
+PROG_SRCS := $(PROGS:%=firmware/%.c)
+
+CORE_SRCS    := $(sort $(wildcard core/*.c))
+DRIVERS_SRCS := $(sort $(wildcard drivers/*.c))
+SIM_SRCS     := $(sort $(wildcard sim/*.c))
+FW_SRCS      := $(filter-out $(PROG_SRCS),$(sort $(wildcard firmware/*.c)))
+LIB_SRCS     := $(CORE_SRCS) $(DRIVERS_SRCS) $(SIM_SRCS) $(FW_SRCS)
+
+obj = $(patsubst %.c,$(BUILD)/%.o,$(1))
+
+LIBS := $(BUILD)/libfirmware.a $(BUILD)/libsim.a $(BUILD)/libdrivers.a $(BUILD)/libcore.a
+
+UNIT_SRCS  := $(sort $(wildcard tests/unit/test_*.c))
+INTEG_SRCS := $(sort $(wildcard tests/integration/test_*.c))
+BENCH_SRCS := $(sort $(wildcard tests/bench/bench_*.c))
+FUZZ_SRCS  := $(sort $(wildcard tests/fuzz/fuzz_*.c))
+TEST_HELP_SRCS := $(sort $(wildcard tests/support/*.c))
+
+TEST_BINS  := $(patsubst tests/%.c,$(BUILD)/tests/%,$(UNIT_SRCS) $(INTEG_SRCS))
+BENCH_BINS := $(patsubst tests/bench/%.c,$(BUILD)/bench/%,$(BENCH_SRCS))
+PROG_BINS  := $(PROGS:%=$(BUILD)/%)
+
+all: $(BUILD)/.deps-ok $(PROG_BINS)
+
+# ---- dependencies (Debian packages) -------------------------------------------------
+deps:
+	$(Q)sh tests/deps.sh install
+deps-check $(BUILD)/.deps-ok:
+	$(Q)sh tests/deps.sh check
+	$(Q)mkdir -p $(BUILD) && touch $(BUILD)/.deps-ok
+
+# ---- compile ------------------------------------------------------------------------
+$(BUILD)/%.o: %.c | $(BUILD)/.deps-ok
+	@mkdir -p $(@D)
+	@$(if $(Q),echo "  CC      $<")
+	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) -c $< -o $@
+
+define archive
+	@mkdir -p $(@D)
+	@$(if $(Q),echo "  AR      $@")
+	$(Q)rm -f $@ && ar rcs $@ $^
+endef
+$(BUILD)/libcore.a: $(call obj,$(CORE_SRCS)) ; $(archive)
+$(BUILD)/libdrivers.a: $(call obj,$(DRIVERS_SRCS)) ; $(archive)
+$(BUILD)/libsim.a: $(call obj,$(SIM_SRCS)) ; $(archive)
+$(BUILD)/libfirmware.a: $(call obj,$(FW_SRCS)) ; $(archive)
+
+$(PROG_BINS): $(BUILD)/%: $(BUILD)/firmware/%.o $(LIBS)
+	@$(if $(Q),echo "  LD      $@")
+	$(Q)$(CC) $(LDFLAGS) -o $@ $< $(LIBS) $(LDLIBS)
+
+$(BUILD)/tests/%: $(BUILD)/tests/%.o $(call obj,$(TEST_HELP_SRCS)) $(LIBS)
+	@$(if $(Q),echo "  LD      $@")
+	$(Q)$(CC) $(LDFLAGS) -o $@ $< $(call obj,$(TEST_HELP_SRCS)) $(LIBS) $(CMOCKA_LIBS) $(LDLIBS)
+
+$(BUILD)/bench/%: $(BUILD)/tests/bench/%.o $(LIBS)
+	@mkdir -p $(@D)
+	@$(if $(Q),echo "  LD      $@")
+	$(Q)$(CC) $(LDFLAGS) -o $@ $< $(LIBS) $(LDLIBS)
+
+# ---- test ---------------------------------------------------------------------------
+# core/ must not reference the heap, stdio or clocks (SPEC 1).
+CORE_FORBIDDEN := malloc calloc realloc free printf fprintf sprintf snprintf puts fopen \
+	fwrite fread time clock clock_gettime gettimeofday
+check-core: $(call obj,$(CORE_SRCS))
+	$(Q)bad=$$(nm -u $^ 2>/dev/null | awk '{print $$NF}' | sed 's/@.*//' | sort -u | \
+		grep -xE '$(subst $(eval) ,|,$(CORE_FORBIDDEN))'); \
+	if [ -n "$$bad" ]; then echo "core/ uses forbidden symbols: $$bad"; exit 1; fi; \
+	echo "core purity: no heap, stdio or clock symbols in $(words $^) core objects"
+
+test: check-core $(TEST_BINS) $(PROG_BINS)
+	$(Q)sh tests/run.sh $(BUILD) $(TEST_BINS)
+
+bench: $(BENCH_BINS) $(PROG_BINS)
+	$(Q)for b in $(BENCH_BINS); do echo "== $$b"; NBV_BUILD=$(BUILD) $$b || exit 1; done
+
+run: all
+	$(Q)./$(BUILD)/nbvmap explore --out out && \
+		echo "map: out/map.txt  picture: out/map.svg  log: out/run.jsonl"
+
+# ---- fuzz (clang libFuzzer; own object tree) ----------------------------------------
+FUZZ_DIR  := $(BUILD)/fuzz
+FUZZ_FLAGS := -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all -g -O1
+FUZZ_LIB_OBJS := $(patsubst %.c,$(FUZZ_DIR)/obj/%.o,$(LIB_SRCS))
+FUZZ_BINS := $(patsubst tests/fuzz/%.c,$(FUZZ_DIR)/%,$(FUZZ_SRCS))
+$(FUZZ_DIR)/obj/%.o: %.c | $(BUILD)/.deps-ok
+	@mkdir -p $(@D)
+	@$(if $(Q),echo "  FUZZCC  $<")
+	$(Q)$(FUZZ_CC) $(CPPFLAGS) $(WARN) $(SERIAL_CFLAGS) $(FUZZ_FLAGS) -MMD -MP -c $< -o $@
+$(FUZZ_DIR)/%: $(FUZZ_DIR)/obj/tests/fuzz/%.o $(FUZZ_LIB_OBJS)
+	@$(if $(Q),echo "  FUZZLD  $@")
+	$(Q)$(FUZZ_CC) -fsanitize=fuzzer,address,undefined -o $@ $^ $(LDLIBS)
+fuzz: $(FUZZ_BINS)
+	$(Q)for f in $(FUZZ_BINS); do n=$$(basename $$f); c=tests/fuzz/corpus/$$n; \
+		mkdir -p $(FUZZ_DIR)/corpus/$$n; \
+		echo "== fuzz $$n for $(FUZZ_SECONDS) s"; \
+		$$f -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 $(FUZZ_DIR)/corpus/$$n \
+			$$( [ -d $$c ] && echo $$c ) 2>&1 | tail -n 12 || exit 1; done
+
+# ---- headers, format ----------------------------------------------------------------
+HDRS := $(sort $(wildcard core/*.h drivers/*.h sim/*.h firmware/*.h))
+HDR_OKS := $(patsubst %.h,$(BUILD)/hdr/%.ok,$(HDRS))
+$(BUILD)/hdr/%.ok: %.h
+	@mkdir -p $(@D)
+	@$(if $(Q),echo "  HDR     $<")
+	$(Q)echo '#include "$<"' | $(CC) $(CPPFLAGS) $(WARN) $(SERIAL_CFLAGS) -fsyntax-only -x c - \
+		&& touch $@
+hdr-check: $(HDR_OKS)
+
+FMT_FILES = $(sort $(wildcard core/*.[ch] drivers/*.[ch] sim/*.[ch] firmware/*.[ch] \
+	tests/*/*.[ch]))
+fmt:
+	$(Q)clang-format -i $(FMT_FILES)
+fmt-check:
+	$(Q)clang-format --dry-run -Werror $(FMT_FILES) && echo "format: clean"
+
+# ---- install, clean -----------------------------------------------------------------
+install: all
+	install -d $(DESTDIR)$(PREFIX)/bin
+	install -m 755 $(PROG_BINS) $(DESTDIR)$(PREFIX)/bin/
+
+clean:
+	rm -rf $(BUILD) out
+
+-include $(shell find $(BUILD) -name '*.d' 2>/dev/null)

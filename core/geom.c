@@ -1,0 +1,93 @@
+#include "core/geom.h"
+
+#include <math.h>
+
+double geom_angle_norm(double theta_rad)
+{
+	double r = remainder(theta_rad, 2.0 * GEOM_PI);
+	return r <= -GEOM_PI ? r + 2.0 * GEOM_PI : r;
+}
+
+double geom_angle_diff(double a_rad, double b_rad)
+{
+	return geom_angle_norm(a_rad - b_rad);
+}
+
+double geom_deg2rad(double deg)
+{
+	return deg * (GEOM_PI / 180.0);
+}
+
+double geom_rad2deg(double rad)
+{
+	return rad * (180.0 / GEOM_PI);
+}
+
+struct pose2 pose_identity(void)
+{
+	struct pose2 p = {0.0, 0.0, 0.0};
+	return p;
+}
+
+struct pose2 pose_make(double x, double y, double theta)
+{
+	struct pose2 p = {x, y, geom_angle_norm(theta)};
+	return p;
+}
+
+struct pose2 pose_compose(struct pose2 a, struct pose2 b)
+{
+	double c = cos(a.theta), s = sin(a.theta);
+	return pose_make(a.x + c * b.x - s * b.y, a.y + s * b.x + c * b.y, a.theta + b.theta);
+}
+
+struct pose2 pose_inverse(struct pose2 a)
+{
+	double c = cos(a.theta), s = sin(a.theta);
+	return pose_make(-c * a.x - s * a.y, s * a.x - c * a.y, -a.theta);
+}
+
+struct pose2 pose_between(struct pose2 a, struct pose2 b)
+{
+	return pose_compose(pose_inverse(a), b);
+}
+
+struct vec2 pose_apply(struct pose2 a, struct vec2 p)
+{
+	double c = cos(a.theta), s = sin(a.theta);
+	struct vec2 r = {a.x + c * p.x - s * p.y, a.y + s * p.x + c * p.y};
+	return r;
+}
+
+double vec2_dist(struct vec2 a, struct vec2 b)
+{
+	return sqrt(vec2_dist2(a, b));
+}
+
+double geom_seg_dist2(struct vec2 p, struct vec2 a, struct vec2 b)
+{
+	double ux = b.x - a.x, uy = b.y - a.y;
+	double l2 = ux * ux + uy * uy;
+	double t = l2 > 0.0 ? ((p.x - a.x) * ux + (p.y - a.y) * uy) / l2 : 0.0;
+	if (t < 0.0)
+		t = 0.0;
+	else if (t > 1.0)
+		t = 1.0;
+	struct vec2 q = {a.x + t * ux, a.y + t * uy};
+	return vec2_dist2(p, q);
+}
+
+bool geom_ray_seg(struct vec2 o, struct vec2 d, struct vec2 a, struct vec2 b, double *t)
+{
+	double ex = b.x - a.x, ey = b.y - a.y;
+	double den = d.x * ey - d.y * ex;
+	if (fabs(den) < 1e-15)
+		return false;
+	double wx = a.x - o.x, wy = a.y - o.y;
+	double tt = (wx * ey - wy * ex) / den;  /* along the ray */
+	double u = (wx * d.y - wy * d.x) / den; /* along the segment */
+	if (tt < 0.0 || tt > 1.0 || u < 0.0 || u > 1.0)
+		return false;
+	*t = tt;
+	return true;
+}

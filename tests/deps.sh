@@ -1,0 +1,27 @@
+#!/bin/sh
+# Debian packages nbvmap needs. `check` installs what is missing when run as root
+# (and prints the exact apt-get command otherwise); `install` always installs.
+# The build needs BUILD_PKGS; `make fuzz` and the clang CI build need FUZZ_PKGS.
+BUILD_PKGS="make gcc libc6-dev pkg-config libserialport-dev libcmocka-dev"
+FUZZ_PKGS="clang libclang-rt-14-dev"
+PKGS="$BUILD_PKGS"
+[ "${NBV_DEPS_FUZZ:-0}" = 1 ] && PKGS="$PKGS $FUZZ_PKGS"
+
+missing=""
+for p in $PKGS; do
+	dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" ||
+		missing="$missing $p"
+done
+[ "$1" = install ] && missing="$PKGS"
+[ -z "$missing" ] && exit 0
+
+cmd="apt-get install -y --no-install-recommends$missing"
+if [ "$(id -u)" = 0 ]; then
+	echo "deps: installing$missing"
+	export DEBIAN_FRONTEND=noninteractive
+	apt-get update -qq && $cmd -qq || { echo "deps: '$cmd' failed"; exit 1; }
+else
+	echo "deps: missing Debian packages:$missing"
+	echo "deps: run as root: apt-get update && $cmd"
+	exit 1
+fi
