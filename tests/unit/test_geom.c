@@ -8,6 +8,7 @@
 
 #include "core/geom.h"
 #include "core/nbv_err.h"
+#include "core/rng.h"
 #include "core/scan.h"
 
 static void pose_near(struct pose2 a, struct pose2 b, double eps)
@@ -118,12 +119,38 @@ static void test_strerror(void **state)
 	assert_string_equal(nbv_strerror(-999), "unknown error");
 }
 
+static void test_rng(void **state)
+{
+	(void)state;
+	struct rng a, b;
+	rng_seed(&a, 42);
+	rng_seed(&b, 42);
+	double sum = 0, sum2 = 0;
+	for (int i = 0; i < 20000; i++) {
+		assert_true(rng_next(&a) == rng_next(&b));
+		double g = rng_gauss(&a);
+		(void)rng_gauss(&b);
+		sum += g;
+		sum2 += g * g;
+		double u = rng_uniform(&a);
+		(void)rng_uniform(&b);
+		assert_true(u >= 0.0 && u < 1.0);
+		assert_true(rng_below(&a, 7) < 7);
+		(void)rng_below(&b, 7);
+	}
+	assert_true(fabs(sum / 20000) < 0.03);
+	assert_true(fabs(sum2 / 20000 - 1.0) < 0.05);
+	rng_seed(&b, 43);
+	assert_true(rng_next(&a) != rng_next(&b));
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_angle_norm),  cmocka_unit_test(test_compose_inverse),
 		cmocka_unit_test(test_apply_known), cmocka_unit_test(test_segments),
 		cmocka_unit_test(test_scan_lms),    cmocka_unit_test(test_strerror),
+		cmocka_unit_test(test_rng),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }

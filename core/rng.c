@@ -1,0 +1,77 @@
+#include "core/rng.h"
+
+#include <math.h>
+
+static uint64_t splitmix64(uint64_t *x)
+{
+	uint64_t z = (*x += 0x9e3779b97f4a7c15ull);
+	z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+	z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+	return z ^ (z >> 31);
+}
+
+static uint64_t rotl(uint64_t x, int k)
+{
+	return (x << k) | (x >> (64 - k));
+}
+
+void rng_seed(struct rng *r, uint64_t seed)
+{
+	uint64_t x = seed;
+	for (int i = 0; i < 4; i++)
+		r->s[i] = splitmix64(&x);
+	r->has_spare = 0;
+	r->spare = 0.0;
+}
+
+uint64_t rng_next(struct rng *r)
+{
+	uint64_t *s = r->s;
+	uint64_t result = rotl(s[1] * 5u, 7) * 9u;
+	uint64_t t = s[1] << 17;
+	s[2] ^= s[0];
+	s[3] ^= s[1];
+	s[1] ^= s[2];
+	s[0] ^= s[3];
+	s[2] ^= t;
+	s[3] = rotl(s[3], 45);
+	return result;
+}
+
+double rng_uniform(struct rng *r)
+{
+	return (double)(rng_next(r) >> 11) * (1.0 / 9007199254740992.0);
+}
+
+double rng_range(struct rng *r, double lo, double hi)
+{
+	return lo + (hi - lo) * rng_uniform(r);
+}
+
+uint32_t rng_below(struct rng *r, uint32_t n)
+{
+	if (n == 0)
+		return 0;
+	return (uint32_t)(((rng_next(r) >> 32) * (uint64_t)n) >> 32);
+}
+
+double rng_gauss(struct rng *r)
+{
+	if (r->has_spare) {
+		r->has_spare = 0;
+		return r->spare;
+	}
+	double u, v, s;
+	int guard = 0;
+	do { /* polar Box-Muller; accepts with p = pi/4, so the cap is never reached */
+		u = 2.0 * rng_uniform(r) - 1.0;
+		v = 2.0 * rng_uniform(r) - 1.0;
+		s = u * u + v * v;
+	} while ((s >= 1.0 || s == 0.0) && ++guard < 64);
+	if (s >= 1.0 || s == 0.0)
+		return 0.0;
+	double f = sqrt(-2.0 * log(s) / s);
+	r->spare = v * f;
+	r->has_spare = 1;
+	return u * f;
+}
