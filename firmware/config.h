@@ -1,0 +1,211 @@
+/*
+ * Configuration of `nbvmap explore` (SPEC 5): one table of parameters (name, type,
+ * default, range, unit, help) drives the INI-style file parser, the command-line flags,
+ * --help, --print-config and validation, so the four can never disagree.
+ *
+ * File grammar (one statement a line; '#' or ';' starts a comment anywhere):
+ *
+ *     line     := blank | section | pair
+ *     section  := '[' name ']'            mission, motion, lms, can or sim (optional)
+ *     pair     := name '=' value          the same name as the flag --name
+ *
+ * Names are the table's (r_max_m, strategy, ...). Values are trimmed; strings keep inner
+ * spaces; booleans are true/false/yes/no/on/off/1/0. A section header is optional, but a
+ * key under a header must belong to that section. A key may be set once per file.
+ * Worked examples (each is a test in tests/unit/test_config.c):
+ *
+ *     r_max_m = 8.0            ok
+ *     [motion]
+ *     v_max_mps = 0.3  # slow  ok (inline comment)
+ *     r_maxx = 8               "robot.conf:3: unknown key 'r_maxx'"
+ *     r_max_m = 8m             "robot.conf:4: bad number '8m' for r_max_m"
+ *     r_max_m = 100            "robot.conf:5: r_max_m = 100 out of range [0.5, 81.83] m"
+ *     r_max_m =                "robot.conf:6: missing value for r_max_m"
+ *
+ * Flags: --name VALUE, --name=VALUE, dashes and underscores alike (--r-max-m 8);
+ * boolean flags may stand alone (--quiet). Flags override the file whatever their order.
+ * Errors read "option --r_max_m: bad number 'x' for r_max_m".
+ *
+ * Memory: the configuration is one fixed-size struct; the file is read into a fixed
+ * buffer (CFG_FILE_MAX). No allocation.
+ */
+#ifndef NBV_CONFIG_H
+#define NBV_CONFIG_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+
+#define CFG_STR_MAX  256u   /* string value incl. NUL: device paths, directories, worlds */
+#define CFG_LINE_MAX 1024u  /* longest accepted configuration line */
+#define CFG_FILE_MAX 65536u /* largest configuration file: ~40 keys with comments fit 50x */
+#define CFG_ERR_MAX  512u   /* error text: file:line plus reason plus a value */
+#define CFG_MAX_KEYS 96u    /* capacity of the per-key origin records (> table size) */
+
+enum cfg_type {
+	CFG_DOUBLE, /* double, finite, in [min, max] */
+	CFG_INT,    /* long, decimal, in [min, max] */
+	CFG_U64,    /* uint64_t, decimal (seeds) */
+	CFG_BOOL,   /* bool */
+	CFG_STRING, /* char[CFG_STR_MAX] */
+	CFG_ENUM,   /* int index into choices[] */
+};
+
+enum nbv_strategy { NBV_STRAT_J, NBV_STRAT_GB, NBV_STRAT_FRONTIER, NBV_STRAT_RANDOM };
+enum nbv_candgen { NBV_CAND_CIRCLE, NBV_CAND_RIM };
+enum nbv_pathmode { NBV_PATH_GREEDY, NBV_PATH_PLANNED };
+enum nbv_range_unit { NBV_UNIT_MM, NBV_UNIT_CM };
+
+/* Where a value came from, for error messages of the cross-field checks. */
+enum cfg_origin { CFG_FROM_DEFAULT, CFG_FROM_FILE, CFG_FROM_FLAG };
+
+/*
+ * The effective configuration of a run. Every field is a table entry (config.c), so
+ * adding a parameter is one field here and one row there.
+ */
+struct nbv_config {
+	/* [mission] */
+	char world[CFG_STR_MAX]; /* simulated world: NAME or FILE */
+	char start[CFG_STR_MAX]; /* "x_m y_m heading_deg" or "" for the world's start */
+	char out[CFG_STR_MAX];   /* output directory */
+	int strategy;            /* enum nbv_strategy */
+	int candidates;          /* enum nbv_candgen */
+	long n_circle;           /* K of the circle generator */
+	long n_rim;              /* K of the rim generator */
+	int path;                /* enum nbv_pathmode */
+	double r_max_m;          /* range cap of the mission */
+	double sigma_m;          /* sensor accuracy, sigma of a fresh point */
+	double sigma_min_m;      /* floor of fused sigmas */
+	double d_fuse_m;         /* fusion threshold, 0: r_max/100 */
+	double icp_d_max_m;      /* ICP correspondence gate, 0: r_max/10 */
+	long icp_iter_max;       /* ICP iteration cap */
+	double map_length_m;     /* P, the non-informative density's length */
+	double k_theta_radpm;    /* pose error growth, rotational, per metre */
+	double k_xy_mpm;         /* pose error growth, translational, per metre */
+	double v0_theta_rad;     /* pose error at distance 0, rotational */
+	double v0_xy_m;          /* pose error at distance 0, translational */
+	double gain_min_nat;     /* stop when the best E[dH] is below this */
+	double gb_lambda_perm;   /* lambda of the gb strategy */
+	double robot_radius_m;   /* robot disc */
+	double safety_margin_m;  /* clearance around the disc */
+	double raster_cell_m;    /* free-space raster cell */
+	long max_steps;          /* step limit */
+	uint64_t seed;           /* PRNG seed (rim candidates, random strategy, simulator) */
+	long snapshot_every;     /* write map.txt/map.svg every n steps, 0: at the end only */
+	bool quiet;              /* no progress lines */
+	/* [motion] */
+	double v_max_mps;        /* forward speed limit */
+	double omega_max_radps;  /* turn rate limit */
+	double acc_max_mps2;     /* forward acceleration limit */
+	double alpha_max_radps2; /* angular acceleration limit */
+	double pos_tol_m;        /* arrival tolerance of a straight move */
+	double heading_tol_rad;  /* arrival tolerance of a rotation */
+	double move_timeout_s;   /* a single move must finish within this */
+	long odom_timeout_ms;    /* odometry sample deadline per control cycle */
+	long scan_timeout_ms;    /* scan deadline */
+	/* [lms] */
+	char lms[CFG_STR_MAX]; /* scanner device, "" for the simulator */
+	long lms_baud;         /* 0 (detect), 9600, 19200, 38400, 500000 */
+	long lms_fov_deg;      /* 100 or 180 */
+	double lms_res_deg;    /* 1, 0.5 or 0.25 */
+	int lms_unit;          /* enum nbv_range_unit */
+	/* [can] */
+	char can[CFG_STR_MAX]; /* CAN interface, "" for the simulator */
+	long can_left_node;    /* CiA 402 node id of the left drive */
+	long can_right_node;   /* node id of the right drive */
+	double wheel_radius_m; /* drive wheel radius */
+	double track_m;        /* wheel separation */
+	long sync_hz;          /* SYNC / control cycle rate */
+	/* [sim] */
+	double sim_odom_xy_mpm;   /* simulated odometry error, translational, per metre */
+	double sim_odom_th_radpm; /* simulated odometry error, rotational, per metre */
+
+	/* bookkeeping: where each table entry was last set (index = table row) */
+	uint8_t from[CFG_MAX_KEYS];  /* enum cfg_origin */
+	uint32_t line[CFG_MAX_KEYS]; /* file line, 0 otherwise */
+	char file[CFG_STR_MAX];      /* the configuration file read, "" if none */
+};
+
+/* One row of the parameter table. */
+struct cfg_entry {
+	const char *name;    /* key and flag name */
+	const char *section; /* "mission", "motion", "lms", "can", "sim" */
+	enum cfg_type type;
+	size_t offset;              /* of the field in struct nbv_config */
+	const char *def;            /* default in file syntax (parsed like any value) */
+	double min, max;            /* inclusive range for CFG_DOUBLE / CFG_INT */
+	const char *unit;           /* "m", "rad/m", ... or "" */
+	const char *help;           /* one line */
+	const char *const *choices; /* CFG_ENUM: the names, NULL-terminated */
+};
+
+/* The table and its length. */
+extern const struct cfg_entry cfg_table[];
+extern const size_t cfg_table_len;
+
+/* Options that are not parameters (they steer the command itself). */
+struct cfg_cli {
+	bool help;         /* --help / -h: print the options and exit 0 */
+	bool print_config; /* --print-config: print the effective configuration and exit 0 */
+};
+
+/* The table row for name (dashes count as underscores), or NULL. */
+const struct cfg_entry *cfg_find(const char *name);
+
+/* Every parameter at its default. Returns NBV_OK, or NBV_EINVAL if the table is broken. */
+int cfg_defaults(struct nbv_config *c);
+
+/*
+ * Set one parameter from its text value. `where` prefixes the message ("robot.conf:12"
+ * or "option --r_max_m"); from/line record the origin. Returns NBV_OK, NBV_ENOENT
+ * (unknown name), NBV_EPARSE (bad number / value, missing value, too long) or NBV_EINVAL
+ * (out of range); err gets "<where>: <reason>".
+ */
+int cfg_set(struct nbv_config *c, const char *name, const char *value, const char *where,
+	    enum cfg_origin from, uint32_t line, char *err, size_t err_len);
+
+/*
+ * Parse configuration text buf[0..len) named fname (for messages) on top of *c.
+ * Returns NBV_OK, or the error of the first bad line (see cfg_set, plus NBV_EPARSE
+ * for syntax) with "fname:line: reason" in err. Stops at the first error.
+ */
+int cfg_parse_buffer(struct nbv_config *c, const char *fname, const char *buf, size_t len,
+		     char *err, size_t err_len);
+
+/* Read and parse the file at path. NBV_ENOENT / NBV_EIO / NBV_EFULL or cfg_parse_buffer's. */
+int cfg_load_file(struct nbv_config *c, const char *path, char *err, size_t err_len);
+
+/*
+ * The whole command line of `nbvmap explore` (argv[0] is the command name): defaults,
+ * then --config FILE if given, then every flag. Then cfg_validate(). Returns NBV_OK or
+ * a negative error with the message in err (cli->help is honoured before validation).
+ */
+int cfg_parse_args(struct nbv_config *c, struct cfg_cli *cli, int argc, char **argv, char *err,
+		   size_t err_len);
+
+/*
+ * Cross-field checks (values that are each in range but do not go together, discrete
+ * sets such as the LMS bauds). NBV_OK or NBV_EINVAL with the origin of the offending
+ * value in err.
+ */
+int cfg_validate(const struct nbv_config *c, char *err, size_t err_len);
+
+/* Value of row e as text in file syntax (what --print-config writes). */
+void cfg_format_value(const struct nbv_config *c, const struct cfg_entry *e, char *out,
+		      size_t out_len);
+
+/* Write the configuration in file syntax (it parses back to the same values). */
+int cfg_print(const struct nbv_config *c, FILE *fp);
+
+/* Write the options of `nbvmap explore`, generated from the table. */
+void cfg_print_help(FILE *fp);
+
+/* Derived values (0 in the file means "derived from r_max_m"). */
+double cfg_d_fuse_m(const struct nbv_config *c);
+double cfg_icp_d_max_m(const struct nbv_config *c);
+
+/* Parse the start string: true with *x, *y (m), *heading_rad when set, false if empty. */
+bool cfg_start_pose(const struct nbv_config *c, double *x_m, double *y_m, double *heading_rad);
+
+#endif
