@@ -1,0 +1,309 @@
+/* Closed-loop motion on odometry (see motion.h). */
+#include "firmware/motion.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "core/nbv_err.h"
+
+#define MOTION_DT_GUESS_S 0.02 /* first cycle's period before one is measured (50 Hz) */
+
+/* State of one move. */
+struct mctx {
+	const struct base *b;
+	const struct motion_limits *lim;
+	struct motion_stats *st;
+	struct base_odom od; /* last sample */
+	double heading_u;    /* unwrapped odometry heading (rad) */
+	double v_cmd, w_cmd; /* last command */
+	double dt_s;         /* last measured cycle period */
+	uint32_t cycle_cap;  /* iteration bound derived from the timeout */
+};
+
+void motion_limits_default(struct motion_limits *lim)
+{
+	memset(lim, 0, sizeof *lim);
+	lim->v_max_mps = 0.5;
+	lim->omega_max_radps = 1.0;
+	lim->acc_max_mps2 = 0.5;
+	lim->alpha_max_radps2 = 1.5;
+	lim->pos_tol_m = 0.01;
+	lim->heading_tol_rad = 0.005;
+	lim->timeout_s = 120.0;
+	lim->odom_timeout_ms = 200;
+	lim->stop_request = NULL;
+}
+
+static bool limits_ok(const struct motion_limits *l)
+{
+	return l && l->v_max_mps > 0 && l->omega_max_radps > 0 && l->acc_max_mps2 > 0 &&
+	       l->alpha_max_radps2 > 0 && l->pos_tol_m > 0 && l->heading_tol_rad > 0 &&
+	       l->timeout_s > 0 && l->odom_timeout_ms > 0 && isfinite(l->timeout_s);
+}
+
+static double clampd(double v, double lo, double hi)
+{
+	return v < lo ? lo : v > hi ? hi : v;
+}
+
+/* Quick stop (the safest reaction we have), remember why, return the reason. */
+static int abort_move(struct mctx *m, int why)
+{
+	if (base_quick_stop(m->b) != NBV_OK)
+		(void)base_set_velocity(m->b, 0.0, 0.0); /* a base without quick stop */
+	m->v_cmd = m->w_cmd = 0.0;
+	m->st->stopped_by = why;
+	return why;
+}
+
+/* Take one odometry sample and run the per-cycle safety checks. */
+static int sample(struct mctx *m)
+{
+	struct base_odom od;
+	int rc = base_read_odom(m->b, &od, m->lim->odom_timeout_ms);
+	if (rc != NBV_OK)
+		return abort_move(m, rc);
+	if (!isfinite(od.pose.x) || !isfinite(od.pose.y) || !isfinite(od.pose.theta) ||
+	    !isfinite(od.t_s))
+		return abort_move(m, NBV_EPROTO);
+	struct motion_stats *st = m->st;
+	if (st->cycles == 0) {
+		st->t_start_s = od.t_s;
+		m->heading_u = od.pose.theta;
+		m->v_cmd = od.v_mps;
+		m->w_cmd = od.omega_radps;
+	} else {
+		double dt = od.t_s - m->od.t_s;
+		if (dt > 0 && dt < 1.0)
+			m->dt_s = dt;
+		double dth = geom_angle_diff(od.pose.theta, m->od.pose.theta);
+		m->heading_u += dth;
+		st->turned_rad += fabs(dth);
+		st->path_m += hypot(od.pose.x - m->od.pose.x, od.pose.y - m->od.pose.y);
+	}
+	m->od = od;
+	st->last = od;
+	st->t_end_s = od.t_s;
+	st->cycles++;
+	if (m->lim->stop_request && *m->lim->stop_request)
+		return abort_move(m, NBV_ESAFETY);
+	if (od.t_s - st->t_start_s > m->lim->timeout_s || st->cycles > m->cycle_cap)
+		return abort_move(m, NBV_ESAFETY);
+	return NBV_OK;
+}
+
+/* Send (v, w) after the speed and acceleration limits. */
+static int command(struct mctx *m, double v_des, double w_des)
+{
+	const struct motion_limits *l = m->lim;
+	double dt = m->dt_s > 0 ? m->dt_s : MOTION_DT_GUESS_S;
+	double v = clampd(v_des, -l->v_max_mps, l->v_max_mps);
+	double w = clampd(w_des, -l->omega_max_radps, l->omega_max_radps);
+	v = clampd(v, m->v_cmd - l->acc_max_mps2 * dt, m->v_cmd + l->acc_max_mps2 * dt);
+	w = clampd(w, m->w_cmd - l->alpha_max_radps2 * dt, m->w_cmd + l->alpha_max_radps2 * dt);
+	int rc = base_set_velocity(m->b, v, w);
+	if (rc != NBV_OK)
+		return abort_move(m, rc);
+	m->v_cmd = v;
+	m->w_cmd = w;
+	return NBV_OK;
+}
+
+/* Speed towards a goal rem away: braking-limited, proportional near the goal. */
+static double profile(double rem, double vmax, double acc, double kp)
+{
+	double a = fabs(rem);
+	double v = fmin(vmax, fmin(sqrt(2.0 * acc * a), kp * a));
+	return rem < 0 ? -v : v;
+}
+
+static bool at_rest(const struct mctx *m)
+{
+	return fabs(m->od.v_mps) < MOTION_REST_MPS && fabs(m->od.omega_radps) < MOTION_REST_RADPS &&
+	       m->v_cmd == 0.0 && m->w_cmd == 0.0;
+}
+
+static int begin(struct mctx *m, const struct base *b, const struct motion_limits *lim,
+		 struct motion_stats *st)
+{
+	memset(m, 0, sizeof *m);
+	memset(st, 0, sizeof *st);
+	m->b = b;
+	m->lim = lim;
+	m->st = st;
+	if (!b || !limits_ok(lim))
+		return NBV_EINVAL;
+	double cap = lim->timeout_s * MOTION_MAX_RATE_HZ + 16.0;
+	m->cycle_cap = cap > 4e9 ? 4000000000u : (uint32_t)cap;
+	return sample(m);
+}
+
+int motion_rotate_by(const struct base *b, const struct motion_limits *lim, double delta_rad,
+		     struct motion_stats *st)
+{
+	struct motion_stats local;
+	struct mctx m;
+	if (!st)
+		st = &local;
+	if (!isfinite(delta_rad)) {
+		memset(st, 0, sizeof *st);
+		return NBV_EINVAL;
+	}
+	int rc = begin(&m, b, lim, st);
+	if (rc != NBV_OK)
+		return rc;
+	double target_u = m.heading_u + delta_rad;
+	/* Bounded by sample(): the move timeout and the cycle cap end it. */
+	for (;;) {
+		double err = target_u - m.heading_u;
+		double w = 0.0;
+		if (fabs(err) > lim->heading_tol_rad)
+			w = profile(err, lim->omega_max_radps, lim->alpha_max_radps2,
+				    MOTION_KP_ANG);
+		else if (at_rest(&m))
+			return NBV_OK;
+		if ((rc = command(&m, 0.0, w)) != NBV_OK)
+			return rc;
+		if ((rc = sample(&m)) != NBV_OK)
+			return rc;
+	}
+}
+
+int motion_rotate_to(const struct base *b, const struct motion_limits *lim, double heading_rad,
+		     struct motion_stats *st)
+{
+	struct motion_stats local;
+	if (!st)
+		st = &local;
+	memset(st, 0, sizeof *st);
+	if (!b || !limits_ok(lim) || !isfinite(heading_rad))
+		return NBV_EINVAL;
+	/* One sample to know where we are; rotate_by then closes the loop. */
+	struct base_odom od;
+	int rc = base_read_odom(b, &od, lim->odom_timeout_ms);
+	if (rc != NBV_OK) {
+		if (base_quick_stop(b) != NBV_OK)
+			(void)base_set_velocity(b, 0.0, 0.0);
+		st->stopped_by = rc;
+		return rc;
+	}
+	return motion_rotate_by(b, lim, geom_angle_diff(heading_rad, od.pose.theta), st);
+}
+
+int motion_drive(const struct base *b, const struct motion_limits *lim, double dist_m,
+		 struct motion_stats *st)
+{
+	struct motion_stats local;
+	struct mctx m;
+	if (!st)
+		st = &local;
+	if (!isfinite(dist_m)) {
+		memset(st, 0, sizeof *st);
+		return NBV_EINVAL;
+	}
+	int rc = begin(&m, b, lim, st);
+	if (rc != NBV_OK)
+		return rc;
+	const struct pose2 p0 = m.od.pose;
+	const double ux = cos(p0.theta), uy = sin(p0.theta);
+	for (;;) {
+		double dx = m.od.pose.x - p0.x, dy = m.od.pose.y - p0.y;
+		double along = dx * ux + dy * uy;
+		double lateral = -dx * uy + dy * ux; /* left of the line is positive */
+		double rem = dist_m - along;
+		double v = 0.0, w = 0.0;
+		if (fabs(rem) > lim->pos_tol_m) {
+			v = profile(rem, lim->v_max_mps, lim->acc_max_mps2, MOTION_KP_LIN);
+			/* Hold the line: heading back to p0's, and steer against the offset
+			 * in the direction of travel. */
+			double sgn = v >= 0 ? 1.0 : -1.0;
+			w = MOTION_K_HEADING * geom_angle_diff(p0.theta, m.od.pose.theta) -
+			    MOTION_K_LATERAL * lateral * sgn;
+		} else if (at_rest(&m)) {
+			return NBV_OK;
+		}
+		if ((rc = command(&m, v, w)) != NBV_OK)
+			return rc;
+		if ((rc = sample(&m)) != NBV_OK)
+			return rc;
+	}
+}
+
+/* Accumulate a sub-move's stats into the whole move's. */
+static void add_stats(struct motion_stats *sum, const struct motion_stats *part, bool first)
+{
+	if (first)
+		sum->t_start_s = part->t_start_s;
+	sum->cycles += part->cycles;
+	sum->t_end_s = part->t_end_s;
+	sum->path_m += part->path_m;
+	sum->turned_rad += part->turned_rad;
+	sum->last = part->last;
+	sum->stopped_by = part->stopped_by;
+}
+
+int motion_goto(const struct base *b, const struct motion_limits *lim, struct vec2 target,
+		struct motion_stats *st)
+{
+	return motion_follow(b, lim, &target, 1, st);
+}
+
+int motion_follow(const struct base *b, const struct motion_limits *lim, const struct vec2 *pts,
+		  size_t n, struct motion_stats *st)
+{
+	struct motion_stats local, part;
+	if (!st)
+		st = &local;
+	memset(st, 0, sizeof *st);
+	if (!b || !limits_ok(lim) || (!pts && n) || n > MOTION_MAX_LEGS)
+		return NBV_EINVAL;
+	bool first = true;
+	for (size_t i = 0; i < n; i++) {
+		if (!isfinite(pts[i].x) || !isfinite(pts[i].y))
+			return NBV_EINVAL;
+		struct base_odom od;
+		int rc = base_read_odom(b, &od, lim->odom_timeout_ms);
+		if (rc != NBV_OK) {
+			if (base_quick_stop(b) != NBV_OK)
+				(void)base_set_velocity(b, 0.0, 0.0);
+			st->stopped_by = rc;
+			return rc;
+		}
+		double dx = pts[i].x - od.pose.x, dy = pts[i].y - od.pose.y;
+		double d = hypot(dx, dy);
+		if (d <= lim->pos_tol_m)
+			continue;
+		rc = motion_rotate_to(b, lim, atan2(dy, dx), &part);
+		add_stats(st, &part, first);
+		first = false;
+		if (rc != NBV_OK)
+			return rc;
+		/* Re-measure after the rotation: the straight leg starts where we are. */
+		double ex = pts[i].x - part.last.pose.x, ey = pts[i].y - part.last.pose.y;
+		double along = ex * cos(part.last.pose.theta) + ey * sin(part.last.pose.theta);
+		rc = motion_drive(b, lim, along, &part);
+		add_stats(st, &part, false);
+		if (rc != NBV_OK)
+			return rc;
+	}
+	return NBV_OK;
+}
+
+int motion_halt(const struct base *b, const struct motion_limits *lim, struct motion_stats *st)
+{
+	struct motion_stats local;
+	struct mctx m;
+	if (!st)
+		st = &local;
+	int rc = begin(&m, b, lim, st);
+	if (rc != NBV_OK)
+		return rc;
+	for (;;) {
+		if (m.v_cmd == 0.0 && m.w_cmd == 0.0 && at_rest(&m))
+			return NBV_OK;
+		if ((rc = command(&m, 0.0, 0.0)) != NBV_OK)
+			return rc;
+		if ((rc = sample(&m)) != NBV_OK)
+			return rc;
+	}
+}
