@@ -1,0 +1,353 @@
+#include "core/reach.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "core/nbv_err.h"
+
+static const char *const verdict_names[REACH_VERDICTS] = {
+	"ok",           "target_outside", "target_unknown", "target_blocked",
+	"path_blocked", "path_unknown",   "no_path"};
+
+const char *reach_verdict_name(enum reach_verdict v)
+{
+	return (unsigned)v < REACH_VERDICTS ? verdict_names[v] : "?";
+}
+
+void reach_params_default(struct reach_params *p)
+{
+	p->robot_radius_m = 0.35;
+	p->margin_m = 0.10;
+	p->free_halfwidth_m = 0.20;
+	p->sample_step_m = 0.25;
+}
+
+static int stop_cb(void *ctx, uint32_t idx, const struct pmap_point *pt)
+{
+	(void)ctx;
+	(void)idx;
+	(void)pt;
+	return 1;
+}
+
+bool reach_disc_clear(const struct pmap *map, struct vec2 p, double radius_m)
+{
+	return pmap_visit_radius(map, p.x, p.y, radius_m, stop_cb, NULL) == 0;
+}
+
+struct seg_ctx {
+	struct vec2 a, b;
+	double r2;
+	bool hit;
+};
+
+static int seg_cb(void *ctx, uint32_t idx, const struct pmap_point *pt)
+{
+	struct seg_ctx *c = ctx;
+	(void)idx;
+	struct vec2 q = {pt->x, pt->y};
+	if (geom_seg_dist2(q, c->a, c->b) < c->r2) {
+		c->hit = true;
+		return 1;
+	}
+	return 0;
+}
+
+/* Any map point closer than r_m to segment a-b? */
+static bool seg_blocked(const struct pmap *map, struct vec2 a, struct vec2 b, double r_m,
+			double step_m)
+{
+	double len = vec2_dist(a, b);
+	if (!(step_m > 0.0))
+		step_m = 0.25;
+	/* samples every <= step_m; a point within r of the segment is within rq of a sample */
+	double ns = ceil(len / step_m);
+	if (ns > 4096.0)
+		ns = 4096.0; /* bound: 1 km at 0.25 m */
+	unsigned n = (unsigned)ns;
+	double h = n > 0 ? len / (double)n : 0.0;
+	double rq = sqrt(r_m * r_m + 0.25 * h * h);
+	struct seg_ctx c = {a, b, r_m * r_m, false};
+	for (unsigned i = 0; i <= n; i++) {
+		double t = n > 0 ? (double)i / (double)n : 0.0;
+		double x = a.x + t * (b.x - a.x), y = a.y + t * (b.y - a.y);
+		pmap_visit_radius(map, x, y, rq, seg_cb, &c);
+		if (c.hit)
+			return true;
+	}
+	return false;
+}
+
+static int unknown_cb(void *ctx, int32_t cx, int32_t cy)
+{
+	const struct raster *r = ctx;
+	return raster_get(r, cx, cy) == RASTER_UNKNOWN;
+}
+
+/* Does the corridor of half-width w around a-b contain an unknown cell? */
+static bool corridor_unknown(const struct raster *r, struct vec2 a, struct vec2 b, double w)
+{
+	/* the centre line first: catches everything when w is below half a cell */
+	size_t n = raster_walk(r, a, b, NULL, NULL);
+	if (raster_walk(r, a, b, unknown_cb, (void *)(uintptr_t)r) < n)
+		return true;
+	{
+		/* the walk stops early on an unknown cell; the last cell visited may be it */
+		int32_t cx, cy;
+		raster_cell_of(r, b.x, b.y, &cx, &cy);
+		if (raster_get(r, cx, cy) == RASTER_UNKNOWN)
+			return true;
+	}
+	if (!(w > 0.0))
+		return false;
+	int32_t x0, y0, x1, y1;
+	raster_cell_of(r, fmin(a.x, b.x) - w, fmin(a.y, b.y) - w, &x0, &y0);
+	raster_cell_of(r, fmax(a.x, b.x) + w, fmax(a.y, b.y) + w, &x1, &y1);
+	double w2 = w * w;
+	/* bounded by the raster: the box is clipped to its cells (outside is unknown) */
+	for (int32_t cy = y0; cy <= y1 && cy - y0 < (int32_t)RASTER_DIM; cy++) {
+		for (int32_t cx = x0; cx <= x1 && cx - x0 < (int32_t)RASTER_DIM; cx++) {
+			struct vec2 c = raster_cell_centre(r, cx, cy);
+			if (geom_seg_dist2(c, a, b) > w2)
+				continue;
+			if (raster_get(r, cx, cy) == RASTER_UNKNOWN)
+				return true;
+		}
+	}
+	return false;
+}
+
+enum reach_verdict reach_segment(const struct pmap *map, const struct raster *ras,
+				 const struct reach_params *p, struct vec2 a, struct vec2 b)
+{
+	double clear = p->robot_radius_m + p->margin_m;
+	if (ras) {
+		int32_t cx, cy;
+		if (!raster_cell_of(ras, b.x, b.y, &cx, &cy))
+			return REACH_TARGET_OUTSIDE;
+		if (raster_get(ras, cx, cy) != RASTER_FREE)
+			return REACH_TARGET_UNKNOWN;
+	}
+	if (map) {
+		if (!reach_disc_clear(map, b, clear))
+			return REACH_TARGET_BLOCKED;
+		if (seg_blocked(map, a, b, clear, p->sample_step_m))
+			return REACH_PATH_BLOCKED;
+	}
+	if (ras && corridor_unknown(ras, a, b, p->free_halfwidth_m))
+		return REACH_PATH_UNKNOWN;
+	return REACH_OK;
+}
+
+/* ---- planner ------------------------------------------------------------------------ */
+
+enum { PL_UNSEEN = 0, PL_BLOCKED = 1, PL_OPEN = 2, PL_CLOSED = 3 };
+
+static bool heap_less(const struct reach_plan *pl, uint32_t a, uint32_t b)
+{
+	return pl->dist_m[pl->heap[a]] < pl->dist_m[pl->heap[b]];
+}
+
+static void heap_swap(struct reach_plan *pl, uint32_t a, uint32_t b)
+{
+	uint32_t t = pl->heap[a];
+	pl->heap[a] = pl->heap[b];
+	pl->heap[b] = t;
+	pl->heap_pos[pl->heap[a]] = (int32_t)a;
+	pl->heap_pos[pl->heap[b]] = (int32_t)b;
+}
+
+static void heap_up(struct reach_plan *pl, uint32_t i)
+{
+	while (i > 0) {
+		uint32_t parent = (i - 1u) / 2u;
+		if (!heap_less(pl, i, parent))
+			break;
+		heap_swap(pl, i, parent);
+		i = parent;
+	}
+}
+
+static void heap_down(struct reach_plan *pl, uint32_t i)
+{
+	for (;;) {
+		uint32_t l = 2u * i + 1u, r = l + 1u, m = i;
+		if (l < pl->heap_n && heap_less(pl, l, m))
+			m = l;
+		if (r < pl->heap_n && heap_less(pl, r, m))
+			m = r;
+		if (m == i)
+			break;
+		heap_swap(pl, i, m);
+		i = m;
+	}
+}
+
+static uint32_t heap_pop(struct reach_plan *pl)
+{
+	uint32_t top = pl->heap[0];
+	pl->heap_n--;
+	if (pl->heap_n > 0) {
+		pl->heap[0] = pl->heap[pl->heap_n];
+		pl->heap_pos[pl->heap[0]] = 0;
+		heap_down(pl, 0);
+	}
+	pl->heap_pos[top] = -1;
+	return top;
+}
+
+static struct vec2 plan_centre(const struct reach_plan *pl, int32_t cx, int32_t cy)
+{
+	struct vec2 c = {pl->origin.x + ((double)cx + 0.5) * pl->cell_m,
+			 pl->origin.y + ((double)cy + 0.5) * pl->cell_m};
+	return c;
+}
+
+/* A coarse cell is traversable when its centre's raster cell is free and the robot disc
+ * (radius + margin) centred there is clear of map points. */
+static bool plan_free(const struct pmap *map, const struct raster *ras,
+		      const struct reach_params *p, struct vec2 c)
+{
+	if (ras && raster_at(ras, c.x, c.y) != RASTER_FREE)
+		return false;
+	return !map || reach_disc_clear(map, c, p->robot_radius_m + p->margin_m);
+}
+
+int reach_plan_from(struct reach_plan *pl, const struct pmap *map, const struct raster *ras,
+		    const struct reach_params *p, struct vec2 start, double plan_cell_m,
+		    double max_dist_m)
+{
+	if (!pl || !p)
+		return NBV_EINVAL;
+	if (!(plan_cell_m > 0.0))
+		plan_cell_m = ras ? 2.0 * ras->cell_m : 0.2;
+	pl->cell_m = plan_cell_m;
+	pl->origin.x = start.x - ((double)(REACH_PLAN_DIM / 2u) + 0.5) * plan_cell_m;
+	pl->origin.y = start.y - ((double)(REACH_PLAN_DIM / 2u) + 0.5) * plan_cell_m;
+	pl->start_cx = (int32_t)(REACH_PLAN_DIM / 2u);
+	pl->start_cy = (int32_t)(REACH_PLAN_DIM / 2u);
+	memset(pl->state, PL_UNSEEN, sizeof(pl->state));
+	for (uint32_t i = 0; i < REACH_PLAN_CELLS; i++) {
+		pl->dist_m[i] = INFINITY;
+		pl->parent[i] = -1;
+		pl->heap_pos[i] = -1;
+	}
+	pl->heap_n = 0;
+	pl->expanded = 0;
+	uint32_t s = (uint32_t)pl->start_cy * REACH_PLAN_DIM + (uint32_t)pl->start_cx;
+	pl->dist_m[s] = 0.0f;
+	pl->state[s] = PL_OPEN;
+	pl->heap[0] = s;
+	pl->heap_pos[s] = 0;
+	pl->heap_n = 1;
+	static const int8_t ddx[8] = {1, -1, 0, 0, 1, 1, -1, -1};
+	static const int8_t ddy[8] = {0, 0, 1, -1, 1, -1, 1, -1};
+	const float diag = (float)(sqrt(2.0) * plan_cell_m), straight = (float)plan_cell_m;
+	/* every cell is settled at most once: the loop is bounded by REACH_PLAN_CELLS */
+	while (pl->heap_n > 0 && pl->expanded < REACH_PLAN_CELLS) {
+		uint32_t u = heap_pop(pl);
+		pl->state[u] = PL_CLOSED;
+		pl->expanded++;
+		if ((double)pl->dist_m[u] > max_dist_m)
+			break;
+		int32_t ux = (int32_t)(u % REACH_PLAN_DIM), uy = (int32_t)(u / REACH_PLAN_DIM);
+		for (int k = 0; k < 8; k++) {
+			int32_t vx = ux + ddx[k], vy = uy + ddy[k];
+			if (vx < 0 || vy < 0 || vx >= (int32_t)REACH_PLAN_DIM ||
+			    vy >= (int32_t)REACH_PLAN_DIM)
+				continue;
+			uint32_t v = (uint32_t)vy * REACH_PLAN_DIM + (uint32_t)vx;
+			if (pl->state[v] == PL_UNSEEN) {
+				bool ok = plan_free(map, ras, p, plan_centre(pl, vx, vy));
+				pl->state[v] = ok ? PL_OPEN : PL_BLOCKED;
+				if (!ok)
+					continue;
+			} else if (pl->state[v] != PL_OPEN) {
+				continue;
+			}
+			if (k >= 4) {
+				/* no corner cutting: both side cells must be traversable */
+				uint32_t s1 = (uint32_t)uy * REACH_PLAN_DIM + (uint32_t)vx;
+				uint32_t s2 = (uint32_t)vy * REACH_PLAN_DIM + (uint32_t)ux;
+				if (pl->state[s1] == PL_BLOCKED || pl->state[s2] == PL_BLOCKED)
+					continue;
+			}
+			float nd = pl->dist_m[u] + (k >= 4 ? diag : straight);
+			if (nd < pl->dist_m[v]) {
+				pl->dist_m[v] = nd;
+				pl->parent[v] = (int32_t)u;
+				if (pl->heap_pos[v] < 0) {
+					pl->heap[pl->heap_n] = v;
+					pl->heap_pos[v] = (int32_t)pl->heap_n;
+					pl->heap_n++;
+				}
+				heap_up(pl, (uint32_t)pl->heap_pos[v]);
+			}
+		}
+	}
+	return NBV_OK;
+}
+
+int reach_plan_path(const struct reach_plan *pl, const struct pmap *map, const struct raster *ras,
+		    const struct reach_params *p, struct vec2 goal, struct vec2 *legs,
+		    double *len_m)
+{
+	double gx = floor((goal.x - pl->origin.x) / pl->cell_m);
+	double gy = floor((goal.y - pl->origin.y) / pl->cell_m);
+	if (gx < 0 || gy < 0 || gx >= (double)REACH_PLAN_DIM || gy >= (double)REACH_PLAN_DIM)
+		return -(int)REACH_NO_PATH;
+	uint32_t g = (uint32_t)gy * REACH_PLAN_DIM + (uint32_t)gx;
+	if (pl->state[g] != PL_CLOSED && !isfinite(pl->dist_m[g]))
+		return -(int)REACH_NO_PATH;
+	struct vec2 start = plan_centre(pl, pl->start_cx, pl->start_cy);
+	/* The search began at the start's cell centre; the robot stands there (the origin
+	 * is placed so), so the path's first leg starts exactly at the robot. */
+	struct vec2 rev[REACH_MAX_LEGS];
+	unsigned nrev = 0;
+	struct vec2 anchor = goal;
+	int32_t cell = pl->parent[g];
+	rev[nrev++] = goal;
+	/* Walk the cell chain from the goal towards the start, keeping the farthest cell
+	 * still in straight reach of the anchor; when the chain bends out of reach, that
+	 * cell becomes a waypoint. Bounded: each cell is visited once. */
+	struct vec2 last_ok = anchor;
+	bool have_ok = false;
+	for (uint32_t guard = 0; guard < REACH_PLAN_CELLS; guard++) {
+		if (reach_segment(map, ras, p, start, anchor) == REACH_OK) {
+			double len = vec2_dist(start, rev[nrev - 1]);
+			for (unsigned i = nrev - 1; i > 0; i--)
+				len += vec2_dist(rev[i], rev[i - 1]);
+			for (unsigned i = 0; i < nrev; i++)
+				legs[i] = rev[nrev - 1 - i];
+			*len_m = len;
+			return (int)nrev;
+		}
+		if (cell < 0)
+			return -(int)REACH_NO_PATH;
+		int32_t cx = cell % (int32_t)REACH_PLAN_DIM, cy = cell / (int32_t)REACH_PLAN_DIM;
+		struct vec2 c = plan_centre(pl, cx, cy);
+		if (cell ==
+		    (int32_t)((uint32_t)pl->start_cy * REACH_PLAN_DIM + (uint32_t)pl->start_cx)) {
+			/* the start is not in reach of the anchor: fall back to the last cell that
+			 * was, or give up */
+			if (!have_ok || nrev >= REACH_MAX_LEGS)
+				return -(int)REACH_NO_PATH;
+			rev[nrev++] = last_ok;
+			anchor = last_ok;
+			have_ok = false;
+			continue;
+		}
+		if (reach_segment(map, ras, p, c, anchor) == REACH_OK) {
+			last_ok = c;
+			have_ok = true;
+			cell = pl->parent[cell];
+			continue;
+		}
+		if (!have_ok || nrev >= REACH_MAX_LEGS)
+			return -(int)REACH_NO_PATH;
+		rev[nrev++] = last_ok;
+		anchor = last_ok;
+		have_ok = false;
+	}
+	return -(int)REACH_NO_PATH;
+}

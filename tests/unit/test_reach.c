@@ -1,0 +1,176 @@
+#include <math.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include <cmocka.h>
+
+#include "core/nbv_err.h"
+#include "core/pmap.h"
+#include "core/raster.h"
+#include "core/reach.h"
+
+static struct pmap map;
+static struct raster ras;
+static struct reach_plan plan;
+
+/* Known free square [-5, 5]^2 (everything else unknown), no map points. */
+static void setup_free(void)
+{
+	pmap_init(&map, 0.25);
+	raster_init(&ras, 0.1, 0.0, 0.0);
+	int32_t x0, y0, x1, y1;
+	raster_cell_of(&ras, -5.0, -5.0, &x0, &y0);
+	raster_cell_of(&ras, 5.0, 5.0, &x1, &y1);
+	for (int32_t y = y0; y < y1; y++)
+		for (int32_t x = x0; x < x1; x++)
+			raster_set(&ras, x, y, RASTER_FREE);
+}
+
+/* Map points every 5 cm along x = wx for y in [y0, y1]. */
+static void wall_x(double wx, double y0, double y1)
+{
+	for (double y = y0; y <= y1 + 1e-9; y += 0.05)
+		assert_true(pmap_add(&map, wx, y, 0.01) >= 0);
+}
+
+static struct reach_params params(void)
+{
+	struct reach_params p;
+	reach_params_default(&p);
+	return p;
+}
+
+static const struct vec2 P0 = {0.0, 0.0}, Q = {3.0, 0.0};
+
+static void test_clear_kept(void **state)
+{
+	(void)state;
+	struct reach_params p = params();
+	setup_free();
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, Q), REACH_OK);
+	/* a wall beside the path, farther than radius + margin (0.45 m): still clear */
+	for (double x = -1.0; x <= 4.0; x += 0.05)
+		pmap_add(&map, x, 0.5, 0.01);
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, Q), REACH_OK);
+	assert_true(reach_disc_clear(&map, P0, 0.45));
+	assert_false(reach_disc_clear(&map, P0, 0.55));
+	/* 0.4 m from the path: inside the margin */
+	pmap_add(&map, 1.5, -0.4, 0.01);
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, Q), REACH_PATH_BLOCKED);
+}
+
+static void test_behind_wall(void **state)
+{
+	(void)state;
+	struct reach_params p = params();
+	setup_free();
+	wall_x(1.5, -2.0, 2.0);
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, Q), REACH_PATH_BLOCKED);
+	/* the wall itself is the target's neighbour */
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, (struct vec2){1.2, 0.0}),
+			 REACH_TARGET_BLOCKED);
+}
+
+static void test_gaps(void **state)
+{
+	(void)state;
+	struct reach_params p = params();
+	/* a 0.6 m gap: narrower than the 0.7 m robot */
+	setup_free();
+	wall_x(1.5, -3.0, -0.3);
+	wall_x(1.5, 0.3, 3.0);
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, Q), REACH_PATH_BLOCKED);
+	/* a 0.8 m gap: the robot fits but the margin does not (needs 0.9 m) */
+	setup_free();
+	wall_x(1.5, -3.0, -0.4);
+	wall_x(1.5, 0.4, 3.0);
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, Q), REACH_PATH_BLOCKED);
+	/* a 1.2 m gap: passes */
+	setup_free();
+	wall_x(1.5, -3.0, -0.6);
+	wall_x(1.5, 0.6, 3.0);
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, Q), REACH_OK);
+	/* ... but not at an angle that brings the disc within 0.45 m of the jamb */
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, (struct vec2){3.0, 1.2}),
+			 REACH_PATH_BLOCKED);
+}
+
+static void test_unknown_space(void **state)
+{
+	(void)state;
+	struct reach_params p = params();
+	setup_free();
+	/* a candidate outside the known free square */
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, (struct vec2){6.0, 0.0}),
+			 REACH_TARGET_UNKNOWN);
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, (struct vec2){80.0, 0.0}),
+			 REACH_TARGET_OUTSIDE);
+	/* an unknown band across the path (a region the beams never reached) */
+	int32_t cx, cy;
+	raster_cell_of(&ras, 2.0, 0.0, &cx, &cy);
+	for (int32_t y = cy - 30; y <= cy + 30; y++)
+		raster_set(&ras, cx, y, RASTER_UNKNOWN);
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, Q), REACH_PATH_UNKNOWN);
+	/* an unknown cell 0.1 m beside the path: inside the 0.2 m corridor */
+	setup_free();
+	raster_cell_of(&ras, 2.0, 0.12, &cx, &cy);
+	raster_set(&ras, cx, cy, RASTER_UNKNOWN);
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, Q), REACH_PATH_UNKNOWN);
+	p.free_halfwidth_m = 0.0; /* centre line only */
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, Q), REACH_OK);
+	/* the target's cell is occupied */
+	setup_free();
+	raster_cell_of(&ras, Q.x, Q.y, &cx, &cy);
+	raster_set(&ras, cx, cy, RASTER_OCCUPIED);
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, Q), REACH_TARGET_UNKNOWN);
+}
+
+static void test_planner(void **state)
+{
+	(void)state;
+	struct reach_params p = params();
+	setup_free();
+	/* a wall across the straight line, open above y = 2 (the gap is 1.5 m .. 5 m) */
+	wall_x(1.5, -5.0, 1.5);
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, Q), REACH_PATH_BLOCKED);
+	assert_int_equal(reach_plan_from(&plan, &map, &ras, &p, P0, 0.2, 20.0), NBV_OK);
+	assert_true(plan.expanded > 100);
+	struct vec2 legs[REACH_MAX_LEGS];
+	double len = 0;
+	int n = reach_plan_path(&plan, &map, &ras, &p, Q, legs, &len);
+	assert_true(n >= 2);
+	assert_true(legs[n - 1].x == Q.x && legs[n - 1].y == Q.y);
+	/* around the wall end at (1.5, 1.5) with 0.45 m clearance: >= 2 * |(1.5, 1.95)| */
+	assert_true(len > 2.0 * sqrt(1.5 * 1.5 + 1.95 * 1.95) - 0.05);
+	assert_true(len < 8.0);
+	struct vec2 from = P0;
+	double sum = 0;
+	for (int i = 0; i < n; i++) {
+		assert_int_equal(reach_segment(&map, &ras, &p, from, legs[i]), REACH_OK);
+		sum += vec2_dist(from, legs[i]);
+		from = legs[i];
+	}
+	assert_true(fabs(sum - len) < 1e-9);
+	/* a straight-reachable goal is one leg of its own length */
+	n = reach_plan_path(&plan, &map, &ras, &p, (struct vec2){-2.0, 1.0}, legs, &len);
+	assert_int_equal(n, 1);
+	assert_true(fabs(len - sqrt(5.0)) < 1e-9);
+	/* close the wall: no path (the square's edge is unknown space) */
+	wall_x(1.5, 1.5, 5.5);
+	reach_plan_from(&plan, &map, &ras, &p, P0, 0.2, 20.0);
+	n = reach_plan_path(&plan, &map, &ras, &p, Q, legs, &len);
+	assert_int_equal(n, -(int)REACH_NO_PATH);
+	assert_string_equal(reach_verdict_name(REACH_NO_PATH), "no_path");
+}
+
+int main(void)
+{
+	const struct CMUnitTest tests[] = {
+		cmocka_unit_test(test_clear_kept), cmocka_unit_test(test_behind_wall),
+		cmocka_unit_test(test_gaps),       cmocka_unit_test(test_unknown_space),
+		cmocka_unit_test(test_planner),
+	};
+	return cmocka_run_group_tests(tests, NULL, NULL);
+}
