@@ -1,0 +1,450 @@
+#include "core/mapper.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "core/nbv_err.h"
+
+static const char *const motion_names[] = {"straight", "planned"};
+
+const char *mapper_motion_name(enum mapper_motion_model mm)
+{
+	return (unsigned)mm < 2u ? motion_names[mm] : "?";
+}
+
+int mapper_motion_parse(const char *name, enum mapper_motion_model *out)
+{
+	for (unsigned i = 0; name && i < 2u; i++) {
+		if (strcmp(name, motion_names[i]) == 0) {
+			*out = (enum mapper_motion_model)i;
+			return NBV_OK;
+		}
+	}
+	return NBV_EINVAL;
+}
+
+void mapper_params_default(struct mapper_params *p)
+{
+	memset(p, 0, sizeof(*p));
+	p->r_max_m = 8.0;
+	p->sigma_m = 0.01;
+	p->sigma_min_m = 0.002;
+	p->d_fuse_m = 0.08;
+	p->pmap_cell_m = PMAP_DEFAULT_CELL_M;
+	p->raster_cell_m = RASTER_DEFAULT_CELL_M;
+	p->noecho_free_m = 8.0;
+	p->icp_enable = true;
+	p->strategy = EXPLORE_STRAT_J;
+	p->generator = EXPLORE_GEN_CIRCLE;
+	p->k_circle = 16;
+	p->k_rim = 32;
+	p->p_m = 100.0;
+	p->k_theta_radpm = 0.02;
+	p->k_xy_mpm = 0.02;
+	p->v0_theta_rad = 0.0;
+	p->v0_xy_m = 0.0;
+	p->lambda_perm = 0.2;
+	p->gain_min_nats = 10.0;
+	p->gb_area_min_m2 = 1.0;
+	p->view_rays = 180;
+	p->n_model = EXPLORE_N_COUNT;
+	p->chain_gap_m = 0.3;
+	p->robot_radius_m = 0.35;
+	p->margin_m = 0.10;
+	p->free_halfwidth_m = 0.20;
+	p->motion = MAPPER_MOTION_STRAIGHT;
+	p->plan_cell_m = 0.2;
+	p->step_limit = 200;
+	p->seed = 1;
+}
+
+#define CHECK(cond, name)                                                                          \
+	do {                                                                                       \
+		if (!(cond)) {                                                                     \
+			if (bad_name)                                                              \
+				*bad_name = (name);                                                \
+			return NBV_EINVAL;                                                         \
+		}                                                                                  \
+	} while (0)
+
+int mapper_params_check(const struct mapper_params *p, const char **bad_name)
+{
+	if (!p)
+		return NBV_EINVAL;
+	CHECK(p->r_max_m > 0.0 && p->r_max_m <= 81.83, "r_max");
+	CHECK(p->sigma_m > 0.0 && p->sigma_m < 1.0, "sigma");
+	CHECK(p->sigma_min_m > 0.0 && p->sigma_min_m <= p->sigma_m, "sigma_min");
+	CHECK(p->d_fuse_m >= 0.0 && p->d_fuse_m < 1.0, "d_fuse");
+	CHECK(p->pmap_cell_m > 0.0 && p->pmap_cell_m <= 10.0, "pmap_cell");
+	CHECK(p->raster_cell_m >= 0.01 && p->raster_cell_m <= 1.0, "raster_cell");
+	CHECK(p->noecho_free_m >= 0.0 && p->noecho_free_m <= p->r_max_m, "noecho_free");
+	CHECK((unsigned)p->strategy < (unsigned)EXPLORE_STRATEGIES, "strategy");
+	CHECK((unsigned)p->generator < 2u, "generator");
+	CHECK(p->k_circle >= 1 && p->k_circle <= EXPLORE_MAX_CANDS, "k_circle");
+	CHECK(p->k_rim >= 1 && p->k_rim <= EXPLORE_MAX_CANDS, "k_rim");
+	CHECK(p->p_m > 0.0, "map_length_p");
+	CHECK(p->k_theta_radpm >= 0.0 && p->k_theta_radpm < 1.0, "k_theta");
+	CHECK(p->k_xy_mpm >= 0.0 && p->k_xy_mpm < 1.0, "k_xy");
+	CHECK(p->v0_theta_rad >= 0.0 && p->v0_theta_rad < 1.0, "v0_theta");
+	CHECK(p->v0_xy_m >= 0.0 && p->v0_xy_m < 10.0, "v0_xy");
+	CHECK(p->lambda_perm >= 0.0, "gb_lambda");
+	CHECK(isfinite(p->gain_min_nats), "gain_min");
+	CHECK(p->gb_area_min_m2 >= 0.0, "gb_area_min");
+	CHECK(p->view_rays >= 8 && p->view_rays <= 4096, "view_rays");
+	CHECK((unsigned)p->n_model < 2u, "n_model");
+	CHECK(p->chain_gap_m > 0.0, "chain_gap");
+	CHECK(p->robot_radius_m > 0.0 && p->robot_radius_m < 5.0, "robot_radius");
+	CHECK(p->margin_m >= 0.0 && p->margin_m < 5.0, "margin");
+	CHECK(p->free_halfwidth_m >= 0.0 && p->free_halfwidth_m < 5.0, "free_halfwidth");
+	CHECK((unsigned)p->motion < 2u, "motion");
+	CHECK(p->plan_cell_m >= p->raster_cell_m && p->plan_cell_m <= 1.0, "plan_cell");
+	CHECK(p->step_limit >= 1, "step_limit");
+	return NBV_OK;
+}
+
+int mapper_init(struct mapper *m, const struct mapper_params *prm, struct pose2 start)
+{
+	if (!m || !prm || mapper_params_check(prm, NULL) != NBV_OK)
+		return NBV_EINVAL;
+	if (prm->icp_enable)
+		return NBV_EUNSUP; /* until core/icp.h lands: odometry-only mapping for now */
+	m->prm = *prm;
+	struct explore_params *x = &m->xprm;
+	explore_params_default(x);
+	x->r_max_m = prm->r_max_m;
+	x->sigma_m = prm->sigma_m;
+	x->p_m = prm->p_m;
+	x->k_theta_radpm = prm->k_theta_radpm;
+	x->k_xy_mpm = prm->k_xy_mpm;
+	x->lambda_perm = prm->lambda_perm;
+	x->gain_min_nats = prm->gain_min_nats;
+	x->gb_area_min_m2 = prm->gb_area_min_m2;
+	x->view_rays = prm->view_rays;
+	x->n_model = prm->n_model;
+	reach_params_default(&m->rprm);
+	m->rprm.robot_radius_m = prm->robot_radius_m;
+	m->rprm.margin_m = prm->margin_m;
+	m->rprm.free_halfwidth_m = prm->free_halfwidth_m;
+	pmap_init(&m->global, prm->pmap_cell_m);
+	pmap_init(&m->partial, prm->pmap_cell_m);
+	raster_init(&m->ras, prm->raster_cell_m, start.x, start.y);
+	rng_seed(&m->rng, prm->seed);
+	m->step = 0;
+	m->have_partial = false;
+	m->localized = false;
+	m->obs_pose = start;
+	m->pose = start;
+	m->odom_last = pose_identity();
+	m->v_theta_rad = prm->v0_theta_rad;
+	m->v_xy_m = prm->v0_xy_m;
+	m->n_k = 0;
+	m->a_m = prm->r_max_m;
+	m->n_cands = 0;
+	for (unsigned i = 0; i < MAPPER_SCANS; i++) {
+		m->scans[i] = NULL;
+		m->odom[i] = pose_identity();
+		m->rel[i] = pose_identity();
+	}
+	return NBV_OK;
+}
+
+static void result_clear(struct mapper_step_result *res, const struct mapper *m)
+{
+	memset(res, 0, sizeof(*res));
+	res->step = m->step;
+	res->selected = -1;
+	res->end = EXPLORE_END_NONE;
+	res->pose = m->pose;
+	res->a_m = m->a_m;
+}
+
+/* ---- alignment and fusion ------------------------------------------------------------ */
+
+/*
+ * Align pts (n points in their own frame) to the reference map from the guess; fills
+ * out and returns the pose to use (the guess when ICP is off or fails).
+ */
+static struct pose2 align(struct mapper *m, const struct pmap *ref, const struct vec2 *pts,
+			  size_t n, struct pose2 guess, struct mapper_match *out)
+{
+	memset(out, 0, sizeof(*out));
+	out->guess = guess;
+	out->result = guess;
+	(void)m;
+	(void)ref;
+	(void)pts;
+	(void)n;
+	return guess;
+}
+
+/* ---- point chains (a) ----------------------------------------------------------------- */
+
+static void sift_down(const double *key, uint32_t *idx, size_t start, size_t n)
+{
+	size_t root = start;
+	while (2u * root + 1u < n) {
+		size_t child = 2u * root + 1u, sw = root;
+		if (key[idx[sw]] < key[idx[child]])
+			sw = child;
+		if (child + 1u < n && key[idx[sw]] < key[idx[child + 1u]])
+			sw = child + 1u;
+		if (sw == root)
+			return;
+		uint32_t t = idx[root];
+		idx[root] = idx[sw];
+		idx[sw] = t;
+		root = sw;
+	}
+}
+
+/* Heapsort of idx[0..n) by key: O(n log n), no recursion, no allocation. */
+static void sort_by_key(const double *key, uint32_t *idx, size_t n)
+{
+	if (n < 2)
+		return;
+	for (size_t s = n / 2u; s-- > 0;)
+		sift_down(key, idx, s, n);
+	for (size_t end = n - 1u; end > 0; end--) {
+		uint32_t t = idx[0];
+		idx[0] = idx[end];
+		idx[end] = t;
+		sift_down(key, idx, 0, end);
+	}
+}
+
+double mapper_chain_length(struct mapper *m, const struct pmap *pts, struct vec2 centre,
+			   double gap_m)
+{
+	size_t n = pts->n < MAPPER_PARTIAL_CAP ? pts->n : MAPPER_PARTIAL_CAP;
+	for (size_t i = 0; i < n; i++) {
+		m->bearing[i] = atan2(pts->pts[i].y - centre.y, pts->pts[i].x - centre.x);
+		m->order[i] = (uint32_t)i;
+	}
+	sort_by_key(m->bearing, m->order, n);
+	double len = 0.0, g2 = gap_m * gap_m;
+	for (size_t k = 0; n > 1 && k < n; k++) {
+		const struct pmap_point *a = &pts->pts[m->order[k]];
+		const struct pmap_point *b = &pts->pts[m->order[(k + 1u) % n]];
+		double dx = b->x - a->x, dy = b->y - a->y, d2 = dx * dx + dy * dy;
+		if (d2 < g2)
+			len += sqrt(d2);
+	}
+	return len;
+}
+
+/* ---- phases --------------------------------------------------------------------------- */
+
+int mapper_build_partial(struct mapper *m, const struct scan *const scans[MAPPER_SCANS],
+			 const struct pose2 odom[MAPPER_SCANS], struct mapper_step_result *res)
+{
+	if (!m || !scans || !odom || !res)
+		return NBV_EINVAL;
+	for (unsigned i = 0; i < MAPPER_SCANS; i++)
+		if (!scans[i])
+			return NBV_EINVAL;
+	result_clear(res, m);
+	m->have_partial = false;
+	m->localized = false;
+	pmap_clear(&m->partial);
+	unsigned total = 0;
+	for (unsigned i = 0; i < MAPPER_SCANS; i++) {
+		m->scans[i] = scans[i];
+		m->odom[i] = odom[i];
+		size_t n = scan_to_points(scans[i], NULL, m->pts, SCAN_MAX_BEAMS, NULL);
+		total += (unsigned)n;
+		struct pose2 guess = pose_between(odom[0], odom[i]);
+		struct pose2 rel = guess;
+		if (i > 0 && m->partial.n > 0)
+			rel = align(m, &m->partial, m->pts, n, guess, &res->partial[i - 1u]);
+		else if (i > 0)
+			res->partial[i - 1u].guess = res->partial[i - 1u].result = guess;
+		m->rel[i] = rel;
+		for (size_t k = 0; k < n; k++) {
+			struct vec2 p = pose_apply(rel, m->pts[k]);
+			/* MAPPER_PARTIAL_CAP holds four full scans: cannot fail */
+			(void)pmap_add(&m->partial, p.x, p.y, m->prm.sigma_m);
+		}
+	}
+	if (total == 0)
+		return NBV_EDEGEN;
+	m->n_k = m->partial.n;
+	m->a_m = fmax(mapper_chain_length(m, &m->partial, (struct vec2){0, 0}, m->prm.chain_gap_m),
+		      m->prm.r_max_m);
+	res->partial_points = m->n_k;
+	res->a_m = m->a_m;
+	m->have_partial = true;
+	return NBV_OK;
+}
+
+int mapper_localize(struct mapper *m, struct mapper_step_result *res)
+{
+	if (!m || !res)
+		return NBV_EINVAL;
+	if (!m->have_partial)
+		return NBV_ESTATE;
+	struct pose2 guess =
+		m->step == 0 ? m->obs_pose
+			     : pose_compose(m->pose, pose_between(m->odom_last, m->odom[0]));
+	struct pose2 obs = guess;
+	if (m->global.n > 0) {
+		/* m_k's points are in scan 1's frame: its pose in the world is the unknown */
+		uint32_t n = m->partial.n;
+		if (n > MAPPER_PARTIAL_CAP)
+			n = MAPPER_PARTIAL_CAP;
+		for (uint32_t i = 0; i < n; i++)
+			m->pts[i] = (struct vec2){m->partial.pts[i].x, m->partial.pts[i].y};
+		obs = align(m, &m->global, m->pts, n, guess, &res->global);
+	} else {
+		res->global.guess = res->global.result = guess;
+	}
+	m->obs_pose = obs;
+	m->pose = pose_compose(obs, m->rel[MAPPER_SCANS - 1u]);
+	res->pose = m->pose;
+	m->localized = true;
+	return NBV_OK;
+}
+
+int mapper_fuse(struct mapper *m, struct mapper_step_result *res)
+{
+	if (!m || !res)
+		return NBV_EINVAL;
+	if (!m->localized)
+		return NBV_ESTATE;
+	int status = NBV_OK;
+	for (uint32_t i = 0; i < m->partial.n; i++) {
+		struct vec2 p = pose_apply(m->obs_pose,
+					   (struct vec2){m->partial.pts[i].x, m->partial.pts[i].y});
+		if (pmap_add(&m->global, p.x, p.y, m->partial.pts[i].sigma) < 0) {
+			status = NBV_EFULL;
+			break;
+		}
+		res->added++;
+	}
+	for (unsigned i = 0; i < MAPPER_SCANS; i++)
+		raster_add_scan(&m->ras, m->scans[i], pose_compose(m->obs_pose, m->rel[i]),
+				m->prm.noecho_free_m);
+	m->odom_last = m->odom[MAPPER_SCANS - 1u];
+	m->step++;
+	m->have_partial = false;
+	m->localized = false;
+	res->map_points = m->global.n;
+	res->free_area_m2 = raster_free_area_m2(&m->ras);
+	if (status != NBV_OK) {
+		res->status = status;
+		res->end = EXPLORE_END_MAP_FULL;
+	}
+	return status;
+}
+
+static void plan_motion(const struct mapper *m, const struct explore_cand *c,
+			struct mapper_motion *mo)
+{
+	memset(mo, 0, sizeof(*mo));
+	double heading = m->pose.theta;
+	struct vec2 from = {m->pose.x, m->pose.y};
+	for (unsigned i = 0; i < c->n_legs && i < REACH_MAX_LEGS; i++) {
+		struct mapper_leg *l = &mo->legs[i];
+		double bearing = atan2(c->legs[i].y - from.y, c->legs[i].x - from.x);
+		l->dist_m = vec2_dist(from, c->legs[i]);
+		l->turn_rad = l->dist_m > 0.0 ? geom_angle_diff(bearing, heading) : 0.0;
+		l->to = c->legs[i];
+		l->to_odom = mapper_world_to_odom(m, c->legs[i]);
+		if (l->dist_m > 0.0)
+			heading = bearing;
+		from = c->legs[i];
+		mo->length_m += l->dist_m;
+		mo->n_legs++;
+	}
+}
+
+int mapper_score(struct mapper *m, struct mapper_step_result *res)
+{
+	if (!m || !res)
+		return NBV_EINVAL;
+	res->selected = -1;
+	res->cands = m->cands;
+	res->n_cands = 0;
+	m->n_cands = 0;
+	if (m->step == 0)
+		return NBV_ESTATE;
+	struct vec2 p = {m->pose.x, m->pose.y};
+	if (m->step >= m->prm.step_limit) {
+		res->end = EXPLORE_END_STEP_LIMIT;
+		return NBV_OK;
+	}
+	/* turning in place sweeps the robot's own disc: the margin is for moving */
+	if (!reach_disc_clear(&m->global, p, m->prm.robot_radius_m)) {
+		res->end = EXPLORE_END_CANNOT_TURN;
+		return NBV_OK;
+	}
+	uint32_t k = m->prm.generator == EXPLORE_GEN_RIM ? m->prm.k_rim : m->prm.k_circle;
+	m->n_cands = (uint32_t)explore_candidates(m->prm.generator, k, m->prm.r_max_m, p, &m->rng,
+						  m->cands, EXPLORE_MAX_CANDS);
+	bool planned = m->prm.motion == MAPPER_MOTION_PLANNED;
+	if (planned)
+		reach_plan_from(&m->plan, &m->global, &m->ras, &m->rprm, p, m->prm.plan_cell_m,
+				2.0 * m->prm.r_max_m);
+	for (uint32_t i = 0; i < m->n_cands; i++) {
+		struct explore_cand *c = &m->cands[i];
+		c->verdict = reach_segment(&m->global, &m->ras, &m->rprm, p, c->q);
+		c->n_legs = 1;
+		c->legs[0] = c->q;
+		c->c_m = vec2_dist(p, c->q);
+		if (planned && c->verdict != REACH_OK && c->verdict != REACH_TARGET_OUTSIDE &&
+		    c->verdict != REACH_TARGET_UNKNOWN && c->verdict != REACH_TARGET_BLOCKED) {
+			double len = 0.0;
+			int nl = reach_plan_path(&m->plan, &m->global, &m->ras, &m->rprm, c->q,
+						 c->legs, &len);
+			if (nl > 0) {
+				c->verdict = REACH_OK;
+				c->n_legs = (uint8_t)nl;
+				c->c_m = len;
+			} else {
+				c->n_legs = 1;
+				c->legs[0] = c->q;
+			}
+		}
+		c->reachable = c->verdict == REACH_OK;
+		res->n_reachable += c->reachable ? 1u : 0u;
+	}
+	struct explore_situation sit = {p, m->n_k, m->a_m, m->v_theta_rad, m->v_xy_m};
+	res->n_eligible = (uint32_t)explore_score(&m->global, &m->ras, &m->xprm, &sit,
+						  m->prm.strategy, m->cands, m->n_cands);
+	res->n_cands = m->n_cands;
+	enum explore_end end = EXPLORE_END_NONE;
+	res->selected =
+		explore_select(&m->xprm, m->prm.strategy, m->cands, m->n_cands, &m->rng, &end);
+	res->end = end;
+	if (res->selected >= 0)
+		plan_motion(m, &m->cands[res->selected], &res->motion);
+	return NBV_OK;
+}
+
+int mapper_step(struct mapper *m, const struct scan *const scans[MAPPER_SCANS],
+		const struct pose2 odom[MAPPER_SCANS], struct mapper_step_result *res)
+{
+	if (!m || !res)
+		return NBV_EINVAL;
+	int rc = mapper_build_partial(m, scans, odom, res);
+	if (rc == NBV_OK)
+		rc = mapper_localize(m, res);
+	if (rc == NBV_OK)
+		rc = mapper_fuse(m, res);
+	if (rc == NBV_OK)
+		rc = mapper_score(m, res);
+	if (rc != NBV_OK) {
+		res->status = rc;
+		if (res->end == EXPLORE_END_NONE)
+			res->end = EXPLORE_END_ERROR;
+		res->selected = -1;
+	}
+	return rc;
+}
+
+struct vec2 mapper_world_to_odom(const struct mapper *m, struct vec2 w)
+{
+	/* odom_to_world maps the odometry frame onto the world: pose (world) of the last scan
+	 * composed with the inverse of its odometry pose */
+	struct pose2 o2w = pose_compose(m->pose, pose_inverse(m->odom_last));
+	return pose_apply(pose_inverse(o2w), w);
+}

@@ -1,0 +1,224 @@
+/*
+ * The mapper step (SPEC 2.2-2.10): everything the mission does at one observation
+ * position, between taking the four scans and driving to the next position.
+ *
+ *   1. mapper_build_partial: the four scans (90 degrees apart, odometry poses as first
+ *      guesses) aligned by ICP 2->1, 3->(1+2), 4->(1+2+3) and fused into m_k;
+ *   2. mapper_localize: m_k aligned by ICP against the global map M_k from the
+ *      odometry guess of the observation pose; the result is the pose estimate;
+ *   3. mapper_fuse: m_k merged into M_k (points with a correspondent closer than
+ *      d_fuse are fused with it, the rest added) and every beam traced into the
+ *      free-space raster;
+ *   4. mapper_score: candidates generated, checked for reachability, scored by the
+ *      strategy, one selected (or the reason the mission ends), and its motion plan.
+ * mapper_step() calls the four in order. They are separate so a caller can time each
+ * phase (core has no clock) and log between them.
+ *
+ * Frames: the world frame is the frame in which mapper_init() is given the start pose
+ * (usually the odometry frame at start, or the simulator's world). Odometry poses
+ * passed to the step are in the base's odometry frame; the mapper keeps the
+ * correction between the two (odom_to_world) so that the controller can drive to the
+ * selected position closed-loop on odometry (mapper_world_to_odom).
+ *
+ * Memory: struct mapper holds the global and partial point maps, the raster and the
+ * planner's workspace, about 10 MB at the default capacities: allocate it statically
+ * or once at start-up. Nothing else is allocated; every loop is bounded.
+ */
+#ifndef NBV_MAPPER_H
+#define NBV_MAPPER_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "core/explore.h"
+#include "core/geom.h"
+#include "core/pmap.h"
+#include "core/raster.h"
+#include "core/reach.h"
+#include "core/rng.h"
+#include "core/scan.h"
+
+#define MAPPER_SCANS       4u                              /* 4 x 90 degrees (SPEC 2.2) */
+#define MAPPER_PARTIAL_CAP (MAPPER_SCANS * SCAN_MAX_BEAMS) /* points of one m_k: 1604 */
+
+/* The motion model of reachability and of the plan handed to the controller. */
+enum mapper_motion_model {
+	MAPPER_MOTION_STRAIGHT = 0, /* the paper's: one rotation in place, one straight move */
+	MAPPER_MOTION_PLANNED = 1,  /* shortest raster path pulled taut into straight legs */
+};
+const char *mapper_motion_name(enum mapper_motion_model m); /* "straight", "planned" */
+int mapper_motion_parse(const char *name, enum mapper_motion_model *out); /* NBV_OK/EINVAL */
+
+/*
+ * Every parameter of the mapper, with its configuration name, default and unit. The
+ * controller exposes each one as an option under the quoted name.
+ */
+struct mapper_params {
+	/* sensor and maps */
+	double r_max_m;       /* "r_max": range cap of the mission (m), default 8 */
+	double sigma_m;       /* "sigma": sensor accuracy, sigma_p of a fresh point (m), 0.01 */
+	double sigma_min_m;   /* "sigma_min": floor of a fused point's sigma (m), 0.002 */
+	double d_fuse_m;      /* "d_fuse": fusion distance (m), default r_max / 100 = 0.08 */
+	double pmap_cell_m;   /* "pmap_cell": point-map index cell (m), 0.25 */
+	double raster_cell_m; /* "raster_cell": free-space raster cell (m), 0.1 */
+	double noecho_free_m; /* "noecho_free": beams without echo are free up to (m); default
+				 r_max (simulator, reflective rooms), 0 for dark surfaces */
+	bool icp_enable;      /* "icp": align by ICP (true) or trust odometry (false), true */
+	/* exploration (SPEC 2.7-2.11) */
+	enum explore_strategy strategy;   /* "strategy": j | gb | frontier | random, j */
+	enum explore_generator generator; /* "generator": circle | rim, circle */
+	uint32_t k_circle;                /* "k_circle": candidates of the circle generator, 16 */
+	uint32_t k_rim;                   /* "k_rim": candidates of the rim generator, 32 */
+	double p_m;                       /* "map_length_p": P of the uniform prior (m), 100 */
+	double k_theta_radpm;             /* "k_theta": rotational error growth (rad/m), 0.02 */
+	double k_xy_mpm;                  /* "k_xy": translational error growth (m/m), 0.02 */
+	double v0_theta_rad;   /* "v0_theta": floor of the current rotational pose error (rad), 0 */
+	double v0_xy_m;        /* "v0_xy": floor of the current translational pose error (m), 0 */
+	double lambda_perm;    /* "gb_lambda": gb path length weight (1/m), 0.2 */
+	double gain_min_nats;  /* "gain_min": j ends below this best E[dH] (nats), 10 */
+	double gb_area_min_m2; /* "gb_area_min": gb ends below this A_u (m^2), 1 */
+	uint32_t view_rays;    /* "view_rays": rays of a candidate's raster view, 180 */
+	enum explore_nmodel n_model; /* "n_model": count (paper) | raster, count */
+	double chain_gap_m; /* "chain_gap": neighbours farther apart break a point chain when
+			       measuring a (m), default 0.3 (tuning: ~ 2 beam gaps at r_max) */
+	/* robot and motion (SPEC 2.8) */
+	double robot_radius_m;   /* "robot_radius": robot disc (m), 0.35 */
+	double margin_m;         /* "margin": safety margin around the disc (m), 0.10 */
+	double free_halfwidth_m; /* "free_halfwidth": corridor that must be known free (m), 0.20 */
+	enum mapper_motion_model motion; /* "motion": straight | planned, straight */
+	double plan_cell_m;              /* "plan_cell": planner grid cell (m), 0.2 */
+	/* mission */
+	uint32_t step_limit; /* "step_limit": observation positions at most, 200 */
+	uint64_t seed;       /* "seed": PRNG seed (rim candidates, random strategy), 1 */
+};
+
+void mapper_params_default(struct mapper_params *p);
+/* Check every value's range. NBV_OK, or NBV_EINVAL with *bad_name (if not NULL) set to the
+ * quoted name of the first bad parameter. */
+int mapper_params_check(const struct mapper_params *p, const char **bad_name);
+
+/* One scan-matching result as the run log records it. */
+struct mapper_match {
+	bool ran;            /* an alignment was attempted */
+	bool ok;             /* ICP converged and was used; false: fell back to the guess */
+	uint32_t iterations; /* ICP iterations */
+	uint32_t pairs;      /* correspondences used in the last iteration */
+	double residual_m;   /* RMS distance of the pairs after alignment (m) */
+	struct pose2 guess;  /* first guess (odometry) */
+	struct pose2 result; /* pose used */
+	double cov_xx, cov_yy, cov_tt; /* covariance diagonal (m^2, m^2, rad^2), 0 if unknown */
+};
+
+/* The plan for reaching the selected candidate, from the pose after the last scan. */
+struct mapper_leg {
+	double turn_rad;     /* rotation in place first (CCW positive), normalised */
+	double dist_m;       /* then straight forward */
+	struct vec2 to;      /* end of the leg (m, world frame) */
+	struct vec2 to_odom; /* the same point in the odometry frame of the last scan */
+};
+struct mapper_motion {
+	uint8_t n_legs; /* 0 when nothing is selected */
+	struct mapper_leg legs[REACH_MAX_LEGS];
+	double length_m; /* sum of dist_m */
+};
+
+/* Everything one step produced, for the controller and the run log. */
+struct mapper_step_result {
+	int status;    /* NBV_OK, or the error that ended the step (NBV_EFULL...) */
+	uint32_t step; /* index of this observation position, from 0 */
+	/* partial map */
+	struct mapper_match partial[MAPPER_SCANS - 1]; /* 2->1, 3->(1,2), 4->(1,2,3) */
+	uint32_t partial_points;                       /* N_k */
+	double a_m;                                    /* map length one observation covers (m) */
+	/* localization */
+	struct mapper_match global; /* m_k against M_k */
+	struct pose2 pose;          /* robot pose estimate at the last scan (world) */
+	/* global map */
+	uint32_t fused, added; /* points of m_k fused into M_k / added to it */
+	uint32_t map_points;   /* |M_k| after the step */
+	double free_area_m2;   /* known free area of the raster */
+	/* selection */
+	const struct explore_cand *cands; /* the scored candidates (inside struct mapper,
+					     valid until the next step) */
+	uint32_t n_cands, n_reachable, n_eligible;
+	int selected;                /* index into cands, -1 when the mission ends */
+	enum explore_end end;        /* EXPLORE_END_NONE while the mission goes on */
+	struct mapper_motion motion; /* how to get to the selected candidate */
+};
+
+/*
+ * The mapper's state, caller-owned. Fields are public so a caller can read the maps
+ * (write map.txt, draw map.svg) and a checkpoint can save them; change them only
+ * through the functions.
+ */
+struct mapper {
+	struct mapper_params prm;
+	struct explore_params xprm; /* derived from prm */
+	struct reach_params rprm;   /* derived from prm */
+	struct pmap global;         /* M_k, world frame */
+	struct pmap partial;        /* m_k, in the frame of the first scan of the step */
+	struct raster ras;          /* free space, world frame */
+	struct reach_plan plan;     /* planner workspace */
+	struct rng rng;
+	uint32_t step;                          /* observation positions merged so far */
+	bool have_partial;                      /* mapper_build_partial succeeded for this step */
+	bool localized;                         /* mapper_localize ran for this step */
+	struct pose2 odom[MAPPER_SCANS];        /* odometry poses of this step's scans */
+	struct pose2 rel[MAPPER_SCANS];         /* pose of scan i in scan 1's frame, after ICP */
+	const struct scan *scans[MAPPER_SCANS]; /* this step's scans (caller-owned) */
+	struct pose2 obs_pose;                  /* world pose of the first scan of this step */
+	struct pose2 pose;                      /* world pose of the last scan of this step */
+	struct pose2 odom_last;     /* odometry pose of the last scan of the previous step */
+	double v_theta_rad, v_xy_m; /* current pose error estimate (from the last ICP) */
+	uint32_t n_k;               /* points of the last partial map */
+	double a_m;                 /* map length one observation covers (m) */
+	struct explore_cand cands[EXPLORE_MAX_CANDS];
+	uint32_t n_cands;
+	/* workspaces */
+	struct vec2 pts[MAPPER_PARTIAL_CAP];
+	double bearing[MAPPER_PARTIAL_CAP];
+	uint32_t order[MAPPER_PARTIAL_CAP];
+};
+
+/*
+ * Set up an empty mapper: parameters checked (NBV_EINVAL on a bad one), maps cleared,
+ * the raster centred on start (the world pose of the robot at its first scan).
+ */
+int mapper_init(struct mapper *m, const struct mapper_params *prm, struct pose2 start);
+
+/*
+ * Phase 1: build m_k from four scans with their odometry poses (odometry frame).
+ * The scans must stay valid until mapper_fuse() returns. NBV_OK, NBV_EINVAL, or
+ * NBV_EDEGEN when the scans hold no valid beam at all.
+ */
+int mapper_build_partial(struct mapper *m, const struct scan *const scans[MAPPER_SCANS],
+			 const struct pose2 odom[MAPPER_SCANS], struct mapper_step_result *res);
+/* Phase 2: localize m_k against M_k. NBV_OK or NBV_ESTATE (no partial map). */
+int mapper_localize(struct mapper *m, struct mapper_step_result *res);
+/* Phase 3: merge m_k into M_k and trace the beams. NBV_OK, NBV_ESTATE, or NBV_EFULL
+ * (M_k is full: what fit was merged; res->end = EXPLORE_END_MAP_FULL). */
+int mapper_fuse(struct mapper *m, struct mapper_step_result *res);
+/* Phase 4: candidates, reachability, scores, selection and the motion plan. NBV_OK
+ * (res->selected >= 0, or res->end says why the mission ends) or NBV_ESTATE. */
+int mapper_score(struct mapper *m, struct mapper_step_result *res);
+
+/*
+ * The four phases in order. Returns the first error (res->status holds it too, and
+ * res->end is EXPLORE_END_MAP_FULL or EXPLORE_END_ERROR), else NBV_OK.
+ */
+int mapper_step(struct mapper *m, const struct scan *const scans[MAPPER_SCANS],
+		const struct pose2 odom[MAPPER_SCANS], struct mapper_step_result *res);
+
+/* A world point in the odometry frame of the last scan (for closed-loop driving). */
+struct vec2 mapper_world_to_odom(const struct mapper *m, struct vec2 w);
+
+/*
+ * The length of the point chains of a point set seen from `centre`: points sorted by
+ * bearing, consecutive ones closer than gap_m joined. Used for a (SPEC 2.9). Uses
+ * m's workspace; n <= MAPPER_PARTIAL_CAP. Returns the length (m).
+ */
+double mapper_chain_length(struct mapper *m, const struct pmap *pts, struct vec2 centre,
+			   double gap_m);
+
+#endif

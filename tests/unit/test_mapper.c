@@ -1,0 +1,283 @@
+#include <math.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#include "core/geom.h"
+#include "core/mapper.h"
+#include "core/nbv_err.h"
+#include "core/rng.h"
+#include "core/scan.h"
+
+/*
+ * A tiny ray-cast world of wall segments (the real simulator is sim/; this one keeps
+ * the unit test self-contained): a 10 m x 8 m room [-3, 7] x [-4, 4] split by an inner
+ * wall at x = 2 from y = -4 up to y = 1 (a 3 m opening above it).
+ */
+struct seg {
+	struct vec2 a, b;
+};
+static const struct seg room[] = {
+	{{-3, -4}, {7, -4}}, {{7, -4}, {7, 4}}, {{7, 4}, {-3, 4}},
+	{{-3, 4}, {-3, -4}}, {{2, -4}, {2, 1}},
+};
+static const struct seg *world = room;
+static size_t world_n = sizeof(room) / sizeof(room[0]);
+
+static struct mapper mp;
+static struct scan scans[MAPPER_SCANS];
+static struct rng noise;
+static double noise_m;
+
+static void take_scan(struct scan *s, struct pose2 pose)
+{
+	scan_init_lms(s, 180, 1.0, 8.0);
+	for (unsigned i = 0; i < s->n_beams; i++) {
+		double a = pose.theta + scan_beam_angle(s, i);
+		struct vec2 o = {pose.x, pose.y}, d = {8.0 * cos(a), 8.0 * sin(a)};
+		double best = 2.0;
+		for (size_t k = 0; k < world_n; k++) {
+			double t;
+			if (geom_ray_seg(o, d, world[k].a, world[k].b, &t) && t < best)
+				best = t;
+		}
+		if (best <= 1.0) {
+			s->range_m[i] = best * 8.0 + noise_m * rng_gauss(&noise);
+			s->status[i] = SCAN_BEAM_OK;
+		} else {
+			s->status[i] = SCAN_BEAM_NO_ECHO;
+		}
+	}
+}
+
+/* Four scans 90 degrees apart at true pose p; odometry = truth composed with `err`. */
+static void observe(struct pose2 p, struct pose2 err, struct pose2 odom[MAPPER_SCANS])
+{
+	for (unsigned i = 0; i < MAPPER_SCANS; i++) {
+		struct pose2 t = pose_make(p.x, p.y, p.theta + (double)i * GEOM_PI / 2.0);
+		take_scan(&scans[i], t);
+		odom[i] = pose_compose(err, t);
+	}
+}
+
+static const struct scan *const scan_ptrs[MAPPER_SCANS] = {&scans[0], &scans[1], &scans[2],
+							   &scans[3]};
+
+/* RMS distance of the map points to the nearest wall. */
+static double map_rms(const struct pmap *m)
+{
+	double sum = 0;
+	for (uint32_t i = 0; i < m->n; i++) {
+		struct vec2 p = {m->pts[i].x, m->pts[i].y};
+		double best = 1e9;
+		for (size_t k = 0; k < world_n; k++) {
+			double d2 = geom_seg_dist2(p, world[k].a, world[k].b);
+			if (d2 < best)
+				best = d2;
+		}
+		sum += best;
+	}
+	return m->n ? sqrt(sum / m->n) : 0.0;
+}
+
+static struct mapper_params base_params(void)
+{
+	struct mapper_params p;
+	mapper_params_default(&p);
+	p.icp_enable = false;
+	return p;
+}
+
+static void setup_world(const struct seg *w, size_t n)
+{
+	world = w;
+	world_n = n;
+	rng_seed(&noise, 3);
+	noise_m = 0.0;
+}
+
+static void test_params(void **state)
+{
+	(void)state;
+	struct mapper_params p;
+	mapper_params_default(&p);
+	const char *bad = NULL;
+	assert_int_equal(mapper_params_check(&p, &bad), NBV_OK);
+	p.robot_radius_m = -1;
+	assert_int_equal(mapper_params_check(&p, &bad), NBV_EINVAL);
+	assert_string_equal(bad, "robot_radius");
+	mapper_params_default(&p);
+	p.k_circle = 0;
+	assert_int_equal(mapper_params_check(&p, &bad), NBV_EINVAL);
+	assert_string_equal(bad, "k_circle");
+	assert_int_equal(mapper_init(&mp, &p, pose_identity()), NBV_EINVAL);
+	enum mapper_motion_model mm;
+	assert_int_equal(mapper_motion_parse("planned", &mm), NBV_OK);
+	assert_int_equal(mm, MAPPER_MOTION_PLANNED);
+	assert_int_equal(mapper_motion_parse("x", &mm), NBV_EINVAL);
+}
+
+static void test_chain_length(void **state)
+{
+	(void)state;
+	struct mapper_params p = base_params();
+	assert_int_equal(mapper_init(&mp, &p, pose_identity()), NBV_OK);
+	/* 126 points on a circle of radius 2 (0.1 m apart), in scrambled order */
+	for (int k = 0; k < 126; k++) {
+		int i = (k * 37) % 126;
+		double a = 2.0 * GEOM_PI * i / 126.0;
+		pmap_add(&mp.partial, 2.0 * cos(a), 2.0 * sin(a), 0.01);
+	}
+	double len = mapper_chain_length(&mp, &mp.partial, (struct vec2){0, 0}, 0.3);
+	assert_true(fabs(len - 126.0 * 2.0 * 2.0 * sin(GEOM_PI / 126.0)) < 1e-6);
+	/* with gap 0.05 nothing joins */
+	assert_true(mapper_chain_length(&mp, &mp.partial, (struct vec2){0, 0}, 0.05) == 0.0);
+}
+
+static void test_first_step(void **state)
+{
+	(void)state;
+	setup_world(room, sizeof(room) / sizeof(room[0]));
+	struct mapper_params p = base_params();
+	assert_int_equal(mapper_init(&mp, &p, pose_identity()), NBV_OK);
+	struct pose2 odom[MAPPER_SCANS];
+	observe(pose_identity(), pose_identity(), odom);
+	struct mapper_step_result res;
+	/* out of order: localize before a partial map exists */
+	assert_int_equal(mapper_localize(&mp, &res), NBV_ESTATE);
+	assert_int_equal(mapper_step(&mp, scan_ptrs, odom, &res), NBV_OK);
+	assert_int_equal(res.status, NBV_OK);
+	assert_int_equal(res.step, 0);
+	assert_true(res.partial_points > 400 && res.partial_points <= 4 * 181);
+	assert_true(res.map_points > 0 && res.map_points <= res.partial_points);
+	/* visible wall length from (0,0): ~ 8 + 5 + 5 + 5 + 5 + 1 m plus what the door shows */
+	assert_true(res.a_m > 25.0 && res.a_m < 45.0);
+	/* free space: the west part (5 x 8 = 40 m^2) and some of the east through the door */
+	assert_true(res.free_area_m2 > 38.0 && res.free_area_m2 < 75.0);
+	assert_true(map_rms(&mp.global) < 0.005);
+	assert_int_equal(res.n_cands, 16);
+	/* r_max/2 = 4 m in a 10 m x 8 m room: only (2.83, 2.83), through the door, fits */
+	assert_int_equal(res.n_reachable, 1);
+	assert_true(res.selected >= 0);
+	assert_int_equal(res.end, EXPLORE_END_NONE);
+	for (uint32_t i = 0; i < res.n_cands; i++) {
+		const struct explore_cand *c = &res.cands[i];
+		/* east of the inner wall below the door, or outside the room: rejected */
+		if (c->q.x > 1.5 && c->q.y < 1.0)
+			assert_false(c->reachable);
+		if (c->q.x < -2.5 || fabs(c->q.y) > 3.5)
+			assert_false(c->reachable);
+		if (c->reachable) {
+			assert_int_equal(c->verdict, REACH_OK);
+			assert_true(c->gain_nats > 0.0);
+			assert_true(c->j < 0.0);
+			assert_true(fabs(c->c_m - 4.0) < 1e-9);
+		} else {
+			assert_true(c->verdict != REACH_OK);
+		}
+	}
+	/* the selection has the lowest J of all reachable */
+	const struct explore_cand *s = &res.cands[res.selected];
+	for (uint32_t i = 0; i < res.n_cands; i++)
+		if (res.cands[i].reachable)
+			assert_true(s->j <= res.cands[i].j);
+	/* the plan: from the heading of the last scan (-90 deg), turn, then 4 m */
+	assert_int_equal(res.motion.n_legs, 1);
+	double bearing = atan2(s->q.y, s->q.x);
+	assert_true(fabs(res.motion.legs[0].turn_rad - geom_angle_diff(bearing, -GEOM_PI / 2)) <
+		    1e-9);
+	assert_true(fabs(res.motion.legs[0].dist_m - 4.0) < 1e-9);
+	/* odometry equals the world here */
+	assert_true(fabs(res.motion.legs[0].to_odom.x - s->q.x) < 1e-9);
+}
+
+/* A whole small mission with exact teleports: coverage grows, the map stays exact. */
+static void test_mission_small(void **state)
+{
+	(void)state;
+	setup_world(room, sizeof(room) / sizeof(room[0]));
+	struct mapper_params p = base_params();
+	p.step_limit = 12;
+	assert_int_equal(mapper_init(&mp, &p, pose_identity()), NBV_OK);
+	struct pose2 truth = pose_identity();
+	struct mapper_step_result res;
+	double area0 = 0;
+	unsigned steps = 0;
+	for (; steps < 20; steps++) {
+		struct pose2 odom[MAPPER_SCANS];
+		observe(truth, pose_identity(), odom);
+		assert_int_equal(mapper_step(&mp, scan_ptrs, odom, &res), NBV_OK);
+		if (steps == 0)
+			area0 = res.free_area_m2;
+		if (res.selected < 0)
+			break;
+		/* teleport to the candidate, heading of the last leg */
+		const struct mapper_leg *l = &res.motion.legs[res.motion.n_legs - 1];
+		double heading = truth.theta + 1.5 * GEOM_PI;
+		for (unsigned i = 0; i < res.motion.n_legs; i++)
+			heading += res.motion.legs[i].turn_rad;
+		truth = pose_make(l->to.x, l->to.y, heading);
+	}
+	assert_true(res.end != EXPLORE_END_NONE);
+	assert_true(res.end != EXPLORE_END_ERROR);
+	assert_true(steps >= 1);
+	/* the room is 80 m^2 less the robot-inaccessible bits; most of it is seen */
+	assert_true(res.free_area_m2 > area0);
+	assert_true(res.free_area_m2 > 0.9 * 78.0);
+	assert_true(map_rms(&mp.global) < 0.005);
+}
+
+static void test_map_full(void **state)
+{
+	(void)state;
+	setup_world(room, sizeof(room) / sizeof(room[0]));
+	struct mapper_params p = base_params();
+	assert_int_equal(mapper_init(&mp, &p, pose_identity()), NBV_OK);
+	assert_int_equal(pmap_set_capacity(&mp.global, 300), NBV_OK);
+	struct pose2 odom[MAPPER_SCANS];
+	observe(pose_identity(), pose_identity(), odom);
+	struct mapper_step_result res;
+	assert_int_equal(mapper_step(&mp, scan_ptrs, odom, &res), NBV_EFULL);
+	assert_int_equal(res.status, NBV_EFULL);
+	assert_int_equal(res.end, EXPLORE_END_MAP_FULL);
+	assert_int_equal(res.selected, -1);
+	assert_int_equal(mp.global.n, 300);
+	assert_int_equal(res.motion.n_legs, 0);
+}
+
+static void test_step_limit_and_turn(void **state)
+{
+	(void)state;
+	setup_world(room, sizeof(room) / sizeof(room[0]));
+	struct mapper_params p = base_params();
+	p.step_limit = 1;
+	assert_int_equal(mapper_init(&mp, &p, pose_identity()), NBV_OK);
+	struct pose2 odom[MAPPER_SCANS];
+	observe(pose_identity(), pose_identity(), odom);
+	struct mapper_step_result res;
+	assert_int_equal(mapper_step(&mp, scan_ptrs, odom, &res), NBV_OK);
+	assert_int_equal(res.end, EXPLORE_END_STEP_LIMIT);
+	assert_int_equal(res.selected, -1);
+	assert_true(res.map_points > 0); /* the last observation is still merged */
+	/* a wall 0.3 m from the robot: it cannot turn */
+	p.step_limit = 10;
+	assert_int_equal(mapper_init(&mp, &p, pose_make(-2.7, 0, 0)), NBV_OK);
+	observe(pose_make(-2.7, 0, 0), pose_identity(), odom);
+	assert_int_equal(mapper_step(&mp, scan_ptrs, odom, &res), NBV_OK);
+	assert_int_equal(res.end, EXPLORE_END_CANNOT_TURN);
+	assert_string_equal(explore_end_name(res.end), "cannot_turn");
+}
+
+int main(void)
+{
+	const struct CMUnitTest tests[] = {
+		cmocka_unit_test(test_params),     cmocka_unit_test(test_chain_length),
+		cmocka_unit_test(test_first_step), cmocka_unit_test(test_mission_small),
+		cmocka_unit_test(test_map_full),   cmocka_unit_test(test_step_limit_and_turn),
+	};
+	return cmocka_run_group_tests(tests, NULL, NULL);
+}
