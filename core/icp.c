@@ -1,0 +1,788 @@
+#include "core/icp.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "core/nbv_err.h"
+
+/* Tuning: a line's spread across it is at most this fraction of the spread along it ... */
+#define ICP_PLANARITY_MAX 0.1
+/* ... and at most this many sensor sigmas RMS (a corner or a pole is wider). */
+#define ICP_LINE_SIGMAS 2.0
+/* Tuning: point-to-line takes over once a point-to-point step is below these. */
+#define ICP_COARSE_XY_M      0.01
+#define ICP_COARSE_THETA_RAD 0.01
+/* Bound of the Jacobi sweeps of the 3x3 eigenvalue solve (converges in ~5). */
+#define ICP_JACOBI_SWEEPS 16u
+
+void icp_params_default(struct icp_params *p, double r_max_m, double sigma_m)
+{
+	if (!(r_max_m > 0.0))
+		r_max_m = 8.0;
+	if (!(sigma_m > 0.0))
+		sigma_m = 0.01;
+	memset(p, 0, sizeof(*p));
+	p->metric = ICP_POINT_TO_LINE;
+	p->d_max_m = r_max_m / 10.0;
+	p->d_min_m = 5.0 * sigma_m;
+	p->shrink_k = 3.0;
+	p->max_iter = 50;
+	p->eps_xy_m = 1e-5;
+	p->eps_theta_rad = 1e-5;
+	p->min_pairs = 12;
+	p->sigma_m = sigma_m;
+	p->max_corr_xy_m = r_max_m / 4.0;
+	p->max_corr_theta_rad = geom_deg2rad(60.0);
+	p->degen_min = 0.02;
+	p->normal_radius_m = r_max_m / 32.0;
+	p->jump_m = r_max_m / 20.0;
+}
+
+void icp_workspace_init(struct icp_workspace *ws)
+{
+	memset(ws->stamp, 0, sizeof(ws->stamp));
+	ws->gen = 0;
+}
+
+static bool params_ok(const struct icp_params *p)
+{
+	return p && (p->metric == ICP_POINT_TO_POINT || p->metric == ICP_POINT_TO_LINE) &&
+	       p->d_max_m > 0.0 && p->d_min_m > 0.0 && p->d_min_m <= p->d_max_m &&
+	       p->shrink_k > 0.0 && p->max_iter >= 1 && p->max_iter <= 100000u &&
+	       p->eps_xy_m >= 0.0 && p->eps_theta_rad >= 0.0 && p->sigma_m > 0.0 &&
+	       p->max_corr_xy_m > 0.0 && p->max_corr_theta_rad > 0.0 && p->degen_min >= 0.0 &&
+	       p->normal_radius_m > 0.0 && p->jump_m > 0.0;
+}
+
+static void result_reset(struct icp_result *out, struct pose2 guess)
+{
+	memset(out, 0, sizeof(*out));
+	out->valid = false;
+	out->t = guess;
+	out->reason = NBV_EINVAL;
+	out->status = ICP_BAD_ARG;
+}
+
+static int fail(struct icp_result *out, int reason, enum icp_status st)
+{
+	out->valid = false;
+	out->reason = reason;
+	out->status = st;
+	return reason;
+}
+
+/* ---- small linear algebra ----------------------------------------------------------- */
+
+/* Solve the 3x3 system h x = b (Cramer). False if (near) singular. The matrices are
+ * not const: ISO C before C2X cannot pass double[3][3] as const double (*)[3]. */
+static bool solve3(double h[3][3], const double b[3], double x[3])
+{
+	double c00 = h[1][1] * h[2][2] - h[1][2] * h[2][1];
+	double c01 = h[1][2] * h[2][0] - h[1][0] * h[2][2];
+	double c02 = h[1][0] * h[2][1] - h[1][1] * h[2][0];
+	double det = h[0][0] * c00 + h[0][1] * c01 + h[0][2] * c02;
+	double scale = fabs(h[0][0]) + fabs(h[1][1]) + fabs(h[2][2]);
+	if (!(fabs(det) > 1e-12 * scale * scale * scale) || !isfinite(det))
+		return false;
+	double inv[3][3];
+	inv[0][0] = c00;
+	inv[0][1] = h[0][2] * h[2][1] - h[0][1] * h[2][2];
+	inv[0][2] = h[0][1] * h[1][2] - h[0][2] * h[1][1];
+	inv[1][0] = c01;
+	inv[1][1] = h[0][0] * h[2][2] - h[0][2] * h[2][0];
+	inv[1][2] = h[0][2] * h[1][0] - h[0][0] * h[1][2];
+	inv[2][0] = c02;
+	inv[2][1] = h[0][1] * h[2][0] - h[0][0] * h[2][1];
+	inv[2][2] = h[0][0] * h[1][1] - h[0][1] * h[1][0];
+	for (int i = 0; i < 3; i++)
+		x[i] = (inv[i][0] * b[0] + inv[i][1] * b[1] + inv[i][2] * b[2]) / det;
+	return true;
+}
+
+static bool invert3(double h[3][3], double out[3][3])
+{
+	for (int c = 0; c < 3; c++) {
+		double e[3] = {0, 0, 0}, x[3];
+		e[c] = 1.0;
+		if (!solve3(h, e, x))
+			return false;
+		for (int r = 0; r < 3; r++)
+			out[r][c] = x[r];
+	}
+	return true;
+}
+
+/* Smallest eigenvalue of a symmetric 3x3 matrix (cyclic Jacobi, bounded sweeps). */
+static double eig_min3(double m[3][3])
+{
+	double a[3][3];
+	memcpy(a, m, sizeof(a));
+	for (unsigned sweep = 0; sweep < ICP_JACOBI_SWEEPS; sweep++) {
+		double off = fabs(a[0][1]) + fabs(a[0][2]) + fabs(a[1][2]);
+		if (off < 1e-15 * (fabs(a[0][0]) + fabs(a[1][1]) + fabs(a[2][2])) + 1e-300)
+			break;
+		for (int p = 0; p < 2; p++) {
+			for (int q = p + 1; q < 3; q++) {
+				if (a[p][q] == 0.0)
+					continue;
+				double th = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+				double t =
+					(th >= 0 ? 1.0 : -1.0) / (fabs(th) + sqrt(th * th + 1.0));
+				double c = 1.0 / sqrt(t * t + 1.0), s = t * c;
+				for (int k = 0; k < 3; k++) {
+					double akp = a[k][p], akq = a[k][q];
+					a[k][p] = c * akp - s * akq;
+					a[k][q] = s * akp + c * akq;
+				}
+				for (int k = 0; k < 3; k++) {
+					double apk = a[p][k], aqk = a[q][k];
+					a[p][k] = c * apk - s * aqk;
+					a[q][k] = s * apk + c * aqk;
+				}
+			}
+		}
+	}
+	double e = a[0][0];
+	if (a[1][1] < e)
+		e = a[1][1];
+	if (a[2][2] < e)
+		e = a[2][2];
+	return e;
+}
+
+/* ---- the iteration engine, shared by both reference types ---------------------------- */
+
+/*
+ * Fills pairs[] for the data under transform t with rejection distance dmax and returns
+ * how many. normals: whether the metric needs reference normals.
+ */
+typedef unsigned (*icp_find_fn)(void *ctx, struct pose2 t, double dmax, bool normals,
+				struct icp_pair *pairs);
+/* Fills the normals of pairs found without them (NULL: find always gives them). */
+typedef void (*icp_normals_fn)(void *ctx, struct icp_pair *pairs, unsigned m);
+
+/* Lu-Milios closed form: the rigid step (in the reference frame) best mapping p onto q. */
+static bool step_p2p(const struct icp_pair *pr, unsigned m, struct pose2 *d)
+{
+	double W = 0, spx = 0, spy = 0, sqx = 0, sqy = 0;
+	for (unsigned i = 0; i < m; i++) {
+		double w = pr[i].w;
+		W += w;
+		spx += w * pr[i].px;
+		spy += w * pr[i].py;
+		sqx += w * pr[i].qx;
+		sqy += w * pr[i].qy;
+	}
+	if (!(W > 0.0))
+		return false;
+	double mpx = spx / W, mpy = spy / W, mqx = sqx / W, mqy = sqy / W;
+	double sxx = 0, sxy = 0, syx = 0, syy = 0;
+	for (unsigned i = 0; i < m; i++) {
+		double w = pr[i].w, ax = pr[i].px - mpx, ay = pr[i].py - mpy;
+		double bx = pr[i].qx - mqx, by = pr[i].qy - mqy;
+		sxx += w * ax * bx;
+		sxy += w * ax * by;
+		syx += w * ay * bx;
+		syy += w * ay * by;
+	}
+	double th = atan2(sxy - syx, sxx + syy);
+	double c = cos(th), s = sin(th);
+	d->theta = th;
+	d->x = mqx - (c * mpx - s * mpy);
+	d->y = mqy - (s * mpx + c * mpy);
+	return true;
+}
+
+/*
+ * Normal equations of the point-to-line error about the centre (cx, cy), the rotation
+ * column scaled by 1/lever. Line pairs give one row, point pairs two, loose none.
+ */
+static void accumulate_pl(const struct icp_pair *pr, unsigned m, double cx, double cy, double lever,
+			  double h[3][3], double g[3], double *sse, double *rows)
+{
+	double h00 = 0, h01 = 0, h02 = 0, h11 = 0, h12 = 0, h22 = 0, g0 = 0, g1 = 0, g2 = 0;
+	double e2 = 0, nr = 0, il = 1.0 / lever;
+	for (unsigned i = 0; i < m; i++) {
+		const struct icp_pair *q = &pr[i];
+		if (q->kind == ICP_REF_LOOSE)
+			continue;
+		double w = q->w, lx = (q->px - cx) * il, ly = (q->py - cy) * il;
+		double ex = q->px - q->qx, ey = q->py - q->qy;
+		if (q->kind == ICP_REF_LINE) {
+			double j2 = q->nx * -ly + q->ny * lx;
+			double e = q->nx * ex + q->ny * ey;
+			h00 += w * q->nx * q->nx;
+			h01 += w * q->nx * q->ny;
+			h02 += w * q->nx * j2;
+			h11 += w * q->ny * q->ny;
+			h12 += w * q->ny * j2;
+			h22 += w * j2 * j2;
+			g0 += w * q->nx * e;
+			g1 += w * q->ny * e;
+			g2 += w * j2 * e;
+			e2 += w * e * e;
+			nr += w;
+		} else {
+			/* rows [1 0 -ly] ex and [0 1 lx] ey */
+			h00 += w;
+			h11 += w;
+			h02 += w * -ly;
+			h12 += w * lx;
+			h22 += w * (lx * lx + ly * ly);
+			g0 += w * ex;
+			g1 += w * ey;
+			g2 += w * (-ly * ex + lx * ey);
+			e2 += w * (ex * ex + ey * ey);
+			nr += 2.0 * w;
+		}
+	}
+	h[0][0] = h00;
+	h[0][1] = h[1][0] = h01;
+	h[0][2] = h[2][0] = h02;
+	h[1][1] = h11;
+	h[1][2] = h[2][1] = h12;
+	h[2][2] = h22;
+	g[0] = g0;
+	g[1] = g1;
+	g[2] = g2;
+	*sse = e2;
+	*rows = nr;
+}
+
+/* Weighted centroid of the data points of the pairs and their RMS spread (>= floor). */
+static void centre_of(const struct icp_pair *pr, unsigned m, double floor_m, double *cx, double *cy,
+		      double *lever)
+{
+	double W = 0, sx = 0, sy = 0;
+	for (unsigned i = 0; i < m; i++) {
+		W += pr[i].w;
+		sx += pr[i].w * pr[i].px;
+		sy += pr[i].w * pr[i].py;
+	}
+	*cx = W > 0 ? sx / W : 0.0;
+	*cy = W > 0 ? sy / W : 0.0;
+	double s2 = 0;
+	for (unsigned i = 0; i < m; i++) {
+		double dx = pr[i].px - *cx, dy = pr[i].py - *cy;
+		s2 += pr[i].w * (dx * dx + dy * dy);
+	}
+	double l = W > 0 ? sqrt(s2 / W) : 0.0;
+	*lever = l > floor_m ? l : floor_m;
+}
+
+/* Gauss-Newton point-to-line step, returned as a pose in the reference frame. */
+static bool step_pl(const struct icp_pair *pr, unsigned m, double floor_m, struct pose2 *d)
+{
+	double cx, cy, lever, h[3][3], g[3], sse, rows, x[3];
+	centre_of(pr, m, floor_m, &cx, &cy, &lever);
+	accumulate_pl(pr, m, cx, cy, lever, h, g, &sse, &rows);
+	double b[3] = {-g[0], -g[1], -g[2]};
+	if (!solve3(h, b, x))
+		return false;
+	double th = x[2] / lever;
+	/* p' = c + R(th)(p - c) + dt  ==  R(th) p + (c - R(th) c + dt) */
+	double c = cos(th), s = sin(th);
+	d->theta = th;
+	d->x = cx - (c * cx - s * cy) + x[0];
+	d->y = cy - (s * cx + c * cy) + x[1];
+	return true;
+}
+
+static void pairs_apply(struct icp_pair *pr, unsigned m, struct pose2 d)
+{
+	double c = cos(d.theta), s = sin(d.theta);
+	for (unsigned i = 0; i < m; i++) {
+		double x = pr[i].px, y = pr[i].py;
+		pr[i].px = c * x - s * y + d.x;
+		pr[i].py = s * x + c * y + d.y;
+		double dx = pr[i].px - pr[i].qx, dy = pr[i].py - pr[i].qy;
+		pr[i].d2 = dx * dx + dy * dy;
+	}
+}
+
+static double rms_dist(const struct icp_pair *pr, unsigned m)
+{
+	double s = 0;
+	for (unsigned i = 0; i < m; i++)
+		s += pr[i].d2;
+	return m ? sqrt(s / m) : 0.0;
+}
+
+/*
+ * Final quality of the last pairs (moved to the final estimate): residual, degeneracy
+ * and covariance, the latter two from the point-to-line information whatever the metric
+ * (a point-to-point Hessian is isotropic in translation and cannot see a corridor).
+ *
+ * Degeneracy: the information matrix with the rotation column scaled by the RMS lever
+ * arm, divided by the summed weight of its rows, has eigenvalues near 1/2 for a well
+ * spread room and near (normal noise)^2 along a corridor's axis; below degen_min the
+ * alignment is not trusted.
+ */
+static int finish(const struct icp_params *p, struct icp_pair *pr, unsigned m, struct pose2 t,
+		  struct icp_result *out)
+{
+	double cx, cy, lever, h[3][3], g[3], sse, rows;
+	centre_of(pr, m, p->d_min_m, &cx, &cy, &lever);
+	accumulate_pl(pr, m, cx, cy, lever, h, g, &sse, &rows);
+	if (p->metric == ICP_POINT_TO_POINT) {
+		double W = 0, s = 0;
+		for (unsigned i = 0; i < m; i++) {
+			W += pr[i].w;
+			s += pr[i].w * pr[i].d2;
+		}
+		out->residual_m = W > 0 ? sqrt(s / W) : 0.0;
+	} else {
+		out->residual_m = rows > 0 ? sqrt(sse / rows) : 0.0;
+	}
+	double hn[3][3];
+	for (int i = 0; i < 3; i++)
+		for (int j = 0; j < 3; j++)
+			hn[i][j] = rows > 0 ? h[i][j] / rows : 0.0;
+	out->info_min = eig_min3(hn);
+	if (!(out->info_min >= p->degen_min))
+		return fail(out, NBV_EDEGEN, ICP_DEGENERATE);
+	/* Covariance: s2 H^-1 with the residual variance floored at the sensor's. */
+	double s2 = rows > 3.0 ? sse / (rows - 3.0) : sse;
+	if (s2 < p->sigma_m * p->sigma_m)
+		s2 = p->sigma_m * p->sigma_m;
+	double hi[3][3];
+	if (!invert3(h, hi))
+		return fail(out, NBV_EDEGEN, ICP_DEGENERATE);
+	/* Unscale the rotation (th = x2 / lever), then map the centre-rotation parameters
+	 * to those of t: dx_t = dx - dth (ty - cy), dy_t = dy + dth (tx - cx). */
+	double a[3][3] = {
+		{1, 0, -(t.y - cy) / lever}, {0, 1, (t.x - cx) / lever}, {0, 0, 1.0 / lever}};
+	for (int i = 0; i < 3; i++) {
+		for (int j = 0; j < 3; j++) {
+			double v = 0;
+			for (int k = 0; k < 3; k++)
+				for (int l = 0; l < 3; l++)
+					v += a[i][k] * hi[k][l] * a[j][l];
+			out->cov[i][j] = s2 * v;
+		}
+	}
+	out->valid = true;
+	out->reason = NBV_OK;
+	out->status = ICP_OK;
+	return NBV_OK;
+}
+
+static int icp_run(const struct icp_params *p, struct pose2 guess, icp_find_fn find,
+		   icp_normals_fn normals, void *ctx, struct icp_pair *pairs,
+		   struct icp_result *out)
+{
+	struct pose2 t = guess;
+	double dmax = p->d_max_m;
+	bool pl = p->metric == ICP_POINT_TO_LINE;
+	/* Point-to-line has the narrower basin (a wrong pairing pulls along a whole line):
+	 * it starts with point-to-point steps until they become small. */
+	bool coarse = pl;
+	unsigned m = 0;
+	out->reason = NBV_OK;
+	out->status = ICP_OK;
+	for (unsigned it = 0; it < p->max_iter; it++) {
+		m = find(ctx, t, dmax, pl, pairs);
+		out->iterations = it + 1;
+		out->pairs = m;
+		if (m < p->min_pairs || m < 3)
+			return fail(out, NBV_EDEGEN, ICP_FEW_PAIRS);
+		struct pose2 d;
+		bool ok =
+			pl && !coarse ? step_pl(pairs, m, p->d_min_m, &d) : step_p2p(pairs, m, &d);
+		if (!ok)
+			return fail(out, NBV_EDEGEN, ICP_DEGENERATE);
+		t = pose_compose(d, t);
+		out->t = t;
+		if (!isfinite(t.x) || !isfinite(t.y) || !isfinite(t.theta) ||
+		    hypot(t.x - guess.x, t.y - guess.y) > p->max_corr_xy_m ||
+		    fabs(geom_angle_diff(t.theta, guess.theta)) > p->max_corr_theta_rad)
+			return fail(out, NBV_EDEGEN, ICP_DIVERGED);
+		pairs_apply(pairs, m, d);
+		double r = p->shrink_k * rms_dist(pairs, m);
+		if (r < dmax)
+			dmax = r > p->d_min_m ? r : p->d_min_m;
+		if (coarse) {
+			if (hypot(d.x, d.y) < ICP_COARSE_XY_M &&
+			    fabs(d.theta) < ICP_COARSE_THETA_RAD)
+				coarse = false;
+			continue;
+		}
+		if (hypot(d.x, d.y) < p->eps_xy_m && fabs(d.theta) < p->eps_theta_rad) {
+			out->converged = true;
+			break;
+		}
+	}
+	if (!pl && normals)
+		normals(ctx, pairs, m);
+	return finish(p, pairs, m, t, out);
+}
+
+/*
+ * Kind and normal of a neighbourhood from its point sums s = {x, y, xx, xy, yy} over n
+ * points: a line when the spread across the principal axis is within the noise
+ * (ICP_LINE_SIGMAS sigma RMS) and well below the spread along it; a corner, blob or
+ * pole otherwise; loose with fewer than 3 points.
+ */
+static uint8_t pca_normal(unsigned n, const double s[5], double sigma_m, double *nx, double *ny)
+{
+	*nx = *ny = 0.0;
+	if (n < 3)
+		return ICP_REF_LOOSE;
+	double in = 1.0 / n, mx = s[0] * in, my = s[1] * in;
+	double a = s[2] * in - mx * mx, b = s[3] * in - mx * my, d = s[4] * in - my * my;
+	double half = 0.5 * (a - d), rad = sqrt(half * half + b * b);
+	double lmin = 0.5 * (a + d) - rad, lmax = 0.5 * (a + d) + rad;
+	double tol = ICP_LINE_SIGMAS * sigma_m;
+	if (!(lmax > 0.0) || lmin > tol * tol || lmin > ICP_PLANARITY_MAX * lmax)
+		return ICP_REF_POINT;
+	/* eigenvector of lmin: (b, lmin - a) or (lmin - d, b), the better conditioned */
+	double vx = b, vy = lmin - a, ux = lmin - d, uy = b;
+	if (ux * ux + uy * uy > vx * vx + vy * vy) {
+		vx = ux;
+		vy = uy;
+	}
+	double len = sqrt(vx * vx + vy * vy);
+	if (!(len > 0.0))
+		return ICP_REF_POINT;
+	*nx = vx / len;
+	*ny = vy / len;
+	return ICP_REF_LINE;
+}
+
+/* ---- pmap reference ------------------------------------------------------------------ */
+
+struct map_ctx {
+	const struct pmap *ref;
+	const struct vec2 *pts;
+	size_t n;
+	const struct icp_params *p;
+	struct icp_workspace *ws;
+};
+
+/* PCA normal of the map around point j (cached per call); returns its kind. */
+static uint8_t map_normal(struct map_ctx *c, uint32_t j, double *nx, double *ny)
+{
+	struct icp_workspace *ws = c->ws;
+	if (ws->stamp[j] != ws->gen) {
+		const struct pmap_point *q = &c->ref->pts[j];
+		double r = c->p->normal_radius_m;
+		size_t k = 0;
+		for (unsigned tries = 0; tries < 4; tries++) {
+			k = pmap_radius(c->ref, q->x, q->y, r, ws->neigh, ICP_NORMAL_NEIGH);
+			if (k <= ICP_NORMAL_NEIGH)
+				break;
+			r *= 0.6; /* too dense here: a smaller disc keeps the fit local */
+		}
+		if (k > ICP_NORMAL_NEIGH)
+			k = ICP_NORMAL_NEIGH;
+		const struct pmap_point *pp = c->ref->pts;
+		double s[5] = {0, 0, 0, 0, 0};
+		for (size_t i = 0; i < k; i++) {
+			/* relative to q: well-conditioned sums of squares */
+			double x = pp[ws->neigh[i]].x - q->x, y = pp[ws->neigh[i]].y - q->y;
+			s[0] += x;
+			s[1] += y;
+			s[2] += x * x;
+			s[3] += x * y;
+			s[4] += y * y;
+		}
+		double vx, vy;
+		uint8_t kind = pca_normal((unsigned)k, s, c->p->sigma_m, &vx, &vy);
+		float fx = (float)vx, fy = (float)vy;
+		ws->nrm_x[j] = fx;
+		ws->nrm_y[j] = fy;
+		ws->nrm_kind[j] = kind;
+		ws->stamp[j] = ws->gen;
+	}
+	*nx = ws->nrm_x[j];
+	*ny = ws->nrm_y[j];
+	return ws->nrm_kind[j];
+}
+
+static unsigned map_find(void *vctx, struct pose2 t, double dmax, bool normals,
+			 struct icp_pair *pairs)
+{
+	struct map_ctx *c = vctx;
+	double co = cos(t.theta), si = sin(t.theta), s2 = c->p->sigma_m * c->p->sigma_m;
+	unsigned m = 0;
+	for (size_t i = 0; i < c->n; i++) {
+		double px = co * c->pts[i].x - si * c->pts[i].y + t.x;
+		double py = si * c->pts[i].x + co * c->pts[i].y + t.y;
+		double d2;
+		int32_t j = pmap_nearest(c->ref, px, py, dmax, PMAP_NIL, &d2);
+		if (j < 0)
+			continue;
+		const struct pmap_point *q = &c->ref->pts[j];
+		struct icp_pair *pr = &pairs[m++];
+		pr->px = px;
+		pr->py = py;
+		pr->qx = q->x;
+		pr->qy = q->y;
+		pr->d2 = d2;
+		/* inverse variance of the pair, relative to two fresh points */
+		pr->w = 2.0 * s2 / (s2 + q->sigma * q->sigma);
+		pr->ref = (uint32_t)j;
+		pr->nx = pr->ny = 0.0;
+		pr->kind = ICP_REF_LOOSE;
+		if (normals)
+			pr->kind = map_normal(c, (uint32_t)j, &pr->nx, &pr->ny);
+	}
+	return m;
+}
+
+static void map_normals(void *vctx, struct icp_pair *pairs, unsigned m)
+{
+	for (unsigned i = 0; i < m; i++)
+		pairs[i].kind = map_normal(vctx, pairs[i].ref, &pairs[i].nx, &pairs[i].ny);
+}
+
+int icp_align(const struct pmap *ref, const struct vec2 *pts, size_t n, struct pose2 guess,
+	      const struct icp_params *p, struct icp_workspace *ws, struct icp_result *out)
+{
+	if (!out)
+		return NBV_EINVAL;
+	result_reset(out, guess);
+	if (!ref || !ws || (!pts && n > 0) || !params_ok(p))
+		return fail(out, NBV_EINVAL, ICP_BAD_ARG);
+	if (n > ICP_MAX_POINTS)
+		return fail(out, NBV_EFULL, ICP_TOO_MANY);
+	if (n == 0 || ref->n == 0)
+		return fail(out, NBV_EDEGEN, ICP_EMPTY);
+	if (++ws->gen == 0) {
+		memset(ws->stamp, 0, sizeof(ws->stamp));
+		ws->gen = 1;
+	}
+	struct map_ctx c = {ref, pts, n, p, ws};
+	return icp_run(p, guess, map_find, map_normals, &c, ws->pairs, out);
+}
+
+/* ---- scan reference ------------------------------------------------------------------ */
+
+/* atan2 with |error| < 1e-5 rad (minimax polynomial of atan on [0, 1]); the beam walk
+ * only needs the bearing to a fraction of a beam. */
+static double fast_atan2(double y, double x)
+{
+	double ax = fabs(x), ay = fabs(y);
+	double mx = ax > ay ? ax : ay, mn = ax > ay ? ay : ax;
+	if (mx == 0.0)
+		return 0.0;
+	double a = mn / mx, s = a * a;
+	double r = a *
+		   (0.99997726 +
+		    s * (-0.33262347 +
+			 s * (0.19354346 + s * (-0.11643287 + s * (0.05265332 - s * 0.01172120)))));
+	if (ay > ax)
+		r = 1.57079632679489662 - r;
+	if (x < 0)
+		r = 3.14159265358979324 - r;
+	return y < 0 ? -r : r;
+}
+
+/* End points and unit rays of the valid beams of s (angles by rotation recurrence:
+ * four trig calls per scan instead of two per beam). */
+static unsigned scan_points(const struct scan *s, double *x, double *y, double *ux, double *uy,
+			    uint16_t *beam)
+{
+	double c = cos(s->start_rad), sn = sin(s->start_rad);
+	double cs = cos(s->step_rad), ss = sin(s->step_rad);
+	unsigned k = 0, nb = s->n_beams < SCAN_MAX_BEAMS ? s->n_beams : SCAN_MAX_BEAMS;
+	for (unsigned i = 0; i < nb; i++) {
+		if (scan_beam_valid(s, i)) {
+			double r = s->range_m[i];
+			x[k] = r * c;
+			y[k] = r * sn;
+			if (ux) {
+				ux[k] = c;
+				uy[k] = sn;
+			}
+			beam[k] = (uint16_t)i;
+			k++;
+		}
+		double nc = c * cs - sn * ss;
+		sn = sn * cs + c * ss;
+		c = nc;
+	}
+	return k;
+}
+
+/*
+ * Normals of all reference points: a PCA over the points of the same contiguous run
+ * (no gap above jump_m) within about normal_radius_m of the point, found by a two-pointer
+ * sweep (the window moves monotonically with k) and summed from prefix sums, so the cost
+ * is O(n) whatever the window size (at 0.25 deg and 1 m a window holds ~60 beams).
+ */
+static void scan_normals(struct icp_scan_workspace *ws, const struct icp_params *p)
+{
+	unsigned n = ws->n_ref;
+	double(*ps)[SCAN_MAX_BEAMS + 1] = ws->ps;
+	for (unsigned i = 0; i < 5; i++)
+		ps[i][0] = 0.0;
+	/* centred on the first point: keeps the sums of squares well conditioned */
+	double ox = ws->rx[0], oy = ws->ry[0];
+	for (unsigned k = 0; k < n; k++) {
+		double x = ws->rx[k] - ox, y = ws->ry[k] - oy;
+		ps[0][k + 1] = ps[0][k] + x;
+		ps[1][k + 1] = ps[1][k] + y;
+		ps[2][k + 1] = ps[2][k] + x * x;
+		ps[3][k + 1] = ps[3][k] + x * y;
+		ps[4][k + 1] = ps[4][k] + y * y;
+	}
+	double j2 = p->jump_m * p->jump_m, r2 = p->normal_radius_m * p->normal_radius_m;
+	/* seg[k]: last index of the run holding k */
+	uint16_t *seg = ws->seg;
+	seg[n - 1] = (uint16_t)(n - 1);
+	for (unsigned k = n - 1; k-- > 0;) {
+		double dx = ws->rx[k + 1] - ws->rx[k], dy = ws->ry[k + 1] - ws->ry[k];
+		seg[k] = dx * dx + dy * dy <= j2 ? seg[k + 1] : (uint16_t)k;
+	}
+	unsigned lo = 0, hi = 0;
+	for (unsigned k = 0; k < n; k++) {
+		if (k > 0 && seg[k - 1] != seg[k])
+			lo = k; /* a new run starts at k */
+		while (lo < k) {
+			double dx = ws->rx[lo] - ws->rx[k], dy = ws->ry[lo] - ws->ry[k];
+			if (dx * dx + dy * dy <= r2)
+				break;
+			lo++;
+		}
+		if (hi < k)
+			hi = k;
+		while (hi < seg[k]) {
+			double dx = ws->rx[hi + 1] - ws->rx[k], dy = ws->ry[hi + 1] - ws->ry[k];
+			if (dx * dx + dy * dy > r2)
+				break;
+			hi++;
+		}
+		double s[5];
+		for (unsigned i = 0; i < 5; i++)
+			s[i] = ps[i][hi + 1] - ps[i][lo];
+		ws->kind[k] = pca_normal(hi - lo + 1u, s, p->sigma_m, &ws->nx[k], &ws->ny[k]);
+	}
+}
+
+struct scan_ctx {
+	struct icp_scan_workspace *ws;
+	double center_rad, half_span_rad, inv_step;
+	unsigned ref_beams;
+	const struct icp_params *p;
+};
+
+/*
+ * Exact nearest reference point to (px, py) within sqrt(best) by the pruned beam walk.
+ * Reference angles increase with the index; a point at bearing difference a from
+ * (px, py) is at least |p| sin(a) away (|p| beyond 90 degrees), which only grows as the
+ * walk moves away from the bearing, so each direction stops at the first beam whose
+ * ray is farther than the best distance so far.
+ */
+static int scan_nearest(const struct scan_ctx *c, double px, double py, double *best)
+{
+	const struct icp_scan_workspace *ws = c->ws;
+	double rel = geom_angle_norm(fast_atan2(py, px) - c->center_rad) + c->half_span_rad;
+	double pn2 = px * px + py * py;
+	long b = (long)floor(rel * c->inv_step);
+	unsigned up; /* first reference index whose beam is above the bearing */
+	if (b < 0)
+		up = 0;
+	else if (b >= (long)c->ref_beams)
+		up = ws->n_ref;
+	else
+		up = ws->first_ge[b + 1];
+	int bi = -1;
+	double bd = *best;
+	for (unsigned k = up; k < ws->n_ref; k++) {
+		double dx = ws->rx[k] - px, dy = ws->ry[k] - py;
+		double d2 = dx * dx + dy * dy;
+		if (d2 < bd) {
+			bd = d2;
+			bi = (int)k;
+		}
+		double dot = ws->ux[k] * px + ws->uy[k] * py;
+		double cr = ws->ux[k] * py - ws->uy[k] * px;
+		double lb2 = dot > 0.0 ? cr * cr : pn2;
+		if (lb2 > bd)
+			break;
+	}
+	for (unsigned k = up; k-- > 0;) {
+		double dx = ws->rx[k] - px, dy = ws->ry[k] - py;
+		double d2 = dx * dx + dy * dy;
+		if (d2 < bd) {
+			bd = d2;
+			bi = (int)k;
+		}
+		double dot = ws->ux[k] * px + ws->uy[k] * py;
+		double cr = ws->ux[k] * py - ws->uy[k] * px;
+		double lb2 = dot > 0.0 ? cr * cr : pn2;
+		if (lb2 > bd)
+			break;
+	}
+	*best = bd;
+	return bi;
+}
+
+static unsigned scan_find(void *vctx, struct pose2 t, double dmax, bool normals,
+			  struct icp_pair *pairs)
+{
+	struct scan_ctx *c = vctx;
+	struct icp_scan_workspace *ws = c->ws;
+	double co = cos(t.theta), si = sin(t.theta), d2max = dmax * dmax;
+	unsigned m = 0;
+	(void)normals; /* precomputed: the chord normals cost less than a branch per pair */
+	for (unsigned i = 0; i < ws->n_data; i++) {
+		double px = co * ws->dx[i] - si * ws->dy[i] + t.x;
+		double py = si * ws->dx[i] + co * ws->dy[i] + t.y;
+		double d2 = d2max;
+		int k = scan_nearest(c, px, py, &d2);
+		if (k < 0)
+			continue;
+		struct icp_pair *pr = &pairs[m++];
+		pr->px = px;
+		pr->py = py;
+		pr->qx = ws->rx[k];
+		pr->qy = ws->ry[k];
+		pr->nx = ws->nx[k];
+		pr->ny = ws->ny[k];
+		pr->kind = ws->kind[k];
+		pr->w = 1.0;
+		pr->d2 = d2;
+		pr->ref = (uint32_t)k;
+	}
+	return m;
+}
+
+int icp_match_scans(const struct scan *ref, const struct scan *data, struct pose2 guess,
+		    const struct icp_params *p, struct icp_scan_workspace *ws,
+		    struct icp_result *out)
+{
+	if (!out)
+		return NBV_EINVAL;
+	result_reset(out, guess);
+	if (!ref || !data || !ws || !params_ok(p) || ref->n_beams > SCAN_MAX_BEAMS ||
+	    data->n_beams > SCAN_MAX_BEAMS || !(ref->step_rad > 0.0) ||
+	    (double)(ref->n_beams > 0 ? ref->n_beams - 1 : 0) * ref->step_rad > GEOM_PI + 1e-9)
+		return fail(out, NBV_EINVAL, ICP_BAD_ARG);
+	uint16_t rbeam[SCAN_MAX_BEAMS];
+	ws->n_ref = scan_points(ref, ws->rx, ws->ry, ws->ux, ws->uy, rbeam);
+	ws->n_data = scan_points(data, ws->dx, ws->dy, NULL, NULL, ws->dbeam);
+	if (ws->n_ref == 0 || ws->n_data == 0)
+		return fail(out, NBV_EDEGEN, ICP_EMPTY);
+	/* first_ge[b]: the first reference index whose beam is >= b */
+	unsigned k = 0;
+	for (unsigned b = 0; b <= ref->n_beams; b++) {
+		while (k < ws->n_ref && rbeam[k] < b)
+			k++;
+		ws->first_ge[b] = (uint16_t)k;
+	}
+	scan_normals(ws, p);
+	ws->ref_start_rad = ref->start_rad;
+	ws->ref_step_rad = ref->step_rad;
+	struct scan_ctx c;
+	c.ws = ws;
+	c.p = p;
+	c.ref_beams = ref->n_beams;
+	c.half_span_rad = 0.5 * (double)(ref->n_beams - 1u) * ref->step_rad;
+	c.center_rad = ref->start_rad + c.half_span_rad;
+	/* beam b covers bearings [start + (b - 1/2) step, start + (b + 1/2) step) */
+	c.half_span_rad += 0.5 * ref->step_rad;
+	c.inv_step = 1.0 / ref->step_rad;
+	return icp_run(p, guess, scan_find, NULL, &c, ws->pairs, out);
+}
