@@ -43,7 +43,7 @@ endif
 
 CFLAGS  += $(WARN) $(OPT) $(SANFLAGS) $(SERIAL_CFLAGS) -MMD -MP
 LDFLAGS += $(SANFLAGS)
-LDLIBS  += $(SERIAL_LIBS) -lutil -lpthread -lm
+LDLIBS  += $(SERIAL_LIBS) -lz -lutil -lpthread -lm
 
 .DELETE_ON_ERROR:
 .SECONDARY:

@@ -18,5 +18,6 @@ enum nbv_exit {
 int nbv_exit_code(int err);
 
 int cmd_explore(int argc, char **argv);
+int cmd_match(int argc, char **argv);
 
 #endif

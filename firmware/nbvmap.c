@@ -19,6 +19,7 @@ static const struct nbv_cmd {
 	const char *summary;
 } cmds[] = {
 	{"explore", cmd_explore, "run the mapping mission (simulator or robot)"},
+	{"match", cmd_match, "scan-match a recorded CARMEN log against its reference poses"},
 	{"help", cmd_help, "list the subcommands, or `help CMD` for one"},
 };
 #define N_CMDS (sizeof cmds / sizeof cmds[0])

@@ -2,7 +2,7 @@
 # Debian packages nbvmap needs. `check` installs what is missing when run as root
 # (and prints the exact apt-get command otherwise); `install` always installs.
 # The build needs BUILD_PKGS; `make fuzz` and the clang CI build need FUZZ_PKGS.
-BUILD_PKGS="make gcc libc6-dev pkg-config libserialport-dev libcmocka-dev"
+BUILD_PKGS="make gcc libc6-dev pkg-config libserialport-dev libcmocka-dev zlib1g-dev"
 FUZZ_PKGS="clang libclang-rt-14-dev"
 PKGS="$BUILD_PKGS"
 [ "${NBV_DEPS_FUZZ:-0}" = 1 ] && PKGS="$PKGS $FUZZ_PKGS"

@@ -1,0 +1,147 @@
+/*
+ * nbvmap match: scan-match a recorded CARMEN log and report the relative pose error
+ * against the log's reference poses (firmware/match.h).
+ */
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "core/nbv_err.h"
+#include "firmware/cmd.h"
+#include "firmware/match.h"
+
+static struct match_run run; /* ~2 MB: static, not on the stack */
+
+static void match_usage(FILE *fp)
+{
+	fprintf(fp, "usage: nbvmap match --carmen FILE[.gz] [options]\n"
+		    "  Aligns consecutive scans of a CARMEN log (FLASER/ODOM) by ICP from the raw\n"
+		    "  odometry guess; prints the relative pose error against the log's poses.\n"
+		    "  --carmen FILE     log to read (plain or gzip)\n"
+		    "  --out DIR         write DIR/traj.txt and DIR/pairs.txt (default: none)\n"
+		    "  --metric pl|pp    point-to-line (default) or point-to-point ICP\n"
+		    "  --r-max M         ignore ranges above M metres (default 40)\n"
+		    "  --max-range M     ranges >= M are 'no echo' (default 80)\n"
+		    "  --d-max M         initial correspondence distance (default 0.8)\n"
+		    "  --iter N          ICP iteration cap (default 50)\n"
+		    "  --limit N         match only the first N pairs\n"
+		    "  --quiet           print only the summary line\n");
+}
+
+static int num_arg(const char *opt, const char *v, double lo, double hi, double *out)
+{
+	char *end = NULL;
+	errno = 0;
+	double d = v ? strtod(v, &end) : 0.0;
+	if (!v || end == v || *end != '\0' || errno != 0 || !(d >= lo && d <= hi)) {
+		fprintf(stderr, "nbvmap match: %s needs a number in [%g, %g], got '%s'\n", opt, lo,
+			hi, v ? v : "");
+		return 0;
+	}
+	*out = d;
+	return 1;
+}
+
+int cmd_match(int argc, char **argv)
+{
+	const char *log = NULL, *out = NULL;
+	int quiet = 0;
+	match_params_default(&run.p);
+	for (int i = 1; i < argc; i++) {
+		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+		double d;
+		if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
+			match_usage(stdout);
+			return NBV_EXIT_OK;
+		} else if (strcmp(a, "--quiet") == 0) {
+			quiet = 1;
+			continue;
+		} else if (!v) {
+			fprintf(stderr, "nbvmap match: %s needs a value\n", a);
+			return NBV_EXIT_USAGE;
+		}
+		i++;
+		if (strcmp(a, "--carmen") == 0) {
+			log = v;
+		} else if (strcmp(a, "--out") == 0) {
+			out = v;
+		} else if (strcmp(a, "--metric") == 0) {
+			if (strcmp(v, "pl") == 0)
+				run.p.icp.metric = ICP_POINT_TO_LINE;
+			else if (strcmp(v, "pp") == 0)
+				run.p.icp.metric = ICP_POINT_TO_POINT;
+			else {
+				fprintf(stderr, "nbvmap match: --metric is pl or pp, got '%s'\n",
+					v);
+				return NBV_EXIT_USAGE;
+			}
+		} else if (strcmp(a, "--r-max") == 0) {
+			if (!num_arg(a, v, 0.1, 1000, &run.p.r_max_m))
+				return NBV_EXIT_USAGE;
+		} else if (strcmp(a, "--max-range") == 0) {
+			if (!num_arg(a, v, 0.1, 1000, &run.p.max_range_m))
+				return NBV_EXIT_USAGE;
+		} else if (strcmp(a, "--d-max") == 0) {
+			if (!num_arg(a, v, 0.01, 100, &run.p.icp.d_max_m))
+				return NBV_EXIT_USAGE;
+		} else if (strcmp(a, "--iter") == 0) {
+			if (!num_arg(a, v, 1, 1000, &d))
+				return NBV_EXIT_USAGE;
+			run.p.icp.max_iter = (unsigned)d;
+		} else if (strcmp(a, "--limit") == 0) {
+			if (!num_arg(a, v, 0, 1e9, &d))
+				return NBV_EXIT_USAGE;
+			run.p.limit = (unsigned)d;
+		} else {
+			fprintf(stderr, "nbvmap match: unknown option '%s'\n", a);
+			match_usage(stderr);
+			return NBV_EXIT_USAGE;
+		}
+	}
+	if (!log) {
+		fprintf(stderr, "nbvmap match: --carmen FILE is required\n");
+		match_usage(stderr);
+		return NBV_EXIT_USAGE;
+	}
+	int rc = match_log(&run, log);
+	if (rc == NBV_ENOENT || rc == NBV_EPARSE) {
+		fprintf(stderr, "nbvmap match: %s\n", run.err);
+		return rc == NBV_ENOENT ? NBV_EXIT_USAGE : NBV_EXIT_ERROR;
+	}
+	if (rc == NBV_EFULL)
+		fprintf(stderr, "nbvmap match: warning: %s\n", run.err);
+	struct match_stats st;
+	match_stats(&run, &st);
+	if (!quiet) {
+		printf("log %s: %u scans, %u pairs, %u valid ICP results\n", log, run.n_scans,
+		       st.n_pairs, st.n_valid);
+		printf("             median err     p95 err        > 0.1 m\n");
+		printf("ICP (%s)    %.4f m %.3f deg  %.4f m %.3f deg  %.1f %%\n",
+		       run.p.icp.metric == ICP_POINT_TO_LINE ? "pl" : "pp", st.icp_med_m,
+		       st.icp_med_deg, st.icp_p95_m, st.icp_p95_deg, 100.0 * st.icp_over_10cm);
+		printf("odometry    %.4f m %.3f deg  %.4f m %.3f deg  %.1f %%\n", st.odo_med_m,
+		       st.odo_med_deg, st.odo_p95_m, st.odo_p95_deg, 100.0 * st.odo_over_10cm);
+		printf("time per match: median %.1f us, mean %.1f us, p95 %.1f us\n",
+		       st.time_med_us, st.time_mean_us, st.time_p95_us);
+	} else {
+		printf("%u pairs: median %.4f m %.3f deg, %.1f us per match\n", st.n_pairs,
+		       st.icp_med_m, st.icp_med_deg, st.time_med_us);
+	}
+	if (out) {
+		if (mkdir(out, 0755) != 0 && errno != EEXIST) {
+			fprintf(stderr, "nbvmap match: cannot create %s: %s\n", out,
+				strerror(errno));
+			return NBV_EXIT_ERROR;
+		}
+		rc = match_write_outputs(&run, out);
+		if (rc != NBV_OK) {
+			fprintf(stderr, "nbvmap match: writing %s: %s\n", out, nbv_strerror(rc));
+			return NBV_EXIT_ERROR;
+		}
+		if (!quiet)
+			printf("wrote %s/traj.txt and %s/pairs.txt\n", out, out);
+	}
+	return NBV_EXIT_OK;
+}

@@ -1,0 +1,233 @@
+#include "firmware/match.h"
+
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <zlib.h>
+
+#include "core/nbv_err.h"
+#include "drivers/carmen.h"
+#include "firmware/atomic.h"
+
+void match_params_default(struct match_params *p)
+{
+	memset(p, 0, sizeof(*p));
+	p->r_max_m = 40.0;
+	p->max_range_m = 80.0;
+	icp_params_default(&p->icp, 8.0, 0.01); /* rejection from an 8 m scale: 0.8 m pairs */
+}
+
+void match_pose_error(struct pose2 e, struct pose2 r, double *err_m, double *err_rad)
+{
+	struct pose2 d = pose_between(r, e);
+	*err_m = hypot(d.x, d.y);
+	*err_rad = fabs(d.theta);
+}
+
+static double now_us(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (double)ts.tv_sec * 1e6 + (double)ts.tv_nsec / 1e3;
+}
+
+/* Odometry motion of the robot expressed as motion of a laser mounted at (off, 0). */
+static struct pose2 laser_motion(struct pose2 robot_rel, double off_m)
+{
+	struct pose2 l = pose_make(off_m, 0.0, 0.0);
+	return pose_compose(pose_inverse(l), pose_compose(robot_rel, l));
+}
+
+static void match_one(struct match_run *run, struct pose2 guess, struct pose2 ref)
+{
+	struct match_pair *mp = &run->pair[run->n_pairs];
+	struct icp_result res;
+	double t0 = now_us();
+	icp_match_scans(&run->prev, &run->cur, guess, &run->p.icp, &run->ws, &res);
+	mp->time_us = now_us() - t0;
+	mp->odom = guess;
+	mp->ref = ref;
+	mp->valid = res.valid;
+	mp->icp = res.valid ? res.t : guess;
+	mp->iterations = res.iterations;
+	mp->pairs = res.pairs;
+	mp->residual_m = res.residual_m;
+	run->n_pairs++;
+}
+
+int match_log(struct match_run *run, const char *path)
+{
+	static struct carmen_record rec;
+	static char line[CARMEN_LINE_MAX + 2];
+	run->n_pairs = 0;
+	run->n_scans = 0;
+	run->err[0] = '\0';
+	gzFile gz = gzopen(path, "rb");
+	if (!gz) {
+		snprintf(run->err, sizeof(run->err), "%s: cannot open", path);
+		return NBV_ENOENT;
+	}
+	struct pose2 odom = pose_identity(), odom_prev = pose_identity();
+	struct pose2 ref_prev = pose_identity();
+	bool have_odom = false;
+	double laser_off_m = 0.0;
+	unsigned lineno = 0;
+	int rc = NBV_OK;
+	while (gzgets(gz, line, (int)sizeof(line))) {
+		lineno++;
+		size_t len = strlen(line);
+		if (len == sizeof(line) - 1 && line[len - 1] != '\n') {
+			snprintf(run->err, sizeof(run->err), "%s:%u: line longer than %u bytes",
+				 path, lineno, CARMEN_LINE_MAX);
+			rc = NBV_EPARSE;
+			break;
+		}
+		if (strncmp(line, "PARAM robot_frontlaser_offset ", 30) == 0) {
+			laser_off_m = strtod(line + 30, NULL);
+			if (!isfinite(laser_off_m))
+				laser_off_m = 0.0;
+			continue;
+		}
+		int k = carmen_parse_line(line, len, &rec);
+		if (k < 0) {
+			snprintf(run->err, sizeof(run->err), "%s:%u: %s", path, lineno, rec.err);
+			rc = NBV_EPARSE;
+			break;
+		}
+		if (k == CARMEN_ODOM) {
+			odom = rec.u.odom.pose;
+			have_odom = true;
+			continue;
+		}
+		if (k != CARMEN_FLASER)
+			continue;
+		struct pose2 odom_now = have_odom ? odom : rec.u.laser.odom_pose;
+		struct scan *dst = run->n_scans == 0 ? &run->prev : &run->cur;
+		if (carmen_laser_to_scan(&rec.u.laser, run->p.max_range_m, run->p.r_max_m, dst) !=
+		    NBV_OK) {
+			snprintf(run->err, sizeof(run->err), "%s:%u: FLASER with %u beams", path,
+				 lineno, rec.u.laser.n_beams);
+			rc = NBV_EPARSE;
+			break;
+		}
+		if (run->n_scans > 0) {
+			if (run->n_pairs >= MATCH_MAX_PAIRS) {
+				snprintf(run->err, sizeof(run->err),
+					 "%s:%u: more than %u scan pairs; the rest is ignored",
+					 path, lineno, MATCH_MAX_PAIRS);
+				rc = NBV_EFULL;
+				break;
+			}
+			struct pose2 guess =
+				laser_motion(pose_between(odom_prev, odom_now), laser_off_m);
+			struct pose2 ref = pose_between(ref_prev, rec.u.laser.pose);
+			match_one(run, guess, ref);
+			unsigned k1 = run->n_pairs;
+			run->traj[k1] = pose_compose(run->traj[k1 - 1], run->pair[k1 - 1].icp);
+			run->traj_t[k1] = rec.u.laser.logger_t_s;
+			run->prev = run->cur;
+		} else {
+			run->traj[0] = rec.u.laser.pose;
+			run->traj_t[0] = rec.u.laser.logger_t_s;
+		}
+		run->n_scans++;
+		odom_prev = odom_now;
+		ref_prev = rec.u.laser.pose;
+		if (run->p.limit && run->n_pairs >= run->p.limit)
+			break;
+	}
+	gzclose(gz);
+	return rc;
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return (x > y) - (x < y);
+}
+
+/* Quantile q of v[0..n) (sorts v). */
+static double quantile(double *v, unsigned n, double q)
+{
+	if (n == 0)
+		return NAN;
+	qsort(v, n, sizeof(*v), cmp_double);
+	double pos = q * (double)(n - 1);
+	unsigned i = (unsigned)pos;
+	double f = pos - (double)i;
+	return i + 1 < n ? v[i] * (1.0 - f) + v[i + 1] * f : v[i];
+}
+
+static void error_stats(struct match_run *run, int use_icp, double *med_m, double *p95_m,
+			double *med_deg, double *p95_deg, double *over)
+{
+	unsigned n = run->n_pairs, n_over = 0;
+	for (unsigned i = 0; i < n; i++) {
+		const struct match_pair *mp = &run->pair[i];
+		match_pose_error(use_icp ? mp->icp : mp->odom, mp->ref, &run->err_m[i],
+				 &run->err_rad[i]);
+		n_over += run->err_m[i] > 0.1;
+	}
+	*over = n ? (double)n_over / (double)n : NAN;
+	*med_m = quantile(run->err_m, n, 0.5);
+	*p95_m = quantile(run->err_m, n, 0.95);
+	*med_deg = geom_rad2deg(quantile(run->err_rad, n, 0.5));
+	*p95_deg = geom_rad2deg(quantile(run->err_rad, n, 0.95));
+}
+
+void match_stats(struct match_run *run, struct match_stats *st)
+{
+	memset(st, 0, sizeof(*st));
+	st->n_pairs = run->n_pairs;
+	for (unsigned i = 0; i < run->n_pairs; i++)
+		st->n_valid += run->pair[i].valid;
+	error_stats(run, 1, &st->icp_med_m, &st->icp_p95_m, &st->icp_med_deg, &st->icp_p95_deg,
+		    &st->icp_over_10cm);
+	error_stats(run, 0, &st->odo_med_m, &st->odo_p95_m, &st->odo_med_deg, &st->odo_p95_deg,
+		    &st->odo_over_10cm);
+	double sum = 0.0;
+	for (unsigned i = 0; i < run->n_pairs; i++) {
+		run->err_m[i] = run->pair[i].time_us;
+		sum += run->pair[i].time_us;
+	}
+	st->time_mean_us = run->n_pairs ? sum / run->n_pairs : NAN;
+	st->time_med_us = quantile(run->err_m, run->n_pairs, 0.5);
+	st->time_p95_us = quantile(run->err_m, run->n_pairs, 0.95);
+}
+
+int match_write_outputs(const struct match_run *run, const char *dir)
+{
+	static struct atomic_file f;
+	char path[ATOMIC_PATH_MAX];
+	snprintf(path, sizeof(path), "%s/traj.txt", dir);
+	int rc = atomic_open(&f, path);
+	if (rc != NBV_OK)
+		return rc;
+	atomic_printf(&f, "# nbvmap match: ICP trajectory of the laser\n# t_s x_m y_m theta_rad\n");
+	for (unsigned i = 0; i <= run->n_pairs && run->n_scans > 0; i++)
+		atomic_printf(&f, "%.6f %.6f %.6f %.6f\n", run->traj_t[i], run->traj[i].x,
+			      run->traj[i].y, run->traj[i].theta);
+	if ((rc = atomic_commit(&f)) != NBV_OK)
+		return rc;
+	snprintf(path, sizeof(path), "%s/pairs.txt", dir);
+	if ((rc = atomic_open(&f, path)) != NBV_OK)
+		return rc;
+	atomic_printf(&f, "# nbvmap match: one line per consecutive scan pair (scan k in k-1)\n"
+			  "# k valid iter pairs residual_m time_us odom_x odom_y odom_th icp_x "
+			  "icp_y icp_th ref_x ref_y ref_th err_m err_deg\n");
+	for (unsigned i = 0; i < run->n_pairs; i++) {
+		const struct match_pair *mp = &run->pair[i];
+		double em, er;
+		match_pose_error(mp->icp, mp->ref, &em, &er);
+		atomic_printf(&f,
+			      "%u %d %u %u %.5f %.1f %.5f %.5f %.6f %.5f %.5f %.6f %.5f %.5f "
+			      "%.6f %.5f %.4f\n",
+			      i + 1, mp->valid, mp->iterations, mp->pairs, mp->residual_m,
+			      mp->time_us, mp->odom.x, mp->odom.y, mp->odom.theta, mp->icp.x,
+			      mp->icp.y, mp->icp.theta, mp->ref.x, mp->ref.y, mp->ref.theta, em,
+			      geom_rad2deg(er));
+	}
+	return atomic_commit(&f);
+}

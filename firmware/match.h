@@ -1,0 +1,86 @@
+/*
+ * Scan matching on a recorded CARMEN log (`nbvmap match`, issue 9): consecutive scans are
+ * aligned by ICP from the raw-odometry guess, and where the log's laser poses are a
+ * reference (the "corrected" Radish logs), the relative pose error of every pair is
+ * measured against it, and the raw odometry's error beside it.
+ *
+ * Raw odometry: in the corrected logs the FLASER pose and its odometry field both hold
+ * the SLAM pose, so the guess is rebuilt from the ODOM lines: the last ODOM pose before
+ * each FLASER is the robot's raw odometry at that scan. Logs without ODOM lines use the
+ * FLASER odometry field. PARAM robot_frontlaser_offset (m, forward) moves the odometry
+ * motion to the laser.
+ */
+#ifndef NBV_MATCH_H
+#define NBV_MATCH_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdio.h>
+
+#include "core/geom.h"
+#include "core/icp.h"
+
+#define MATCH_MAX_PAIRS 20000u /* scan pairs per log kept for statistics (Radish logs: < 1000) */
+
+struct match_params {
+	struct icp_params icp;
+	double max_range_m; /* ranges at or above are "no echo" (logger's max value) */
+	double r_max_m;     /* ranges above are not used */
+	unsigned limit;     /* stop after this many pairs (0: all) */
+};
+
+/* One matched pair of consecutive scans: all poses are of scan k in scan k-1's frame. */
+struct match_pair {
+	struct pose2 odom;   /* raw-odometry guess */
+	struct pose2 icp;    /* ICP result (the guess again when invalid) */
+	struct pose2 ref;    /* reference relative pose from the log's laser poses */
+	bool valid;          /* ICP result valid */
+	unsigned iterations; /* ICP iterations */
+	unsigned pairs;      /* correspondences */
+	double residual_m;   /* ICP residual */
+	double time_us;      /* wall time of the icp_match_scans() call */
+};
+
+/* Error statistics over the pairs, ICP and odometry alone. */
+struct match_stats {
+	unsigned n_pairs, n_valid;
+	double icp_med_m, icp_p95_m, icp_med_deg, icp_p95_deg, icp_over_10cm;
+	double odo_med_m, odo_p95_m, odo_med_deg, odo_p95_deg, odo_over_10cm;
+	double time_med_us, time_mean_us, time_p95_us;
+};
+
+/* Everything one run needs (about 2 MB: static or heap at start-up). */
+struct match_run {
+	struct match_params p;
+	struct match_pair pair[MATCH_MAX_PAIRS];
+	unsigned n_pairs;
+	unsigned n_scans;
+	struct pose2 traj[MATCH_MAX_PAIRS + 1]; /* ICP trajectory (first scan at its log pose) */
+	double traj_t[MATCH_MAX_PAIRS + 1];
+	double err_m[MATCH_MAX_PAIRS], err_rad[MATCH_MAX_PAIRS]; /* scratch for statistics */
+	struct icp_scan_workspace ws;
+	struct scan prev, cur;
+	char err[256]; /* reason of a failed run: file:line and why */
+};
+
+/* Defaults for real logs: point-to-line ICP, r_max 40 m, no echo at >= 80 m, sigma 0.01. */
+void match_params_default(struct match_params *p);
+
+/*
+ * Read the CARMEN log at path (plain or gzip) and match every consecutive scan pair.
+ * Returns NBV_OK, NBV_ENOENT (cannot open), NBV_EPARSE (malformed line; run->err says
+ * file:line: reason) or NBV_EFULL (more than MATCH_MAX_PAIRS pairs; the first ones are
+ * kept and matched, run->err says so).
+ */
+int match_log(struct match_run *run, const char *path);
+
+/* Statistics of the pairs matched so far. */
+void match_stats(struct match_run *run, struct match_stats *st);
+
+/* Relative pose error of estimate e against reference r: translation (m) and |angle|. */
+void match_pose_error(struct pose2 e, struct pose2 r, double *err_m, double *err_rad);
+
+/* Write the trajectory (t x y theta) and the per-pair table. NBV_OK or an error. */
+int match_write_outputs(const struct match_run *run, const char *dir);
+
+#endif
