@@ -1,0 +1,362 @@
+#include "sim/sim.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/nbv_err.h"
+#include "core/rng.h"
+
+/* Stream offsets: the scanner and the base draw from independent generators. */
+#define SEED_SCAN 0x5ca9ull
+#define SEED_BASE 0xba5eull
+
+struct sim {
+	const struct sim_world *w;
+	struct sim_config cfg;
+	struct sim_base_model base;
+	struct rng scan_rng;
+	struct sim_coverage cov;
+	bool have_cov;
+	/* scanner state */
+	bool scan_started;
+	unsigned scans;
+	unsigned scan_fail_n;
+	int scan_fail_err;
+	/* base state */
+	bool enabled, quick_stopped;
+	uint16_t fault_code;
+	unsigned odom_fail_n;
+	int odom_fail_err;
+	char scan_err[96], base_err[96];
+};
+
+void sim_config_default(struct sim_config *c)
+{
+	memset(c, 0, sizeof(*c));
+	sim_lms_params_default(&c->lms);
+	sim_base_params_default(&c->base);
+	c->seed = 1;
+	c->coverage = true;
+}
+
+int sim_create(const struct sim_world *w, const struct sim_config *c, struct sim **out)
+{
+	if (out)
+		*out = NULL;
+	if (!w || !c || !out || sim_lms_params_check(&c->lms) != NBV_OK ||
+	    sim_base_params_check(&c->base) != NBV_OK)
+		return NBV_EINVAL;
+	struct pose2 start = c->use_start ? c->start : w->start;
+	struct vec2 sp = {start.x, start.y};
+	if (sim_world_cell_at(w, sp) == SIM_CELL_SOLID)
+		return NBV_EINVAL;
+	struct sim *s = calloc(1, sizeof(*s));
+	if (!s)
+		return NBV_EIO;
+	s->w = w;
+	s->cfg = *c;
+	rng_seed(&s->scan_rng, c->seed ^ (SEED_SCAN << 48));
+	int rc = sim_base_model_init(&s->base, &c->base, c->seed ^ (SEED_BASE << 48), start);
+	if (!rc && c->coverage) {
+		rc = sim_cov_init(&s->cov, w, start);
+		if (rc == NBV_EDEGEN)
+			rc = NBV_OK; /* start cell checked above; cannot happen, keep going */
+		s->have_cov = rc == NBV_OK;
+	}
+	if (rc) {
+		sim_destroy(s);
+		return rc;
+	}
+	*out = s;
+	return NBV_OK;
+}
+
+void sim_destroy(struct sim *s)
+{
+	if (!s)
+		return;
+	sim_cov_free(&s->cov);
+	free(s);
+}
+
+/* ---- accessors ----------------------------------------------------------------------- */
+
+const struct sim_world *sim_world_of(const struct sim *s)
+{
+	return s->w;
+}
+struct pose2 sim_true_pose(const struct sim *s)
+{
+	return s->base.truth;
+}
+struct pose2 sim_odom_pose(const struct sim *s)
+{
+	return s->base.odom;
+}
+double sim_time_s(const struct sim *s)
+{
+	return s->base.t_s;
+}
+uint64_t sim_steps(const struct sim *s)
+{
+	return s->base.steps;
+}
+uint32_t sim_collisions(const struct sim *s)
+{
+	return s->base.collisions;
+}
+unsigned sim_scans_taken(const struct sim *s)
+{
+	return s->scans;
+}
+const struct sim_config *sim_config_of(const struct sim *s)
+{
+	return &s->cfg;
+}
+const struct sim_coverage *sim_coverage(const struct sim *s)
+{
+	return s->have_cov ? &s->cov : NULL;
+}
+double sim_coverage_fraction(const struct sim *s)
+{
+	return s->have_cov ? sim_cov_fraction(&s->cov) : 0.0;
+}
+struct sim_base_model *sim_base_model(struct sim *s)
+{
+	return &s->base;
+}
+
+void sim_step(struct sim *s)
+{
+	double decel = s->quick_stopped ? s->cfg.base.quick_stop_mps2 : 0.0;
+	if (!s->enabled || s->fault_code)
+		sim_base_model_command(&s->base, 0.0, 0.0);
+	sim_base_model_step(&s->base, s->w, decel);
+}
+
+int sim_set_true_pose(struct sim *s, struct pose2 p)
+{
+	struct vec2 v = {p.x, p.y};
+	if (!s || sim_world_cell_at(s->w, v) == SIM_CELL_SOLID)
+		return NBV_EINVAL;
+	sim_base_model_teleport(&s->base, p);
+	return NBV_OK;
+}
+
+int sim_scan_codes(struct sim *s, uint16_t codes[SCAN_MAX_BEAMS])
+{
+	double true_m[SCAN_MAX_BEAMS];
+	struct pose2 p = s->base.truth;
+	int n = sim_lms_codes(s->w, p, &s->cfg.lms, &s->scan_rng, codes, true_m);
+	if (n < 0)
+		return n;
+	s->scans++;
+	if (s->have_cov)
+		sim_cov_add_rays(&s->cov, p, -geom_deg2rad((double)s->cfg.lms.fov_deg / 2.0),
+				 geom_deg2rad(s->cfg.lms.res_deg), true_m, (unsigned)n,
+				 s->cfg.lms.r_max_m);
+	return n;
+}
+
+void sim_fail_scanner(struct sim *s, unsigned n, int err)
+{
+	s->scan_fail_n = n;
+	s->scan_fail_err = err < 0 ? err : NBV_EIO;
+}
+
+void sim_fail_odom(struct sim *s, unsigned n, int err)
+{
+	s->odom_fail_n = n;
+	s->odom_fail_err = err < 0 ? err : NBV_ETIMEDOUT;
+}
+
+void sim_base_fault(struct sim *s, uint16_t code)
+{
+	s->fault_code = code;
+	if (code) {
+		s->enabled = false;
+		s->quick_stopped = true;
+	}
+}
+
+/* ---- scanner ops --------------------------------------------------------------------- */
+
+static int sc_start(void *ctx)
+{
+	struct sim *s = ctx;
+	s->scan_started = true;
+	return NBV_OK;
+}
+
+static int sc_read(void *ctx, struct scan *out, uint32_t timeout_ms)
+{
+	struct sim *s = ctx;
+	(void)timeout_ms;
+	if (!out)
+		return NBV_EINVAL;
+	if (!s->scan_started) {
+		snprintf(s->scan_err, sizeof(s->scan_err), "sim-lms: read before start");
+		return NBV_ESTATE;
+	}
+	if (s->scan_fail_n) {
+		s->scan_fail_n--;
+		snprintf(s->scan_err, sizeof(s->scan_err), "sim-lms: injected fault (%s)",
+			 nbv_strerror(s->scan_fail_err));
+		return s->scan_fail_err;
+	}
+	uint16_t codes[SCAN_MAX_BEAMS];
+	int n = sim_scan_codes(s, codes);
+	if (n < 0)
+		return n;
+	return sim_lms_decode(&s->cfg.lms, codes, (unsigned)n, s->base.t_s, out);
+}
+
+static int sc_stop(void *ctx)
+{
+	struct sim *s = ctx;
+	s->scan_started = false;
+	return NBV_OK;
+}
+
+static int sc_info(void *ctx, struct scanner_info *out)
+{
+	struct sim *s = ctx;
+	if (!out)
+		return NBV_EINVAL;
+	memset(out, 0, sizeof(*out));
+	snprintf(out->model, sizeof(out->model), "sim-lms");
+	out->fov_deg = s->cfg.lms.fov_deg;
+	out->res_deg = s->cfg.lms.res_deg;
+	out->n_beams = sim_lms_beams(&s->cfg.lms);
+	out->unit_m = s->cfg.lms.unit_cm ? 0.01 : 0.001;
+	out->r_max_m = sim_lms_device_max_m(&s->cfg.lms);
+	out->baud = 0;
+	out->scan_rate_hz = SIM_SCAN_RATE_HZ;
+	return NBV_OK;
+}
+
+static const char *sc_last_error(void *ctx)
+{
+	struct sim *s = ctx;
+	return s->scan_err;
+}
+
+static const struct scanner_ops sim_scanner_ops = {
+	.start = sc_start,
+	.read = sc_read,
+	.stop = sc_stop,
+	.info = sc_info,
+	.last_error = sc_last_error,
+};
+
+struct scanner sim_scanner(struct sim *s)
+{
+	struct scanner sc = {&sim_scanner_ops, s};
+	return sc;
+}
+
+/* ---- base ops ------------------------------------------------------------------------ */
+
+static int b_enable(void *ctx)
+{
+	struct sim *s = ctx;
+	if (s->fault_code) {
+		snprintf(s->base_err, sizeof(s->base_err), "sim-base: drive fault 0x%04x",
+			 s->fault_code);
+		return NBV_EFAULT;
+	}
+	s->enabled = true;
+	s->quick_stopped = false;
+	return NBV_OK;
+}
+
+static int b_set_velocity(void *ctx, double v_mps, double omega_radps)
+{
+	struct sim *s = ctx;
+	if (!s->enabled) {
+		snprintf(s->base_err, sizeof(s->base_err), "sim-base: not enabled");
+		return NBV_ESTATE;
+	}
+	int rc = sim_base_model_command(&s->base, v_mps, omega_radps);
+	if (rc)
+		snprintf(s->base_err, sizeof(s->base_err), "sim-base: bad velocity");
+	return rc;
+}
+
+static int b_read_odom(void *ctx, struct base_odom *out, uint32_t timeout_ms)
+{
+	struct sim *s = ctx;
+	(void)timeout_ms;
+	if (!out)
+		return NBV_EINVAL;
+	sim_step(s);
+	if (s->odom_fail_n) {
+		s->odom_fail_n--;
+		snprintf(s->base_err, sizeof(s->base_err), "sim-base: injected fault (%s)",
+			 nbv_strerror(s->odom_fail_err));
+		return s->odom_fail_err;
+	}
+	out->pose = s->base.odom;
+	out->t_s = s->base.t_s;
+	out->v_mps = s->base.odom_v_mps;
+	out->omega_radps = s->base.odom_omega_radps;
+	return NBV_OK;
+}
+
+static int b_stop(void *ctx)
+{
+	struct sim *s = ctx;
+	return sim_base_model_command(&s->base, 0.0, 0.0);
+}
+
+static int b_quick_stop(void *ctx)
+{
+	struct sim *s = ctx;
+	s->enabled = false;
+	s->quick_stopped = true;
+	return sim_base_model_command(&s->base, 0.0, 0.0);
+}
+
+static int b_status(void *ctx, struct base_status *out)
+{
+	struct sim *s = ctx;
+	if (!out)
+		return NBV_EINVAL;
+	memset(out, 0, sizeof(*out));
+	out->enabled = s->enabled;
+	out->fault = s->fault_code != 0;
+	out->quick_stopped = s->quick_stopped;
+	out->heartbeat_age_ms = 0;
+	out->fault_code = s->fault_code;
+	snprintf(out->text, sizeof(out->text), "%s%s%s",
+		 s->fault_code      ? "fault"
+		 : s->enabled       ? "operation enabled"
+		 : s->quick_stopped ? "quick stop"
+				    : "disabled",
+		 s->base.blocked ? ", blocked" : "", s->base.collisions ? ", collided" : "");
+	return NBV_OK;
+}
+
+static const char *b_last_error(void *ctx)
+{
+	struct sim *s = ctx;
+	return s->base_err;
+}
+
+static const struct base_ops sim_base_ops = {
+	.enable = b_enable,
+	.set_velocity = b_set_velocity,
+	.read_odom = b_read_odom,
+	.stop = b_stop,
+	.quick_stop = b_quick_stop,
+	.status = b_status,
+	.last_error = b_last_error,
+};
+
+struct base sim_base(struct sim *s)
+{
+	struct base b = {&sim_base_ops, s};
+	return b;
+}

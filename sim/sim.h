@@ -1,0 +1,94 @@
+/*
+ * The in-process simulator (SPEC 4): a world, the true robot, the base model and the
+ * LMS model behind the driver interfaces drivers/scanner.h and drivers/base.h, on a
+ * virtual clock. The mission, the tests and the wire emulators share one struct sim.
+ *
+ * Time: base read_odom() advances the world by one cycle (base dt, default 20 ms) and
+ * returns the noisy odometry at the new virtual time. Scanner read() returns a scan
+ * from the TRUE pose (with noise) at the current virtual time, without advancing it,
+ * and adds its footprint to the coverage. Nothing waits on a wall clock, so a mission
+ * runs as fast as the CPU allows and identically for a given seed (the base and the
+ * scanner draw from separate streams derived from the seed, so the number of scans
+ * taken does not change the odometry noise and vice versa).
+ *
+ * Faults for safety tests: sim_fail_scanner()/sim_fail_odom() make the next n reads
+ * fail with a given error; sim_base_fault() puts the base in a drive fault.
+ */
+#ifndef NBV_SIM_SIM_H
+#define NBV_SIM_SIM_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "core/geom.h"
+#include "core/scan.h"
+#include "drivers/base.h"
+#include "drivers/scanner.h"
+#include "sim/base_model.h"
+#include "sim/lms_model.h"
+#include "sim/metrics.h"
+#include "sim/world.h"
+
+#define SIM_SCAN_RATE_HZ 75.0 /* LMS 2xx rotation rate (reported, not enforced) */
+
+struct sim_config {
+	struct sim_lms_params lms;
+	struct sim_base_params base;
+	uint64_t seed;
+	bool use_start;     /* start at `start` instead of the world's start */
+	struct pose2 start; /* m, rad */
+	bool coverage;      /* track coverage (default true) */
+};
+
+/* Defaults: sim_lms_params_default, sim_base_params_default, seed 1, coverage on. */
+void sim_config_default(struct sim_config *c);
+
+struct sim;
+
+/*
+ * Create a simulator on world w (borrowed: it must outlive the sim). NBV_OK and *out;
+ * NBV_EINVAL for bad parameters; NBV_EIO out of memory. A start whose cell is solid
+ * gives NBV_EINVAL. Coverage of a world whose start is not in a closed region is still
+ * tracked (over the OUTSIDE class).
+ */
+int sim_create(const struct sim_world *w, const struct sim_config *c, struct sim **out);
+void sim_destroy(struct sim *s);
+
+/* The device interfaces; valid while the sim lives. */
+struct scanner sim_scanner(struct sim *s);
+struct base sim_base(struct sim *s);
+
+/* Ground truth and state. */
+const struct sim_world *sim_world_of(const struct sim *s);
+struct pose2 sim_true_pose(const struct sim *s);
+struct pose2 sim_odom_pose(const struct sim *s);
+double sim_time_s(const struct sim *s);
+uint64_t sim_steps(const struct sim *s);
+uint32_t sim_collisions(const struct sim *s);
+unsigned sim_scans_taken(const struct sim *s);
+const struct sim_config *sim_config_of(const struct sim *s);
+/* Coverage so far (NULL when not tracked). */
+const struct sim_coverage *sim_coverage(const struct sim *s);
+double sim_coverage_fraction(const struct sim *s);
+/* The base model itself (the CiA 402 emulator commands wheels and reads travel). */
+struct sim_base_model *sim_base_model(struct sim *s);
+
+/* Advance one cycle, as read_odom does. */
+void sim_step(struct sim *s);
+/* Move the true robot (tests). NBV_OK or NBV_EINVAL when p is in a solid cell. */
+int sim_set_true_pose(struct sim *s, struct pose2 p);
+
+/*
+ * One scan's raw LMS codes from the true pose at the current time (the LMS wire
+ * emulator encodes these into B0 telegrams); counts as a scan (coverage). Returns the
+ * number of beams or NBV_EINVAL.
+ */
+int sim_scan_codes(struct sim *s, uint16_t codes[SCAN_MAX_BEAMS]);
+
+/* Fault injection: the next n reads return err (a negative nbv_err). */
+void sim_fail_scanner(struct sim *s, unsigned n, int err);
+void sim_fail_odom(struct sim *s, unsigned n, int err);
+/* Drive fault (EMCY code, 0 clears): the base quick-stops and refuses to move. */
+void sim_base_fault(struct sim *s, uint16_t code);
+
+#endif

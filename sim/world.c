@@ -1,0 +1,1253 @@
+#include "sim/world.h"
+
+#include <ctype.h>
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/nbv_err.h"
+
+#define BUCKET_ENTRIES_MAX (1u << 26)  /* segment references in the bucket index */
+#define FILE_MAX_BYTES     (64L << 20) /* a world file larger than 64 MiB is refused */
+#define SEG_EPS            1e-9        /* relative slack so rays cannot slip through joints */
+
+/* ---- diagnostics --------------------------------------------------------------------- */
+
+static void diag_set(struct sim_diag *d, const char *file, unsigned line, const char *fmt, ...)
+	__attribute__((format(printf, 4, 5)));
+
+static void diag_set(struct sim_diag *d, const char *file, unsigned line, const char *fmt, ...)
+{
+	if (!d)
+		return;
+	snprintf(d->file, sizeof(d->file), "%s", file ? file : "<buffer>");
+	d->line = line;
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(d->reason, sizeof(d->reason), fmt, ap);
+	va_end(ap);
+}
+
+const char *sim_diag_format(const struct sim_diag *d, char *buf, size_t len)
+{
+	if (!buf || len == 0)
+		return buf;
+	if (!d) {
+		buf[0] = '\0';
+		return buf;
+	}
+	if (d->line)
+		snprintf(buf, len, "%s:%u: %s", d->file, d->line, d->reason);
+	else
+		snprintf(buf, len, "%s: %s", d->file, d->reason);
+	return buf;
+}
+
+/* ---- grid helpers -------------------------------------------------------------------- */
+
+bool sim_grid_cell_of(const struct sim_grid *g, struct vec2 p, uint32_t *i, uint32_t *j)
+{
+	if (!g->cell)
+		return false;
+	double fx = (p.x - g->ox_m) / g->res_m, fy = (p.y - g->oy_m) / g->res_m;
+	if (!(fx >= 0.0 && fy >= 0.0 && fx < (double)g->w && fy < (double)g->h))
+		return false;
+	*i = (uint32_t)fx;
+	*j = (uint32_t)fy;
+	return true;
+}
+
+struct vec2 sim_grid_centre(const struct sim_grid *g, uint32_t i, uint32_t j)
+{
+	struct vec2 c = {g->ox_m + ((double)i + 0.5) * g->res_m,
+			 g->oy_m + ((double)j + 0.5) * g->res_m};
+	return c;
+}
+
+enum sim_cell sim_world_cell_at(const struct sim_world *w, struct vec2 p)
+{
+	uint32_t i, j;
+	if (!w || !sim_grid_cell_of(&w->grid, p, &i, &j))
+		return SIM_CELL_SOLID;
+	return (enum sim_cell)w->grid.cell[(size_t)j * w->grid.w + i];
+}
+
+/* ---- building ------------------------------------------------------------------------- */
+
+/* Growing arrays used while parsing; the world keeps the segment array. */
+struct builder {
+	struct sim_seg *seg;
+	size_t n_seg, cap_seg;
+	struct vec2 *pv; /* polygon vertices, all polygons back to back */
+	size_t n_pv, cap_pv;
+	size_t *poly_start; /* first vertex of each polygon; poly k is [start[k], start[k+1]) */
+	size_t n_poly, cap_poly;
+};
+
+static int grow(void **p, size_t *cap, size_t need, size_t elem)
+{
+	if (need <= *cap)
+		return NBV_OK;
+	size_t n = *cap ? *cap : 64;
+	while (n < need)
+		n *= 2;
+	void *q = realloc(*p, n * elem);
+	if (!q)
+		return NBV_EIO;
+	*p = q;
+	*cap = n;
+	return NBV_OK;
+}
+
+static int add_seg(struct builder *b, struct vec2 a, struct vec2 c)
+{
+	if (b->n_seg >= SIM_WORLD_MAX_SEGS)
+		return NBV_EFULL;
+	int rc = grow((void **)&b->seg, &b->cap_seg, b->n_seg + 1, sizeof(*b->seg));
+	if (rc)
+		return rc;
+	b->seg[b->n_seg].a = a;
+	b->seg[b->n_seg].b = c;
+	b->n_seg++;
+	return NBV_OK;
+}
+
+static void builder_free(struct builder *b)
+{
+	free(b->seg);
+	free(b->pv);
+	free(b->poly_start);
+	memset(b, 0, sizeof(*b));
+}
+
+void sim_world_free(struct sim_world *w)
+{
+	if (!w)
+		return;
+	free(w->seg);
+	free(w->grid.cell);
+	free(w->bstart);
+	free(w->bseg);
+	free(w);
+}
+
+static void seg_bbox(const struct sim_world *w)
+{
+	struct sim_world *m = (struct sim_world *)w;
+	m->lo.x = m->lo.y = INFINITY;
+	m->hi.x = m->hi.y = -INFINITY;
+	for (size_t k = 0; k < w->n_seg; k++) {
+		const struct sim_seg *s = &w->seg[k];
+		m->lo.x = fmin(m->lo.x, fmin(s->a.x, s->b.x));
+		m->lo.y = fmin(m->lo.y, fmin(s->a.y, s->b.y));
+		m->hi.x = fmax(m->hi.x, fmax(s->a.x, s->b.x));
+		m->hi.y = fmax(m->hi.y, fmax(s->a.y, s->b.y));
+	}
+}
+
+/*
+ * Bucket index: every segment is listed in each bucket whose square it may touch (its
+ * distance to the bucket centre is within the half diagonal), so a ray walking the
+ * buckets it crosses meets every segment it can hit.
+ */
+static int build_buckets(struct sim_world *w)
+{
+	double res = SIM_WORLD_BUCKET_M;
+	for (int it = 0; it < 64; it++) {
+		double bw = floor((w->hi.x - w->lo.x) / res) + 3.0;
+		double bh = floor((w->hi.y - w->lo.y) / res) + 3.0;
+		if (bw * bh <= (double)SIM_WORLD_MAX_BUCKETS)
+			break;
+		res *= 2.0;
+	}
+	w->bres_m = res;
+	w->box_m = w->lo.x - res;
+	w->boy_m = w->lo.y - res;
+	w->bw = (uint32_t)(floor((w->hi.x - w->lo.x) / res) + 3.0);
+	w->bh = (uint32_t)(floor((w->hi.y - w->lo.y) / res) + 3.0);
+	size_t nb = (size_t)w->bw * w->bh;
+	w->bstart = calloc(nb + 1, sizeof(*w->bstart));
+	if (!w->bstart)
+		return NBV_EIO;
+	double half_diag2 = 0.5000001 * res * res; /* (res * sqrt(2) / 2)^2 */
+	uint32_t *fill = NULL;
+	for (int pass = 0; pass < 2; pass++) {
+		for (size_t k = 0; k < w->n_seg; k++) {
+			const struct sim_seg *s = &w->seg[k];
+			uint32_t i0 = (uint32_t)((fmin(s->a.x, s->b.x) - w->box_m) / res);
+			uint32_t i1 = (uint32_t)((fmax(s->a.x, s->b.x) - w->box_m) / res);
+			uint32_t j0 = (uint32_t)((fmin(s->a.y, s->b.y) - w->boy_m) / res);
+			uint32_t j1 = (uint32_t)((fmax(s->a.y, s->b.y) - w->boy_m) / res);
+			i1 = i1 < w->bw ? i1 : w->bw - 1;
+			j1 = j1 < w->bh ? j1 : w->bh - 1;
+			bool axis = s->a.x == s->b.x || s->a.y == s->b.y;
+			for (uint32_t j = j0; j <= j1; j++) {
+				for (uint32_t i = i0; i <= i1; i++) {
+					if (!axis) {
+						struct vec2 c = {w->box_m + (i + 0.5) * res,
+								 w->boy_m + (j + 0.5) * res};
+						if (geom_seg_dist2(c, s->a, s->b) > half_diag2)
+							continue;
+					}
+					size_t b = (size_t)j * w->bw + i;
+					if (pass == 0)
+						w->bstart[b + 1]++;
+					else
+						w->bseg[fill[b]++] = (uint32_t)k;
+				}
+			}
+		}
+		if (pass == 0) {
+			for (size_t b = 0; b < nb; b++) {
+				if ((uint64_t)w->bstart[b] + w->bstart[b + 1] > BUCKET_ENTRIES_MAX)
+					return NBV_EFULL;
+				w->bstart[b + 1] += w->bstart[b];
+			}
+			w->bseg = malloc(((size_t)w->bstart[nb] + 1) * sizeof(*w->bseg));
+			fill = malloc(nb * sizeof(*fill));
+			if (!w->bseg || !fill) {
+				free(fill);
+				return NBV_EIO;
+			}
+			memcpy(fill, w->bstart, nb * sizeof(*fill));
+		}
+	}
+	free(fill);
+	return NBV_OK;
+}
+
+static bool point_in_poly(struct vec2 p, const struct vec2 *v, size_t n)
+{
+	bool in = false;
+	for (size_t a = 0, b = n - 1; a < n; b = a++) {
+		if ((v[a].y > p.y) != (v[b].y > p.y)) {
+			double x = v[b].x + (p.y - v[b].y) * (v[a].x - v[b].x) / (v[a].y - v[b].y);
+			if (p.x < x)
+				in = !in;
+		}
+	}
+	return in;
+}
+
+/* Mark free cells 4-connected to the raster border as OUTSIDE. */
+static int flood_outside(struct sim_grid *g)
+{
+	size_t n = (size_t)g->w * g->h;
+	uint32_t *q = malloc(n * sizeof(*q));
+	if (!q)
+		return NBV_EIO;
+	size_t head = 0, tail = 0;
+	for (uint32_t j = 0; j < g->h; j++) {
+		for (uint32_t i = 0; i < g->w; i++) {
+			if (i != 0 && j != 0 && i != g->w - 1 && j != g->h - 1)
+				continue;
+			size_t k = (size_t)j * g->w + i;
+			if (g->cell[k] == SIM_CELL_FREE) {
+				g->cell[k] = SIM_CELL_OUTSIDE;
+				q[tail++] = (uint32_t)k;
+			}
+		}
+	}
+	while (head < tail) {
+		uint32_t k = q[head++];
+		uint32_t i = k % g->w, j = k / g->w;
+		uint32_t nbr[4];
+		int m = 0;
+		if (i > 0)
+			nbr[m++] = k - 1;
+		if (i + 1 < g->w)
+			nbr[m++] = k + 1;
+		if (j > 0)
+			nbr[m++] = k - g->w;
+		if (j + 1 < g->h)
+			nbr[m++] = k + g->w;
+		for (int t = 0; t < m; t++) {
+			if (g->cell[nbr[t]] == SIM_CELL_FREE) {
+				g->cell[nbr[t]] = SIM_CELL_OUTSIDE;
+				q[tail++] = nbr[t];
+			}
+		}
+	}
+	free(q);
+	return NBV_OK;
+}
+
+static int rasterise_text(struct sim_world *w, const struct builder *b)
+{
+	double res = SIM_WORLD_TEXT_RES_M;
+	double ex = w->hi.x - w->lo.x, ey = w->hi.y - w->lo.y;
+	for (int it = 0; it < 64; it++) {
+		if ((ex / res + 5.0) * (ey / res + 5.0) <= (double)SIM_WORLD_MAX_CELLS)
+			break;
+		res *= 2.0;
+	}
+	struct sim_grid *g = &w->grid;
+	g->res_m = res;
+	g->ox_m = w->lo.x - 2.0 * res;
+	g->oy_m = w->lo.y - 2.0 * res;
+	g->w = (uint32_t)(ex / res) + 5u;
+	g->h = (uint32_t)(ey / res) + 5u;
+	g->cell = calloc((size_t)g->w * g->h, 1);
+	if (!g->cell)
+		return NBV_EIO;
+	/* polygon insides: cell centres inside (even-odd) */
+	for (size_t k = 0; k < b->n_poly; k++) {
+		const struct vec2 *v = b->pv + b->poly_start[k];
+		size_t n = (k + 1 < b->n_poly ? b->poly_start[k + 1] : b->n_pv) - b->poly_start[k];
+		struct vec2 lo = v[0], hi = v[0];
+		for (size_t t = 1; t < n; t++) {
+			lo.x = fmin(lo.x, v[t].x), lo.y = fmin(lo.y, v[t].y);
+			hi.x = fmax(hi.x, v[t].x), hi.y = fmax(hi.y, v[t].y);
+		}
+		uint32_t i0 = (uint32_t)((lo.x - g->ox_m) / res),
+			 i1 = (uint32_t)((hi.x - g->ox_m) / res);
+		uint32_t j0 = (uint32_t)((lo.y - g->oy_m) / res),
+			 j1 = (uint32_t)((hi.y - g->oy_m) / res);
+		for (uint32_t j = j0; j <= j1 && j < g->h; j++)
+			for (uint32_t i = i0; i <= i1 && i < g->w; i++)
+				if (point_in_poly(sim_grid_centre(g, i, j), v, n))
+					g->cell[(size_t)j * g->w + i] = SIM_CELL_SOLID;
+	}
+	/* walls and edges: samples a third of a cell apart, so the line is 8-connected */
+	for (size_t k = 0; k < w->n_seg; k++) {
+		struct vec2 a = w->seg[k].a, c = w->seg[k].b;
+		double len = vec2_dist(a, c);
+		size_t n = (size_t)ceil(len / (res / 3.0)) + 1;
+		for (size_t t = 0; t <= n; t++) {
+			double u = (double)t / (double)n;
+			struct vec2 p = {a.x + u * (c.x - a.x), a.y + u * (c.y - a.y)};
+			uint32_t i, j;
+			if (sim_grid_cell_of(g, p, &i, &j))
+				g->cell[(size_t)j * g->w + i] = SIM_CELL_SOLID;
+		}
+	}
+	return flood_outside(g);
+}
+
+/*
+ * Default start: the free cell nearest (Euclidean) the raster centre, searched in square
+ * rings, with
+ * SIM_WORLD_START_CLEAR_M clearance; failing that any FREE cell, then any OUTSIDE cell.
+ */
+static int default_start(struct sim_world *w)
+{
+	const struct sim_grid *g = &w->grid;
+	int64_t ci = g->w / 2, cj = g->h / 2;
+	int64_t kmax = (int64_t)(g->w > g->h ? g->w : g->h);
+	struct vec2 centre = sim_grid_centre(g, (uint32_t)ci, (uint32_t)cj);
+	for (int pass = 0; pass < 3; pass++) {
+		double clear = pass == 0 ? SIM_WORLD_START_CLEAR_M : 0.0;
+		uint8_t want = pass == 2 ? SIM_CELL_OUTSIDE : SIM_CELL_FREE;
+		double best = INFINITY;
+		struct vec2 bp = centre;
+		for (int64_t k = 0; k <= kmax; k++) {
+			/* ring k is at least (k - 1) cells from the centre: stop once past best */
+			double ring = (double)(k - 1) * g->res_m;
+			if (best < INFINITY && ring * ring > best)
+				break;
+			for (int64_t dj = -k; dj <= k; dj++) {
+				/* the ring's border only: full rows at |dj| = k, two cells
+				 * elsewhere */
+				int64_t stride = (dj == -k || dj == k) ? 1 : 2 * k;
+				for (int64_t di = -k; di <= k; di += stride) {
+					int64_t i = ci + di, j = cj + dj;
+					if (i < 0 || j < 0 || i >= (int64_t)g->w ||
+					    j >= (int64_t)g->h)
+						continue;
+					if (g->cell[(size_t)j * g->w + (size_t)i] != want)
+						continue;
+					struct vec2 p =
+						sim_grid_centre(g, (uint32_t)i, (uint32_t)j);
+					double d = vec2_dist2(p, centre);
+					if (d >= best)
+						continue;
+					if (clear > 0.0 &&
+					    sim_world_obstacle_dist(w, p, clear) < clear)
+						continue;
+					best = d;
+					bp = p;
+				}
+			}
+		}
+		if (best < INFINITY) {
+			w->start = pose_make(bp.x, bp.y, 0.0);
+			return NBV_OK;
+		}
+	}
+	return NBV_EDEGEN;
+}
+
+/* ---- text parser --------------------------------------------------------------------- */
+
+static int parse_num(const char *tok, double *v)
+{
+	char *end;
+	errno = 0;
+	double x = strtod(tok, &end);
+	if (end == tok || *end != '\0' || errno == ERANGE || !isfinite(x))
+		return -1;
+	if (fabs(x) > SIM_WORLD_COORD_MAX_M)
+		return -2;
+	*v = x;
+	return 0;
+}
+
+#define MAX_TOKENS (SIM_WORLD_LINE_MAX / 2u + 1u)
+
+static int parse_text_line(char *line, unsigned lineno, const char *file, struct sim_world *w,
+			   struct builder *b, bool *have_name, struct sim_diag *diag)
+{
+	static const char *const kw[] = {"name", "start", "wall", "poly"};
+	char *tok[MAX_TOKENS];
+	size_t nt = 0;
+	char *hash = strchr(line, '#');
+	if (hash)
+		*hash = '\0';
+	for (char *p = line; *p && nt < MAX_TOKENS;) {
+		while (*p == ' ' || *p == '\t' || *p == '\r' || *p == '\f' || *p == '\v')
+			*p++ = '\0';
+		if (!*p)
+			break;
+		tok[nt++] = p;
+		while (*p && *p != ' ' && *p != '\t' && *p != '\r' && *p != '\f' && *p != '\v')
+			p++;
+	}
+	if (nt == 0)
+		return NBV_OK;
+	int which = -1;
+	for (int k = 0; k < 4; k++)
+		if (strcmp(tok[0], kw[k]) == 0)
+			which = k;
+	if (which < 0) {
+		diag_set(diag, file, lineno, "unknown statement '%.32s'", tok[0]);
+		return NBV_EPARSE;
+	}
+	size_t na = nt - 1;
+	if (which == 0) {
+		if (na != 1) {
+			diag_set(diag, file, lineno, "name: expected 1 word, got %zu", na);
+			return NBV_EPARSE;
+		}
+		if (*have_name) {
+			diag_set(diag, file, lineno, "duplicate name");
+			return NBV_EPARSE;
+		}
+		if (strlen(tok[1]) >= SIM_WORLD_NAME_MAX) {
+			diag_set(diag, file, lineno, "name longer than %u characters",
+				 SIM_WORLD_NAME_MAX - 1u);
+			return NBV_EPARSE;
+		}
+		snprintf(w->name, sizeof(w->name), "%s", tok[1]);
+		*have_name = true;
+		return NBV_OK;
+	}
+	static const size_t want[] = {0, 3, 4, 0};
+	if ((which == 1 || which == 2) && na != want[which]) {
+		diag_set(diag, file, lineno, "%s: expected %zu numbers, got %zu", kw[which],
+			 want[which], na);
+		return NBV_EPARSE;
+	}
+	if (which == 3) {
+		if (na % 2 != 0) {
+			diag_set(diag, file, lineno, "poly: odd number of coordinates (%zu)", na);
+			return NBV_EPARSE;
+		}
+		if (na < 6) {
+			diag_set(diag, file, lineno, "poly: needs at least 3 vertices, got %zu",
+				 na / 2);
+			return NBV_EPARSE;
+		}
+	}
+	double v[MAX_TOKENS];
+	for (size_t k = 0; k < na; k++) {
+		int e = parse_num(tok[k + 1], &v[k]);
+		if (e == -1) {
+			diag_set(diag, file, lineno, "%s: argument %zu '%.32s' is not a number",
+				 kw[which], k + 1, tok[k + 1]);
+			return NBV_EPARSE;
+		}
+		if (e == -2) {
+			diag_set(diag, file, lineno, "%s: argument %zu out of range (|v| > %g m)",
+				 kw[which], k + 1, SIM_WORLD_COORD_MAX_M);
+			return NBV_EPARSE;
+		}
+	}
+	if (which == 1) {
+		if (w->has_start) {
+			diag_set(diag, file, lineno, "duplicate start");
+			return NBV_EPARSE;
+		}
+		w->has_start = true;
+		w->start = pose_make(v[0], v[1], geom_angle_norm(geom_deg2rad(v[2])));
+		return NBV_OK;
+	}
+	int rc;
+	if (which == 2) {
+		struct vec2 a = {v[0], v[1]}, c = {v[2], v[3]};
+		if (a.x == c.x && a.y == c.y) {
+			diag_set(diag, file, lineno, "wall: zero length");
+			return NBV_EPARSE;
+		}
+		rc = add_seg(b, a, c);
+	} else {
+		size_t nv = na / 2;
+		rc = grow((void **)&b->poly_start, &b->cap_poly, b->n_poly + 1,
+			  sizeof(*b->poly_start));
+		if (!rc)
+			rc = grow((void **)&b->pv, &b->cap_pv, b->n_pv + nv, sizeof(*b->pv));
+		if (!rc) {
+			b->poly_start[b->n_poly++] = b->n_pv;
+			for (size_t k = 0; k < nv; k++) {
+				b->pv[b->n_pv + k].x = v[2 * k];
+				b->pv[b->n_pv + k].y = v[2 * k + 1];
+			}
+			double area2 = 0.0;
+			for (size_t k = 0; k < nv; k++) {
+				struct vec2 p = b->pv[b->n_pv + k],
+					    q = b->pv[b->n_pv + (k + 1) % nv];
+				area2 += p.x * q.y - q.x * p.y;
+			}
+			if (area2 == 0.0) {
+				diag_set(diag, file, lineno, "poly: zero area");
+				return NBV_EPARSE;
+			}
+			for (size_t k = 0; k < nv && !rc; k++) {
+				struct vec2 p = b->pv[b->n_pv + k],
+					    q = b->pv[b->n_pv + (k + 1) % nv];
+				if (p.x != q.x || p.y != q.y)
+					rc = add_seg(b, p, q);
+			}
+			b->n_pv += nv;
+		}
+	}
+	if (rc == NBV_EFULL)
+		diag_set(diag, file, lineno, "more than %u segments", SIM_WORLD_MAX_SEGS);
+	else if (rc)
+		diag_set(diag, file, lineno, "out of memory");
+	return rc;
+}
+
+/* Buckets, raster and start for a world whose segments are in place. */
+static int finish_world(struct sim_world *w, const struct builder *b, const char *file,
+			unsigned start_line, struct sim_diag *diag)
+{
+	seg_bbox(w);
+	int rc = build_buckets(w);
+	if (!rc && b)
+		rc = rasterise_text(w, b);
+	if (rc) {
+		diag_set(diag, file, 0, rc == NBV_EFULL ? "world too complex" : "out of memory");
+		return rc;
+	}
+	if (w->has_start) {
+		struct vec2 p = {w->start.x, w->start.y};
+		if (sim_world_cell_at(w, p) == SIM_CELL_SOLID) {
+			diag_set(diag, file, start_line, "start (%g, %g) is inside an obstacle",
+				 p.x, p.y);
+			return NBV_EPARSE;
+		}
+	} else if (default_start(w) != NBV_OK) {
+		diag_set(diag, file, 0, "no free cell for a start pose");
+		return NBV_EPARSE;
+	}
+	return NBV_OK;
+}
+
+int sim_world_parse_text(const char *buf, size_t len, const char *file, struct sim_world **out,
+			 struct sim_diag *diag)
+{
+	if (out)
+		*out = NULL;
+	if (!buf || !out) {
+		diag_set(diag, file, 0, "no input");
+		return NBV_EINVAL;
+	}
+	struct sim_world *w = calloc(1, sizeof(*w));
+	char *line = malloc(SIM_WORLD_LINE_MAX + 1);
+	struct builder b = {0};
+	if (!w || !line) {
+		free(w);
+		free(line);
+		diag_set(diag, file, 0, "out of memory");
+		return NBV_EIO;
+	}
+	w->kind = SIM_WORLD_TEXT;
+	snprintf(w->name, sizeof(w->name), "world");
+	bool have_name = false;
+	unsigned lineno = 0, start_line = 0;
+	int rc = NBV_OK;
+	size_t pos = 0;
+	while (pos < len && rc == NBV_OK) {
+		lineno++;
+		size_t end = pos;
+		while (end < len && buf[end] != '\n')
+			end++;
+		size_t n = end - pos;
+		if (n > SIM_WORLD_LINE_MAX) {
+			diag_set(diag, file, lineno, "line longer than %u bytes",
+				 SIM_WORLD_LINE_MAX);
+			rc = NBV_EPARSE;
+			break;
+		}
+		if (memchr(buf + pos, '\0', n)) {
+			diag_set(diag, file, lineno, "NUL byte in line");
+			rc = NBV_EPARSE;
+			break;
+		}
+		memcpy(line, buf + pos, n);
+		line[n] = '\0';
+		bool had_start = w->has_start;
+		rc = parse_text_line(line, lineno, file, w, &b, &have_name, diag);
+		if (!had_start && w->has_start)
+			start_line = lineno;
+		pos = end + 1;
+	}
+	free(line);
+	if (rc == NBV_OK && b.n_seg == 0) {
+		diag_set(diag, file, 0, "no wall or poly statement");
+		rc = NBV_EPARSE;
+	}
+	if (rc == NBV_OK) {
+		w->seg = b.seg;
+		w->n_seg = b.n_seg;
+		b.seg = NULL;
+		rc = finish_world(w, &b, file, start_line, diag);
+	}
+	builder_free(&b);
+	if (rc) {
+		sim_world_free(w);
+		return rc;
+	}
+	*out = w;
+	return NBV_OK;
+}
+
+/* ---- map_server YAML + PGM ------------------------------------------------------------ */
+
+struct map_meta {
+	char image[256];
+	double res_m;
+	double origin[3];
+	int negate;
+	double occ_th, free_th;
+	bool have_image, have_res, have_origin;
+};
+
+static char *trim(char *s)
+{
+	while (*s == ' ' || *s == '\t' || *s == '\r')
+		s++;
+	size_t n = strlen(s);
+	while (n > 0 && (s[n - 1] == ' ' || s[n - 1] == '\t' || s[n - 1] == '\r'))
+		s[--n] = '\0';
+	return s;
+}
+
+static int yaml_num(const char *s, double *v)
+{
+	char *end;
+	errno = 0;
+	double x = strtod(s, &end);
+	if (end == s || errno == ERANGE || !isfinite(x))
+		return -1;
+	while (*end == ' ' || *end == '\t')
+		end++;
+	if (*end)
+		return -1;
+	*v = x;
+	return 0;
+}
+
+static int parse_yaml(const char *buf, size_t len, const char *file, struct map_meta *m,
+		      struct sim_diag *diag)
+{
+	memset(m, 0, sizeof(*m));
+	m->occ_th = 0.65;
+	m->free_th = 0.196;
+	bool seen_neg = false, seen_occ = false, seen_free = false, seen_mode = false;
+	char line[1024];
+	unsigned lineno = 0;
+	size_t pos = 0;
+	while (pos < len) {
+		lineno++;
+		size_t end = pos;
+		while (end < len && buf[end] != '\n')
+			end++;
+		size_t n = end - pos;
+		const char *src = buf + pos;
+		pos = end + 1;
+		if (n >= sizeof(line)) {
+			diag_set(diag, file, lineno, "line longer than %zu bytes",
+				 sizeof(line) - 1);
+			return NBV_EPARSE;
+		}
+		if (memchr(src, '\0', n)) {
+			diag_set(diag, file, lineno, "NUL byte in line");
+			return NBV_EPARSE;
+		}
+		memcpy(line, src, n);
+		line[n] = '\0';
+		/* '#' at the start or after a blank begins a comment (YAML) */
+		for (size_t k = 0; k < n; k++) {
+			if (line[k] == '#' &&
+			    (k == 0 || line[k - 1] == ' ' || line[k - 1] == '\t')) {
+				line[k] = '\0';
+				break;
+			}
+		}
+		char *s = trim(line);
+		if (!*s || strcmp(s, "---") == 0)
+			continue;
+		char *colon = strchr(s, ':');
+		if (!colon) {
+			diag_set(diag, file, lineno, "expected 'key: value'");
+			return NBV_EPARSE;
+		}
+		*colon = '\0';
+		char *key = trim(s), *val = trim(colon + 1);
+		if (strcmp(key, "image") == 0) {
+			if (m->have_image)
+				goto dup;
+			size_t vl = strlen(val);
+			if (vl >= 2 && (val[0] == '"' || val[0] == '\'') && val[vl - 1] == val[0]) {
+				val[vl - 1] = '\0';
+				val++;
+			}
+			if (!*val || strlen(val) >= sizeof(m->image)) {
+				diag_set(diag, file, lineno, "image: empty or too long");
+				return NBV_EPARSE;
+			}
+			snprintf(m->image, sizeof(m->image), "%s", val);
+			m->have_image = true;
+		} else if (strcmp(key, "resolution") == 0) {
+			if (m->have_res)
+				goto dup;
+			if (yaml_num(val, &m->res_m) || !(m->res_m > 0.0) || m->res_m > 100.0) {
+				diag_set(diag, file, lineno,
+					 "resolution: expected a number in (0, 100] m/px");
+				return NBV_EPARSE;
+			}
+			m->have_res = true;
+		} else if (strcmp(key, "origin") == 0) {
+			if (m->have_origin)
+				goto dup;
+			size_t vl = strlen(val);
+			if (vl < 2 || val[0] != '[' || val[vl - 1] != ']') {
+				diag_set(diag, file, lineno, "origin: expected [x, y, yaw]");
+				return NBV_EPARSE;
+			}
+			val[vl - 1] = '\0';
+			char *p = val + 1;
+			for (int k = 0; k < 3; k++) {
+				char *comma = strchr(p, ',');
+				if ((k < 2) != (comma != NULL)) {
+					diag_set(diag, file, lineno, "origin: expected 3 numbers");
+					return NBV_EPARSE;
+				}
+				if (comma)
+					*comma = '\0';
+				if (yaml_num(trim(p), &m->origin[k]) ||
+				    fabs(m->origin[k]) > SIM_WORLD_COORD_MAX_M) {
+					diag_set(diag, file, lineno,
+						 "origin: element %d is not a number in range",
+						 k + 1);
+					return NBV_EPARSE;
+				}
+				p = comma ? comma + 1 : p;
+			}
+			if (m->origin[2] != 0.0) {
+				diag_set(diag, file, lineno,
+					 "origin: non-zero yaw is not supported");
+				return NBV_EUNSUP;
+			}
+			m->have_origin = true;
+		} else if (strcmp(key, "negate") == 0) {
+			if (seen_neg)
+				goto dup;
+			seen_neg = true;
+			if (strcmp(val, "0") == 0 || strcmp(val, "false") == 0)
+				m->negate = 0;
+			else if (strcmp(val, "1") == 0 || strcmp(val, "true") == 0)
+				m->negate = 1;
+			else {
+				diag_set(diag, file, lineno, "negate: expected 0 or 1");
+				return NBV_EPARSE;
+			}
+		} else if (strcmp(key, "occupied_thresh") == 0 || strcmp(key, "free_thresh") == 0) {
+			bool occ = key[0] == 'o';
+			bool *seen = occ ? &seen_occ : &seen_free;
+			if (*seen)
+				goto dup;
+			*seen = true;
+			double *th = occ ? &m->occ_th : &m->free_th;
+			if (yaml_num(val, th) || *th < 0.0 || *th > 1.0) {
+				diag_set(diag, file, lineno, "%s: expected a number in [0, 1]",
+					 key);
+				return NBV_EPARSE;
+			}
+		} else if (strcmp(key, "mode") == 0) {
+			if (seen_mode)
+				goto dup;
+			seen_mode = true;
+			if (strcmp(val, "raw") == 0) {
+				diag_set(diag, file, lineno, "mode: raw is not supported");
+				return NBV_EUNSUP;
+			}
+			if (strcmp(val, "trinary") != 0 && strcmp(val, "scale") != 0) {
+				diag_set(diag, file, lineno, "mode: expected trinary or scale");
+				return NBV_EPARSE;
+			}
+		}
+		/* other keys (map_server tolerates extras) are ignored */
+		continue;
+	dup:
+		diag_set(diag, file, lineno, "duplicate key '%s'", key);
+		return NBV_EPARSE;
+	}
+	const char *missing = !m->have_image    ? "image"
+			      : !m->have_res    ? "resolution"
+			      : !m->have_origin ? "origin"
+						: NULL;
+	if (missing) {
+		diag_set(diag, file, 0, "missing key '%s'", missing);
+		return NBV_EPARSE;
+	}
+	if (m->free_th > m->occ_th) {
+		diag_set(diag, file, 0, "free_thresh %g above occupied_thresh %g", m->free_th,
+			 m->occ_th);
+		return NBV_EPARSE;
+	}
+	return NBV_OK;
+}
+
+/* PGM header reader: whitespace and '#' comments between fields, tracking the line. */
+struct pgm_rd {
+	const uint8_t *p;
+	size_t len, pos;
+	unsigned line;
+};
+
+static void pgm_skip(struct pgm_rd *r)
+{
+	while (r->pos < r->len) {
+		uint8_t c = r->p[r->pos];
+		if (c == '#') {
+			while (r->pos < r->len && r->p[r->pos] != '\n')
+				r->pos++;
+		} else if (c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\f' ||
+			   c == '\v') {
+			if (c == '\n')
+				r->line++;
+			r->pos++;
+		} else {
+			break;
+		}
+	}
+}
+
+static int pgm_uint(struct pgm_rd *r, uint32_t *v)
+{
+	pgm_skip(r);
+	uint64_t x = 0;
+	size_t start = r->pos;
+	while (r->pos < r->len && r->p[r->pos] >= '0' && r->p[r->pos] <= '9' && x < 100000000u)
+		x = x * 10u + (uint64_t)(r->p[r->pos++] - '0');
+	if (r->pos == start || x >= 100000000u)
+		return -1;
+	if (r->pos < r->len && !isspace(r->p[r->pos]) && r->p[r->pos] != '#')
+		return -1;
+	*v = (uint32_t)x;
+	return 0;
+}
+
+static int build_map(const struct map_meta *m, const uint8_t *pgm, size_t len, const char *file,
+		     struct sim_world *w, struct sim_diag *diag)
+{
+	struct pgm_rd r = {pgm, len, 0, 1};
+	if (len < 2 || pgm[0] != 'P' || (pgm[1] != '5' && pgm[1] != '2')) {
+		diag_set(diag, file, 1, "not a PGM (expected P5 or P2)");
+		return NBV_EPARSE;
+	}
+	bool ascii = pgm[1] == '2';
+	r.pos = 2;
+	uint32_t width, height, maxval;
+	if (pgm_uint(&r, &width) || pgm_uint(&r, &height)) {
+		diag_set(diag, file, r.line, "bad width or height");
+		return NBV_EPARSE;
+	}
+	if (width == 0 || height == 0 || width > SIM_WORLD_PGM_MAX_SIDE ||
+	    height > SIM_WORLD_PGM_MAX_SIDE) {
+		diag_set(diag, file, r.line, "size %ux%u outside 1..%u", width, height,
+			 SIM_WORLD_PGM_MAX_SIDE);
+		return NBV_EPARSE;
+	}
+	if (pgm_uint(&r, &maxval) || maxval == 0 || maxval > 65535) {
+		diag_set(diag, file, r.line, "bad maxval");
+		return NBV_EPARSE;
+	}
+	if (maxval > 255) {
+		diag_set(diag, file, r.line, "16-bit PGM (maxval %u) is not supported", maxval);
+		return NBV_EUNSUP;
+	}
+	if (!ascii) {
+		if (r.pos >= len || !isspace(pgm[r.pos])) {
+			diag_set(diag, file, r.line, "no whitespace after maxval");
+			return NBV_EPARSE;
+		}
+		r.pos++;
+		size_t need = (size_t)width * height;
+		if (len - r.pos < need) {
+			diag_set(diag, file, 0, "truncated pixel data: %zu of %zu bytes",
+				 len - r.pos, need);
+			return NBV_EPARSE;
+		}
+	}
+	struct sim_grid *g = &w->grid;
+	g->w = width;
+	g->h = height;
+	g->res_m = m->res_m;
+	g->ox_m = m->origin[0];
+	g->oy_m = m->origin[1];
+	g->cell = malloc((size_t)width * height);
+	if (!g->cell) {
+		diag_set(diag, file, 0, "out of memory");
+		return NBV_EIO;
+	}
+	for (uint32_t row = 0; row < height; row++) {
+		for (uint32_t col = 0; col < width; col++) {
+			uint32_t v;
+			if (ascii) {
+				if (pgm_uint(&r, &v) || v > maxval) {
+					diag_set(diag, file, r.line, "bad pixel %u,%u", col, row);
+					return NBV_EPARSE;
+				}
+			} else {
+				v = pgm[r.pos++];
+				if (v > maxval) {
+					diag_set(diag, file, 0, "pixel %u,%u above maxval", col,
+						 row);
+					return NBV_EPARSE;
+				}
+			}
+			double p = m->negate ? (double)v / maxval : (double)(maxval - v) / maxval;
+			uint8_t c = p < m->free_th ? SIM_CELL_FREE : SIM_CELL_SOLID;
+			g->cell[(size_t)(height - 1 - row) * width + col] = c;
+		}
+	}
+	/*
+	 * Obstacle boundary: every pixel edge between a free and a solid pixel (outside the
+	 * image is solid), merged into maximal straight runs.
+	 */
+	struct builder b = {0};
+	int rc = NBV_OK;
+#define SOLID(i, j)                                                                                \
+	((i) < 0 || (j) < 0 || (i) >= (int64_t)width || (j) >= (int64_t)height ||                  \
+	 g->cell[(size_t)(j)*width + (size_t)(i)] != SIM_CELL_FREE)
+	for (int64_t j = 0; j <= (int64_t)height && !rc; j++) {
+		int64_t run = -1;
+		for (int64_t i = 0; i <= (int64_t)width && !rc; i++) {
+			bool e = i < (int64_t)width && SOLID(i, j - 1) != SOLID(i, j);
+			if (e && run < 0)
+				run = i;
+			if (!e && run >= 0) {
+				struct vec2 a = {g->ox_m + (double)run * g->res_m,
+						 g->oy_m + (double)j * g->res_m};
+				struct vec2 c = {g->ox_m + (double)i * g->res_m, a.y};
+				rc = add_seg(&b, a, c);
+				run = -1;
+			}
+		}
+	}
+	for (int64_t i = 0; i <= (int64_t)width && !rc; i++) {
+		int64_t run = -1;
+		for (int64_t j = 0; j <= (int64_t)height && !rc; j++) {
+			bool e = j < (int64_t)height && SOLID(i - 1, j) != SOLID(i, j);
+			if (e && run < 0)
+				run = j;
+			if (!e && run >= 0) {
+				struct vec2 a = {g->ox_m + (double)i * g->res_m,
+						 g->oy_m + (double)run * g->res_m};
+				struct vec2 c = {a.x, g->oy_m + (double)j * g->res_m};
+				rc = add_seg(&b, a, c);
+				run = -1;
+			}
+		}
+	}
+#undef SOLID
+	w->seg = b.seg;
+	w->n_seg = b.n_seg;
+	b.seg = NULL;
+	builder_free(&b);
+	if (rc) {
+		diag_set(diag, file, 0,
+			 rc == NBV_EFULL ? "more than %u boundary edges" : "out of memory",
+			 SIM_WORLD_MAX_SEGS);
+		return rc;
+	}
+	if (w->n_seg == 0) {
+		diag_set(diag, file, 0, "no free pixel");
+		return NBV_EPARSE;
+	}
+	return finish_world(w, NULL, file, 0, diag);
+}
+
+static void name_from_path(char *name, size_t n, const char *path)
+{
+	const char *base = path ? strrchr(path, '/') : NULL;
+	base = base ? base + 1 : (path ? path : "map");
+	snprintf(name, n, "%s", base);
+	char *dot = strrchr(name, '.');
+	if (dot && dot != name)
+		*dot = '\0';
+}
+
+int sim_world_parse_map(const char *yaml, size_t yaml_len, const char *yaml_file,
+			const uint8_t *pgm, size_t pgm_len, const char *pgm_file,
+			struct sim_world **out, struct sim_diag *diag)
+{
+	if (out)
+		*out = NULL;
+	if (!yaml || !pgm || !out) {
+		diag_set(diag, yaml_file, 0, "no input");
+		return NBV_EINVAL;
+	}
+	struct map_meta m;
+	int rc = parse_yaml(yaml, yaml_len, yaml_file, &m, diag);
+	if (rc)
+		return rc;
+	struct sim_world *w = calloc(1, sizeof(*w));
+	if (!w) {
+		diag_set(diag, yaml_file, 0, "out of memory");
+		return NBV_EIO;
+	}
+	w->kind = SIM_WORLD_MAP;
+	name_from_path(w->name, sizeof(w->name), yaml_file);
+	rc = build_map(&m, pgm, pgm_len, pgm_file ? pgm_file : m.image, w, diag);
+	if (rc) {
+		sim_world_free(w);
+		return rc;
+	}
+	*out = w;
+	return NBV_OK;
+}
+
+/* Whole file into a new buffer (NUL-terminated for convenience). */
+static int read_file(const char *path, char **buf, size_t *len, struct sim_diag *diag)
+{
+	FILE *f = fopen(path, "rb");
+	if (!f) {
+		diag_set(diag, path, 0, "cannot open: %s", strerror(errno));
+		return NBV_ENOENT;
+	}
+	int rc = NBV_OK;
+	char *b = NULL;
+	long n = -1;
+	if (fseek(f, 0, SEEK_END) == 0)
+		n = ftell(f);
+	if (n < 0 || n > FILE_MAX_BYTES || fseek(f, 0, SEEK_SET) != 0) {
+		diag_set(diag, path, 0, n > FILE_MAX_BYTES ? "file too large" : "cannot read");
+		rc = n > FILE_MAX_BYTES ? NBV_EFULL : NBV_ENOENT;
+	} else if (!(b = malloc((size_t)n + 1))) {
+		diag_set(diag, path, 0, "out of memory");
+		rc = NBV_EIO;
+	} else if (fread(b, 1, (size_t)n, f) != (size_t)n) {
+		diag_set(diag, path, 0, "read error");
+		rc = NBV_ENOENT;
+	}
+	fclose(f);
+	if (rc) {
+		free(b);
+		return rc;
+	}
+	b[n] = '\0';
+	*buf = b;
+	*len = (size_t)n;
+	return NBV_OK;
+}
+
+static bool ends_with(const char *s, const char *suf)
+{
+	size_t a = strlen(s), b = strlen(suf);
+	return a >= b && strcmp(s + a - b, suf) == 0;
+}
+
+int sim_world_load(const char *path, struct sim_world **out, struct sim_diag *diag)
+{
+	if (out)
+		*out = NULL;
+	if (!path || !out) {
+		diag_set(diag, path, 0, "no file name");
+		return NBV_EINVAL;
+	}
+	char *buf;
+	size_t len;
+	int rc = read_file(path, &buf, &len, diag);
+	if (rc)
+		return rc;
+	if (!ends_with(path, ".yaml") && !ends_with(path, ".yml")) {
+		rc = sim_world_parse_text(buf, len, path, out, diag);
+		free(buf);
+		return rc;
+	}
+	struct map_meta m;
+	rc = parse_yaml(buf, len, path, &m, diag);
+	free(buf);
+	if (rc)
+		return rc;
+	char img[512];
+	const char *slash = strrchr(path, '/');
+	if (m.image[0] == '/' || !slash)
+		snprintf(img, sizeof(img), "%s", m.image);
+	else
+		snprintf(img, sizeof(img), "%.*s/%s", (int)(slash - path), path, m.image);
+	char *pgm;
+	size_t pgm_len;
+	rc = read_file(img, &pgm, &pgm_len, diag);
+	if (rc)
+		return rc;
+	struct sim_world *w = calloc(1, sizeof(*w));
+	if (!w) {
+		free(pgm);
+		diag_set(diag, path, 0, "out of memory");
+		return NBV_EIO;
+	}
+	w->kind = SIM_WORLD_MAP;
+	name_from_path(w->name, sizeof(w->name), path);
+	rc = build_map(&m, (const uint8_t *)pgm, pgm_len, img, w, diag);
+	free(pgm);
+	if (rc) {
+		sim_world_free(w);
+		return rc;
+	}
+	*out = w;
+	return NBV_OK;
+}
+
+/* ---- queries ------------------------------------------------------------------------- */
+
+static inline double ray_hit(struct vec2 o, struct vec2 d, const struct sim_seg *s)
+{
+	double ex = s->b.x - s->a.x, ey = s->b.y - s->a.y;
+	double den = d.x * ey - d.y * ex;
+	if (den == 0.0)
+		return INFINITY;
+	double wx = s->a.x - o.x, wy = s->a.y - o.y;
+	double t = (wx * ey - wy * ex) / den;
+	double u = (wx * d.y - wy * d.x) / den;
+	if (t < 0.0 || u < -SEG_EPS || u > 1.0 + SEG_EPS)
+		return INFINITY;
+	return t;
+}
+
+double sim_world_raycast(const struct sim_world *w, struct vec2 o, double angle_rad, double max_m)
+{
+	if (!w || !w->bstart || !(max_m > 0.0))
+		return INFINITY;
+	struct vec2 d = {cos(angle_rad), sin(angle_rad)};
+	double res = w->bres_m;
+	double x0 = w->box_m, y0 = w->boy_m;
+	double x1 = x0 + res * w->bw, y1 = y0 + res * w->bh;
+	/* clip [0, max] to the bucket grid (slabs) */
+	double t0 = 0.0, t1 = max_m;
+	if (d.x != 0.0) {
+		double a = (x0 - o.x) / d.x, b = (x1 - o.x) / d.x;
+		t0 = fmax(t0, fmin(a, b));
+		t1 = fmin(t1, fmax(a, b));
+	} else if (o.x < x0 || o.x >= x1) {
+		return INFINITY;
+	}
+	if (d.y != 0.0) {
+		double a = (y0 - o.y) / d.y, b = (y1 - o.y) / d.y;
+		t0 = fmax(t0, fmin(a, b));
+		t1 = fmin(t1, fmax(a, b));
+	} else if (o.y < y0 || o.y >= y1) {
+		return INFINITY;
+	}
+	if (t0 > t1)
+		return INFINITY;
+	double px = (o.x + t0 * d.x - x0) / res, py = (o.y + t0 * d.y - y0) / res;
+	int64_t i = (int64_t)floor(px), j = (int64_t)floor(py);
+	i = i < 0 ? 0 : (i >= (int64_t)w->bw ? (int64_t)w->bw - 1 : i);
+	j = j < 0 ? 0 : (j >= (int64_t)w->bh ? (int64_t)w->bh - 1 : j);
+	int si = d.x > 0.0 ? 1 : -1, sj = d.y > 0.0 ? 1 : -1;
+	double tdx = d.x != 0.0 ? res / fabs(d.x) : INFINITY;
+	double tdy = d.y != 0.0 ? res / fabs(d.y) : INFINITY;
+	double tmx = d.x != 0.0 ? (x0 + (double)(i + (si > 0)) * res - o.x) / d.x : INFINITY;
+	double tmy = d.y != 0.0 ? (y0 + (double)(j + (sj > 0)) * res - o.y) / d.y : INFINITY;
+	double best = INFINITY;
+	uint32_t steps = w->bw + w->bh + 2u;
+	for (uint32_t it = 0; it < steps; it++) {
+		size_t b = (size_t)j * w->bw + (size_t)i;
+		for (uint32_t k = w->bstart[b]; k < w->bstart[b + 1]; k++) {
+			double t = ray_hit(o, d, &w->seg[w->bseg[k]]);
+			if (t < best)
+				best = t;
+		}
+		double texit = fmin(tmx, tmy);
+		if (best <= texit || texit > t1)
+			break;
+		if (tmx < tmy) {
+			tmx += tdx;
+			i += si;
+			if (i < 0 || i >= (int64_t)w->bw)
+				break;
+		} else {
+			tmy += tdy;
+			j += sj;
+			if (j < 0 || j >= (int64_t)w->bh)
+				break;
+		}
+	}
+	return best <= max_m ? best : INFINITY;
+}
+
+double sim_world_obstacle_dist(const struct sim_world *w, struct vec2 p, double max_m)
+{
+	if (!w || !w->bstart)
+		return INFINITY;
+	double res = w->bres_m;
+	double fx = (p.x - w->box_m) / res, fy = (p.y - w->boy_m) / res;
+	double best2 = INFINITY;
+	if (!(fx >= 0.0 && fy >= 0.0 && fx < (double)w->bw && fy < (double)w->bh)) {
+		for (size_t k = 0; k < w->n_seg; k++)
+			best2 = fmin(best2, geom_seg_dist2(p, w->seg[k].a, w->seg[k].b));
+	} else {
+		int64_t ci = (int64_t)fx, cj = (int64_t)fy;
+		int64_t kmax = (int64_t)(w->bw > w->bh ? w->bw : w->bh);
+		for (int64_t k = 0; k <= kmax; k++) {
+			for (int64_t dj = -k; dj <= k; dj++) {
+				int64_t j = cj + dj;
+				if (j < 0 || j >= (int64_t)w->bh)
+					continue;
+				int64_t stride = (dj == -k || dj == k) ? 1 : 2 * k;
+				for (int64_t di = -k; di <= k; di += stride) {
+					int64_t i = ci + di;
+					if (i < 0 || i >= (int64_t)w->bw)
+						continue;
+					size_t b = (size_t)j * w->bw + (size_t)i;
+					for (uint32_t e = w->bstart[b]; e < w->bstart[b + 1]; e++) {
+						const struct sim_seg *s = &w->seg[w->bseg[e]];
+						best2 = fmin(best2, geom_seg_dist2(p, s->a, s->b));
+					}
+				}
+			}
+			double reach = (double)k * res; /* ring k+1 is at least this far */
+			if (best2 <= reach * reach || reach > max_m)
+				break;
+		}
+	}
+	double d = sqrt(best2);
+	return d <= max_m ? d : INFINITY;
+}
+
+bool sim_world_is_free(const struct sim_world *w, struct vec2 p, double clear_m)
+{
+	if (sim_world_cell_at(w, p) == SIM_CELL_SOLID)
+		return false;
+	if (clear_m <= 0.0)
+		return true;
+	return sim_world_obstacle_dist(w, p, clear_m) >= clear_m;
+}
