@@ -12,7 +12,8 @@
 
 #define BUCKET_ENTRIES_MAX (1u << 26)  /* segment references in the bucket index */
 #define FILE_MAX_BYTES     (64L << 20) /* a world file larger than 64 MiB is refused */
-#define SEG_EPS            1e-9        /* relative slack so rays cannot slip through joints */
+#define MIN_U(a, b)        ((a) < (b) ? (a) : (b))
+#define SEG_EPS            1e-9 /* relative slack so rays cannot slip through joints */
 
 /* ---- diagnostics --------------------------------------------------------------------- */
 
@@ -131,6 +132,7 @@ void sim_world_free(struct sim_world *w)
 	free(w->grid.cell);
 	free(w->bstart);
 	free(w->bseg);
+	free(w->bskip);
 	free(w);
 }
 
@@ -216,6 +218,41 @@ static int build_buckets(struct sim_world *w)
 		}
 	}
 	free(fill);
+	/* chessboard distance to the nearest non-empty bucket (two-pass chamfer, exact) */
+	w->bskip = malloc(nb);
+	if (!w->bskip)
+		return NBV_EIO;
+	uint32_t bw = w->bw, bh = w->bh;
+	for (uint32_t j = 0; j < bh; j++)
+		for (uint32_t i = 0; i < bw; i++) {
+			size_t b = (size_t)j * bw + i;
+			unsigned v = w->bstart[b + 1] > w->bstart[b] ? 0u : 255u;
+			if (v && i > 0)
+				v = MIN_U(v, w->bskip[b - 1] + 1u);
+			if (v && j > 0) {
+				v = MIN_U(v, w->bskip[b - bw] + 1u);
+				if (i > 0)
+					v = MIN_U(v, w->bskip[b - bw - 1] + 1u);
+				if (i + 1 < bw)
+					v = MIN_U(v, w->bskip[b - bw + 1] + 1u);
+			}
+			w->bskip[b] = (uint8_t)v;
+		}
+	for (uint32_t j = bh; j-- > 0;)
+		for (uint32_t i = bw; i-- > 0;) {
+			size_t b = (size_t)j * bw + i;
+			unsigned v = w->bskip[b];
+			if (v && i + 1 < bw)
+				v = MIN_U(v, w->bskip[b + 1] + 1u);
+			if (v && j + 1 < bh) {
+				v = MIN_U(v, w->bskip[b + bw] + 1u);
+				if (i + 1 < bw)
+					v = MIN_U(v, w->bskip[b + bw + 1] + 1u);
+				if (i > 0)
+					v = MIN_U(v, w->bskip[b + bw - 1] + 1u);
+			}
+			w->bskip[b] = (uint8_t)v;
+		}
 	return NBV_OK;
 }
 
@@ -1128,25 +1165,57 @@ int sim_world_load(const char *path, struct sim_world **out, struct sim_diag *di
 
 /* ---- queries ------------------------------------------------------------------------- */
 
-static inline double ray_hit(struct vec2 o, struct vec2 d, const struct sim_seg *s)
+/* fmin/fmax without the NaN rules (operands here are never NaN), so they inline */
+static inline double dmin(double a, double b)
+{
+	return a < b ? a : b;
+}
+
+static inline double dmax(double a, double b)
+{
+	return a > b ? a : b;
+}
+
+/*
+ * Ray o + t d against a segment: t if the ray crosses it at 0 <= t < best, else
+ * INFINITY. The tests are done on the numerators (signs fixed by the denominator), so
+ * the one division is paid only for a real, nearer hit.
+ */
+static inline double ray_hit(struct vec2 o, struct vec2 d, const struct sim_seg *s, double best)
 {
 	double ex = s->b.x - s->a.x, ey = s->b.y - s->a.y;
 	double den = d.x * ey - d.y * ex;
-	if (den == 0.0)
-		return INFINITY;
 	double wx = s->a.x - o.x, wy = s->a.y - o.y;
-	double t = (wx * ey - wy * ex) / den;
-	double u = (wx * d.y - wy * d.x) / den;
-	if (t < 0.0 || u < -SEG_EPS || u > 1.0 + SEG_EPS)
+	double nt = wx * ey - wy * ex;   /* t * den */
+	double nu = wx * d.y - wy * d.x; /* u * den */
+	if (den < 0.0) {
+		den = -den;
+		nt = -nt;
+		nu = -nu;
+	} else if (!(den > 0.0)) {
+		return INFINITY; /* parallel */
+	}
+	if (nt < 0.0 || nu < -SEG_EPS * den || nu > (1.0 + SEG_EPS) * den || !(nt < best * den))
 		return INFINITY;
-	return t;
+	return nt / den;
 }
 
 double sim_world_raycast(const struct sim_world *w, struct vec2 o, double angle_rad, double max_m)
 {
+	struct vec2 d = {cos(angle_rad), sin(angle_rad)};
+	return sim_world_raycast_dir(w, o, d, max_m);
+}
+
+/*
+ * Amanatides-Woo walk over the buckets with empty-space skipping: in a bucket whose
+ * Chebyshev distance to the nearest non-empty bucket is c >= 2, every bucket within c - 1
+ * is empty, so the ray can jump (c - 1) bucket sides at once (sphere tracing on the
+ * bucket grid) and the walk restarts from there.
+ */
+double sim_world_raycast_dir(const struct sim_world *w, struct vec2 o, struct vec2 d, double max_m)
+{
 	if (!w || !w->bstart || !(max_m > 0.0))
 		return INFINITY;
-	struct vec2 d = {cos(angle_rad), sin(angle_rad)};
 	double res = w->bres_m;
 	double x0 = w->box_m, y0 = w->boy_m;
 	double x1 = x0 + res * w->bw, y1 = y0 + res * w->bh;
@@ -1154,41 +1223,61 @@ double sim_world_raycast(const struct sim_world *w, struct vec2 o, double angle_
 	double t0 = 0.0, t1 = max_m;
 	if (d.x != 0.0) {
 		double a = (x0 - o.x) / d.x, b = (x1 - o.x) / d.x;
-		t0 = fmax(t0, fmin(a, b));
-		t1 = fmin(t1, fmax(a, b));
+		t0 = dmax(t0, dmin(a, b));
+		t1 = dmin(t1, dmax(a, b));
 	} else if (o.x < x0 || o.x >= x1) {
 		return INFINITY;
 	}
 	if (d.y != 0.0) {
 		double a = (y0 - o.y) / d.y, b = (y1 - o.y) / d.y;
-		t0 = fmax(t0, fmin(a, b));
-		t1 = fmin(t1, fmax(a, b));
+		t0 = dmax(t0, dmin(a, b));
+		t1 = dmin(t1, dmax(a, b));
 	} else if (o.y < y0 || o.y >= y1) {
 		return INFINITY;
 	}
 	if (t0 > t1)
 		return INFINITY;
-	double px = (o.x + t0 * d.x - x0) / res, py = (o.y + t0 * d.y - y0) / res;
-	int64_t i = (int64_t)floor(px), j = (int64_t)floor(py);
-	i = i < 0 ? 0 : (i >= (int64_t)w->bw ? (int64_t)w->bw - 1 : i);
-	j = j < 0 ? 0 : (j >= (int64_t)w->bh ? (int64_t)w->bh - 1 : j);
 	int si = d.x > 0.0 ? 1 : -1, sj = d.y > 0.0 ? 1 : -1;
 	double tdx = d.x != 0.0 ? res / fabs(d.x) : INFINITY;
 	double tdy = d.y != 0.0 ? res / fabs(d.y) : INFINITY;
-	double tmx = d.x != 0.0 ? (x0 + (double)(i + (si > 0)) * res - o.x) / d.x : INFINITY;
-	double tmy = d.y != 0.0 ? (y0 + (double)(j + (sj > 0)) * res - o.y) / d.y : INFINITY;
-	double best = INFINITY;
+	double tcur = t0, best = INFINITY;
+	int64_t i = 0, j = 0;
+	double tmx = INFINITY, tmy = INFINITY;
+	bool locate = true;
 	uint32_t steps = w->bw + w->bh + 2u;
 	for (uint32_t it = 0; it < steps; it++) {
+		if (locate) {
+			double px = (o.x + tcur * d.x - x0) / res,
+			       py = (o.y + tcur * d.y - y0) / res;
+			/* px, py >= -rounding after the clip: truncation then clamping is floor */
+			i = (int64_t)px;
+			j = (int64_t)py;
+			i = i < 0 ? 0 : (i >= (int64_t)w->bw ? (int64_t)w->bw - 1 : i);
+			j = j < 0 ? 0 : (j >= (int64_t)w->bh ? (int64_t)w->bh - 1 : j);
+			tmx = d.x != 0.0 ? (x0 + (double)(i + (si > 0)) * res - o.x) / d.x
+					 : INFINITY;
+			tmy = d.y != 0.0 ? (y0 + (double)(j + (sj > 0)) * res - o.y) / d.y
+					 : INFINITY;
+			locate = false;
+		}
 		size_t b = (size_t)j * w->bw + (size_t)i;
+		uint8_t c = w->bskip[b];
+		if (c >= 2) {
+			tcur += (double)(c - 1) * res;
+			if (tcur > t1)
+				break;
+			locate = true;
+			continue;
+		}
 		for (uint32_t k = w->bstart[b]; k < w->bstart[b + 1]; k++) {
-			double t = ray_hit(o, d, &w->seg[w->bseg[k]]);
+			double t = ray_hit(o, d, &w->seg[w->bseg[k]], best);
 			if (t < best)
 				best = t;
 		}
-		double texit = fmin(tmx, tmy);
+		double texit = dmin(tmx, tmy);
 		if (best <= texit || texit > t1)
 			break;
+		tcur = texit;
 		if (tmx < tmy) {
 			tmx += tdx;
 			i += si;

@@ -101,6 +101,7 @@ struct sim_world {
 	double bres_m, box_m, boy_m;
 	uint32_t *bstart; /* bw*bh + 1 offsets into bseg */
 	uint32_t *bseg;
+	uint8_t *bskip; /* bw*bh: chessboard distance (buckets) to a non-empty one, cap 255 */
 };
 
 /*
@@ -140,6 +141,9 @@ const char *sim_diag_format(const struct sim_diag *d, char *buf, size_t len);
  * inside an obstacle returns the distance to the first boundary crossing.
  */
 double sim_world_raycast(const struct sim_world *w, struct vec2 o, double angle_rad, double max_m);
+
+/* The same along the unit direction d (saves the cos/sin per beam). */
+double sim_world_raycast_dir(const struct sim_world *w, struct vec2 o, struct vec2 d, double max_m);
 
 /* Distance from p to the nearest obstacle segment if at most max_m, else INFINITY. */
 double sim_world_obstacle_dist(const struct sim_world *w, struct vec2 p, double max_m);
