@@ -1,0 +1,211 @@
+/*
+ * Mapper benchmark (make bench): time per mission step split by phase (partial map,
+ * global ICP, fusion + raster, scoring) at global map sizes 1k .. 64k points, on a
+ * synthetic building of square rooms with doors (ray-cast scans, 1 cm noise).
+ *
+ * Two densities: "real" keeps the point spacing a fused map has (about d_fuse, 8 cm)
+ * so a bigger map is a bigger building; "dense" keeps the building (40 m x 40 m) and
+ * packs more points on the same walls, the worst case for A(q) (every candidate sees
+ * more points).
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "core/geom.h"
+#include "core/mapper.h"
+#include "core/nbv_err.h"
+#include "core/rng.h"
+#include "core/scan.h"
+
+#define MAX_SEGS 4096
+
+struct seg {
+	struct vec2 a, b;
+};
+
+static struct seg segs[MAX_SEGS];
+static size_t n_segs;
+static struct mapper mp;
+static struct scan scans[MAPPER_SCANS];
+static struct rng rng;
+
+static double now_s(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
+}
+
+static void add_seg(double x0, double y0, double x1, double y1)
+{
+	if (n_segs < MAX_SEGS)
+		segs[n_segs++] = (struct seg){{x0, y0}, {x1, y1}};
+}
+
+/* rooms x rooms square rooms of side room_m centred on the origin, 1.2 m doors. */
+static double build_world(unsigned rooms, double room_m)
+{
+	n_segs = 0;
+	double half = 0.5 * rooms * room_m, door = 1.2, len = 0;
+	for (unsigned i = 0; i <= rooms; i++) {
+		double c = -half + i * room_m;
+		for (unsigned j = 0; j < rooms; j++) {
+			double s0 = -half + j * room_m, s1 = s0 + room_m, mid = 0.5 * (s0 + s1);
+			bool outer = i == 0 || i == rooms;
+			if (outer) {
+				add_seg(c, s0, c, s1);
+				add_seg(s0, c, s1, c);
+				len += 2 * room_m;
+			} else {
+				add_seg(c, s0, c, mid - door / 2);
+				add_seg(c, mid + door / 2, c, s1);
+				add_seg(s0, c, mid - door / 2, c);
+				add_seg(mid + door / 2, c, s1, c);
+				len += 2 * (room_m - door);
+			}
+		}
+	}
+	return len;
+}
+
+static void take_scan(struct scan *s, struct pose2 pose)
+{
+	scan_init_lms(s, 180, 1.0, 8.0);
+	for (unsigned i = 0; i < s->n_beams; i++) {
+		double a = pose.theta + scan_beam_angle(s, i);
+		struct vec2 o = {pose.x, pose.y}, d = {8.0 * cos(a), 8.0 * sin(a)};
+		double best = 2.0;
+		for (size_t k = 0; k < n_segs; k++) {
+			double t;
+			if (geom_ray_seg(o, d, segs[k].a, segs[k].b, &t) && t < best)
+				best = t;
+		}
+		if (best <= 1.0) {
+			s->range_m[i] = best * 8.0 + 0.01 * rng_gauss(&rng);
+			s->status[i] = SCAN_BEAM_OK;
+		} else {
+			s->status[i] = SCAN_BEAM_NO_ECHO;
+		}
+	}
+}
+
+/* Map points along every wall every spacing_m (1 cm noise), raster free inside. */
+static void fill_maps(double spacing_m, double half_m)
+{
+	for (size_t k = 0; k < n_segs; k++) {
+		double len = vec2_dist(segs[k].a, segs[k].b);
+		unsigned n = (unsigned)(len / spacing_m);
+		for (unsigned i = 0; i <= n; i++) {
+			double t = n ? (double)i / n : 0.0;
+			double x = segs[k].a.x + t * (segs[k].b.x - segs[k].a.x);
+			double y = segs[k].a.y + t * (segs[k].b.y - segs[k].a.y);
+			if (pmap_add(&mp.global, x + 0.01 * rng_gauss(&rng), y + 0.01 * rng_gauss(&rng),
+				     0.01) < 0)
+				return;
+		}
+	}
+	int32_t x0, y0, x1, y1;
+	raster_cell_of(&mp.ras, -half_m, -half_m, &x0, &y0);
+	raster_cell_of(&mp.ras, half_m, half_m, &x1, &y1);
+	for (int32_t y = y0; y <= y1; y++)
+		for (int32_t x = x0; x <= x1; x++)
+			raster_set(&mp.ras, x, y, RASTER_FREE);
+}
+
+static int cmp_d(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return (x > y) - (x < y);
+}
+
+#define REPS 21
+
+static void bench_size(const char *label, unsigned target, bool dense, bool icp,
+		       enum mapper_motion_model motion, enum explore_strategy strat)
+{
+	unsigned rooms;
+	double room_m = 5.0, spacing;
+	if (dense) {
+		rooms = 8; /* 40 m x 40 m */
+		double len = build_world(rooms, room_m);
+		spacing = len / (double)target;
+	} else {
+		spacing = 0.08;
+		rooms = 1;
+		while (rooms < 40 && build_world(rooms, room_m) / spacing < (double)target)
+			rooms++;
+		double len = build_world(rooms, room_m);
+		spacing = len / (double)target;
+	}
+	double half = 0.5 * rooms * room_m;
+	struct mapper_params p;
+	mapper_params_default(&p);
+	p.icp_enable = icp;
+	p.motion = motion;
+	p.strategy = strat;
+	/* the robot in the middle of a room near the centre */
+	struct pose2 start = pose_make(-half + (rooms / 2) * room_m + 2.5,
+				       -half + (rooms / 2) * room_m + 2.5, 0.0);
+	if (mapper_init(&mp, &p, start) != NBV_OK) {
+		printf("%-6s %7u  (mapper_init failed)\n", label, target);
+		return;
+	}
+	fill_maps(spacing, half);
+	unsigned n0 = mp.global.n;
+	struct pose2 odom[MAPPER_SCANS];
+	for (unsigned i = 0; i < MAPPER_SCANS; i++) {
+		odom[i] = pose_make(start.x, start.y, (double)i * GEOM_PI / 2.0);
+		take_scan(&scans[i], odom[i]);
+	}
+	const struct scan *sp[MAPPER_SCANS] = {&scans[0], &scans[1], &scans[2], &scans[3]};
+	double t[4][REPS];
+	struct mapper_step_result res;
+	for (int r = 0; r < REPS; r++) {
+		double t0 = now_s();
+		mapper_build_partial(&mp, sp, odom, &res);
+		double t1 = now_s();
+		mapper_localize(&mp, &res);
+		double t2 = now_s();
+		mapper_fuse(&mp, &res);
+		double t3 = now_s();
+		mapper_score(&mp, &res);
+		double t4 = now_s();
+		t[0][r] = t1 - t0;
+		t[1][r] = t2 - t1;
+		t[2][r] = t3 - t2;
+		t[3][r] = t4 - t3;
+	}
+	double med[4], total = 0;
+	for (int k = 0; k < 4; k++) {
+		qsort(t[k], REPS, sizeof(double), cmp_d);
+		med[k] = t[k][REPS / 2] * 1e3;
+		total += med[k];
+	}
+	printf("%-6s %7u %7u %6.1f %9.3f %9.3f %9.3f %9.3f %9.3f %5u %4u\n", label, target, n0,
+	       2 * half, med[0], med[1], med[2], med[3], total, res.n_cands, res.n_reachable);
+}
+
+int main(void)
+{
+	rng_seed(&rng, 1);
+	static const unsigned sizes[] = {1000, 4000, 16000, 64000};
+	printf("mapper step time by phase (median of %d, ms); 181-beam scans, ICP %s\n", REPS,
+	       "off (odometry)");
+	printf("%-6s %7s %7s %6s %9s %9s %9s %9s %9s %5s %4s\n", "dens", "target", "points",
+	       "side_m", "partial", "localize", "fuse", "score", "total", "cands", "reach");
+	for (int d = 0; d < 2; d++)
+		for (size_t i = 0; i < sizeof(sizes) / sizeof(sizes[0]); i++)
+			bench_size(d ? "dense" : "real", sizes[i], d == 1, false,
+				   MAPPER_MOTION_STRAIGHT, EXPLORE_STRAT_J);
+	printf("\nscoring by strategy / motion model at 64k points (real density)\n");
+	printf("%-6s %7s %7s %6s %9s %9s %9s %9s %9s %5s %4s\n", "", "target", "points",
+	       "side_m", "partial", "localize", "fuse", "score", "total", "cands", "reach");
+	for (int s = 0; s < EXPLORE_STRATEGIES; s++)
+		bench_size(explore_strategy_name((enum explore_strategy)s), 64000, false, false,
+			   MAPPER_MOTION_STRAIGHT, (enum explore_strategy)s);
+	bench_size("plan", 64000, false, false, MAPPER_MOTION_PLANNED, EXPLORE_STRAT_J);
+	return 0;
+}
