@@ -46,7 +46,10 @@ static int seg_cb(void *ctx, uint32_t idx, const struct pmap_point *pt)
 	struct seg_ctx *c = ctx;
 	(void)idx;
 	struct vec2 q = {pt->x, pt->y};
-	if (geom_seg_dist2(q, c->a, c->b) < c->r2) {
+	double d2 = geom_seg_dist2(q, c->a, c->b);
+	/* A point already inside the clearance at the start only blocks a move that brings
+	 * the robot closer to it: a robot that ended up near a wall may back away from it. */
+	if (d2 < c->r2 && d2 < vec2_dist2(q, c->a) - 1e-12) {
 		c->hit = true;
 		return 1;
 	}

@@ -60,7 +60,9 @@ bool reach_disc_clear(const struct pmap *map, struct vec2 p, double radius_m);
  * Can the robot move straight from a to b? Checks the target cell (free), the swept
  * disc against the map points and the corridor against the raster, in that order, and
  * returns the first failure or REACH_OK. The robot's own position is not checked for
- * clearance (see reach_disc_clear for the turn check).
+ * clearance (see reach_disc_clear for the turn check): a point already within the
+ * clearance of a blocks only a move that gets closer to it, so a robot that drifted
+ * near a wall can still back away.
  */
 enum reach_verdict reach_segment(const struct pmap *map, const struct raster *ras,
 				 const struct reach_params *p, struct vec2 a, struct vec2 b);

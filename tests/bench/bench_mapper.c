@@ -102,8 +102,8 @@ static void fill_maps(double spacing_m, double half_m)
 			double t = n ? (double)i / n : 0.0;
 			double x = segs[k].a.x + t * (segs[k].b.x - segs[k].a.x);
 			double y = segs[k].a.y + t * (segs[k].b.y - segs[k].a.y);
-			if (pmap_add(&mp.global, x + 0.01 * rng_gauss(&rng), y + 0.01 * rng_gauss(&rng),
-				     0.01) < 0)
+			if (pmap_add(&mp.global, x + 0.01 * rng_gauss(&rng),
+				     y + 0.01 * rng_gauss(&rng), 0.01) < 0)
 				return;
 		}
 	}
@@ -201,8 +201,8 @@ int main(void)
 			bench_size(d ? "dense" : "real", sizes[i], d == 1, false,
 				   MAPPER_MOTION_STRAIGHT, EXPLORE_STRAT_J);
 	printf("\nscoring by strategy / motion model at 64k points (real density)\n");
-	printf("%-6s %7s %7s %6s %9s %9s %9s %9s %9s %5s %4s\n", "", "target", "points",
-	       "side_m", "partial", "localize", "fuse", "score", "total", "cands", "reach");
+	printf("%-6s %7s %7s %6s %9s %9s %9s %9s %9s %5s %4s\n", "", "target", "points", "side_m",
+	       "partial", "localize", "fuse", "score", "total", "cands", "reach");
 	for (int s = 0; s < EXPLORE_STRATEGIES; s++)
 		bench_size(explore_strategy_name((enum explore_strategy)s), 64000, false, false,
 			   MAPPER_MOTION_STRAIGHT, (enum explore_strategy)s);

@@ -61,6 +61,23 @@ static void test_clear_kept(void **state)
 	assert_int_equal(reach_segment(&map, &ras, &p, P0, Q), REACH_PATH_BLOCKED);
 }
 
+static void test_start_near_wall(void **state)
+{
+	(void)state;
+	struct reach_params p = params();
+	setup_free();
+	for (double x = -4.0; x <= 4.0; x += 0.05)
+		pmap_add(&map, x, -0.4, 0.01); /* 0.4 m below the robot: inside the margin */
+	assert_true(reach_disc_clear(&map, P0, 0.35));
+	/* moving away from the wall is allowed, along or towards it is not */
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, (struct vec2){0.0, 3.0}), REACH_OK);
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, (struct vec2){1.0, 3.0}), REACH_OK);
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, (struct vec2){3.0, 0.1}),
+			 REACH_PATH_BLOCKED);
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, (struct vec2){3.0, -0.2}),
+			 REACH_TARGET_BLOCKED);
+}
+
 static void test_behind_wall(void **state)
 {
 	(void)state;
@@ -168,9 +185,9 @@ static void test_planner(void **state)
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
-		cmocka_unit_test(test_clear_kept), cmocka_unit_test(test_behind_wall),
-		cmocka_unit_test(test_gaps),       cmocka_unit_test(test_unknown_space),
-		cmocka_unit_test(test_planner),
+		cmocka_unit_test(test_clear_kept),      cmocka_unit_test(test_behind_wall),
+		cmocka_unit_test(test_start_near_wall), cmocka_unit_test(test_gaps),
+		cmocka_unit_test(test_unknown_space),   cmocka_unit_test(test_planner),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
