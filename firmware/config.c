@@ -11,14 +11,18 @@
 #include <string.h>
 #include <unistd.h>
 
+#include "core/explore.h"
 #include "core/geom.h"
+#include "core/mapper.h"
 #include "core/nbv_err.h"
 
 #define OFF(field) offsetof(struct nbv_config, field)
 
+/* In the order of the core's enums (test_config checks them against the core's names). */
 static const char *const strategy_names[] = {"j", "gb", "frontier", "random", NULL};
-static const char *const candgen_names[] = {"circle", "rim", NULL};
-static const char *const path_names[] = {"greedy", "planned", NULL};
+static const char *const generator_names[] = {"circle", "rim", NULL};
+static const char *const motion_names[] = {"straight", "planned", NULL};
+static const char *const nmodel_names[] = {"count", "raster", NULL};
 static const char *const unit_names[] = {"mm", "cm", NULL};
 
 /*
@@ -36,52 +40,67 @@ const struct cfg_entry cfg_table[] = {
 	 "output directory (map.txt, map.svg, run.jsonl, summary.json)", NULL},
 	{"strategy", "mission", CFG_ENUM, OFF(strategy), "j", 0, 0, "",
 	 "scoring: j (relative entropy per effort), gb, frontier, random", strategy_names},
-	{"candidates", "mission", CFG_ENUM, OFF(candidates), "circle", 0, 0, "",
-	 "candidate generator: circle (K on r_max/2) or rim (K random in r_max/4..r_max/2)",
-	 candgen_names},
-	{"n_circle", "mission", CFG_INT, OFF(n_circle), "16", 1, 64, "",
+	{"generator", "mission", CFG_ENUM, OFF(generator), "circle", 0, 0, "",
+	 "candidates: circle (K on r_max/2) or rim (K random in r_max/4..r_max/2)",
+	 generator_names},
+	{"k_circle", "mission", CFG_INT, OFF(k_circle), "16", 1, 64, "",
 	 "K, candidates of the circle generator", NULL},
-	{"n_rim", "mission", CFG_INT, OFF(n_rim), "32", 1, 64, "",
+	{"k_rim", "mission", CFG_INT, OFF(k_rim), "32", 1, 64, "",
 	 "K, candidates of the rim generator", NULL},
-	{"path", "mission", CFG_ENUM, OFF(path), "greedy", 0, 0, "",
-	 "motion model: greedy (rotate + one straight move) or planned (raster path)", path_names},
+	{"motion", "mission", CFG_ENUM, OFF(motion), "straight", 0, 0, "",
+	 "motion model: straight (rotate, one straight move) or planned (raster path)",
+	 motion_names},
 	{"r_max_m", "mission", CFG_DOUBLE, OFF(r_max_m), "8.0", 0.5, 81.83, "m",
 	 "range cap of the mission (beams beyond are invalid)", NULL},
-	{"sigma_m", "mission", CFG_DOUBLE, OFF(sigma_m), "0.01", 1e-4, 1.0, "m",
+	{"sigma_m", "mission", CFG_DOUBLE, OFF(sigma_m), "0.01", 1e-4, 0.5, "m",
 	 "sensor accuracy: sigma of a fresh point", NULL},
-	{"sigma_min_m", "mission", CFG_DOUBLE, OFF(sigma_min_m), "0.002", 1e-5, 1.0, "m",
+	{"sigma_min_m", "mission", CFG_DOUBLE, OFF(sigma_min_m), "0.002", 1e-5, 0.5, "m",
 	 "floor of a fused point's sigma", NULL},
-	{"d_fuse_m", "mission", CFG_DOUBLE, OFF(d_fuse_m), "0", 0, 10.0, "m",
+	{"d_fuse_m", "mission", CFG_DOUBLE, OFF(d_fuse_m), "0", 0, 0.99, "m",
 	 "fusion distance, 0: r_max_m/100", NULL},
-	{"icp_d_max_m", "mission", CFG_DOUBLE, OFF(icp_d_max_m), "0", 0, 100.0, "m",
-	 "ICP correspondence gate, 0: r_max_m/10", NULL},
-	{"icp_iter_max", "mission", CFG_INT, OFF(icp_iter_max), "50", 1, 1000, "",
-	 "ICP iteration cap", NULL},
-	{"map_length_m", "mission", CFG_DOUBLE, OFF(map_length_m), "100", 1.0, 1e6, "m",
-	 "P, length of the non-informative uniform density", NULL},
-	{"k_theta_radpm", "mission", CFG_DOUBLE, OFF(k_theta_radpm), "0.02", 0, 10.0, "rad/m",
-	 "growth of the rotational pose error with travel", NULL},
-	{"k_xy_mpm", "mission", CFG_DOUBLE, OFF(k_xy_mpm), "0.02", 0, 10.0, "m/m",
-	 "growth of the translational pose error with travel", NULL},
-	{"v0_theta_rad", "mission", CFG_DOUBLE, OFF(v0_theta_rad), "0", 0, 1.0, "rad",
-	 "rotational pose error before moving", NULL},
-	{"v0_xy_m", "mission", CFG_DOUBLE, OFF(v0_xy_m), "0", 0, 10.0, "m",
-	 "translational pose error before moving", NULL},
-	{"gain_min_nat", "mission", CFG_DOUBLE, OFF(gain_min_nat), "50", 0, 1e9, "nat",
-	 "stop when the best candidate's E[dH] is below this", NULL},
-	{"gb_lambda_perm", "mission", CFG_DOUBLE, OFF(gb_lambda_perm), "0.2", 0, 100.0, "1/m",
-	 "lambda of the gb strategy, A_u * exp(-lambda * L)", NULL},
-	{"robot_radius_m", "mission", CFG_DOUBLE, OFF(robot_radius_m), "0.3", 0.05, 5.0, "m",
-	 "radius of the robot disc", NULL},
-	{"safety_margin_m", "mission", CFG_DOUBLE, OFF(safety_margin_m), "0.1", 0, 2.0, "m",
-	 "clearance kept around the robot disc", NULL},
+	{"pmap_cell_m", "mission", CFG_DOUBLE, OFF(pmap_cell_m), "0.25", 0.01, 10.0, "m",
+	 "cell of the point map's spatial index", NULL},
 	{"raster_cell_m", "mission", CFG_DOUBLE, OFF(raster_cell_m), "0.1", 0.01, 1.0, "m",
 	 "cell of the free-space raster", NULL},
-	{"max_steps", "mission", CFG_INT, OFF(max_steps), "40", 1, 10000, "",
-	 "step limit (observation positions)", NULL},
+	{"noecho_free_m", "mission", CFG_DOUBLE, OFF(noecho_free_m), "81.83", 0, 81.83, "m",
+	 "beams without echo count as free up to this (capped at r_max_m), 0: dark surfaces", NULL},
+	{"icp", "mission", CFG_BOOL, OFF(icp), "true", 0, 0, "",
+	 "align scans and maps by ICP (false: trust odometry)", NULL},
+	{"map_length_p_m", "mission", CFG_DOUBLE, OFF(map_length_p_m), "100", 1.0, 1e6, "m",
+	 "P, length of the non-informative uniform density", NULL},
+	{"k_theta_radpm", "mission", CFG_DOUBLE, OFF(k_theta_radpm), "0.02", 0, 0.99, "rad/m",
+	 "growth of the rotational pose error with travel", NULL},
+	{"k_xy_mpm", "mission", CFG_DOUBLE, OFF(k_xy_mpm), "0.02", 0, 0.99, "m/m",
+	 "growth of the translational pose error with travel", NULL},
+	{"v0_theta_rad", "mission", CFG_DOUBLE, OFF(v0_theta_rad), "0", 0, 0.99, "rad",
+	 "floor of the current rotational pose error", NULL},
+	{"v0_xy_m", "mission", CFG_DOUBLE, OFF(v0_xy_m), "0", 0, 9.99, "m",
+	 "floor of the current translational pose error", NULL},
+	{"gb_lambda_perm", "mission", CFG_DOUBLE, OFF(gb_lambda_perm), "0.2", 0, 100.0, "1/m",
+	 "lambda of the gb strategy, A_u * exp(-lambda * L)", NULL},
+	{"gain_min_nats", "mission", CFG_DOUBLE, OFF(gain_min_nats), "10", -1e9, 1e9, "nat",
+	 "j: stop when the best candidate's E[dH] is below this", NULL},
+	{"gb_area_min_m2", "mission", CFG_DOUBLE, OFF(gb_area_min_m2), "1", 0, 1e6, "m^2",
+	 "gb: stop when the best unexplored visible area is below this", NULL},
+	{"view_rays", "mission", CFG_INT, OFF(view_rays), "180", 8, 4096, "",
+	 "rays of a candidate's raster view (gb, frontier, n_model raster)", NULL},
+	{"n_model", "mission", CFG_ENUM, OFF(n_model), "count", 0, 0, "",
+	 "N(q) estimate: count (paper, N_k - |A|) or raster (virtual beams)", nmodel_names},
+	{"chain_gap_m", "mission", CFG_DOUBLE, OFF(chain_gap_m), "0.3", 0.01, 10.0, "m",
+	 "neighbours farther apart break a point chain when measuring a", NULL},
+	{"robot_radius_m", "mission", CFG_DOUBLE, OFF(robot_radius_m), "0.35", 0.05, 4.99, "m",
+	 "radius of the robot disc", NULL},
+	{"margin_m", "mission", CFG_DOUBLE, OFF(margin_m), "0.1", 0, 4.99, "m",
+	 "safety margin kept around the robot disc", NULL},
+	{"free_halfwidth_m", "mission", CFG_DOUBLE, OFF(free_halfwidth_m), "0.2", 0, 4.99, "m",
+	 "half-width of the corridor along a move that must be known free", NULL},
+	{"plan_cell_m", "mission", CFG_DOUBLE, OFF(plan_cell_m), "0.2", 0.01, 1.0, "m",
+	 "planner grid cell (motion = planned), >= raster_cell_m", NULL},
+	{"step_limit", "mission", CFG_INT, OFF(step_limit), "200", 1, 100000, "",
+	 "step limit: observation positions at most", NULL},
 	{"seed", "mission", CFG_U64, OFF(seed), "1", 0, 0, "",
 	 "PRNG seed: rim candidates, random strategy, simulator noise", NULL},
-	{"snapshot_every", "mission", CFG_INT, OFF(snapshot_every), "1", 0, 10000, "steps",
+	{"snapshot_every", "mission", CFG_INT, OFF(snapshot_every), "1", 0, 100000, "steps",
 	 "rewrite map.txt and map.svg every n steps, 0: at the end only", NULL},
 	{"quiet", "mission", CFG_BOOL, OFF(quiet), "false", 0, 0, "",
 	 "no progress line per step on stderr", NULL},
@@ -775,12 +794,19 @@ int cfg_validate(const struct nbv_config *c, char *err, size_t err_len)
 		return NBV_EINVAL;
 	}
 	/* Candidates lie at r_max/4 .. r_max/2: a robot wider than that can never move. */
-	if (c->robot_radius_m + c->safety_margin_m >= c->r_max_m / 4.0) {
+	if (c->robot_radius_m + c->margin_m >= c->r_max_m / 4.0) {
 		k = blame(c, "robot_radius_m", "r_max_m");
 		origin_text(c, k, where, sizeof where);
 		errf(err, err_len,
-		     "%s: robot_radius_m + safety_margin_m = %g must be below r_max_m/4 = %g",
-		     where, c->robot_radius_m + c->safety_margin_m, c->r_max_m / 4.0);
+		     "%s: robot_radius_m + margin_m = %g must be below r_max_m/4 = %g", where,
+		     c->robot_radius_m + c->margin_m, c->r_max_m / 4.0);
+		return NBV_EINVAL;
+	}
+	if (c->plan_cell_m < c->raster_cell_m) {
+		k = blame(c, "plan_cell_m", "raster_cell_m");
+		origin_text(c, k, where, sizeof where);
+		errf(err, err_len, "%s: plan_cell_m = %g must not be below raster_cell_m = %g",
+		     where, c->plan_cell_m, c->raster_cell_m);
 		return NBV_EINVAL;
 	}
 	if (c->can_left_node == c->can_right_node) {
@@ -818,7 +844,9 @@ int cfg_validate(const struct nbv_config *c, char *err, size_t err_len)
 		     c->start);
 		return NBV_EINVAL;
 	}
-	return NBV_OK;
+	/* The table's ranges lie inside the mapper's; this catches any drift between them. */
+	struct mapper_params prm;
+	return cfg_mapper_params(c, &prm, err, err_len);
 }
 
 bool cfg_start_pose(const struct nbv_config *c, double *x_m, double *y_m, double *heading_rad)
@@ -972,7 +1000,47 @@ double cfg_d_fuse_m(const struct nbv_config *c)
 	return c->d_fuse_m > 0 ? c->d_fuse_m : c->r_max_m / 100.0;
 }
 
-double cfg_icp_d_max_m(const struct nbv_config *c)
+int cfg_mapper_params(const struct nbv_config *c, struct mapper_params *p, char *err,
+		      size_t err_len)
 {
-	return c->icp_d_max_m > 0 ? c->icp_d_max_m : c->r_max_m / 10.0;
+	if (!c || !p)
+		return NBV_EINVAL;
+	mapper_params_default(p);
+	p->r_max_m = c->r_max_m;
+	p->sigma_m = c->sigma_m;
+	p->sigma_min_m = c->sigma_min_m;
+	p->d_fuse_m = cfg_d_fuse_m(c);
+	p->pmap_cell_m = c->pmap_cell_m;
+	p->raster_cell_m = c->raster_cell_m;
+	p->noecho_free_m = fmin(c->noecho_free_m, c->r_max_m);
+	p->icp_enable = c->icp;
+	p->strategy = (enum explore_strategy)c->strategy;
+	p->generator = (enum explore_generator)c->generator;
+	p->k_circle = (uint32_t)c->k_circle;
+	p->k_rim = (uint32_t)c->k_rim;
+	p->p_m = c->map_length_p_m;
+	p->k_theta_radpm = c->k_theta_radpm;
+	p->k_xy_mpm = c->k_xy_mpm;
+	p->v0_theta_rad = c->v0_theta_rad;
+	p->v0_xy_m = c->v0_xy_m;
+	p->lambda_perm = c->gb_lambda_perm;
+	p->gain_min_nats = c->gain_min_nats;
+	p->gb_area_min_m2 = c->gb_area_min_m2;
+	p->view_rays = (uint32_t)c->view_rays;
+	p->n_model = (enum explore_nmodel)c->n_model;
+	p->chain_gap_m = c->chain_gap_m;
+	p->robot_radius_m = c->robot_radius_m;
+	p->margin_m = c->margin_m;
+	p->free_halfwidth_m = c->free_halfwidth_m;
+	p->motion = (enum mapper_motion_model)c->motion;
+	p->plan_cell_m = c->plan_cell_m;
+	p->step_limit = (uint32_t)c->step_limit;
+	p->seed = c->seed;
+	const char *bad = NULL;
+	if (mapper_params_check(p, &bad) != NBV_OK) {
+		errf(err, err_len, "configuration: the mapper rejects its parameter '%s'",
+		     bad ? bad : "?");
+		return NBV_EINVAL;
+	}
+	return NBV_OK;
 }

@@ -52,9 +52,7 @@ enum cfg_type {
 	CFG_ENUM,   /* int index into choices[] */
 };
 
-enum nbv_strategy { NBV_STRAT_J, NBV_STRAT_GB, NBV_STRAT_FRONTIER, NBV_STRAT_RANDOM };
-enum nbv_candgen { NBV_CAND_CIRCLE, NBV_CAND_RIM };
-enum nbv_pathmode { NBV_PATH_GREEDY, NBV_PATH_PLANNED };
+/* Enumerations use the core's values (core/explore.h, core/mapper.h) and names. */
 enum nbv_range_unit { NBV_UNIT_MM, NBV_UNIT_CM };
 
 /* Where a value came from, for error messages of the cross-field checks. */
@@ -69,28 +67,35 @@ struct nbv_config {
 	char world[CFG_STR_MAX]; /* simulated world: NAME or FILE */
 	char start[CFG_STR_MAX]; /* "x_m y_m heading_deg" or "" for the world's start */
 	char out[CFG_STR_MAX];   /* output directory */
-	int strategy;            /* enum nbv_strategy */
-	int candidates;          /* enum nbv_candgen */
-	long n_circle;           /* K of the circle generator */
-	long n_rim;              /* K of the rim generator */
-	int path;                /* enum nbv_pathmode */
+	int strategy;            /* enum explore_strategy */
+	int generator;           /* enum explore_generator */
+	long k_circle;           /* K of the circle generator */
+	long k_rim;              /* K of the rim generator */
+	int motion;              /* enum mapper_motion_model */
 	double r_max_m;          /* range cap of the mission */
 	double sigma_m;          /* sensor accuracy, sigma of a fresh point */
 	double sigma_min_m;      /* floor of fused sigmas */
 	double d_fuse_m;         /* fusion threshold, 0: r_max/100 */
-	double icp_d_max_m;      /* ICP correspondence gate, 0: r_max/10 */
-	long icp_iter_max;       /* ICP iteration cap */
-	double map_length_m;     /* P, the non-informative density's length */
+	double pmap_cell_m;      /* point-map index cell */
+	double raster_cell_m;    /* free-space raster cell */
+	double noecho_free_m;    /* no-echo beams are free up to this (capped at r_max) */
+	bool icp;                /* align by ICP (else odometry only) */
+	double map_length_p_m;   /* P, the non-informative density's length */
 	double k_theta_radpm;    /* pose error growth, rotational, per metre */
 	double k_xy_mpm;         /* pose error growth, translational, per metre */
-	double v0_theta_rad;     /* pose error at distance 0, rotational */
-	double v0_xy_m;          /* pose error at distance 0, translational */
-	double gain_min_nat;     /* stop when the best E[dH] is below this */
+	double v0_theta_rad;     /* floor of the current rotational pose error */
+	double v0_xy_m;          /* floor of the current translational pose error */
 	double gb_lambda_perm;   /* lambda of the gb strategy */
+	double gain_min_nats;    /* j: stop when the best E[dH] is below this */
+	double gb_area_min_m2;   /* gb: stop when the best A_u is below this */
+	long view_rays;          /* rays of a candidate's raster view */
+	int n_model;             /* enum explore_nmodel */
+	double chain_gap_m;      /* point-chain break distance when measuring a */
 	double robot_radius_m;   /* robot disc */
-	double safety_margin_m;  /* clearance around the disc */
-	double raster_cell_m;    /* free-space raster cell */
-	long max_steps;          /* step limit */
+	double margin_m;         /* clearance around the disc */
+	double free_halfwidth_m; /* half-width of the corridor that must be known free */
+	double plan_cell_m;      /* planner grid cell (motion = planned) */
+	long step_limit;         /* observation positions at most */
 	uint64_t seed;           /* PRNG seed (rim candidates, random strategy, simulator) */
 	long snapshot_every;     /* write map.txt/map.svg every n steps, 0: at the end only */
 	bool quiet;              /* no progress lines */
@@ -203,7 +208,14 @@ void cfg_print_help(FILE *fp);
 
 /* Derived values (0 in the file means "derived from r_max_m"). */
 double cfg_d_fuse_m(const struct nbv_config *c);
-double cfg_icp_d_max_m(const struct nbv_config *c);
+
+struct mapper_params;
+/*
+ * The mapper's parameters from the configuration (derived values resolved). Returns
+ * NBV_OK, or NBV_EINVAL when the mapper rejects them (then err names the key).
+ */
+int cfg_mapper_params(const struct nbv_config *c, struct mapper_params *out, char *err,
+		      size_t err_len);
 
 /* Parse the start string: true with *x, *y (m), *heading_rad when set, false if empty. */
 bool cfg_start_pose(const struct nbv_config *c, double *x_m, double *y_m, double *heading_rad);

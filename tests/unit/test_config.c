@@ -11,6 +11,8 @@
 
 #include <cmocka.h>
 
+#include "core/explore.h"
+#include "core/mapper.h"
 #include "core/nbv_err.h"
 #include "firmware/config.h"
 
@@ -34,15 +36,14 @@ static void test_defaults_valid(void **state)
 	assert_string_equal(cfg.out, "out");
 	assert_true(cfg.r_max_m == 8.0);
 	assert_true(cfg.sigma_m == 0.01);
-	assert_int_equal(cfg.n_circle, 16);
-	assert_int_equal(cfg.n_rim, 32);
-	assert_int_equal(cfg.strategy, NBV_STRAT_J);
-	assert_int_equal(cfg.candidates, NBV_CAND_CIRCLE);
-	assert_true(cfg.map_length_m == 100.0);
+	assert_int_equal(cfg.k_circle, 16);
+	assert_int_equal(cfg.k_rim, 32);
+	assert_int_equal(cfg.strategy, EXPLORE_STRAT_J);
+	assert_int_equal(cfg.generator, EXPLORE_GEN_CIRCLE);
+	assert_true(cfg.map_length_p_m == 100.0);
 	assert_true(cfg.k_theta_radpm == 0.02 && cfg.k_xy_mpm == 0.02);
 	assert_true(cfg.gb_lambda_perm == 0.2);
 	assert_true(fabs(cfg_d_fuse_m(&cfg) - 0.08) < 1e-12);
-	assert_true(fabs(cfg_icp_d_max_m(&cfg) - 0.8) < 1e-12);
 	/* every row: unique name, default inside its range, a help text */
 	for (size_t i = 0; i < cfg_table_len; i++) {
 		const struct cfg_entry *e = &cfg_table[i];
@@ -52,6 +53,50 @@ static void test_defaults_valid(void **state)
 		for (size_t j = i + 1; j < cfg_table_len; j++)
 			assert_string_not_equal(e->name, cfg_table[j].name);
 	}
+}
+
+/* The table's defaults are the mapper's, and enum names are the core's. */
+static void test_matches_core(void **state)
+{
+	(void)state;
+	struct mapper_params a, b;
+	assert_int_equal(cfg_defaults(&cfg), NBV_OK);
+	assert_int_equal(cfg_mapper_params(&cfg, &a, err, sizeof err), NBV_OK);
+	mapper_params_default(&b);
+	assert_true(a.r_max_m == b.r_max_m && a.sigma_m == b.sigma_m);
+	assert_true(a.sigma_min_m == b.sigma_min_m && fabs(a.d_fuse_m - b.d_fuse_m) < 1e-15);
+	assert_true(a.pmap_cell_m == b.pmap_cell_m && a.raster_cell_m == b.raster_cell_m);
+	assert_true(a.noecho_free_m == b.noecho_free_m && a.icp_enable == b.icp_enable);
+	assert_true(a.strategy == b.strategy && a.generator == b.generator);
+	assert_true(a.k_circle == b.k_circle && a.k_rim == b.k_rim && a.p_m == b.p_m);
+	assert_true(a.k_theta_radpm == b.k_theta_radpm && a.k_xy_mpm == b.k_xy_mpm);
+	assert_true(a.v0_theta_rad == b.v0_theta_rad && a.v0_xy_m == b.v0_xy_m);
+	assert_true(a.lambda_perm == b.lambda_perm && a.gain_min_nats == b.gain_min_nats);
+	assert_true(a.gb_area_min_m2 == b.gb_area_min_m2 && a.view_rays == b.view_rays);
+	assert_true(a.n_model == b.n_model && a.chain_gap_m == b.chain_gap_m);
+	assert_true(a.robot_radius_m == b.robot_radius_m && a.margin_m == b.margin_m);
+	assert_true(a.free_halfwidth_m == b.free_halfwidth_m && a.motion == b.motion);
+	assert_true(a.plan_cell_m == b.plan_cell_m && a.step_limit == b.step_limit);
+	assert_true(a.seed == b.seed);
+	/* each enum choice is the core's name for that value */
+	const struct cfg_entry *e = cfg_find("strategy");
+	for (int i = 0; i < EXPLORE_STRATEGIES; i++)
+		assert_string_equal(e->choices[i], explore_strategy_name((enum explore_strategy)i));
+	assert_null(e->choices[EXPLORE_STRATEGIES]);
+	e = cfg_find("generator");
+	for (int i = 0; i < 2; i++)
+		assert_string_equal(e->choices[i],
+				    explore_generator_name((enum explore_generator)i));
+	e = cfg_find("n_model");
+	for (int i = 0; i < 2; i++)
+		assert_string_equal(e->choices[i], explore_nmodel_name((enum explore_nmodel)i));
+	e = cfg_find("motion");
+	for (int i = 0; i < 2; i++)
+		assert_string_equal(e->choices[i], mapper_motion_name((enum mapper_motion_model)i));
+	/* derived values follow r_max_m */
+	assert_int_equal(parse_text("r_max_m = 4\n"), NBV_OK);
+	assert_int_equal(cfg_mapper_params(&cfg, &a, err, sizeof err), NBV_OK);
+	assert_true(fabs(a.d_fuse_m - 0.04) < 1e-15 && a.noecho_free_m == 4.0);
 }
 
 static void test_file_ok(void **state)
@@ -69,16 +114,16 @@ static void test_file_ok(void **state)
 			   "quiet = yes\n"
 			   "seed = 18446744073709551615\n"
 			   "start = 1.5 -2 90\n"
-			   "max_steps = 7"; /* no final newline */
+			   "step_limit = 7"; /* no final newline */
 	assert_int_equal(parse_text(text), NBV_OK);
 	assert_true(cfg.r_max_m == 6.5);
 	assert_true(cfg.v_max_mps == 0.3);
 	assert_true(cfg.omega_max_radps == 0.7);
-	assert_int_equal(cfg.strategy, NBV_STRAT_GB);
+	assert_int_equal(cfg.strategy, EXPLORE_STRAT_GB);
 	assert_string_equal(cfg.world, "my world.world");
 	assert_true(cfg.quiet);
 	assert_true(cfg.seed == UINT64_MAX);
-	assert_int_equal(cfg.max_steps, 7);
+	assert_int_equal(cfg.step_limit, 7);
 	double x, y, h;
 	assert_true(cfg_start_pose(&cfg, &x, &y, &h));
 	assert_true(x == 1.5 && y == -2.0 && fabs(h - M_PI / 2) < 1e-12);
@@ -107,12 +152,12 @@ static void test_file_errors(void **state)
 		{"r_max_m = 1e999\n", NBV_EPARSE, "robot.conf:1: bad number '1e999' for r_max_m"},
 		{"r_max_m = 0.2\n", NBV_EINVAL,
 		 "robot.conf:1: r_max_m = 0.2 out of range [0.5, 81.83] m"},
-		{"max_steps = 2.5\n", NBV_EPARSE,
-		 "robot.conf:1: bad number '2.5' for max_steps (an integer)"},
-		{"max_steps = 0\n", NBV_EINVAL,
-		 "robot.conf:1: max_steps = 0 out of range [1, 10000]"},
-		{"max_steps = 99999999999999999999\n", NBV_EPARSE,
-		 "robot.conf:1: bad number '99999999999999999999' for max_steps (an integer)"},
+		{"step_limit = 2.5\n", NBV_EPARSE,
+		 "robot.conf:1: bad number '2.5' for step_limit (an integer)"},
+		{"step_limit = 0\n", NBV_EINVAL,
+		 "robot.conf:1: step_limit = 0 out of range [1, 100000]"},
+		{"step_limit = 99999999999999999999\n", NBV_EPARSE,
+		 "robot.conf:1: bad number '99999999999999999999' for step_limit (an integer)"},
 		{"seed = -1\n", NBV_EPARSE, "robot.conf:1: bad number '-1' for seed (0 to 2^64-1)"},
 		{"strategy = best\n", NBV_EPARSE,
 		 "robot.conf:1: bad value 'best' for strategy (one of: j, gb, frontier, random)"},
@@ -190,7 +235,7 @@ static void test_args(void **state)
 			    "--strategy", "frontier", "--print-config", NULL};
 	assert_int_equal(args(a3, 7, &cli), NBV_OK);
 	assert_true(cfg.r_max_m == 5.0 && cfg.quiet && cli.print_config);
-	assert_int_equal(cfg.strategy, NBV_STRAT_FRONTIER);
+	assert_int_equal(cfg.strategy, EXPLORE_STRAT_FRONTIER);
 	const char *a4[] = {"explore", "--quiet", "false", "--seed", "42", NULL};
 	assert_int_equal(args(a4, 5, &cli), NBV_OK);
 	assert_true(!cfg.quiet && cfg.seed == 42);
@@ -206,7 +251,7 @@ static void test_args(void **state)
 	assert_string_equal(err, "option --sigma_m: bad number 'abc' for sigma_m");
 	const char *b4[] = {"explore", "--sigma_m", "5", NULL};
 	assert_int_equal(args(b4, 3, &cli), NBV_EINVAL);
-	assert_string_equal(err, "option --sigma_m: sigma_m = 5 out of range [0.0001, 1] m");
+	assert_string_equal(err, "option --sigma_m: sigma_m = 5 out of range [0.0001, 0.5] m");
 	const char *b5[] = {"explore", "office", NULL};
 	assert_int_equal(args(b5, 2, &cli), NBV_EPARSE);
 	assert_string_equal(err, "unexpected argument 'office' (options start with --)");
@@ -256,7 +301,7 @@ static void test_validate(void **state)
 		{{"explore", "--sigma_min_m", "0.05"},
 		 "option --sigma_min_m: sigma_min_m = 0.05 must not exceed sigma_m = 0.01"},
 		{{"explore", "--robot_radius_m", "2"},
-		 "option --robot_radius_m: robot_radius_m + safety_margin_m = 2.1 must be below "
+		 "option --robot_radius_m: robot_radius_m + margin_m = 2.1 must be below "
 		 "r_max_m/4 = 2"},
 		{{"explore", "--can_right_node", "1"},
 		 "option --can_right_node: can_left_node and can_right_node must differ (both 1)"},
@@ -287,7 +332,7 @@ static void test_print_roundtrip(void **state)
 {
 	(void)state;
 	const char *text = "r_max_m = 7.25\nsigma_m = 0.0123456789\nstrategy = random\n"
-			   "candidates = rim\nseed = 987654321987\nquiet = true\nworld = a b\n"
+			   "generator = rim\nseed = 987654321987\nquiet = true\nworld = a b\n"
 			   "start = 1 2 3\n[motion]\nmove_timeout_s = 33.3\n[lms]\nlms_unit = cm\n"
 			   "[sim]\nsim_odom_th_radpm = 0.1\n";
 	assert_int_equal(parse_text(text), NBV_OK);
@@ -338,6 +383,7 @@ int main(void)
 {
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_defaults_valid),
+		cmocka_unit_test(test_matches_core),
 		cmocka_unit_test(test_file_ok),
 		cmocka_unit_test(test_file_errors),
 		cmocka_unit_test(test_args),
