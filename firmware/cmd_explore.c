@@ -1,16 +1,22 @@
 /*
- * `nbvmap explore`: configuration, then the mission (firmware/mission.c).
+ * `nbvmap explore`: configuration, devices, the mission, the summary.
  */
+#include <stdbool.h>
 #include <stdio.h>
 
+#include "core/explore.h"
 #include "core/nbv_err.h"
 #include "firmware/cmd.h"
 #include "firmware/config.h"
+#include "firmware/devices.h"
+#include "firmware/mission.h"
 
 int cmd_explore(int argc, char **argv)
 {
-	/* Static: the configuration is a few KiB and lives for the whole run. */
+	/* Static: the configuration and the devices live for the whole run. */
 	static struct nbv_config cfg;
+	static struct nbv_devices dev;
+	static struct mission_summary sum;
 	struct cfg_cli cli;
 	char err[CFG_ERR_MAX];
 	int rc = cfg_parse_args(&cfg, &cli, argc, argv, err, sizeof err);
@@ -24,7 +30,30 @@ int cmd_explore(int argc, char **argv)
 	}
 	if (cli.print_config)
 		return cfg_print(&cfg, stdout) == NBV_OK ? NBV_EXIT_OK : NBV_EXIT_ERROR;
-	fprintf(stderr, "nbvmap explore: the mission loop is not wired yet (waiting for "
-			"core/mapper.h and sim/)\n");
-	return NBV_EXIT_ERROR;
+
+	rc = dev_open(&cfg, &dev, err, sizeof err);
+	if (rc != NBV_OK) {
+		fprintf(stderr, "nbvmap explore: %s\n", err);
+		dev_close(&dev);
+		/* The simulator fails on its configuration (world not found or malformed,
+		 * start in a wall); real devices fail as devices. */
+		bool real = cfg.lms[0] || cfg.can[0];
+		return real ? NBV_EXIT_DEVICE : rc == NBV_EIO ? NBV_EXIT_ERROR : NBV_EXIT_USAGE;
+	}
+	if (!cfg.quiet)
+		fprintf(stderr,
+			"nbvmap explore: %s, strategy %s, up to %ld steps, outputs in %s/\n",
+			dev.desc, explore_strategy_name((enum explore_strategy)cfg.strategy),
+			cfg.step_limit, cfg.out);
+	mission_install_signals();
+	int code = mission_run(&cfg, &dev, &sum);
+	/* The summary's last lines, always (also with --quiet: they say how it ended). */
+	fprintf(stderr, "nbvmap explore: %s after %u steps: %.1f m travelled, %u map points",
+		sum.end, sum.steps, sum.distance_m, sum.map_points);
+	if (sum.truth && sum.map_points > 0)
+		fprintf(stderr, ", coverage %.1f %%, map error rms %.1f mm",
+			100.0 * sum.tm.coverage, 1000.0 * sum.tm.map_err_rms_m);
+	fprintf(stderr, ", %.2f s\nnbvmap explore: %s (exit %d)\n", sum.wall_s, sum.message, code);
+	dev_close(&dev);
+	return code;
 }

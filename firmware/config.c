@@ -123,6 +123,8 @@ const struct cfg_entry cfg_table[] = {
 	 "deadline of each odometry sample; missing feedback stops the base", NULL},
 	{"scan_timeout_ms", "motion", CFG_INT, OFF(scan_timeout_ms), "2000", 10, 60000, "ms",
 	 "deadline of each scan", NULL},
+	{"scan_discard", "motion", CFG_INT, OFF(scan_discard), "0", 0, 10, "",
+	 "scans dropped after coming to rest before the one used (streaming buffers)", NULL},
 	/* [lms] */
 	{"lms", "lms", CFG_STRING, OFF(lms), "", 0, 0, "",
 	 "LMS 2xx serial device (e.g. /dev/ttyUSB0), empty: the simulator", NULL},
@@ -148,10 +150,22 @@ const struct cfg_entry cfg_table[] = {
 	{"sync_hz", "can", CFG_INT, OFF(sync_hz), "50", 1, 1000, "Hz",
 	 "SYNC rate = control cycle (the simulator steps at this rate too)", NULL},
 	/* [sim] */
-	{"sim_odom_xy_mpm", "sim", CFG_DOUBLE, OFF(sim_odom_xy_mpm), "0.01", 0, 1.0, "m/m",
-	 "simulated odometry error, translational (1 sigma per metre)", NULL},
-	{"sim_odom_th_radpm", "sim", CFG_DOUBLE, OFF(sim_odom_th_radpm), "0.01", 0, 1.0, "rad/m",
-	 "simulated odometry error, rotational (1 sigma per metre)", NULL},
+	{"sim_sigma_m", "sim", CFG_DOUBLE, OFF(sim_sigma_m), "0.01", 0, 0.5, "m",
+	 "simulated LMS range noise (1 sigma), 0: noise-free", NULL},
+	{"sim_dropout", "sim", CFG_DOUBLE, OFF(sim_dropout), "0", 0, 1.0, "",
+	 "probability that a simulated beam reports a weak return", NULL},
+	{"sim_odom_scale_dist", "sim", CFG_DOUBLE, OFF(sim_odom_scale_dist), "0.005", -0.5, 0.5, "",
+	 "simulated odometry: systematic relative distance error", NULL},
+	{"sim_odom_scale_turn", "sim", CFG_DOUBLE, OFF(sim_odom_scale_turn), "0.01", -0.5, 0.5, "",
+	 "simulated odometry: systematic relative turn error", NULL},
+	{"sim_odom_bias_radpm", "sim", CFG_DOUBLE, OFF(sim_odom_bias_radpm), "0.002", -1.0, 1.0,
+	 "rad/m", "simulated odometry: heading drift per metre driven", NULL},
+	{"sim_odom_sigma_dist", "sim", CFG_DOUBLE, OFF(sim_odom_sigma_dist), "0.01", 0, 1.0,
+	 "m/sqrt(m)", "simulated odometry: random distance error", NULL},
+	{"sim_odom_sigma_turn_rad", "sim", CFG_DOUBLE, OFF(sim_odom_sigma_turn_rad), "0.01", 0, 1.0,
+	 "rad/sqrt(rad)", "simulated odometry: random turn error per turn", NULL},
+	{"sim_odom_sigma_turn_m", "sim", CFG_DOUBLE, OFF(sim_odom_sigma_turn_m), "0.005", 0, 1.0,
+	 "rad/sqrt(m)", "simulated odometry: random turn error per metre driven", NULL},
 };
 const size_t cfg_table_len = sizeof(cfg_table) / sizeof(cfg_table[0]);
 

@@ -109,6 +109,7 @@ struct nbv_config {
 	double move_timeout_s;   /* a single move must finish within this */
 	long odom_timeout_ms;    /* odometry sample deadline per control cycle */
 	long scan_timeout_ms;    /* scan deadline */
+	long scan_discard;       /* scans dropped after coming to rest (stale buffers) */
 	/* [lms] */
 	char lms[CFG_STR_MAX]; /* scanner device, "" for the simulator */
 	long lms_baud;         /* 0 (detect), 9600, 19200, 38400, 500000 */
@@ -123,8 +124,14 @@ struct nbv_config {
 	double track_m;        /* wheel separation */
 	long sync_hz;          /* SYNC / control cycle rate */
 	/* [sim] */
-	double sim_odom_xy_mpm;   /* simulated odometry error, translational, per metre */
-	double sim_odom_th_radpm; /* simulated odometry error, rotational, per metre */
+	double sim_sigma_m;             /* simulated range noise (0: noise-free) */
+	double sim_dropout;             /* probability of a weak-return beam */
+	double sim_odom_scale_dist;     /* odometry: systematic relative distance error */
+	double sim_odom_scale_turn;     /* odometry: systematic relative turn error */
+	double sim_odom_bias_radpm;     /* odometry: heading drift per metre */
+	double sim_odom_sigma_dist;     /* odometry: random distance error, m/sqrt(m) */
+	double sim_odom_sigma_turn_rad; /* odometry: random turn error, rad/sqrt(rad) */
+	double sim_odom_sigma_turn_m;   /* odometry: random turn error, rad/sqrt(m) */
 
 	/* bookkeeping: where each table entry was last set (index = table row) */
 	uint8_t from[CFG_MAX_KEYS];  /* enum cfg_origin */

@@ -334,7 +334,7 @@ static void test_print_roundtrip(void **state)
 	const char *text = "r_max_m = 7.25\nsigma_m = 0.0123456789\nstrategy = random\n"
 			   "generator = rim\nseed = 987654321987\nquiet = true\nworld = a b\n"
 			   "start = 1 2 3\n[motion]\nmove_timeout_s = 33.3\n[lms]\nlms_unit = cm\n"
-			   "[sim]\nsim_odom_th_radpm = 0.1\n";
+			   "[sim]\nsim_odom_bias_radpm = -0.1\n";
 	assert_int_equal(parse_text(text), NBV_OK);
 	char *buf = NULL;
 	size_t len = 0;

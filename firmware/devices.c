@@ -1,0 +1,264 @@
+/* Opening the mission's devices: the simulator, or the real drivers (devices.h). */
+#include "firmware/devices.h"
+
+#include <errno.h>
+#include <limits.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "core/nbv_err.h"
+#include "sim/metrics.h"
+#include "sim/sim.h"
+#include "sim/world.h"
+
+static void errf(char *err, size_t err_len, const char *fmt, ...)
+	__attribute__((format(printf, 3, 4)));
+static void errf(char *err, size_t err_len, const char *fmt, ...)
+{
+	if (!err || !err_len)
+		return;
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(err, err_len, fmt, ap);
+	va_end(ap);
+}
+
+static bool is_file(const char *p)
+{
+	struct stat st;
+	return stat(p, &st) == 0 && S_ISREG(st.st_mode);
+}
+
+static bool ends_with(const char *s, const char *suffix)
+{
+	size_t n = strlen(s), k = strlen(suffix);
+	return n >= k && strcmp(s + n - k, suffix) == 0;
+}
+
+/* Directory of the running program (/proc/self/exe), "" if unknown. */
+static void exe_dir(char *out, size_t len)
+{
+	out[0] = '\0';
+	if (len < 2)
+		return;
+	ssize_t n = readlink("/proc/self/exe", out, len - 1);
+	if (n <= 0) {
+		out[0] = '\0';
+		return;
+	}
+	out[n] = '\0';
+	char *slash = strrchr(out, '/');
+	if (slash)
+		*slash = '\0';
+	else
+		out[0] = '\0';
+}
+
+int dev_resolve_world(const char *name, char *path, size_t path_len, char *err, size_t err_len)
+{
+	if (!name || !name[0] || !path || path_len == 0)
+		return NBV_EINVAL;
+	if (strchr(name, '/') || ends_with(name, ".world") || ends_with(name, ".yaml") ||
+	    ends_with(name, ".yml")) {
+		if (!is_file(name)) {
+			errf(err, err_len, "world file %s: %s", name,
+			     strerror(errno ? errno : ENOENT));
+			return NBV_ENOENT;
+		}
+		snprintf(path, path_len, "%s", name);
+		return NBV_OK;
+	}
+	char dirs[4][DEV_PATH_MAX];
+	size_t nd = 0;
+	const char *env = getenv("NBV_DATA_DIR");
+	if (env && env[0])
+		snprintf(dirs[nd++], DEV_PATH_MAX, "%s/worlds", env);
+	char exe[DEV_PATH_MAX];
+	exe_dir(exe, sizeof exe);
+	if (exe[0]) {
+		snprintf(dirs[nd++], DEV_PATH_MAX, "%.*s/../sim/worlds", (int)(DEV_PATH_MAX - 20),
+			 exe);
+		snprintf(dirs[nd++], DEV_PATH_MAX, "%.*s/../share/nbvmap/worlds",
+			 (int)(DEV_PATH_MAX - 30), exe);
+	}
+	snprintf(dirs[nd++], DEV_PATH_MAX, "sim/worlds");
+	static const char *const exts[] = {".world", ".yaml"};
+	for (size_t i = 0; i < nd; i++) {
+		for (size_t e = 0; e < 2; e++) {
+			char cand[DEV_PATH_MAX + 80];
+			int n = snprintf(cand, sizeof cand, "%s/%s%s", dirs[i], name, exts[e]);
+			if (n <= 0 || (size_t)n >= sizeof cand || !is_file(cand))
+				continue;
+			/* Canonical for the logs: no "build/../" in the path. */
+			char real[PATH_MAX];
+			const char *use = realpath(cand, real) ? real : cand;
+			if (strlen(use) >= path_len)
+				continue;
+			memcpy(path, use, strlen(use) + 1);
+			return NBV_OK;
+		}
+	}
+	errf(err, err_len, "no world named '%s' (looked for %s.world / %s.yaml in%s%s%s%s%s%s%s%s)",
+	     name, name, name, nd > 0 ? " " : "", nd > 0 ? dirs[0] : "", nd > 1 ? ", " : "",
+	     nd > 1 ? dirs[1] : "", nd > 2 ? ", " : "", nd > 2 ? dirs[2] : "", nd > 3 ? ", " : "",
+	     nd > 3 ? dirs[3] : "");
+	path[0] = '\0';
+	return NBV_ENOENT;
+}
+
+/*
+ * The seams for the real devices: the LMS 2xx driver (serial) and the CiA 402 base
+ * driver (CAN) are opened here from the [lms] and [can] sections. They return
+ * NBV_EUNSUP until those drivers are wired in.
+ */
+static int open_lms(const struct nbv_config *c, struct scanner *out, char *err, size_t err_len)
+{
+	(void)out;
+	errf(err, err_len, "lms = %s: the LMS 2xx driver is not wired into nbvmap explore yet",
+	     c->lms);
+	return NBV_EUNSUP;
+}
+
+static int open_can_base(const struct nbv_config *c, struct base *out, char *err, size_t err_len)
+{
+	(void)out;
+	errf(err, err_len, "can = %s: the CAN base driver is not wired into nbvmap explore yet",
+	     c->can);
+	return NBV_EUNSUP;
+}
+
+static int open_sim(const struct nbv_config *c, struct nbv_devices *d, char *err, size_t err_len)
+{
+	char diag_text[512];
+	int rc = dev_resolve_world(c->world, d->world_path, sizeof d->world_path, err, err_len);
+	if (rc != NBV_OK)
+		return rc;
+	struct sim_diag diag;
+	memset(&diag, 0, sizeof diag);
+	rc = sim_world_load(d->world_path, &d->world, &diag);
+	if (rc != NBV_OK) {
+		errf(err, err_len, "world %s: %s", d->world_path,
+		     sim_diag_format(&diag, diag_text, sizeof diag_text));
+		return rc == NBV_EIO ? NBV_EIO : rc;
+	}
+	struct sim_config sc;
+	sim_config_default(&sc);
+	sc.seed = c->seed;
+	sc.lms.fov_deg = (unsigned)c->lms_fov_deg;
+	sc.lms.res_deg = c->lms_res_deg;
+	sc.lms.unit_cm = c->lms_unit == NBV_UNIT_CM;
+	sc.lms.sigma_m = c->sim_sigma_m;
+	sc.lms.noise_free = c->sim_sigma_m == 0.0;
+	sc.lms.r_max_m = c->r_max_m;
+	sc.lms.dropout_prob = c->sim_dropout;
+	sc.base.dt_s = 1.0 / (double)c->sync_hz;
+	/* The simulated robot can do what the motion limits ask (its own clipping then
+	 * never hides a controller that exceeds them: the controller is tested for that). */
+	sc.base.v_max_mps = c->v_max_mps;
+	sc.base.omega_max_radps = c->omega_max_radps;
+	sc.base.a_max_mps2 = c->acc_max_mps2;
+	sc.base.alpha_max_radps2 = c->alpha_max_radps2;
+	sc.base.wheel_radius_m = c->wheel_radius_m;
+	sc.base.track_m = c->track_m;
+	sc.base.robot_radius_m = c->robot_radius_m;
+	sc.base.scale_dist = c->sim_odom_scale_dist;
+	sc.base.scale_turn = c->sim_odom_scale_turn;
+	sc.base.bias_turn_rad_per_m = c->sim_odom_bias_radpm;
+	sc.base.sigma_dist_m_per_m = c->sim_odom_sigma_dist;
+	sc.base.sigma_turn_rad_per_rad = c->sim_odom_sigma_turn_rad;
+	sc.base.sigma_turn_rad_per_m = c->sim_odom_sigma_turn_m;
+	double x, y, h;
+	if (cfg_start_pose(c, &x, &y, &h)) {
+		sc.use_start = true;
+		sc.start = pose_make(x, y, h);
+	}
+	rc = sim_create(d->world, &sc, &d->sim);
+	if (rc != NBV_OK) {
+		errf(err, err_len, "simulator on %s: %s%s", d->world_path, nbv_strerror(rc),
+		     rc == NBV_EINVAL ? " (is the start pose inside a wall?)" : "");
+		return rc;
+	}
+	d->scanner = sim_scanner(d->sim);
+	d->base = sim_base(d->sim);
+	d->simulated = true;
+	snprintf(d->desc, sizeof d->desc, "simulator, world %.60s (%.160s)", d->world->name,
+		 d->world_path);
+	return NBV_OK;
+}
+
+int dev_open(const struct nbv_config *c, struct nbv_devices *d, char *err, size_t err_len)
+{
+	if (!c || !d)
+		return NBV_EINVAL;
+	memset(d, 0, sizeof *d);
+	if (!c->lms[0] && !c->can[0])
+		return open_sim(c, d, err, err_len);
+	int rc = open_lms(c, &d->scanner, err, err_len);
+	if (rc == NBV_OK)
+		rc = open_can_base(c, &d->base, err, err_len);
+	if (rc == NBV_OK)
+		snprintf(d->desc, sizeof d->desc, "robot: LMS on %.100s, base on %.100s", c->lms,
+			 c->can);
+	return rc;
+}
+
+void dev_close(struct nbv_devices *d)
+{
+	if (!d)
+		return;
+	if (d->sim)
+		sim_destroy(d->sim);
+	if (d->world)
+		sim_world_free(d->world);
+	memset(d, 0, sizeof *d);
+}
+
+bool dev_truth_pose(const struct nbv_devices *d, struct pose2 *out)
+{
+	if (!d || !d->sim)
+		return false;
+	if (out)
+		*out = sim_true_pose(d->sim);
+	return true;
+}
+
+int dev_truth_metrics(const struct nbv_devices *d, const struct pmap *map,
+		      struct dev_truth_metrics *out)
+{
+	if (!d || !d->sim || !out)
+		return NBV_EUNSUP;
+	memset(out, 0, sizeof *out);
+	const struct sim_coverage *cov = sim_coverage(d->sim);
+	out->coverage = sim_coverage_fraction(d->sim);
+	out->reachable_area_m2 = cov ? sim_cov_area_m2(cov) : 0.0;
+	out->collisions = sim_collisions(d->sim);
+	out->scans = sim_scans_taken(d->sim);
+	if (!map)
+		return NBV_OK;
+	struct sim_map_error me;
+	if (sim_map_error_pmap(d->world, map, &me) == NBV_OK) {
+		out->map_err_mean_m = me.mean_m;
+		out->map_err_rms_m = me.rms_m;
+		out->map_err_max_m = me.max_m;
+	}
+	struct sim_completeness sc;
+	if (sim_completeness_pmap(d->world, cov, map, SIM_COMPLETENESS_TOL_M, &sc) == NBV_OK)
+		out->completeness = sc.fraction;
+	return NBV_OK;
+}
+
+size_t dev_truth_walls(const struct nbv_devices *d, struct vec2 *a, struct vec2 *b, size_t cap)
+{
+	if (!d || !d->world || !a || !b)
+		return 0;
+	size_t n = d->world->n_seg < cap ? d->world->n_seg : cap;
+	for (size_t i = 0; i < n; i++) {
+		a[i] = d->world->seg[i].a;
+		b[i] = d->world->seg[i].b;
+	}
+	return n;
+}

@@ -1,0 +1,797 @@
+/* The mission loop (see mission.h). */
+#include "firmware/mission.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+
+#include "core/explore.h"
+#include "core/mapper.h"
+#include "core/nbv_err.h"
+#include "core/reach.h"
+#include "firmware/atomic.h"
+#include "firmware/cmd.h"
+#include "firmware/jsonw.h"
+#include "firmware/motion.h"
+#include "firmware/outputs.h"
+
+static volatile sig_atomic_t stop_flag;
+
+volatile sig_atomic_t *mission_stop_flag(void)
+{
+	return &stop_flag;
+}
+
+static void on_signal(int sig)
+{
+	(void)sig;
+	stop_flag = 1;
+}
+
+void mission_install_signals(void)
+{
+	struct sigaction sa;
+	memset(&sa, 0, sizeof sa);
+	sa.sa_handler = on_signal;
+	sigemptyset(&sa.sa_mask);
+	sigaction(SIGINT, &sa, NULL);
+	sigaction(SIGTERM, &sa, NULL);
+}
+
+/* Wall-clock phase timings of one step (ms). */
+struct step_times {
+	double scans_ms, partial_ms, localize_ms, fuse_ms, score_ms, move_ms, output_ms;
+};
+
+/* Everything the loop shares; one static instance (mission.h: one mission a process). */
+struct mission {
+	const struct nbv_config *cfg;
+	struct nbv_devices *dev;
+	struct mission_summary *sum;
+	struct motion_limits lim;
+	char path_txt[ATOMIC_PATH_MAX], path_svg[ATOMIC_PATH_MAX];
+	char path_jsonl[ATOMIC_PATH_MAX], path_summary[ATOMIC_PATH_MAX];
+	struct pose2 odom[MAPPER_SCANS];
+	struct pose2 truth_at_scan; /* true pose at the last scan of the step */
+	bool have_truth;
+	double t_first_s, t_last_s; /* base clock */
+	bool have_t;
+	double wall0_s;
+	struct mapper_step_result res; /* the last step's */
+	bool have_res;
+	size_t n_est, n_true, n_obs, n_walls;
+};
+
+static struct mission M;
+static struct mapper mp;
+static struct scan scans[MAPPER_SCANS];
+static struct atomic_file af;
+static struct linelog runlog;
+static char rec[MISSION_RECORD_MAX];
+static struct vec2 est_path[MISSION_PATH_CAP], true_path[MISSION_PATH_CAP];
+static struct vec2 obs_pos[MISSION_PATH_CAP];
+static struct vec2 wall_a[MISSION_WALLS_CAP], wall_b[MISSION_WALLS_CAP];
+static struct out_cand ocand[EXPLORE_MAX_CANDS];
+static struct out_scene scene;
+
+static double now_s(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static void push(struct vec2 *arr, size_t *n, struct vec2 p)
+{
+	if (*n < MISSION_PATH_CAP)
+		arr[(*n)++] = p;
+}
+
+/* mkdir -p: every component of dir (bounded by its length). */
+static int make_dirs(const char *dir)
+{
+	char buf[ATOMIC_PATH_MAX];
+	size_t n = strlen(dir);
+	if (n == 0 || n >= sizeof buf)
+		return NBV_EINVAL;
+	memcpy(buf, dir, n + 1);
+	for (size_t i = 1; i <= n; i++) {
+		if (buf[i] != '/' && buf[i] != '\0')
+			continue;
+		char saved = buf[i];
+		buf[i] = '\0';
+		if (mkdir(buf, 0755) != 0 && errno != EEXIST)
+			return NBV_EIO;
+		buf[i] = saved;
+	}
+	struct stat st;
+	return stat(dir, &st) == 0 && S_ISDIR(st.st_mode) ? NBV_OK : NBV_EIO;
+}
+
+/* Bounded copy that always terminates (messages may be cut, never overrun). */
+static void copy_text(char *dst, size_t cap, const char *src)
+{
+	size_t n = strlen(src);
+	if (n >= cap)
+		n = cap - 1;
+	memcpy(dst, src, n);
+	dst[n] = '\0';
+}
+
+static void set_end(const char *end, int status, int exit_code, const char *msg)
+{
+	struct mission_summary *s = M.sum;
+	copy_text(s->end, sizeof s->end, end);
+	s->status = status;
+	s->exit_code = exit_code;
+	copy_text(s->message, sizeof s->message, msg);
+}
+
+static void note_odom(const struct motion_stats *st)
+{
+	if (st->cycles == 0)
+		return;
+	if (!M.have_t) {
+		M.t_first_s = st->t_start_s;
+		M.have_t = true;
+	}
+	M.t_last_s = st->t_end_s;
+	M.sum->distance_m += st->path_m;
+	M.sum->turned_rad += st->turned_rad;
+}
+
+static void note_truth(void)
+{
+	struct pose2 t;
+	if (dev_truth_pose(M.dev, &t)) {
+		M.truth_at_scan = t;
+		M.have_truth = true;
+		push(true_path, &M.n_true, (struct vec2){t.x, t.y});
+	}
+}
+
+/* A device error as the summary reports it. */
+static void device_failure(const char *what, int rc, const char *detail)
+{
+	char msg[256];
+	snprintf(msg, sizeof msg, "%s: %s%s%s", what, nbv_strerror(rc),
+		 detail && detail[0] ? ": " : "", detail ? detail : "");
+	if (rc == NBV_ESAFETY)
+		set_end(stop_flag ? "interrupted" : "safety_stop", rc, NBV_EXIT_SAFETY, msg);
+	else
+		set_end("device_failure", rc, NBV_EXIT_DEVICE, msg);
+}
+
+/* Restrict a scan to the mission's range cap (a driver reports its device range). */
+static void cap_scan(struct scan *s, double r_max_m)
+{
+	if (s->r_max_m > r_max_m || s->r_max_m <= 0)
+		s->r_max_m = r_max_m;
+	for (unsigned i = 0; i < s->n_beams && i < SCAN_MAX_BEAMS; i++)
+		if (s->status[i] == SCAN_BEAM_OK && s->range_m[i] > s->r_max_m)
+			s->status[i] = SCAN_BEAM_OUT_OF_RANGE;
+}
+
+/* Four scans 90 degrees apart, rotating in place (counter-clockwise) between them. */
+static int take_scans(void)
+{
+	const struct base *b = &M.dev->base;
+	for (unsigned i = 0; i < MAPPER_SCANS; i++) {
+		struct motion_stats st;
+		int rc = i == 0 ? motion_halt(b, &M.lim, &st)
+				: motion_rotate_by(b, &M.lim, GEOM_PI / 2.0, &st);
+		note_odom(&st);
+		if (rc != NBV_OK) {
+			device_failure(i == 0 ? "stopping before the scans"
+					      : "turning between scans",
+				       rc, base_last_error(b));
+			return rc;
+		}
+		M.odom[i] = st.last.pose;
+		for (long d = 0; d <= M.cfg->scan_discard; d++) {
+			rc = scanner_read(&M.dev->scanner, &scans[i],
+					  (uint32_t)M.cfg->scan_timeout_ms);
+			if (rc != NBV_OK) {
+				if (base_quick_stop(b) != NBV_OK)
+					(void)base_set_velocity(b, 0, 0);
+				device_failure("reading a scan", rc,
+					       scanner_last_error(&M.dev->scanner));
+				return rc;
+			}
+		}
+		cap_scan(&scans[i], M.cfg->r_max_m);
+	}
+	note_truth();
+	return NBV_OK;
+}
+
+static void pose_json(struct jsonw *w, const char *key, struct pose2 p)
+{
+	jw_obj(w, key);
+	jw_fixed(w, "x", p.x, 4);
+	jw_fixed(w, "y", p.y, 4);
+	jw_fixed(w, "theta", p.theta, 5);
+	jw_end(w);
+}
+
+static void match_json(struct jsonw *w, const char *key, const struct mapper_match *m)
+{
+	jw_obj(w, key);
+	jw_bool(w, "ran", m->ran);
+	jw_bool(w, "ok", m->ok);
+	jw_int(w, "iterations", m->iterations);
+	jw_int(w, "pairs", m->pairs);
+	jw_num(w, "residual_m", m->residual_m);
+	pose_json(w, "guess", m->guess);
+	pose_json(w, "result", m->result);
+	jw_arr(w, "cov");
+	jw_num(w, NULL, m->cov_xx);
+	jw_num(w, NULL, m->cov_yy);
+	jw_num(w, NULL, m->cov_tt);
+	jw_end(w);
+	jw_end(w);
+}
+
+static void cand_json(struct jsonw *w, const struct explore_cand *c, int i, bool chosen)
+{
+	jw_obj(w, NULL);
+	jw_int(w, "i", i);
+	jw_fixed(w, "x", c->q.x, 3);
+	jw_fixed(w, "y", c->q.y, 3);
+	jw_bool(w, "reachable", c->reachable);
+	jw_bool(w, "eligible", c->eligible);
+	jw_bool(w, "chosen", chosen);
+	jw_str(w, "verdict", reach_verdict_name(c->verdict));
+	jw_int(w, "legs", c->n_legs);
+	jw_num(w, "C_m", c->c_m);
+	jw_num(w, "d_m", c->d_m);
+	jw_int(w, "A", c->n_a);
+	jw_num(w, "N", c->n_new);
+	jw_num(w, "sigma_unc_m", c->sigma_unc_m);
+	jw_num(w, "s_m", c->s_m);
+	jw_num(w, "h_nats", c->h_nats);
+	jw_num(w, "gain_new_nats", c->gain_new_nats);
+	jw_num(w, "gain_seen_nats", c->gain_seen_nats);
+	jw_num(w, "EdH_nats", c->gain_nats);
+	jw_num(w, "a_m", c->a_m);
+	jw_num(w, "J", c->j);
+	if (c->viewed) {
+		jw_num(w, "unknown_m2", c->unknown_m2);
+		jw_int(w, "rays_unknown", c->rays_unknown);
+		jw_int(w, "rays_frontier", c->rays_frontier);
+	}
+	jw_num(w, "score", c->score);
+	jw_end(w);
+}
+
+static int append_record(struct jsonw *w)
+{
+	long n = jw_finish(w);
+	if (n < 0 || (size_t)n + 2 > sizeof rec)
+		return n < 0 ? (int)n : NBV_EFULL;
+	rec[n] = '\n';
+	return linelog_append(&runlog, rec, (size_t)n + 1);
+}
+
+/* The step's record: poses, alignments, every candidate, the plan, the move, timings. */
+static int record_step(const struct mapper_step_result *r, const struct step_times *tm, int move_rc,
+		       const struct motion_stats *mv, bool moved)
+{
+	struct jsonw w;
+	jw_init(&w, rec, sizeof rec - 1);
+	jw_obj(&w, NULL);
+	jw_str(&w, "type", "step");
+	jw_int(&w, "step", r->step);
+	jw_num(&w, "t_s", M.t_last_s - M.t_first_s);
+	jw_num(&w, "wall_s", now_s() - M.wall0_s);
+	jw_int(&w, "status", r->status);
+	pose_json(&w, "odom", M.odom[MAPPER_SCANS - 1]);
+	pose_json(&w, "pose", r->pose);
+	if (M.have_truth) {
+		pose_json(&w, "true_pose", M.truth_at_scan);
+		jw_num(&w, "pose_err_m",
+		       hypot(r->pose.x - M.truth_at_scan.x, r->pose.y - M.truth_at_scan.y));
+		jw_num(&w, "pose_err_rad",
+		       fabs(geom_angle_diff(r->pose.theta, M.truth_at_scan.theta)));
+	} else {
+		jw_null(&w, "true_pose");
+	}
+	jw_arr(&w, "partial");
+	for (unsigned i = 0; i < MAPPER_SCANS - 1; i++)
+		match_json(&w, NULL, &r->partial[i]);
+	jw_end(&w);
+	jw_int(&w, "partial_points", r->partial_points);
+	jw_num(&w, "a_m", r->a_m);
+	match_json(&w, "global", &r->global);
+	jw_int(&w, "fused", r->fused);
+	jw_int(&w, "added", r->added);
+	jw_int(&w, "map_points", r->map_points);
+	jw_num(&w, "free_area_m2", r->free_area_m2);
+	if (M.dev->simulated) {
+		struct dev_truth_metrics t;
+		if (dev_truth_metrics(M.dev, NULL, &t) == NBV_OK)
+			jw_num(&w, "coverage", t.coverage);
+	}
+	jw_int(&w, "n_cands", r->n_cands);
+	jw_int(&w, "n_reachable", r->n_reachable);
+	jw_int(&w, "n_eligible", r->n_eligible);
+	jw_arr(&w, "candidates");
+	for (uint32_t i = 0; i < r->n_cands && r->cands; i++)
+		cand_json(&w, &r->cands[i], (int)i, (int)i == r->selected);
+	jw_end(&w);
+	if (r->selected >= 0)
+		jw_int(&w, "selected", r->selected);
+	else
+		jw_null(&w, "selected");
+	jw_str(&w, "end", explore_end_name(r->end));
+	jw_obj(&w, "plan");
+	jw_num(&w, "length_m", r->motion.length_m);
+	jw_arr(&w, "legs");
+	for (unsigned i = 0; i < r->motion.n_legs && i < REACH_MAX_LEGS; i++) {
+		const struct mapper_leg *l = &r->motion.legs[i];
+		jw_obj(&w, NULL);
+		jw_fixed(&w, "turn_rad", l->turn_rad, 5);
+		jw_fixed(&w, "dist_m", l->dist_m, 4);
+		jw_fixed(&w, "x", l->to.x, 4);
+		jw_fixed(&w, "y", l->to.y, 4);
+		jw_end(&w);
+	}
+	jw_end(&w);
+	jw_end(&w);
+	if (moved) {
+		jw_obj(&w, "move");
+		jw_str(&w, "status", nbv_strerror(move_rc));
+		jw_num(&w, "path_m", mv->path_m);
+		jw_num(&w, "turned_rad", mv->turned_rad);
+		jw_num(&w, "duration_s", mv->t_end_s - mv->t_start_s);
+		jw_int(&w, "cycles", mv->cycles);
+		pose_json(&w, "odom_end", mv->last.pose);
+		struct pose2 t;
+		if (dev_truth_pose(M.dev, &t))
+			pose_json(&w, "true_end", t);
+		jw_end(&w);
+	} else {
+		jw_null(&w, "move");
+	}
+	jw_obj(&w, "times_ms");
+	jw_fixed(&w, "scans", tm->scans_ms, 3);
+	jw_fixed(&w, "partial", tm->partial_ms, 3);
+	jw_fixed(&w, "localize", tm->localize_ms, 3);
+	jw_fixed(&w, "fuse", tm->fuse_ms, 3);
+	jw_fixed(&w, "score", tm->score_ms, 3);
+	jw_fixed(&w, "move", tm->move_ms, 3);
+	jw_end(&w);
+	jw_end(&w);
+	return append_record(&w);
+}
+
+static int record_start(void)
+{
+	struct jsonw w;
+	jw_init(&w, rec, sizeof rec - 1);
+	jw_obj(&w, NULL);
+	jw_str(&w, "type", "start");
+	jw_str(&w, "devices", M.dev->desc);
+	jw_bool(&w, "simulated", M.dev->simulated);
+	struct scanner_info si;
+	if (scanner_info(&M.dev->scanner, &si) == NBV_OK) {
+		jw_obj(&w, "scanner");
+		jw_str(&w, "model", si.model);
+		jw_int(&w, "fov_deg", si.fov_deg);
+		jw_num(&w, "res_deg", si.res_deg);
+		jw_int(&w, "n_beams", si.n_beams);
+		jw_num(&w, "unit_m", si.unit_m);
+		jw_num(&w, "r_max_m", si.r_max_m);
+		jw_end(&w);
+	}
+	jw_obj(&w, "config");
+	for (size_t i = 0; i < cfg_table_len; i++) {
+		char val[CFG_STR_MAX];
+		cfg_format_value(M.cfg, &cfg_table[i], val, sizeof val);
+		jw_str(&w, cfg_table[i].name, val);
+	}
+	jw_end(&w);
+	jw_end(&w);
+	return append_record(&w);
+}
+
+static void build_scene(void)
+{
+	const struct mapper_step_result *r = M.have_res ? &M.res : NULL;
+	memset(&scene, 0, sizeof scene);
+	scene.map = &mp.global;
+	scene.wall_a = wall_a;
+	scene.wall_b = wall_b;
+	scene.n_walls = M.n_walls;
+	scene.path = est_path;
+	scene.n_path = M.n_est;
+	scene.true_path = true_path;
+	scene.n_true_path = M.n_true;
+	scene.obs = obs_pos;
+	scene.n_obs = M.n_obs;
+	scene.robot = mp.pose;
+	scene.robot_radius_m = M.cfg->robot_radius_m;
+	size_t nc = 0;
+	for (uint32_t i = 0; r && r->cands && i < r->n_cands && i < EXPLORE_MAX_CANDS; i++) {
+		const struct explore_cand *c = &r->cands[i];
+		ocand[nc] = (struct out_cand){
+			c->q,         c->reachable, (int)i == r->selected,
+			c->n_a,       c->n_new,     c->c_m,
+			c->gain_nats, c->j,         reach_verdict_name(c->verdict)};
+		nc++;
+	}
+	scene.cands = ocand;
+	scene.n_cands = nc;
+	const struct nbv_config *c = M.cfg;
+	const struct mission_summary *s = M.sum;
+	size_t k = 0;
+	snprintf(scene.legend[k++], OUT_LEGEND_CHARS,
+		 "nbvmap: %.60s; strategy %s, %s candidates, %s",
+		 M.dev->simulated ? M.dev->world_path : M.dev->desc,
+		 explore_strategy_name((enum explore_strategy)c->strategy),
+		 explore_generator_name((enum explore_generator)c->generator),
+		 mapper_motion_name((enum mapper_motion_model)c->motion));
+	snprintf(scene.legend[k++], OUT_LEGEND_CHARS,
+		 "%u positions, %u map points, %.1f m travelled, known free %.1f m2", s->steps,
+		 (unsigned)mp.global.n, s->distance_m, r ? r->free_area_m2 : 0.0);
+	if (M.dev->simulated) {
+		struct dev_truth_metrics t;
+		if (dev_truth_metrics(M.dev, &mp.global, &t) == NBV_OK)
+			snprintf(scene.legend[k++], OUT_LEGEND_CHARS,
+				 "coverage %.1f %%, map error mean %.1f mm rms %.1f mm, "
+				 "completeness "
+				 "%.1f %%",
+				 100.0 * t.coverage, 1000.0 * t.map_err_mean_m,
+				 1000.0 * t.map_err_rms_m, 100.0 * t.completeness);
+	}
+	if (r && r->selected >= 0 && r->cands) {
+		const struct explore_cand *sc = &r->cands[r->selected];
+		snprintf(scene.legend[k++], OUT_LEGEND_CHARS,
+			 "step %u: %u/%u reachable, chose #%d: J %.1f, E[dH] %.0f nats, C %.2f m",
+			 r->step + 1, r->n_reachable, r->n_cands, r->selected, sc->j, sc->gain_nats,
+			 sc->c_m);
+	} else if (r) {
+		snprintf(scene.legend[k++], OUT_LEGEND_CHARS, "step %u: %u/%u reachable; ended: %s",
+			 r->step + 1, r->n_reachable, r->n_cands,
+			 s->end[0] ? s->end : explore_end_name(r->end));
+	}
+	scene.n_legend = k;
+}
+
+static int write_snapshot(uint32_t step)
+{
+	int rc = out_map_txt(&af, M.path_txt, &mp.global, M.cfg, step);
+	if (rc != NBV_OK)
+		return rc;
+	build_scene();
+	return out_svg(&af, M.path_svg, &scene);
+}
+
+static void progress(const struct mapper_step_result *r)
+{
+	if (M.cfg->quiet)
+		return;
+	char cov[32] = "";
+	struct dev_truth_metrics t;
+	if (M.dev->simulated && dev_truth_metrics(M.dev, NULL, &t) == NBV_OK)
+		snprintf(cov, sizeof cov, ", cov %.1f%%", 100.0 * t.coverage);
+	char go[96];
+	if (r->selected >= 0 && r->cands)
+		snprintf(go, sizeof go, "-> #%d J %.1f (C %.2f m)", r->selected,
+			 r->cands[r->selected].j, r->cands[r->selected].c_m);
+	else
+		snprintf(go, sizeof go, "end: %s", explore_end_name(r->end));
+	fprintf(stderr, "step %u/%ld: %u pts, free %.1f m2%s, %u/%u reachable, %s, %.2f s\n",
+		r->step + 1, M.cfg->step_limit, r->map_points, r->free_area_m2, cov, r->n_reachable,
+		r->n_cands, go, now_s() - M.wall0_s);
+}
+
+static int output_paths(const char *dir)
+{
+	struct {
+		char *dst;
+		const char *name;
+	} files[] = {{M.path_txt, "map.txt"},
+		     {M.path_svg, "map.svg"},
+		     {M.path_jsonl, "run.jsonl"},
+		     {M.path_summary, "summary.json"}};
+	for (size_t i = 0; i < sizeof files / sizeof files[0]; i++) {
+		int n = snprintf(files[i].dst, ATOMIC_PATH_MAX, "%s/%s", dir, files[i].name);
+		if (n < 0 || (size_t)n >= ATOMIC_PATH_MAX)
+			return NBV_EINVAL;
+	}
+	return NBV_OK;
+}
+
+/* The loop proper; returns when the mission ends for any reason (summary set). */
+static void loop(void)
+{
+	const struct nbv_config *c = M.cfg;
+	for (long k = 0; k < c->step_limit; k++) {
+		if (stop_flag) {
+			set_end("interrupted", NBV_ESAFETY, NBV_EXIT_SAFETY,
+				"interrupted by a signal: base stopped");
+			return;
+		}
+		struct step_times tm;
+		memset(&tm, 0, sizeof tm);
+		double t = now_s();
+		if (take_scans() != NBV_OK)
+			return;
+		tm.scans_ms = 1e3 * (now_s() - t);
+
+		struct mapper_step_result *r = &M.res;
+		memset(r, 0, sizeof *r);
+		const struct scan *const sp[MAPPER_SCANS] = {&scans[0], &scans[1], &scans[2],
+							     &scans[3]};
+		int rc;
+		t = now_s();
+		rc = mapper_build_partial(&mp, sp, M.odom, r);
+		tm.partial_ms = 1e3 * (now_s() - t);
+		if (rc == NBV_OK) {
+			t = now_s();
+			rc = mapper_localize(&mp, r);
+			tm.localize_ms = 1e3 * (now_s() - t);
+		}
+		if (rc == NBV_OK) {
+			t = now_s();
+			rc = mapper_fuse(&mp, r);
+			tm.fuse_ms = 1e3 * (now_s() - t);
+		}
+		if (rc == NBV_OK) {
+			t = now_s();
+			rc = mapper_score(&mp, r);
+			tm.score_ms = 1e3 * (now_s() - t);
+		}
+		r->status = rc;
+		if (rc != NBV_OK && r->end == EXPLORE_END_NONE)
+			r->end = rc == NBV_EFULL ? EXPLORE_END_MAP_FULL : EXPLORE_END_ERROR;
+		if (rc != NBV_OK)
+			r->selected = -1;
+		M.have_res = true;
+		M.sum->steps = r->step + 1;
+		M.sum->map_points = mp.global.n;
+		M.sum->free_area_m2 = r->free_area_m2;
+		push(obs_pos, &M.n_obs, (struct vec2){r->pose.x, r->pose.y});
+		push(est_path, &M.n_est, (struct vec2){r->pose.x, r->pose.y});
+		progress(r);
+
+		struct motion_stats mv;
+		memset(&mv, 0, sizeof mv);
+		int move_rc = NBV_OK;
+		bool moved = false;
+		if (r->selected >= 0 && r->motion.n_legs > 0) {
+			struct vec2 pts[REACH_MAX_LEGS];
+			for (unsigned i = 0; i < r->motion.n_legs && i < REACH_MAX_LEGS; i++) {
+				pts[i] = r->motion.legs[i].to_odom;
+				push(est_path, &M.n_est, r->motion.legs[i].to);
+			}
+			t = now_s();
+			move_rc = motion_follow(&M.dev->base, &M.lim, pts, r->motion.n_legs, &mv);
+			tm.move_ms = 1e3 * (now_s() - t);
+			note_odom(&mv);
+			moved = true;
+			struct pose2 tp;
+			if (dev_truth_pose(M.dev, &tp))
+				push(true_path, &M.n_true, (struct vec2){tp.x, tp.y});
+		}
+		rc = record_step(r, &tm, move_rc, &mv, moved);
+		if (rc != NBV_OK) {
+			(void)base_quick_stop(&M.dev->base);
+			char msg[256];
+			snprintf(msg, sizeof msg, "%.160s: cannot append: %s", M.path_jsonl,
+				 strerror(runlog.sys_errno));
+			set_end("error", rc, NBV_EXIT_ERROR, msg);
+			return;
+		}
+		if (move_rc != NBV_OK) {
+			device_failure("driving to the next position", move_rc,
+				       base_last_error(&M.dev->base));
+			return;
+		}
+		if (r->selected < 0) {
+			const char *end = explore_end_name(r->end);
+			if (r->end == EXPLORE_END_ERROR) {
+				char msg[128];
+				snprintf(msg, sizeof msg, "mapper step failed: %s",
+					 nbv_strerror(r->status));
+				set_end("error", r->status, NBV_EXIT_ERROR, msg);
+			} else {
+				char msg[128];
+				snprintf(msg, sizeof msg, "mission complete: %s", end);
+				set_end(end, r->status, NBV_EXIT_OK, msg);
+			}
+			return;
+		}
+		if (c->snapshot_every > 0 && (k + 1) % c->snapshot_every == 0) {
+			rc = write_snapshot(r->step + 1);
+			if (rc != NBV_OK) {
+				(void)base_quick_stop(&M.dev->base);
+				set_end("error", rc, NBV_EXIT_ERROR,
+					"cannot write map.txt / map.svg");
+				return;
+			}
+		}
+	}
+	set_end("step_limit", NBV_OK, NBV_EXIT_OK, "mission complete: step_limit");
+}
+
+static int write_summary(void)
+{
+	static char buf[65536];
+	const struct mission_summary *s = M.sum;
+	struct jsonw w;
+	jw_init(&w, buf, sizeof buf - 1);
+	jw_obj(&w, NULL);
+	jw_str(&w, "end", s->end);
+	jw_str(&w, "message", s->message);
+	jw_int(&w, "exit_code", s->exit_code);
+	jw_int(&w, "steps", s->steps);
+	jw_num(&w, "distance_m", s->distance_m);
+	jw_num(&w, "turned_rad", s->turned_rad);
+	jw_num(&w, "mission_s", s->mission_s);
+	jw_num(&w, "wall_s", s->wall_s);
+	jw_int(&w, "map_points", s->map_points);
+	jw_num(&w, "free_area_m2", s->free_area_m2);
+	jw_str(&w, "devices", M.dev->desc);
+	if (s->truth) {
+		jw_obj(&w, "truth");
+		jw_num(&w, "coverage", s->tm.coverage);
+		jw_num(&w, "reachable_area_m2", s->tm.reachable_area_m2);
+		jw_num(&w, "map_err_mean_m", s->tm.map_err_mean_m);
+		jw_num(&w, "map_err_rms_m", s->tm.map_err_rms_m);
+		jw_num(&w, "map_err_max_m", s->tm.map_err_max_m);
+		jw_num(&w, "completeness", s->tm.completeness);
+		jw_num(&w, "pose_err_m", s->pose_err_m);
+		jw_num(&w, "pose_err_rad", s->pose_err_rad);
+		jw_int(&w, "collisions", s->tm.collisions);
+		jw_int(&w, "scans", s->tm.scans);
+		jw_end(&w);
+	} else {
+		jw_null(&w, "truth");
+	}
+	jw_end(&w);
+	long n = jw_finish(&w);
+	if (n < 0)
+		return (int)n;
+	buf[n] = '\n';
+	return atomic_write_file(&af, M.path_summary, buf, (size_t)n + 1);
+}
+
+static void finish(void)
+{
+	struct mission_summary *s = M.sum;
+	const struct base *b = &M.dev->base;
+	/* Leave the base stopped whatever happened (a quick stop has already been given on
+	 * the error paths; a controlled stop is harmless after it). */
+	if (base_stop(b) != NBV_OK)
+		(void)base_quick_stop(b);
+	(void)scanner_stop(&M.dev->scanner);
+	s->mission_s = M.have_t ? M.t_last_s - M.t_first_s : 0.0;
+	s->wall_s = now_s() - M.wall0_s;
+	s->map_points = mp.global.n;
+	if (M.dev->simulated && dev_truth_metrics(M.dev, &mp.global, &s->tm) == NBV_OK) {
+		s->truth = true;
+		struct pose2 t;
+		if (dev_truth_pose(M.dev, &t) && M.have_res) {
+			/* mp.pose is the estimate at the last scan; the robot has not moved
+			 * since unless the last move failed, so compare at the last scan. */
+			s->pose_err_m =
+				hypot(mp.pose.x - M.truth_at_scan.x, mp.pose.y - M.truth_at_scan.y);
+			s->pose_err_rad =
+				fabs(geom_angle_diff(mp.pose.theta, M.truth_at_scan.theta));
+		}
+	}
+	struct jsonw w;
+	jw_init(&w, rec, sizeof rec - 1);
+	jw_obj(&w, NULL);
+	jw_str(&w, "type", "end");
+	jw_str(&w, "end", s->end);
+	jw_int(&w, "exit_code", s->exit_code);
+	jw_int(&w, "steps", s->steps);
+	jw_num(&w, "distance_m", s->distance_m);
+	jw_end(&w);
+	int rc1 = runlog.fd >= 0 ? append_record(&w) : NBV_OK;
+	int rc2 = M.have_res || mp.global.n ? write_snapshot(s->steps) : NBV_OK;
+	int rc3 = write_summary();
+	(void)linelog_close(&runlog);
+	if ((rc1 != NBV_OK || rc2 != NBV_OK || rc3 != NBV_OK) && s->exit_code == NBV_EXIT_OK) {
+		s->exit_code = NBV_EXIT_ERROR;
+		snprintf(s->message, sizeof s->message, "cannot write the outputs in %.160s: %s",
+			 M.cfg->out,
+			 nbv_strerror(rc2 != NBV_OK   ? rc2
+				      : rc3 != NBV_OK ? rc3
+						      : rc1));
+	}
+}
+
+int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mission_summary *out)
+{
+	memset(out, 0, sizeof *out);
+	memset(&M, 0, sizeof M);
+	M.cfg = cfg;
+	M.dev = dev;
+	M.sum = out;
+	M.wall0_s = now_s();
+	runlog.fd = -1;
+	set_end("error", NBV_EINVAL, NBV_EXIT_ERROR, "not started");
+
+	motion_limits_default(&M.lim);
+	M.lim.v_max_mps = cfg->v_max_mps;
+	M.lim.omega_max_radps = cfg->omega_max_radps;
+	M.lim.acc_max_mps2 = cfg->acc_max_mps2;
+	M.lim.alpha_max_radps2 = cfg->alpha_max_radps2;
+	M.lim.pos_tol_m = cfg->pos_tol_m;
+	M.lim.heading_tol_rad = cfg->heading_tol_rad;
+	M.lim.timeout_s = cfg->move_timeout_s;
+	M.lim.odom_timeout_ms = (uint32_t)cfg->odom_timeout_ms;
+	M.lim.stop_request = &stop_flag;
+
+	char msg[ATOMIC_PATH_MAX + 64];
+	if (output_paths(cfg->out) != NBV_OK || make_dirs(cfg->out) != NBV_OK) {
+		snprintf(msg, sizeof msg, "cannot create the output directory %s: %s", cfg->out,
+			 strerror(errno));
+		set_end("error", NBV_EIO, NBV_EXIT_ERROR, msg);
+		return out->exit_code;
+	}
+	int rc = linelog_create(&runlog, &af, M.path_jsonl);
+	if (rc != NBV_OK) {
+		snprintf(msg, sizeof msg, "cannot create %s: %s", M.path_jsonl,
+			 strerror(runlog.sys_errno));
+		set_end("error", rc, NBV_EXIT_ERROR, msg);
+		return out->exit_code;
+	}
+	struct mapper_params prm;
+	rc = cfg_mapper_params(cfg, &prm, msg, sizeof msg);
+	if (rc != NBV_OK) {
+		set_end("error", rc, NBV_EXIT_USAGE, msg);
+		(void)linelog_close(&runlog);
+		return out->exit_code;
+	}
+	M.n_walls = dev_truth_walls(dev, wall_a, wall_b, MISSION_WALLS_CAP);
+
+	if ((rc = scanner_start(&dev->scanner)) != NBV_OK) {
+		device_failure("starting the scanner", rc, scanner_last_error(&dev->scanner));
+		finish();
+		return out->exit_code;
+	}
+	if ((rc = base_enable(&dev->base)) != NBV_OK) {
+		device_failure("enabling the base", rc, base_last_error(&dev->base));
+		finish();
+		return out->exit_code;
+	}
+	if ((rc = record_start()) != NBV_OK) {
+		set_end("error", rc, NBV_EXIT_ERROR, "cannot write run.jsonl");
+		finish();
+		return out->exit_code;
+	}
+	/* The world frame: the simulator's (so the map overlays the true walls), or on a
+	 * robot the odometry frame at the start. */
+	struct motion_stats st;
+	rc = motion_halt(&dev->base, &M.lim, &st);
+	note_odom(&st);
+	if (rc != NBV_OK) {
+		device_failure("reading odometry", rc, base_last_error(&dev->base));
+		finish();
+		return out->exit_code;
+	}
+	struct pose2 start = st.last.pose;
+	if (dev_truth_pose(dev, &start))
+		M.have_truth = true;
+	rc = mapper_init(&mp, &prm, start);
+	if (rc != NBV_OK) {
+		snprintf(msg, sizeof msg, "the mapper refuses to start: %s%s", nbv_strerror(rc),
+			 rc == NBV_EUNSUP && prm.icp_enable
+				 ? " (ICP not in this build: --icp false)"
+				 : "");
+		set_end("error", rc, NBV_EXIT_ERROR, msg);
+		finish();
+		return out->exit_code;
+	}
+	loop();
+	finish();
+	return out->exit_code;
+}
