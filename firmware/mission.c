@@ -669,6 +669,11 @@ static void finish(void)
 	 * the error paths; a controlled stop is harmless after it). */
 	if (base_stop(b) != NBV_OK)
 		(void)base_quick_stop(b);
+	/* ... and wait until it is at rest, so the end pose is final (bounded; odometry
+	 * may be what failed, then there is nothing more to learn). */
+	struct motion_stats st;
+	if (motion_wait_rest(b, &M.lim, MISSION_REST_WAIT_S, &st) == NBV_OK)
+		note_odom(&st);
 	(void)scanner_stop(&M.dev->scanner);
 	s->mission_s = M.have_t ? M.t_last_s - M.t_first_s : 0.0;
 	s->wall_s = now_s() - M.wall0_s;

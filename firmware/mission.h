@@ -30,9 +30,10 @@
 #include "firmware/config.h"
 #include "firmware/devices.h"
 
-#define MISSION_PATH_CAP   16384u  /* trajectory points kept for map.svg */
-#define MISSION_WALLS_CAP  65536u  /* true wall segments drawn in map.svg */
-#define MISSION_RECORD_MAX 262144u /* bytes of one run.jsonl line (64 candidates ~ 40 KB) */
+#define MISSION_PATH_CAP    16384u  /* trajectory points kept for map.svg */
+#define MISSION_WALLS_CAP   65536u  /* true wall segments drawn in map.svg */
+#define MISSION_RECORD_MAX  262144u /* bytes of one run.jsonl line (64 candidates ~ 40 KB) */
+#define MISSION_REST_WAIT_S 5.0     /* after the final stop: wait this long for standstill (s) */
 
 /* How the mission went; filled in whatever the outcome. */
 struct mission_summary {

@@ -307,3 +307,35 @@ int motion_halt(const struct base *b, const struct motion_limits *lim, struct mo
 			return rc;
 	}
 }
+
+int motion_wait_rest(const struct base *b, const struct motion_limits *lim, double max_s,
+		     struct motion_stats *st)
+{
+	struct motion_stats local;
+	if (!st)
+		st = &local;
+	memset(st, 0, sizeof *st);
+	if (!b || !limits_ok(lim) || !(max_s > 0) || !isfinite(max_s))
+		return NBV_EINVAL;
+	double cap = max_s * MOTION_MAX_RATE_HZ + 16.0;
+	uint32_t cycles = cap > 4e9 ? 4000000000u : (uint32_t)cap;
+	struct base_odom od, prev;
+	for (uint32_t k = 0; k < cycles; k++) {
+		int rc = base_read_odom(b, &od, lim->odom_timeout_ms);
+		if (rc != NBV_OK)
+			return rc;
+		if (k == 0)
+			st->t_start_s = od.t_s;
+		else
+			st->path_m += hypot(od.pose.x - prev.pose.x, od.pose.y - prev.pose.y);
+		prev = od;
+		st->cycles++;
+		st->last = od;
+		st->t_end_s = od.t_s;
+		if (fabs(od.v_mps) < MOTION_REST_MPS && fabs(od.omega_radps) < MOTION_REST_RADPS)
+			return NBV_OK;
+		if (od.t_s - st->t_start_s > max_s)
+			break;
+	}
+	return NBV_ETIMEDOUT;
+}

@@ -30,7 +30,7 @@
 #define MOTION_KP_LIN      2.0   /* tuning: proportional tail of the speed profile, 1/s */
 #define MOTION_KP_ANG      3.0   /* tuning: same for rotations, 1/s */
 #define MOTION_K_HEADING   2.0   /* tuning: heading hold while driving, (rad/s)/rad */
-#define MOTION_K_LATERAL   1.5   /* tuning: lateral offset correction, (rad/s)/m */
+#define MOTION_K_LATERAL   4.0   /* tuning: lateral correction, (rad/s)/m: damping 0.7 at 0.5 m/s */
 #define MOTION_MAX_RATE_HZ 1000u /* fastest control cycle assumed for the cycle cap */
 #define MOTION_MAX_LEGS    256u  /* longest planned path accepted by motion_follow */
 
@@ -93,5 +93,13 @@ int motion_follow(const struct base *b, const struct motion_limits *lim, const s
  * error as above (after a quick stop).
  */
 int motion_halt(const struct base *b, const struct motion_limits *lim, struct motion_stats *st);
+
+/*
+ * Watch the odometry, without commanding, until the base is at rest (after a stop or a
+ * quick stop, when commands may be refused), for at most max_s of base clock. NBV_OK at
+ * rest, NBV_ETIMEDOUT if still moving, or the odometry error. Never quick-stops.
+ */
+int motion_wait_rest(const struct base *b, const struct motion_limits *lim, double max_s,
+		     struct motion_stats *st);
 
 #endif

@@ -1,8 +1,9 @@
 /*
- * Motion control against a scripted differential-drive base (first-order velocity
- * tracking at the base's own acceleration limits, exact odometry, optional curvature
- * bias, faults on demand). It checks the controller's contract: arrival within the
- * tolerances and at rest, commands within the limits, and a quick stop on every error.
+ * Motion control against the in-process simulator's base (sim/sim.h), seen through a
+ * recording shim: every command the controller sends is checked against the limits,
+ * and faults are injected at a chosen cycle through the simulator's own fault hooks.
+ * It checks the controller's contract: arrival within the tolerances and at rest,
+ * commands within the limits, a quick stop on every error.
  */
 #include <math.h>
 #include <setjmp.h>
@@ -17,247 +18,319 @@
 #include "core/nbv_err.h"
 #include "drivers/base.h"
 #include "firmware/motion.h"
+#include "sim/sim.h"
+#include "sim/world.h"
 
-struct fake {
-	struct pose2 pose;
-	double v, w;         /* actual */
-	double v_cmd, w_cmd; /* commanded */
-	double t_s, dt_s;
-	double bias_radpm;   /* curvature bias: drifts off a straight line */
-	bool stuck;          /* wheels blocked */
-	int odom_fail_after; /* > 0: read_odom times out after this many samples */
-	int vel_fail_after;  /* > 0: set_velocity fails after this many commands */
-	int samples, commands, quick_stops;
-	double max_abs_v, max_abs_w, max_dv, max_dw; /* command extremes */
-	double last_cmd_v, last_cmd_w;
+/* A 12 x 8 m room with a wall stub at x = 8 (for the blocked-wheels case). */
+static const char room_text[] = "name room\n"
+				"start 2 4 0\n"
+				"wall 0 0 12 0\nwall 12 0 12 8\nwall 12 8 0 8\nwall 0 8 0 0\n"
+				"wall 8 3 8 5\n";
+
+struct shim {
+	struct base inner;
+	struct sim *sim;
+	int reads, commands, quick_stops;
+	int fail_odom_at; /* > 0: the simulator's odometry fails from this read on */
+	int fault_at;     /* > 0: a drive fault appears at this read */
+	double last_v, last_w, max_v, max_w, max_dv, max_dw;
 };
 
-static int f_enable(void *ctx)
+static int sh_enable(void *ctx)
 {
-	(void)ctx;
-	return NBV_OK;
+	struct shim *s = ctx;
+	return base_enable(&s->inner);
 }
 
-static int f_set(void *ctx, double v, double w)
+static int sh_set(void *ctx, double v, double w)
 {
-	struct fake *f = ctx;
-	f->commands++;
-	if (f->vel_fail_after > 0 && f->commands > f->vel_fail_after)
-		return NBV_EIO;
-	f->max_abs_v = fmax(f->max_abs_v, fabs(v));
-	f->max_abs_w = fmax(f->max_abs_w, fabs(w));
-	f->max_dv = fmax(f->max_dv, fabs(v - f->last_cmd_v));
-	f->max_dw = fmax(f->max_dw, fabs(w - f->last_cmd_w));
-	f->last_cmd_v = f->v_cmd = v;
-	f->last_cmd_w = f->w_cmd = w;
-	return NBV_OK;
+	struct shim *s = ctx;
+	s->commands++;
+	s->max_v = fmax(s->max_v, fabs(v));
+	s->max_w = fmax(s->max_w, fabs(w));
+	s->max_dv = fmax(s->max_dv, fabs(v - s->last_v));
+	s->max_dw = fmax(s->max_dw, fabs(w - s->last_w));
+	s->last_v = v;
+	s->last_w = w;
+	return base_set_velocity(&s->inner, v, w);
 }
 
-static double toward(double x, double target, double step)
+static int sh_read(void *ctx, struct base_odom *out, uint32_t timeout_ms)
 {
-	return x < target ? fmin(target, x + step) : fmax(target, x - step);
+	struct shim *s = ctx;
+	s->reads++;
+	if (s->fail_odom_at > 0 && s->reads == s->fail_odom_at)
+		sim_fail_odom(s->sim, 1000, NBV_ETIMEDOUT);
+	if (s->fault_at > 0 && s->reads == s->fault_at)
+		sim_base_fault(s->sim, 0x7300); /* CiA 402: sensor fault */
+	return base_read_odom(&s->inner, out, timeout_ms);
 }
 
-static int f_read(void *ctx, struct base_odom *out, uint32_t timeout_ms)
+static int sh_stop(void *ctx)
 {
-	(void)timeout_ms;
-	struct fake *f = ctx;
-	f->samples++;
-	if (f->odom_fail_after > 0 && f->samples > f->odom_fail_after)
-		return NBV_ETIMEDOUT;
-	if (f->stuck) {
-		f->v = f->w = 0;
-	} else {
-		f->v = toward(f->v, f->v_cmd, 1.0 * f->dt_s);
-		f->w = toward(f->w, f->w_cmd, 3.0 * f->dt_s);
-		double w = f->w + f->bias_radpm * f->v;
-		f->pose.x += f->v * cos(f->pose.theta) * f->dt_s;
-		f->pose.y += f->v * sin(f->pose.theta) * f->dt_s;
-		f->pose.theta = geom_angle_norm(f->pose.theta + w * f->dt_s);
-	}
-	f->t_s += f->dt_s;
-	out->pose = f->pose;
-	out->t_s = f->t_s;
-	out->v_mps = f->v;
-	out->omega_radps = f->w;
-	return NBV_OK;
+	struct shim *s = ctx;
+	return base_stop(&s->inner);
 }
 
-static int f_stop(void *ctx)
+static int sh_qstop(void *ctx)
 {
-	struct fake *f = ctx;
-	f->v_cmd = f->w_cmd = 0;
-	return NBV_OK;
+	struct shim *s = ctx;
+	s->quick_stops++;
+	s->last_v = s->last_w = 0;
+	return base_quick_stop(&s->inner);
 }
 
-static int f_qstop(void *ctx)
+static int sh_status(void *ctx, struct base_status *out)
 {
-	struct fake *f = ctx;
-	f->quick_stops++;
-	f->v_cmd = f->w_cmd = f->v = f->w = 0;
-	return NBV_OK;
+	struct shim *s = ctx;
+	return base_status(&s->inner, out);
 }
 
-static int f_status(void *ctx, struct base_status *out)
-{
-	(void)ctx;
-	memset(out, 0, sizeof *out);
-	out->enabled = true;
-	return NBV_OK;
-}
+static const struct base_ops shim_ops = {sh_enable, sh_set,    sh_read, sh_stop,
+					 sh_qstop,  sh_status, NULL};
 
-static const struct base_ops fake_ops = {f_enable, f_set, f_read, f_stop, f_qstop, f_status, NULL};
-
-static struct fake fk;
-static struct base fb = {&fake_ops, &fk};
+static struct sim_world *world;
+static struct sim *sim;
+static struct shim sh;
+static struct base b = {&shim_ops, &sh};
 static struct motion_limits lim;
 
-static int setup(void **state)
+static int make_sim_bias(bool exact, double bias_radpm)
 {
-	(void)state;
-	memset(&fk, 0, sizeof fk);
-	fk.dt_s = 0.02;
-	fk.pose = pose_make(1.0, 2.0, 0.3);
+	struct sim_diag d;
+	if (!world &&
+	    sim_world_parse_text(room_text, sizeof room_text - 1, "room", &world, &d) != NBV_OK)
+		return -1;
+	struct sim_config c;
+	sim_config_default(&c);
+	if (exact)
+		sim_base_params_exact(&c.base);
+	c.base.bias_turn_rad_per_m = bias_radpm;
+	c.coverage = false;
+	if (sim)
+		sim_destroy(sim);
+	if (sim_create(world, &c, &sim) != NBV_OK)
+		return -1;
+	memset(&sh, 0, sizeof sh);
+	sh.inner = sim_base(sim);
+	sh.sim = sim;
 	motion_limits_default(&lim);
 	lim.timeout_s = 60;
+	return base_enable(&b) == NBV_OK ? 0 : -1;
+}
+
+static int make_sim(bool exact)
+{
+	return make_sim_bias(exact, exact ? 0.0 : 0.002);
+}
+
+static int setup_exact(void **state)
+{
+	(void)state;
+	return make_sim(true);
+}
+
+static int setup_noisy(void **state)
+{
+	(void)state;
+	return make_sim(false);
+}
+
+static int teardown_all(void **state)
+{
+	(void)state;
+	sim_destroy(sim);
+	sim = NULL;
+	sim_world_free(world);
+	world = NULL;
 	return 0;
 }
 
 static void check_limits(void)
 {
-	double dt = fk.dt_s;
-	assert_true(fk.max_abs_v <= lim.v_max_mps + 1e-12);
-	assert_true(fk.max_abs_w <= lim.omega_max_radps + 1e-12);
-	assert_true(fk.max_dv <= lim.acc_max_mps2 * dt + 1e-9);
-	assert_true(fk.max_dw <= lim.alpha_max_radps2 * dt + 1e-9);
+	double dt = SIM_BASE_DT_S;
+	assert_true(sh.max_v <= lim.v_max_mps + 1e-12);
+	assert_true(sh.max_w <= lim.omega_max_radps + 1e-12);
+	assert_true(sh.max_dv <= lim.acc_max_mps2 * dt + 1e-9);
+	assert_true(sh.max_dw <= lim.alpha_max_radps2 * dt + 1e-9);
+}
+
+static void check_rest(void)
+{
+	const struct sim_base_model *m = sim_base_model(sim);
+	assert_true(fabs(m->v_mps) < MOTION_REST_MPS && fabs(m->omega_radps) < MOTION_REST_RADPS);
+	assert_true(sh.last_v == 0.0 && sh.last_w == 0.0);
 }
 
 static void test_rotate(void **state)
 {
 	(void)state;
 	struct motion_stats st;
-	double th0 = fk.pose.theta;
-	assert_int_equal(motion_rotate_by(&fb, &lim, GEOM_PI / 2, &st), NBV_OK);
-	assert_true(fabs(geom_angle_diff(fk.pose.theta, th0 + GEOM_PI / 2)) <= lim.heading_tol_rad);
-	assert_true(fabs(fk.w) < MOTION_REST_RADPS && fk.w_cmd == 0.0);
-	assert_true(hypot(fk.pose.x - 1.0, fk.pose.y - 2.0) < 1e-9); /* in place */
-	assert_int_equal(fk.quick_stops, 0);
+	struct pose2 t0 = sim_true_pose(sim);
+	assert_int_equal(motion_rotate_by(&b, &lim, GEOM_PI / 2, &st), NBV_OK);
+	struct pose2 t1 = sim_true_pose(sim);
+	assert_true(fabs(geom_angle_diff(t1.theta, t0.theta + GEOM_PI / 2)) <= lim.heading_tol_rad);
+	assert_true(hypot(t1.x - t0.x, t1.y - t0.y) < 1e-9); /* in place */
+	check_rest();
+	assert_int_equal(sh.quick_stops, 0);
 	assert_int_equal(st.stopped_by, NBV_OK);
-	assert_true(st.t_end_s > st.t_start_s);
+	/* a 90 degree turn at 1 rad/s and 1.5 rad/s^2 takes about 2.2 s, not much more */
+	assert_true(st.t_end_s - st.t_start_s > 1.5 && st.t_end_s - st.t_start_s < 4.0);
 	check_limits();
 	/* three quarter turns the long way round: 270 degrees, not -90 */
-	th0 = fk.pose.theta;
-	assert_int_equal(motion_rotate_by(&fb, &lim, 1.5 * GEOM_PI, &st), NBV_OK);
+	t0 = sim_true_pose(sim);
+	assert_int_equal(motion_rotate_by(&b, &lim, 1.5 * GEOM_PI, &st), NBV_OK);
 	assert_true(fabs(st.turned_rad - 1.5 * GEOM_PI) < 0.05);
-	assert_true(fabs(geom_angle_diff(fk.pose.theta, th0 - GEOM_PI / 2)) <= lim.heading_tol_rad);
+	t1 = sim_true_pose(sim);
+	assert_true(fabs(geom_angle_diff(t1.theta, t0.theta - GEOM_PI / 2)) <= lim.heading_tol_rad);
 	/* absolute heading, the short way */
-	assert_int_equal(motion_rotate_to(&fb, &lim, -3.0, &st), NBV_OK);
-	assert_true(fabs(geom_angle_diff(fk.pose.theta, -3.0)) <= lim.heading_tol_rad);
+	assert_int_equal(motion_rotate_to(&b, &lim, -3.0, &st), NBV_OK);
+	assert_true(fabs(geom_angle_diff(sim_true_pose(sim).theta, -3.0)) <= lim.heading_tol_rad);
 	assert_true(st.turned_rad < GEOM_PI + 0.05);
 	check_limits();
 }
 
-static void test_drive_holds_line(void **state)
+static void test_drive(void **state)
 {
 	(void)state;
 	struct motion_stats st;
-	fk.bias_radpm = 0.05; /* the base curves 0.05 rad per metre on its own */
-	struct pose2 p0 = fk.pose;
-	assert_int_equal(motion_drive(&fb, &lim, 3.0, &st), NBV_OK);
-	double dx = fk.pose.x - p0.x, dy = fk.pose.y - p0.y;
-	double along = dx * cos(p0.theta) + dy * sin(p0.theta);
-	double lat = -dx * sin(p0.theta) + dy * cos(p0.theta);
-	assert_true(fabs(along - 3.0) <= lim.pos_tol_m);
-	assert_true(fabs(lat) < 0.03);
-	assert_true(fabs(fk.v) < MOTION_REST_MPS && fk.v_cmd == 0.0);
+	struct pose2 p0 = sim_true_pose(sim);
+	assert_int_equal(motion_drive(&b, &lim, 3.0, &st), NBV_OK);
+	struct pose2 p1 = sim_true_pose(sim);
+	double dx = p1.x - p0.x, dy = p1.y - p0.y;
+	assert_true(fabs(dx * cos(p0.theta) + dy * sin(p0.theta) - 3.0) <= lim.pos_tol_m);
+	assert_true(fabs(-dx * sin(p0.theta) + dy * cos(p0.theta)) < 0.01);
+	check_rest();
 	check_limits();
 	/* backwards */
-	p0 = fk.pose;
-	assert_int_equal(motion_drive(&fb, &lim, -0.5, &st), NBV_OK);
-	dx = fk.pose.x - p0.x;
-	dy = fk.pose.y - p0.y;
+	p0 = p1;
+	assert_int_equal(motion_drive(&b, &lim, -0.5, &st), NBV_OK);
+	p1 = sim_true_pose(sim);
+	dx = p1.x - p0.x;
+	dy = p1.y - p0.y;
 	assert_true(fabs(dx * cos(p0.theta) + dy * sin(p0.theta) + 0.5) <= lim.pos_tol_m);
 	check_limits();
+	/* A base that curves (0.05 rad per metre in its odometry, 0.4 m off a 4 m line if
+	 * left alone): the controller holds the line it sees. */
+	assert_int_equal(make_sim_bias(true, 0.05), 0);
+	struct pose2 o0 = sim_odom_pose(sim);
+	assert_int_equal(motion_drive(&b, &lim, 4.0, &st), NBV_OK);
+	struct pose2 o1 = sim_odom_pose(sim);
+	dx = o1.x - o0.x;
+	dy = o1.y - o0.y;
+	assert_true(fabs(dx * cos(o0.theta) + dy * sin(o0.theta) - 4.0) <= lim.pos_tol_m);
+	assert_true(fabs(-dx * sin(o0.theta) + dy * cos(o0.theta)) < 0.01);
+	assert_true(fabs(geom_angle_diff(o1.theta, o0.theta)) < 0.02);
+	check_limits();
 }
 
-static void test_goto_and_follow(void **state)
+/* With the default odometry error (drift, scale) the controller still ends where its
+ * odometry says the goal is, on a straight line, and the truth is near. */
+static void test_goto_noisy_odometry(void **state)
 {
 	(void)state;
 	struct motion_stats st;
-	struct vec2 goal = {-1.0, 0.5}; /* behind the robot */
-	assert_int_equal(motion_goto(&fb, &lim, goal, &st), NBV_OK);
-	assert_true(hypot(fk.pose.x - goal.x, fk.pose.y - goal.y) <= 2 * lim.pos_tol_m);
-	assert_true(fabs(st.path_m - hypot(2.0, 1.5)) < 0.05);
+	struct vec2 goal = {-1.0, 1.5}; /* odometry frame: behind and to the left */
+	assert_int_equal(motion_goto(&b, &lim, goal, &st), NBV_OK);
+	struct pose2 od = sim_odom_pose(sim);
+	assert_true(hypot(od.x - goal.x, od.y - goal.y) <= 2 * lim.pos_tol_m);
+	assert_true(fabs(st.path_m - hypot(1.0, 1.5)) < 0.05);
+	check_rest();
 	const struct vec2 legs[] = {{0, 0}, {2, 0}, {2, 2}};
-	assert_int_equal(motion_follow(&fb, &lim, legs, 3, &st), NBV_OK);
-	assert_true(hypot(fk.pose.x - 2.0, fk.pose.y - 2.0) <= 2 * lim.pos_tol_m);
-	assert_true(st.path_m > 4.0 + hypot(1.0, 0.5) - 0.1);
+	assert_int_equal(motion_follow(&b, &lim, legs, 3, &st), NBV_OK);
+	od = sim_odom_pose(sim);
+	assert_true(hypot(od.x - 2.0, od.y - 2.0) <= 2 * lim.pos_tol_m);
+	struct pose2 t = sim_true_pose(sim); /* start (2, 4): odometry (2, 2) is near (4, 6) */
+	assert_true(hypot(t.x - 4.0, t.y - 6.0) < 0.3);
 	check_limits();
 	/* a goal already reached is no move at all */
-	int before = fk.commands;
-	assert_int_equal(motion_goto(&fb, &lim, (struct vec2){fk.pose.x, fk.pose.y}, &st), NBV_OK);
-	assert_int_equal(fk.commands, before);
-	assert_int_equal(motion_follow(&fb, &lim, legs, MOTION_MAX_LEGS + 1, &st), NBV_EINVAL);
+	int before = sh.commands;
+	assert_int_equal(motion_goto(&b, &lim, (struct vec2){od.x, od.y}, &st), NBV_OK);
+	assert_int_equal(sh.commands, before);
+	assert_int_equal(motion_follow(&b, &lim, legs, MOTION_MAX_LEGS + 1, &st), NBV_EINVAL);
 }
 
-static void test_errors_quick_stop(void **state)
+static void test_odometry_lost(void **state)
 {
 	(void)state;
 	struct motion_stats st;
-	/* odometry stops arriving mid-move */
-	fk.odom_fail_after = 20;
-	assert_int_equal(motion_drive(&fb, &lim, 2.0, &st), NBV_ETIMEDOUT);
-	assert_int_equal(fk.quick_stops, 1);
+	sh.fail_odom_at = 30; /* mid-acceleration */
+	assert_int_equal(motion_drive(&b, &lim, 2.0, &st), NBV_ETIMEDOUT);
+	assert_int_equal(sh.quick_stops, 1);
 	assert_int_equal(st.stopped_by, NBV_ETIMEDOUT);
-	assert_true(fk.v == 0.0 && fk.v_cmd == 0.0);
-	/* the command path fails */
-	setup(NULL);
-	fk.vel_fail_after = 5;
-	assert_int_equal(motion_rotate_by(&fb, &lim, 1.0, &st), NBV_EIO);
-	assert_int_equal(fk.quick_stops, 1);
-	/* blocked wheels: the move times out on the base's clock */
-	setup(NULL);
-	fk.stuck = true;
-	lim.timeout_s = 3.0;
-	assert_int_equal(motion_drive(&fb, &lim, 1.0, &st), NBV_ESAFETY);
-	assert_int_equal(fk.quick_stops, 1);
-	assert_true(st.t_end_s - st.t_start_s > 3.0 && st.t_end_s - st.t_start_s < 3.1);
-	/* an external stop request (SIGINT) */
-	setup(NULL);
+	struct base_status bs;
+	assert_int_equal(base_status(&b, &bs), NBV_OK);
+	assert_true(bs.quick_stopped);
+}
+
+static void test_drive_fault(void **state)
+{
+	(void)state;
+	struct motion_stats st;
+	sh.fault_at = 20;
+	assert_int_equal(motion_rotate_by(&b, &lim, 1.0, &st), NBV_ESTATE);
+	assert_int_equal(sh.quick_stops, 1);
+}
+
+static void test_blocked_times_out(void **state)
+{
+	(void)state;
+	struct motion_stats st;
+	/* the wall stub at x = 8 is 6 m ahead; ask for 8 m */
+	lim.timeout_s = 25.0;
+	assert_int_equal(motion_drive(&b, &lim, 8.0, &st), NBV_ESAFETY);
+	assert_int_equal(sh.quick_stops, 1);
+	assert_true(sim_collisions(sim) > 0);
+	assert_true(st.t_end_s - st.t_start_s > 25.0 && st.t_end_s - st.t_start_s < 25.1);
+	assert_true(sim_true_pose(sim).x < 8.0 - 0.29); /* never through the wall */
+}
+
+static void test_stop_request(void **state)
+{
+	(void)state;
+	struct motion_stats st;
 	static volatile sig_atomic_t stop_flag = 1;
 	lim.stop_request = &stop_flag;
-	assert_int_equal(motion_rotate_by(&fb, &lim, 1.0, &st), NBV_ESAFETY);
-	assert_int_equal(fk.quick_stops, 1);
+	assert_int_equal(motion_rotate_by(&b, &lim, 1.0, &st), NBV_ESAFETY);
+	assert_int_equal(sh.quick_stops, 1);
 	/* bad limits never move the base */
-	setup(NULL);
+	make_sim(true);
 	lim.v_max_mps = 0;
-	assert_int_equal(motion_drive(&fb, &lim, 1.0, &st), NBV_EINVAL);
-	assert_int_equal(fk.commands, 0);
+	assert_int_equal(motion_drive(&b, &lim, 1.0, &st), NBV_EINVAL);
 	motion_limits_default(&lim);
-	assert_int_equal(motion_drive(&fb, &lim, NAN, &st), NBV_EINVAL);
-	assert_int_equal(fk.commands, 0);
+	assert_int_equal(motion_drive(&b, &lim, NAN, &st), NBV_EINVAL);
+	assert_int_equal(sh.commands, 0);
 }
 
 static void test_halt(void **state)
 {
 	(void)state;
 	struct motion_stats st;
-	fk.v = fk.v_cmd = 0.4; /* moving when halt is called */
-	fk.last_cmd_v = 0.4;
-	assert_int_equal(motion_halt(&fb, &lim, &st), NBV_OK);
-	assert_true(fabs(fk.v) < MOTION_REST_MPS);
-	assert_true(st.path_m > 0.05); /* it braked, no jump to zero */
+	/* get moving at 0.4 m/s, then halt */
+	for (int k = 0; k < 60; k++) {
+		double v = fmin(0.4, 0.01 * (k + 1));
+		assert_int_equal(sh_set(&sh, v, 0), NBV_OK);
+		struct base_odom od;
+		assert_int_equal(sh_read(&sh, &od, 100), NBV_OK);
+	}
+	sh.max_dv = 0;
+	assert_int_equal(motion_halt(&b, &lim, &st), NBV_OK);
+	check_rest();
+	assert_true(st.path_m > 0.1); /* it braked at the limit, no jump to zero */
 	check_limits();
 }
 
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
-		cmocka_unit_test_setup(test_rotate, setup),
-		cmocka_unit_test_setup(test_drive_holds_line, setup),
-		cmocka_unit_test_setup(test_goto_and_follow, setup),
-		cmocka_unit_test_setup(test_errors_quick_stop, setup),
-		cmocka_unit_test_setup(test_halt, setup),
+		cmocka_unit_test_setup(test_rotate, setup_exact),
+		cmocka_unit_test_setup(test_drive, setup_exact),
+		cmocka_unit_test_setup(test_goto_noisy_odometry, setup_noisy),
+		cmocka_unit_test_setup(test_odometry_lost, setup_noisy),
+		cmocka_unit_test_setup(test_drive_fault, setup_noisy),
+		cmocka_unit_test_setup(test_blocked_times_out, setup_exact),
+		cmocka_unit_test_setup(test_stop_request, setup_exact),
+		cmocka_unit_test_setup(test_halt, setup_exact),
 	};
-	return cmocka_run_group_tests(tests, NULL, NULL);
+	return cmocka_run_group_tests(tests, NULL, teardown_all);
 }
