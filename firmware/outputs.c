@@ -11,6 +11,7 @@
 #define SVG_MAX_PPM   160.0  /* ... and tiny ones are not blown up */
 #define SVG_MARGIN_M  1.0    /* world margin around everything drawn */
 #define SVG_LEGEND_PX 130.0  /* band above the map for the legend */
+#define SVG_MERGE_MAX 4096u  /* positions checked for revisits (quadratic, so bounded) */
 
 int out_map_txt(struct atomic_file *f, const char *path, const struct pmap *map,
 		const struct nbv_config *cfg, uint32_t step)
@@ -246,12 +247,36 @@ int out_svg(struct atomic_file *f, const char *path, const struct out_scene *sc)
 
 	atomic_printf(f, "<g id=\"positions\" font-size=\"11\" font-family=\"sans-serif\" "
 			 "font-weight=\"bold\" text-anchor=\"middle\">\n");
+	/* A position visited again gets no second disc: its later numbers are listed beside
+	 * the first one ("3, 7"), so no label hides another. The search is bounded. */
 	for (size_t i = 0; i < sc->n_obs; i++) {
 		double x = px(&v, sc->obs[i].x), y = py(&v, sc->obs[i].y);
+		bool again = false;
+		for (size_t j = 0; j < i && i < SVG_MERGE_MAX && !again; j++)
+			again = hypot(px(&v, sc->obs[j].x) - x, py(&v, sc->obs[j].y) - y) < 10.0;
+		if (again)
+			continue;
 		atomic_printf(f,
 			      "<circle cx=\"%.1f\" cy=\"%.1f\" r=\"8\" fill=\"#1f77b4\"/>"
 			      "<text x=\"%.1f\" y=\"%.1f\" fill=\"white\">%zu</text>\n",
 			      x, y, x, y + 4, i + 1);
+		char later[96];
+		size_t used = 0;
+		later[0] = '\0';
+		for (size_t j = i + 1; j < sc->n_obs && j < SVG_MERGE_MAX; j++) {
+			if (hypot(px(&v, sc->obs[j].x) - x, py(&v, sc->obs[j].y) - y) >= 10.0)
+				continue;
+			int n = snprintf(later + used, sizeof later - used, "%s%zu",
+					 used ? ", " : "", j + 1);
+			if (n < 0 || (size_t)n >= sizeof later - used)
+				break;
+			used += (size_t)n;
+		}
+		if (used)
+			atomic_printf(f,
+				      "<text x=\"%.1f\" y=\"%.1f\" fill=\"#1f77b4\" "
+				      "text-anchor=\"start\">%s</text>\n",
+				      x + 10, y - 8, later);
 	}
 	atomic_printf(f, "</g>\n");
 

@@ -206,7 +206,7 @@ static void test_full_run(void **state)
 	assert_non_null(strstr(buf, "id=\"walls\""));
 	assert_non_null(strstr(buf, "id=\"positions\""));
 	char label[32];
-	snprintf(label, sizeof label, ">%u</text>", steps);
+	snprintf(label, sizeof label, "%u</text>", steps); /* ">3<" or a revisit ", 3<" */
 	assert_non_null(strstr(buf, label));
 
 	/* the last stderr lines say how it ended, even with --quiet */
