@@ -479,9 +479,13 @@ static void progress(const struct mapper_step_result *r)
 	if (M.dev->simulated && dev_truth_metrics(M.dev, NULL, &t) == NBV_OK)
 		snprintf(cov, sizeof cov, ", cov %.1f%%", 100.0 * t.coverage);
 	char go[96];
-	if (r->selected >= 0 && r->cands)
+	if (r->selected >= 0 && r->cands && M.cfg->strategy == EXPLORE_STRAT_J)
 		snprintf(go, sizeof go, "-> #%d J %.1f (C %.2f m)", r->selected,
 			 r->cands[r->selected].j, r->cands[r->selected].c_m);
+	else if (r->selected >= 0 && r->cands)
+		snprintf(go, sizeof go, "-> #%d score %.1f, J %.1f (C %.2f m)", r->selected,
+			 r->cands[r->selected].score, r->cands[r->selected].j,
+			 r->cands[r->selected].c_m);
 	else
 		snprintf(go, sizeof go, "end: %s", explore_end_name(r->end));
 	fprintf(stderr, "step %u/%ld: %u pts, free %.1f m2%s, %u/%u reachable, %s, %.2f s\n",
