@@ -5,15 +5,18 @@
 
 #include "core/nbv_err.h"
 
-/* Tuning: a line's spread across it is at most this fraction of the spread along it ... */
+/* Tuning: a line's spread across it is at most this fraction of the spread along it (a
+ * corner or a pole is rounder). An absolute bound in sensor sigmas was tried as well: it
+ * turns the points of gently curved walls into corners and costs accuracy. */
 #define ICP_PLANARITY_MAX 0.1
-/* ... and at most this many sensor sigmas RMS (a corner or a pole is wider). */
-#define ICP_LINE_SIGMAS 2.0
-/* Tuning: point-to-line takes over once a point-to-point step is below these. */
-#define ICP_COARSE_XY_M      0.01
-#define ICP_COARSE_THETA_RAD 0.01
 /* Bound of the Jacobi sweeps of the 3x3 eigenvalue solve (converges in ~5). */
 #define ICP_JACOBI_SWEEPS 16u
+/* Longest correspondence cycle detected as convergence (iterations). */
+#define ICP_CYCLE 4u
+/* Tuning: point-to-line residual gate, in RMS of the last iteration. */
+#define ICP_GATE_K 3.0
+/* Marks a filled beam direction table. */
+#define ICP_DIR_MAGIC 0x1c9d1a7bu
 
 void icp_params_default(struct icp_params *p, double r_max_m, double sigma_m)
 {
@@ -42,6 +45,12 @@ void icp_workspace_init(struct icp_workspace *ws)
 {
 	memset(ws->stamp, 0, sizeof(ws->stamp));
 	ws->gen = 0;
+}
+
+void icp_scan_workspace_init(struct icp_scan_workspace *ws)
+{
+	memset(ws->dirs, 0, sizeof(ws->dirs));
+	ws->dir_last = 0;
 }
 
 static bool params_ok(const struct icp_params *p)
@@ -153,11 +162,12 @@ static double eig_min3(double m[3][3])
 /* ---- the iteration engine, shared by both reference types ---------------------------- */
 
 /*
- * Fills pairs[] for the data under transform t with rejection distance dmax and returns
- * how many. normals: whether the metric needs reference normals.
+ * Fills pairs[] for every stride-th data point under transform t with rejection
+ * distance dmax and returns how many; *sum_d2 gets the sum of their squared distances.
+ * normals: whether the metric needs reference normals.
  */
 typedef unsigned (*icp_find_fn)(void *ctx, struct pose2 t, double dmax, bool normals,
-				struct icp_pair *pairs);
+				unsigned stride, struct icp_pair *pairs, double *sum_d2);
 /* Fills the normals of pairs found without them (NULL: find always gives them). */
 typedef void (*icp_normals_fn)(void *ctx, struct icp_pair *pairs, unsigned m);
 
@@ -198,7 +208,7 @@ static bool step_p2p(const struct icp_pair *pr, unsigned m, struct pose2 *d)
  * column scaled by 1/lever. Line pairs give one row, point pairs two, loose none.
  */
 static void accumulate_pl(const struct icp_pair *pr, unsigned m, double cx, double cy, double lever,
-			  double h[3][3], double g[3], double *sse, double *rows)
+			  double gate2, double h[3][3], double g[3], double *sse, double *rows)
 {
 	double h00 = 0, h01 = 0, h02 = 0, h11 = 0, h12 = 0, h22 = 0, g0 = 0, g1 = 0, g2 = 0;
 	double e2 = 0, nr = 0, il = 1.0 / lever;
@@ -211,6 +221,8 @@ static void accumulate_pl(const struct icp_pair *pr, unsigned m, double cx, doub
 		if (q->kind == ICP_REF_LINE) {
 			double j2 = q->nx * -ly + q->ny * lx;
 			double e = q->nx * ex + q->ny * ey;
+			if (e * e > gate2)
+				continue;
 			h00 += w * q->nx * q->nx;
 			h01 += w * q->nx * q->ny;
 			h02 += w * q->nx * j2;
@@ -224,6 +236,8 @@ static void accumulate_pl(const struct icp_pair *pr, unsigned m, double cx, doub
 			nr += w;
 		} else {
 			/* rows [1 0 -ly] ex and [0 1 lx] ey */
+			if (ex * ex + ey * ey > 2.0 * gate2)
+				continue;
 			h00 += w;
 			h11 += w;
 			h02 += w * -ly;
@@ -270,12 +284,18 @@ static void centre_of(const struct icp_pair *pr, unsigned m, double floor_m, dou
 	*lever = l > floor_m ? l : floor_m;
 }
 
-/* Gauss-Newton point-to-line step, returned as a pose in the reference frame. */
-static bool step_pl(const struct icp_pair *pr, unsigned m, double floor_m, struct pose2 *d)
+/*
+ * Gauss-Newton point-to-line step, returned as a pose in the reference frame. The
+ * rotation is taken about (cx, cy), the data sensor's position: every data point is
+ * within r_max of it, which keeps the 3x3 system well conditioned far from the origin
+ * of a global map without a pass to find the centroid.
+ */
+static bool step_pl(const struct icp_pair *pr, unsigned m, double cx, double cy, double *gate2,
+		    struct pose2 *d)
 {
-	double cx, cy, lever, h[3][3], g[3], sse, rows, x[3];
-	centre_of(pr, m, floor_m, &cx, &cy, &lever);
-	accumulate_pl(pr, m, cx, cy, lever, h, g, &sse, &rows);
+	double lever = 1.0, h[3][3], g[3], sse, rows, x[3];
+	accumulate_pl(pr, m, cx, cy, lever, *gate2, h, g, &sse, &rows);
+	*gate2 = rows > 0.0 ? ICP_GATE_K * ICP_GATE_K * sse / rows : *gate2;
 	double b[3] = {-g[0], -g[1], -g[2]};
 	if (!solve3(h, b, x))
 		return false;
@@ -300,14 +320,6 @@ static void pairs_apply(struct icp_pair *pr, unsigned m, struct pose2 d)
 	}
 }
 
-static double rms_dist(const struct icp_pair *pr, unsigned m)
-{
-	double s = 0;
-	for (unsigned i = 0; i < m; i++)
-		s += pr[i].d2;
-	return m ? sqrt(s / m) : 0.0;
-}
-
 /*
  * Final quality of the last pairs (moved to the final estimate): residual, degeneracy
  * and covariance, the latter two from the point-to-line information whatever the metric
@@ -319,11 +331,11 @@ static double rms_dist(const struct icp_pair *pr, unsigned m)
  * alignment is not trusted.
  */
 static int finish(const struct icp_params *p, struct icp_pair *pr, unsigned m, struct pose2 t,
-		  struct icp_result *out)
+		  double gate2, struct icp_result *out)
 {
 	double cx, cy, lever, h[3][3], g[3], sse, rows;
 	centre_of(pr, m, p->d_min_m, &cx, &cy, &lever);
-	accumulate_pl(pr, m, cx, cy, lever, h, g, &sse, &rows);
+	accumulate_pl(pr, m, cx, cy, lever, gate2, h, g, &sse, &rows);
 	if (p->metric == ICP_POINT_TO_POINT) {
 		double W = 0, s = 0;
 		for (unsigned i = 0; i < m; i++) {
@@ -367,28 +379,54 @@ static int finish(const struct icp_params *p, struct icp_pair *pr, unsigned m, s
 	return NBV_OK;
 }
 
+/*
+ * Coarse-to-fine schedule. The first steps are point-to-point on every
+ * ICP_COARSE_STRIDE-th data point whatever the metric: point-to-line has the narrower
+ * basin (a wrong pairing pulls along a whole line), and point-to-point converges slowly,
+ * so these are the many steps, and they only need to bring the estimate into the basin.
+ * Once a coarse step is below the thresholds, the metric's steps run on every point
+ * until the step is below eps. (An intermediate level on every 2nd point was tried and
+ * costs more: the switch to full resolution then needs as many steps as before.)
+ */
+#define ICP_COARSE_STRIDE    4u
+#define ICP_COARSE_XY_M      0.01 /* tuning */
+#define ICP_COARSE_THETA_RAD 0.01 /* tuning */
+
 static int icp_run(const struct icp_params *p, struct pose2 guess, icp_find_fn find,
 		   icp_normals_fn normals, void *ctx, struct icp_pair *pairs,
 		   struct icp_result *out)
 {
-	struct pose2 t = guess;
+	struct pose2 t = guess, d = {0, 0, 0};
 	double dmax = p->d_max_m;
 	bool pl = p->metric == ICP_POINT_TO_LINE;
-	/* Point-to-line has the narrower basin (a wrong pairing pulls along a whole line):
-	 * it starts with point-to-point steps until they become small. */
-	bool coarse = pl;
-	unsigned m = 0;
+	unsigned m = 0, stride = 1;
+	bool coarse = true;
+	/* Point-to-line rows whose residual exceeds ICP_GATE_K x the last RMS (floored at
+	 * the noise of two points) are left out: the rejection distance, set by the point
+	 * distances along the lines, lets through pairs from surfaces the other scan does
+	 * not see. */
+	double gate_min2 = 2.0 * ICP_GATE_K * ICP_GATE_K * p->sigma_m * p->sigma_m;
+	double gate2 = INFINITY;
+	struct pose2 hist[ICP_CYCLE];
+	unsigned n_hist = 0;
 	out->reason = NBV_OK;
 	out->status = ICP_OK;
 	for (unsigned it = 0; it < p->max_iter; it++) {
-		m = find(ctx, t, dmax, pl, pairs);
+		double sum_d2 = 0.0;
+		stride = coarse ? ICP_COARSE_STRIDE : 1u;
+		m = find(ctx, t, dmax, pl, stride, pairs, &sum_d2);
+		if (stride > 1u && m < 2u * p->min_pairs) {
+			stride = 1u; /* a sparse overlap: keep every point */
+			m = find(ctx, t, dmax, pl, stride, pairs, &sum_d2);
+		}
 		out->iterations = it + 1;
 		out->pairs = m;
 		if (m < p->min_pairs || m < 3)
 			return fail(out, NBV_EDEGEN, ICP_FEW_PAIRS);
-		struct pose2 d;
-		bool ok =
-			pl && !coarse ? step_pl(pairs, m, p->d_min_m, &d) : step_p2p(pairs, m, &d);
+		bool ok = pl && !coarse ? step_pl(pairs, m, t.x, t.y, &gate2, &d)
+					: step_p2p(pairs, m, &d);
+		if (gate2 < gate_min2)
+			gate2 = gate_min2;
 		if (!ok)
 			return fail(out, NBV_EDEGEN, ICP_DEGENERATE);
 		t = pose_compose(d, t);
@@ -397,33 +435,56 @@ static int icp_run(const struct icp_params *p, struct pose2 guess, icp_find_fn f
 		    hypot(t.x - guess.x, t.y - guess.y) > p->max_corr_xy_m ||
 		    fabs(geom_angle_diff(t.theta, guess.theta)) > p->max_corr_theta_rad)
 			return fail(out, NBV_EDEGEN, ICP_DIVERGED);
-		pairs_apply(pairs, m, d);
-		double r = p->shrink_k * rms_dist(pairs, m);
+		/* shrink with the RMS before the step: slightly conservative, one pass less */
+		double r = p->shrink_k * sqrt(sum_d2 / m);
 		if (r < dmax)
 			dmax = r > p->d_min_m ? r : p->d_min_m;
+		double step_xy = hypot(d.x, d.y), step_th = fabs(d.theta);
 		if (coarse) {
-			if (hypot(d.x, d.y) < ICP_COARSE_XY_M &&
-			    fabs(d.theta) < ICP_COARSE_THETA_RAD)
-				coarse = false;
+			coarse = !(step_xy < ICP_COARSE_XY_M && step_th < ICP_COARSE_THETA_RAD);
 			continue;
 		}
-		if (hypot(d.x, d.y) < p->eps_xy_m && fabs(d.theta) < p->eps_theta_rad) {
+		if (step_xy < p->eps_xy_m && step_th < p->eps_theta_rad) {
 			out->converged = true;
 			break;
 		}
+		/* A pairing can alternate between two or three sets whose optima lie within
+		 * 1e-4 of each other: back at an estimate of the last ICP_CYCLE steps is as
+		 * converged as it gets (else such a cycle runs to the iteration cap). */
+		bool cycle = false;
+		for (unsigned h = 0; h < ICP_CYCLE && h < n_hist; h++)
+			cycle = cycle ||
+				(hypot(t.x - hist[h].x, t.y - hist[h].y) < p->eps_xy_m &&
+				 fabs(geom_angle_diff(t.theta, hist[h].theta)) < p->eps_theta_rad);
+		if (cycle) {
+			out->converged = true;
+			break;
+		}
+		hist[n_hist % ICP_CYCLE] = t;
+		n_hist++;
+	}
+	if (stride > 1u) {
+		/* the cap hit a subsampled iteration: judge the result on every point */
+		double sum_d2;
+		m = find(ctx, t, dmax, pl, 1u, pairs, &sum_d2);
+		out->pairs = m;
+		if (m < p->min_pairs || m < 3)
+			return fail(out, NBV_EDEGEN, ICP_FEW_PAIRS);
+	} else {
+		/* the pairs were found before the last step: move them with it */
+		pairs_apply(pairs, m, d);
 	}
 	if (!pl && normals)
 		normals(ctx, pairs, m);
-	return finish(p, pairs, m, t, out);
+	return finish(p, pairs, m, t, pl ? gate2 : INFINITY, out);
 }
 
 /*
  * Kind and normal of a neighbourhood from its point sums s = {x, y, xx, xy, yy} over n
- * points: a line when the spread across the principal axis is within the noise
- * (ICP_LINE_SIGMAS sigma RMS) and well below the spread along it; a corner, blob or
- * pole otherwise; loose with fewer than 3 points.
+ * points: a line when the spread across the principal axis is well below the spread
+ * along it; a corner, blob or pole otherwise; loose with fewer than 3 points.
  */
-static uint8_t pca_normal(unsigned n, const double s[5], double sigma_m, double *nx, double *ny)
+static uint8_t pca_normal(unsigned n, const double s[5], double *nx, double *ny)
 {
 	*nx = *ny = 0.0;
 	if (n < 3)
@@ -432,8 +493,7 @@ static uint8_t pca_normal(unsigned n, const double s[5], double sigma_m, double 
 	double a = s[2] * in - mx * mx, b = s[3] * in - mx * my, d = s[4] * in - my * my;
 	double half = 0.5 * (a - d), rad = sqrt(half * half + b * b);
 	double lmin = 0.5 * (a + d) - rad, lmax = 0.5 * (a + d) + rad;
-	double tol = ICP_LINE_SIGMAS * sigma_m;
-	if (!(lmax > 0.0) || lmin > tol * tol || lmin > ICP_PLANARITY_MAX * lmax)
+	if (!(lmax > 0.0) || lmin > ICP_PLANARITY_MAX * lmax)
 		return ICP_REF_POINT;
 	/* eigenvector of lmin: (b, lmin - a) or (lmin - d, b), the better conditioned */
 	double vx = b, vy = lmin - a, ux = lmin - d, uy = b;
@@ -487,7 +547,7 @@ static uint8_t map_normal(struct map_ctx *c, uint32_t j, double *nx, double *ny)
 			s[4] += y * y;
 		}
 		double vx, vy;
-		uint8_t kind = pca_normal((unsigned)k, s, c->p->sigma_m, &vx, &vy);
+		uint8_t kind = pca_normal((unsigned)k, s, &vx, &vy);
 		float fx = (float)vx, fy = (float)vy;
 		ws->nrm_x[j] = fx;
 		ws->nrm_y[j] = fy;
@@ -499,13 +559,14 @@ static uint8_t map_normal(struct map_ctx *c, uint32_t j, double *nx, double *ny)
 	return ws->nrm_kind[j];
 }
 
-static unsigned map_find(void *vctx, struct pose2 t, double dmax, bool normals,
-			 struct icp_pair *pairs)
+static unsigned map_find(void *vctx, struct pose2 t, double dmax, bool normals, unsigned stride,
+			 struct icp_pair *pairs, double *sum_d2)
 {
 	struct map_ctx *c = vctx;
 	double co = cos(t.theta), si = sin(t.theta), s2 = c->p->sigma_m * c->p->sigma_m;
+	double sd2 = 0.0;
 	unsigned m = 0;
-	for (size_t i = 0; i < c->n; i++) {
+	for (size_t i = 0; i < c->n; i += stride) {
 		double px = co * c->pts[i].x - si * c->pts[i].y + t.x;
 		double py = si * c->pts[i].x + co * c->pts[i].y + t.y;
 		double d2;
@@ -519,6 +580,7 @@ static unsigned map_find(void *vctx, struct pose2 t, double dmax, bool normals,
 		pr->qx = q->x;
 		pr->qy = q->y;
 		pr->d2 = d2;
+		sd2 += d2;
 		/* inverse variance of the pair, relative to two fresh points */
 		pr->w = 2.0 * s2 / (s2 + q->sigma * q->sigma);
 		pr->ref = (uint32_t)j;
@@ -527,6 +589,7 @@ static unsigned map_find(void *vctx, struct pose2 t, double dmax, bool normals,
 		if (normals)
 			pr->kind = map_normal(c, (uint32_t)j, &pr->nx, &pr->ny);
 	}
+	*sum_d2 = sd2;
 	return m;
 }
 
@@ -558,49 +621,54 @@ int icp_align(const struct pmap *ref, const struct vec2 *pts, size_t n, struct p
 
 /* ---- scan reference ------------------------------------------------------------------ */
 
-/* atan2 with |error| < 1e-5 rad (minimax polynomial of atan on [0, 1]); the beam walk
- * only needs the bearing to a fraction of a beam. */
-static double fast_atan2(double y, double x)
+/*
+ * Beam directions of the scan geometry (start, step, n), cached in the workspace: the
+ * mission's scanner keeps one geometry, so the trigonometry runs once, not per match.
+ */
+static const struct icp_dir_table *dir_table(struct icp_scan_workspace *ws, const struct scan *s)
 {
-	double ax = fabs(x), ay = fabs(y);
-	double mx = ax > ay ? ax : ay, mn = ax > ay ? ay : ax;
-	if (mx == 0.0)
-		return 0.0;
-	double a = mn / mx, s = a * a;
-	double r = a *
-		   (0.99997726 +
-		    s * (-0.33262347 +
-			 s * (0.19354346 + s * (-0.11643287 + s * (0.05265332 - s * 0.01172120)))));
-	if (ay > ax)
-		r = 1.57079632679489662 - r;
-	if (x < 0)
-		r = 3.14159265358979324 - r;
-	return y < 0 ? -r : r;
+	for (unsigned t = 0; t < 2; t++) {
+		struct icp_dir_table *d = &ws->dirs[t];
+		if (d->magic == ICP_DIR_MAGIC && d->n == s->n_beams &&
+		    d->start_rad == s->start_rad && d->step_rad == s->step_rad)
+			return d;
+	}
+	/* replace the entry not used last */
+	ws->dir_last = (ws->dir_last & 1u) ^ 1u;
+	struct icp_dir_table *d = &ws->dirs[ws->dir_last];
+	for (unsigned i = 0; i < s->n_beams; i++) {
+		double a = s->start_rad + (double)i * s->step_rad;
+		d->c[i] = cos(a);
+		d->s[i] = sin(a);
+	}
+	d->magic = ICP_DIR_MAGIC;
+	d->n = s->n_beams;
+	d->start_rad = s->start_rad;
+	d->step_rad = s->step_rad;
+	return d;
 }
 
-/* End points and unit rays of the valid beams of s (angles by rotation recurrence:
- * four trig calls per scan instead of two per beam). */
-static unsigned scan_points(const struct scan *s, double *x, double *y, double *ux, double *uy,
-			    uint16_t *beam)
+/* End points (and unit rays and ranges if ux) of the valid beams of s, with their beam
+ * numbers. */
+static unsigned scan_points(const struct scan *s, const struct icp_dir_table *d, double *x,
+			    double *y, double *ux, double *uy, double *rr, uint16_t *beam)
 {
-	double c = cos(s->start_rad), sn = sin(s->start_rad);
-	double cs = cos(s->step_rad), ss = sin(s->step_rad);
-	unsigned k = 0, nb = s->n_beams < SCAN_MAX_BEAMS ? s->n_beams : SCAN_MAX_BEAMS;
-	for (unsigned i = 0; i < nb; i++) {
-		if (scan_beam_valid(s, i)) {
-			double r = s->range_m[i];
-			x[k] = r * c;
-			y[k] = r * sn;
-			if (ux) {
-				ux[k] = c;
-				uy[k] = sn;
-			}
-			beam[k] = (uint16_t)i;
-			k++;
+	unsigned k = 0;
+	double r_max = s->r_max_m;
+	for (unsigned i = 0; i < s->n_beams; i++) {
+		double r = s->range_m[i];
+		/* scan_beam_valid(), inline: this loop runs for every beam of every match */
+		if (s->status[i] != SCAN_BEAM_OK || !(r > 0.0 && r <= r_max))
+			continue;
+		x[k] = r * d->c[i];
+		y[k] = r * d->s[i];
+		if (ux) {
+			ux[k] = d->c[i];
+			uy[k] = d->s[i];
+			rr[k] = r;
 		}
-		double nc = c * cs - sn * ss;
-		sn = sn * cs + c * ss;
-		c = nc;
+		beam[k] = (uint16_t)i;
+		k++;
 	}
 	return k;
 }
@@ -656,82 +724,100 @@ static void scan_normals(struct icp_scan_workspace *ws, const struct icp_params 
 		double s[5];
 		for (unsigned i = 0; i < 5; i++)
 			s[i] = ps[i][hi + 1] - ps[i][lo];
-		ws->kind[k] = pca_normal(hi - lo + 1u, s, p->sigma_m, &ws->nx[k], &ws->ny[k]);
+		ws->kind[k] = pca_normal(hi - lo + 1u, s, &ws->nx[k], &ws->ny[k]);
 	}
 }
 
 struct scan_ctx {
 	struct icp_scan_workspace *ws;
-	double center_rad, half_span_rad, inv_step;
-	unsigned ref_beams;
 	const struct icp_params *p;
 };
 
 /*
- * Exact nearest reference point to (px, py) within sqrt(best) by the pruned beam walk.
- * Reference angles increase with the index; a point at bearing difference a from
- * (px, py) is at least |p| sin(a) away (|p| beyond 90 degrees), which only grows as the
- * walk moves away from the bearing, so each direction stops at the first beam whose
- * ray is farther than the best distance so far.
+ * Bracket of the bearing of (px, py) among the reference rays: the number of rays at or
+ * below it (rays are sorted by angle). Found by walking from the previous data point's
+ * bracket with cross-product signs (no atan2): consecutive data points have nearly
+ * consecutive bearings, so the walk is a step or two. A point outside the wedge of the
+ * reference rays gets the nearer end. Needs the wedge to span at most 180 degrees.
  */
-static int scan_nearest(const struct scan_ctx *c, double px, double py, double *best)
+static unsigned scan_bracket(const struct icp_scan_workspace *ws, double px, double py, unsigned br)
 {
-	const struct icp_scan_workspace *ws = c->ws;
-	double rel = geom_angle_norm(fast_atan2(py, px) - c->center_rad) + c->half_span_rad;
+	unsigned n = ws->n_ref;
+	if (br > n)
+		br = n;
+	while (br < n && ws->ux[br] * py - ws->uy[br] * px >= 0.0)
+		br++;
+	while (br > 0 && ws->ux[br - 1] * py - ws->uy[br - 1] * px < 0.0)
+		br--;
+	if (br > 0 && br < n)
+		return br; /* inside the wedge: the signs are monotone there */
+	/* at an end: inside the wedge it is right, outside take the nearer end (outside,
+	 * the signs wrap around behind the sensor and the walk may end at either) */
+	double c0 = ws->ux[0] * py - ws->uy[0] * px;
+	double c1 = ws->ux[n - 1] * py - ws->uy[n - 1] * px;
+	if (c0 >= 0.0 && c1 <= 0.0)
+		return br;
+	double d0 = ws->ux[0] * px + ws->uy[0] * py;
+	double d1 = ws->ux[n - 1] * px + ws->uy[n - 1] * py;
+	return d0 >= d1 ? 0u : n;
+}
+
+/*
+ * Exact nearest reference point to (px, py) within sqrt(*best) by the pruned beam walk
+ * from the bracket up (rays above the bearing) and down. With a = u.p and c = u x p for
+ * the unit ray u of a reference point at range r, its squared distance is
+ * (a - r)^2 + c^2, and every point farther along the walk is at least |c| away (|p| once
+ * a <= 0, beyond 90 degrees): the bound only grows as the walk moves away from the
+ * bearing, so each direction stops at the first ray whose bound exceeds the best.
+ */
+static int scan_nearest(const struct icp_scan_workspace *ws, double px, double py, unsigned up,
+			double *best)
+{
 	double pn2 = px * px + py * py;
-	long b = (long)floor(rel * c->inv_step);
-	unsigned up; /* first reference index whose beam is above the bearing */
-	if (b < 0)
-		up = 0;
-	else if (b >= (long)c->ref_beams)
-		up = ws->n_ref;
-	else
-		up = ws->first_ge[b + 1];
 	int bi = -1;
 	double bd = *best;
 	for (unsigned k = up; k < ws->n_ref; k++) {
-		double dx = ws->rx[k] - px, dy = ws->ry[k] - py;
-		double d2 = dx * dx + dy * dy;
+		double a = ws->ux[k] * px + ws->uy[k] * py;
+		double cr = ws->ux[k] * py - ws->uy[k] * px;
+		double lb2 = a > 0.0 ? cr * cr : pn2;
+		if (lb2 > bd)
+			break;
+		double e = a - ws->rr[k], d2 = e * e + cr * cr;
 		if (d2 < bd) {
 			bd = d2;
 			bi = (int)k;
 		}
-		double dot = ws->ux[k] * px + ws->uy[k] * py;
-		double cr = ws->ux[k] * py - ws->uy[k] * px;
-		double lb2 = dot > 0.0 ? cr * cr : pn2;
-		if (lb2 > bd)
-			break;
 	}
 	for (unsigned k = up; k-- > 0;) {
-		double dx = ws->rx[k] - px, dy = ws->ry[k] - py;
-		double d2 = dx * dx + dy * dy;
+		double a = ws->ux[k] * px + ws->uy[k] * py;
+		double cr = ws->ux[k] * py - ws->uy[k] * px;
+		double lb2 = a > 0.0 ? cr * cr : pn2;
+		if (lb2 > bd)
+			break;
+		double e = a - ws->rr[k], d2 = e * e + cr * cr;
 		if (d2 < bd) {
 			bd = d2;
 			bi = (int)k;
 		}
-		double dot = ws->ux[k] * px + ws->uy[k] * py;
-		double cr = ws->ux[k] * py - ws->uy[k] * px;
-		double lb2 = dot > 0.0 ? cr * cr : pn2;
-		if (lb2 > bd)
-			break;
 	}
 	*best = bd;
 	return bi;
 }
 
-static unsigned scan_find(void *vctx, struct pose2 t, double dmax, bool normals,
-			  struct icp_pair *pairs)
+static unsigned scan_find(void *vctx, struct pose2 t, double dmax, bool normals, unsigned stride,
+			  struct icp_pair *pairs, double *sum_d2)
 {
 	struct scan_ctx *c = vctx;
 	struct icp_scan_workspace *ws = c->ws;
-	double co = cos(t.theta), si = sin(t.theta), d2max = dmax * dmax;
-	unsigned m = 0;
-	(void)normals; /* precomputed: the chord normals cost less than a branch per pair */
-	for (unsigned i = 0; i < ws->n_data; i++) {
+	double co = cos(t.theta), si = sin(t.theta), d2max = dmax * dmax, sd2 = 0.0;
+	unsigned m = 0, br = 0;
+	(void)normals; /* precomputed for every reference point, both metrics */
+	for (unsigned i = 0; i < ws->n_data; i += stride) {
 		double px = co * ws->dx[i] - si * ws->dy[i] + t.x;
 		double py = si * ws->dx[i] + co * ws->dy[i] + t.y;
 		double d2 = d2max;
-		int k = scan_nearest(c, px, py, &d2);
+		br = scan_bracket(ws, px, py, br);
+		int k = scan_nearest(ws, px, py, br, &d2);
 		if (k < 0)
 			continue;
 		struct icp_pair *pr = &pairs[m++];
@@ -745,7 +831,9 @@ static unsigned scan_find(void *vctx, struct pose2 t, double dmax, bool normals,
 		pr->w = 1.0;
 		pr->d2 = d2;
 		pr->ref = (uint32_t)k;
+		sd2 += d2;
 	}
+	*sum_d2 = sd2;
 	return m;
 }
 
@@ -761,28 +849,13 @@ int icp_match_scans(const struct scan *ref, const struct scan *data, struct pose
 	    (double)(ref->n_beams > 0 ? ref->n_beams - 1 : 0) * ref->step_rad > GEOM_PI + 1e-9)
 		return fail(out, NBV_EINVAL, ICP_BAD_ARG);
 	uint16_t rbeam[SCAN_MAX_BEAMS];
-	ws->n_ref = scan_points(ref, ws->rx, ws->ry, ws->ux, ws->uy, rbeam);
-	ws->n_data = scan_points(data, ws->dx, ws->dy, NULL, NULL, ws->dbeam);
+	ws->n_ref =
+		scan_points(ref, dir_table(ws, ref), ws->rx, ws->ry, ws->ux, ws->uy, ws->rr, rbeam);
+	ws->n_data =
+		scan_points(data, dir_table(ws, data), ws->dx, ws->dy, NULL, NULL, NULL, ws->dbeam);
 	if (ws->n_ref == 0 || ws->n_data == 0)
 		return fail(out, NBV_EDEGEN, ICP_EMPTY);
-	/* first_ge[b]: the first reference index whose beam is >= b */
-	unsigned k = 0;
-	for (unsigned b = 0; b <= ref->n_beams; b++) {
-		while (k < ws->n_ref && rbeam[k] < b)
-			k++;
-		ws->first_ge[b] = (uint16_t)k;
-	}
 	scan_normals(ws, p);
-	ws->ref_start_rad = ref->start_rad;
-	ws->ref_step_rad = ref->step_rad;
-	struct scan_ctx c;
-	c.ws = ws;
-	c.p = p;
-	c.ref_beams = ref->n_beams;
-	c.half_span_rad = 0.5 * (double)(ref->n_beams - 1u) * ref->step_rad;
-	c.center_rad = ref->start_rad + c.half_span_rad;
-	/* beam b covers bearings [start + (b - 1/2) step, start + (b + 1/2) step) */
-	c.half_span_rad += 0.5 * ref->step_rad;
-	c.inv_step = 1.0 / ref->step_rad;
+	struct scan_ctx c = {ws, p};
 	return icp_run(p, guess, scan_find, NULL, &c, ws->pairs, out);
 }

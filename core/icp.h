@@ -146,23 +146,32 @@ struct icp_workspace {
 	uint32_t neigh[ICP_NORMAL_NEIGH];
 };
 
+/* Beam directions of one scan geometry (cached: see icp_scan_workspace_init()). */
+struct icp_dir_table {
+	uint32_t magic;             /* ICP_DIR_MAGIC when filled (so garbage never matches) */
+	unsigned n;                 /* beams */
+	double start_rad, step_rad; /* the geometry it was computed for */
+	double c[SCAN_MAX_BEAMS], s[SCAN_MAX_BEAMS]; /* cos, sin of each beam angle */
+};
+
 /*
- * Workspace of icp_match_scans() (about 50 KB): reference end points ordered by beam,
+ * Workspace of icp_match_scans() (about 80 KB): reference end points ordered by beam,
  * their unit rays and normals, and the data points.
  */
 struct icp_scan_workspace {
 	struct icp_pair pairs[SCAN_MAX_BEAMS];
 	double rx[SCAN_MAX_BEAMS], ry[SCAN_MAX_BEAMS]; /* reference end points */
 	double ux[SCAN_MAX_BEAMS], uy[SCAN_MAX_BEAMS]; /* their unit rays */
+	double rr[SCAN_MAX_BEAMS];                     /* their ranges */
 	double nx[SCAN_MAX_BEAMS], ny[SCAN_MAX_BEAMS]; /* normals (kind ICP_REF_LINE) */
 	uint8_t kind[SCAN_MAX_BEAMS];                  /* enum icp_ref_kind */
 	uint16_t seg[SCAN_MAX_BEAMS];                  /* last index of each point's run */
 	double ps[5][SCAN_MAX_BEAMS + 1];              /* prefix sums x y xx xy yy */
 	double dx[SCAN_MAX_BEAMS], dy[SCAN_MAX_BEAMS]; /* data points, data frame */
 	uint16_t dbeam[SCAN_MAX_BEAMS];                /* beam of each data point */
-	uint16_t first_ge[SCAN_MAX_BEAMS + 1];         /* beam -> first ref index with beam >= it */
 	unsigned n_ref, n_data;
-	double ref_start_rad, ref_step_rad; /* reference angles */
+	struct icp_dir_table dirs[2]; /* beam directions of the last two geometries seen */
+	unsigned dir_last;            /* entry filled last */
 };
 
 /*
@@ -174,6 +183,9 @@ void icp_params_default(struct icp_params *p, double r_max_m, double sigma_m);
 
 /* Prepare a workspace once (clears the normal cache). */
 void icp_workspace_init(struct icp_workspace *ws);
+/* Prepare a scan workspace (empties its cache of beam directions). Optional: the cache
+ * entries carry a magic value, so a workspace that was never prepared works too. */
+void icp_scan_workspace_init(struct icp_scan_workspace *ws);
 
 /*
  * Align n data points pts (their own frame) to the reference map ref, starting from the
