@@ -11,6 +11,9 @@
 #define ICP_PLANARITY_MAX 0.1
 /* Bound of the Jacobi sweeps of the 3x3 eigenvalue solve (converges in ~5). */
 #define ICP_JACOBI_SWEEPS 16u
+/* Tuning: steps below these leave the rejection distance and gate as they are. */
+#define ICP_SETTLE_XY_M      0.001
+#define ICP_SETTLE_THETA_RAD 0.001
 /* Longest correspondence cycle detected as convergence (iterations). */
 #define ICP_CYCLE 4u
 /* Tuning: point-to-line residual gate, in RMS of the last iteration. */
@@ -36,7 +39,7 @@ void icp_params_default(struct icp_params *p, double r_max_m, double sigma_m)
 	p->sigma_m = sigma_m;
 	p->max_corr_xy_m = r_max_m / 4.0;
 	p->max_corr_theta_rad = geom_deg2rad(60.0);
-	p->degen_min = 0.02;
+	p->degen_min = 0.005;
 	p->normal_radius_m = r_max_m / 32.0;
 	p->jump_m = r_max_m / 20.0;
 }
@@ -290,12 +293,12 @@ static void centre_of(const struct icp_pair *pr, unsigned m, double floor_m, dou
  * within r_max of it, which keeps the 3x3 system well conditioned far from the origin
  * of a global map without a pass to find the centroid.
  */
-static bool step_pl(const struct icp_pair *pr, unsigned m, double cx, double cy, double *gate2,
-		    struct pose2 *d)
+static bool step_pl(const struct icp_pair *pr, unsigned m, double cx, double cy, double gate2,
+		    double *rms2, struct pose2 *d)
 {
 	double lever = 1.0, h[3][3], g[3], sse, rows, x[3];
-	accumulate_pl(pr, m, cx, cy, lever, *gate2, h, g, &sse, &rows);
-	*gate2 = rows > 0.0 ? ICP_GATE_K * ICP_GATE_K * sse / rows : *gate2;
+	accumulate_pl(pr, m, cx, cy, lever, gate2, h, g, &sse, &rows);
+	*rms2 = rows > 0.0 ? sse / rows : INFINITY;
 	double b[3] = {-g[0], -g[1], -g[2]};
 	if (!solve3(h, b, x))
 		return false;
@@ -389,8 +392,8 @@ static int finish(const struct icp_params *p, struct icp_pair *pr, unsigned m, s
  * costs more: the switch to full resolution then needs as many steps as before.)
  */
 #define ICP_COARSE_STRIDE    4u
-#define ICP_COARSE_XY_M      0.01 /* tuning */
-#define ICP_COARSE_THETA_RAD 0.01 /* tuning */
+#define ICP_COARSE_XY_M      0.02 /* tuning */
+#define ICP_COARSE_THETA_RAD 0.02 /* tuning */
 
 static int icp_run(const struct icp_params *p, struct pose2 guess, icp_find_fn find,
 		   icp_normals_fn normals, void *ctx, struct icp_pair *pairs,
@@ -423,10 +426,9 @@ static int icp_run(const struct icp_params *p, struct pose2 guess, icp_find_fn f
 		out->pairs = m;
 		if (m < p->min_pairs || m < 3)
 			return fail(out, NBV_EDEGEN, ICP_FEW_PAIRS);
-		bool ok = pl && !coarse ? step_pl(pairs, m, t.x, t.y, &gate2, &d)
+		double rms2 = INFINITY;
+		bool ok = pl && !coarse ? step_pl(pairs, m, t.x, t.y, gate2, &rms2, &d)
 					: step_p2p(pairs, m, &d);
-		if (gate2 < gate_min2)
-			gate2 = gate_min2;
 		if (!ok)
 			return fail(out, NBV_EDEGEN, ICP_DEGENERATE);
 		t = pose_compose(d, t);
@@ -435,11 +437,20 @@ static int icp_run(const struct icp_params *p, struct pose2 guess, icp_find_fn f
 		    hypot(t.x - guess.x, t.y - guess.y) > p->max_corr_xy_m ||
 		    fabs(geom_angle_diff(t.theta, guess.theta)) > p->max_corr_theta_rad)
 			return fail(out, NBV_EDEGEN, ICP_DIVERGED);
-		/* shrink with the RMS before the step: slightly conservative, one pass less */
-		double r = p->shrink_k * sqrt(sum_d2 / m);
-		if (r < dmax)
-			dmax = r > p->d_min_m ? r : p->d_min_m;
 		double step_xy = hypot(d.x, d.y), step_th = fabs(d.theta);
+		/* The rejection distance and the gate follow the residuals (before the step:
+		 * slightly conservative, one pass less) while the estimate moves; once steps
+		 * are below ICP_SETTLE they stay, else their every small change flips a few
+		 * marginal pairs and the pairing never settles to an eps step. */
+		if (step_xy >= ICP_SETTLE_XY_M || step_th >= ICP_SETTLE_THETA_RAD) {
+			double r = p->shrink_k * sqrt(sum_d2 / m);
+			if (r < dmax)
+				dmax = r > p->d_min_m ? r : p->d_min_m;
+			if (rms2 < INFINITY)
+				gate2 = ICP_GATE_K * ICP_GATE_K * rms2 > gate_min2
+						? ICP_GATE_K * ICP_GATE_K * rms2
+						: gate_min2;
+		}
 		if (coarse) {
 			coarse = !(step_xy < ICP_COARSE_XY_M && step_th < ICP_COARSE_THETA_RAD);
 			continue;

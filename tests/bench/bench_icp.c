@@ -7,6 +7,9 @@
  * Two scenarios: "odom" starts from the true transform disturbed by odometry-like error
  * (N(0, 5 cm) per axis, N(0, 2 deg)) on consecutive-scan displacements (up to 0.3 m,
  * 10 deg); "cold" starts from the identity on displacements up to 0.5 m and 20 deg.
+ * Time per match: each match runs REPS times on the same input and the fastest run
+ * counts (the machine is shared: the minimum is the algorithm, the rest is other
+ * processes); the table gives the median and p95 over the pairs of those minima.
  * Prints a table; asserts nothing. Usage: bench_icp [pairs per row, default 300].
  */
 #include <math.h>
@@ -25,6 +28,7 @@
 #include "tests/support/synth.c"
 
 #define MAX_PAIRS 2000
+#define REPS      5
 
 static struct synth_world world;
 static struct scan sref, sdat;
@@ -104,25 +108,30 @@ static void run_row(const char *scen, unsigned fov, double res, enum path path,
 					  truth.y + 0.05 * rng_gauss(&r),
 					  truth.theta + geom_deg2rad(2.0) * rng_gauss(&r));
 		struct icp_result res_;
-		double t0 = now_us();
-		if (path == PATH_SCAN) {
-			icp_match_scans(&sref, &sdat, guess, &p, &sws, &res_);
-		} else {
-			pmap_init(&map, 0.0);
-			size_t nr = scan_to_points(&sref, NULL, pts, SCAN_MAX_BEAMS, NULL);
-			for (size_t i = 0; i < nr; i++)
-				pmap_add(&map, pts[i].x, pts[i].y, sigma);
-			size_t nd = scan_to_points(&sdat, NULL, pts, SCAN_MAX_BEAMS, NULL);
-			icp_align(&map, pts, nd, guess, &p, &mws, &res_);
+		double best = INFINITY;
+		for (int rep = 0; rep < REPS; rep++) {
+			double t0 = now_us();
+			if (path == PATH_SCAN) {
+				icp_match_scans(&sref, &sdat, guess, &p, &sws, &res_);
+			} else {
+				/* the caller's cost of a reference map: init, fill, align */
+				pmap_init(&map, 0.0);
+				size_t nr = scan_to_points(&sref, NULL, pts, SCAN_MAX_BEAMS, NULL);
+				for (size_t i = 0; i < nr; i++)
+					pmap_add(&map, pts[i].x, pts[i].y, sigma);
+				size_t nd = scan_to_points(&sdat, NULL, pts, SCAN_MAX_BEAMS, NULL);
+				icp_align(&map, pts, nd, guess, &p, &mws, &res_);
+			}
+			double dt = now_us() - t0;
+			best = dt < best ? dt : best;
 		}
-		double t1 = now_us();
 		if (!res_.valid) {
 			fails++;
 			continue;
 		}
 		et[n] = 1000.0 * hypot(res_.t.x - truth.x, res_.t.y - truth.y);
 		er[n] = geom_rad2deg(fabs(geom_angle_diff(res_.t.theta, truth.theta)));
-		tus[n] = t1 - t0;
+		tus[n] = best;
 		iters += res_.iterations;
 		n++;
 	}
