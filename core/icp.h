@@ -7,28 +7,48 @@
  * Two error metrics:
  * - ICP_POINT_TO_POINT: Lu-Milios closed form (centroids and the cross-covariance give
  *   the rotation exactly, then the translation).
- * - ICP_POINT_TO_LINE: Censi's PL-ICP error, the distance of the data point to the line
- *   through its reference point (the reference's local normal), solved as a linearized
- *   3x3 least-squares (Gauss-Newton) step. Reference points without a usable line
- *   (corners, isolated clutter) fall back to the two point-to-point rows.
+ * - ICP_POINT_TO_LINE (default): Censi's PL-ICP error, the distance of the data point to
+ *   the line through its reference point (the reference's local PCA normal), solved as a
+ *   linearized 3x3 least-squares (Gauss-Newton) step. Reference points without a line
+ *   (corners, poles: enum icp_ref_kind) give the two point-to-point rows. On the
+ *   benchmark (tests/bench/bench_icp.c) it is 3x more accurate and 1.6x faster.
+ *
+ * Schedule (both metrics): point-to-point steps on every 4th data point until a step is
+ * below 2 cm / 0.02 rad (widens the basin of point-to-line, and these are cheap), then
+ * the metric's steps on every point. Pairs farther than the rejection distance are
+ * dropped; it starts at d_max and shrinks to shrink_k x the RMS pair distance (never
+ * below d_min) while the steps are above 1 mm; point-to-line rows with a residual above
+ * 3x the last RMS are dropped too. Convergence: a step below eps_xy and eps_theta, or the
+ * estimate returning within eps to one of the last 4 (a pairing cycle), else the
+ * iteration cap (converged false, still valid if the checks below pass).
+ *
+ * Validity: at least min_pairs pairs; the estimate within max_corr of the guess and
+ * finite (else ICP_DIVERGED); the point-to-line information of the final pairs
+ * well conditioned in all three directions (else ICP_DEGENERATE: a straight wall, a
+ * corridor without visible end). The covariance is s^2 (J^T J)^-1 of the point-to-line
+ * rows (s^2 the residual variance, floored at sigma^2), whatever the metric.
  *
  * Two reference types:
  * - icp_align(): the reference is a struct pmap (partial or global map); its hashed grid
- *   gives the nearest neighbours, normals come from a PCA of the map points around the
- *   reference point (computed on first use, cached in the workspace).
- * - icp_match_scans(): scan-to-scan fast path. The reference scan's end points are
- *   ordered by angle, so the exact nearest neighbour of a data point is found by walking
- *   the beams outward from its bearing until the distance to the next beam's ray
- *   exceeds the best distance so far (no grid to build: no 512 KB pmap_init). Normals
- *   come from the neighbouring beams.
+ *   gives the nearest neighbours, normals come from a PCA of the map points within
+ *   normal_radius_m of the reference point (computed on first use, cached per call in
+ *   the workspace).
+ * - icp_match_scans(): scan-to-scan fast path, no grid to build (no 512 KB pmap_init).
+ *   The reference scan's end points are ordered by angle, so the exact nearest
+ *   neighbour of a data point is found by walking the beams outward from its bearing
+ *   until the distance to the next beam's ray exceeds the best distance so far; the
+ *   bearing is bracketed with cross products from the previous data point's, no atan2.
+ *   Normals: PCA over the neighbouring beams within normal_radius_m (not across a
+ *   depth jump above jump_m), from prefix sums.
  *
  * The transform convention is that of pose_apply(): the result t maps a data point p to
  * the reference frame, q ~ pose_apply(t, p). For two scans, t is the data sensor pose in
  * the reference sensor frame (pose_between(ref_pose, data_pose)).
  *
- * Failure: a result whose valid flag is false says why (reason, detail); the caller
+ * Failure: a result whose valid flag is false says why (reason, status); the caller
  * falls back to odometry. The estimate t is still filled with the last iterate (or the
- * guess) for logging, never to be trusted.
+ * guess) for logging, never to be trusted. All alignment failures return NBV_EDEGEN
+ * (the input does not determine the pose); status tells which.
  */
 #ifndef NBV_ICP_H
 #define NBV_ICP_H
@@ -77,17 +97,20 @@ struct icp_params {
 	enum icp_metric metric;
 	double d_max_m;            /* initial correspondence rejection distance (r_max/10) */
 	double d_min_m;            /* floor of the shrinking rejection distance (~5 sigma) */
-	double shrink_k;           /* rejection distance shrinks to shrink_k x RMS pair distance */
+	double shrink_k;           /* rejection distance shrinks to shrink_k x RMS distance (3) */
 	unsigned max_iter;         /* iteration cap (50) */
 	double eps_xy_m;           /* convergence: translation step below this (1e-5 m) ... */
 	double eps_theta_rad;      /* ... and rotation step below this (1e-5 rad) */
-	unsigned min_pairs;        /* fewer correspondences -> ICP_FEW_PAIRS */
-	double sigma_m;            /* sensor range noise: covariance floor and pair weights */
-	double max_corr_xy_m;      /* |t - guess| beyond this is divergence (m) */
-	double max_corr_theta_rad; /* |theta - guess| beyond this is divergence (rad) */
-	double degen_min;          /* min normalised information eigenvalue (see icp.c) */
-	double normal_radius_m;    /* pmap reference: neighbourhood of the PCA normal */
-	double jump_m;             /* scan reference: neighbour beams farther apart give no line */
+	unsigned min_pairs;        /* fewer correspondences -> ICP_FEW_PAIRS (12) */
+	double sigma_m;            /* sensor range noise: covariance floor, residual gate
+				    * floor, pmap pair weights 1 / (sigma^2 + sigma_ref^2) */
+	double max_corr_xy_m;      /* |t - guess| beyond this is divergence (r_max/4) */
+	double max_corr_theta_rad; /* |theta - guess| beyond this is divergence (60 deg) */
+	double degen_min;          /* min normalised information eigenvalue (0.005; see icp.c:
+				    * a room gives ~0.2, a corridor without end ~3e-4) */
+	double normal_radius_m;    /* neighbourhood of a PCA normal (r_max/32) */
+	double jump_m;             /* scan reference: neighbour beams farther apart than this
+				    * (r_max/20) are a depth jump, not one surface */
 };
 
 /*
@@ -96,7 +119,7 @@ struct icp_params {
  */
 struct icp_result {
 	bool valid;
-	bool converged;         /* step below eps before the iteration cap */
+	bool converged;         /* step below eps (or a pairing cycle) before the cap */
 	struct pose2 t;         /* data -> reference transform */
 	unsigned iterations;    /* iterations run */
 	unsigned pairs;         /* correspondences used in the last iteration */
@@ -155,7 +178,7 @@ struct icp_dir_table {
 };
 
 /*
- * Workspace of icp_match_scans() (about 80 KB): reference end points ordered by beam,
+ * Workspace of icp_match_scans() (about 90 KB): reference end points ordered by beam,
  * their unit rays and normals, and the data points.
  */
 struct icp_scan_workspace {

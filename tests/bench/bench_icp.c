@@ -18,6 +18,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "core/fuse.h"
 #include "core/icp.h"
 #include "core/nbv_err.h"
 #include "core/pmap.h"
@@ -30,13 +31,16 @@
 #define MAX_PAIRS 2000
 #define REPS      5
 
-static struct synth_world world;
+static struct synth_world world, big;
 static struct scan sref, sdat;
 static struct icp_scan_workspace sws;
 static struct icp_workspace mws;
 static struct pmap map;
 static struct vec2 pts[SCAN_MAX_BEAMS];
-static double et[MAX_PAIRS], er[MAX_PAIRS], tus[MAX_PAIRS];
+static double et[MAX_PAIRS], er[MAX_PAIRS], tus[MAX_PAIRS], tus2[MAX_PAIRS];
+static struct pmap gmap, part;
+static struct fuse_workspace fws;
+static struct vec2 mpts[ICP_MAX_POINTS];
 
 static double now_us(void)
 {
@@ -143,6 +147,114 @@ static void run_row(const char *scen, unsigned fov, double res, enum path path,
 	       n + fails);
 }
 
+/*
+ * The mission step's alignment and fusion at scale (SPEC 2.5, 7): a global map of
+ * ~50 000 points (a 20 x 20 grid of 5 m rooms with doorways, walls sampled every
+ * d_fuse = 8 cm, sigma 5 mm), a partial map m_k of four 181-beam scans 90 degrees apart
+ * fused into a pmap, aligned to the global map from a disturbed guess (icp_align), then
+ * fused into it (fuse_insert). Times are best of REPS on copies.
+ */
+static void mission_rows(int nsteps)
+{
+	synth_clear(&big);
+	const double door = 1.0;
+	pmap_init(&gmap, 0.0);
+	/* walls on the grid lines with a doorway in each wall; sampled directly */
+	for (int i = 0; i <= 20; i++) {
+		for (int j = 0; j < 20; j++) {
+			for (int o = 0; o < 2; o++) {
+				double x0 = 5.0 * i, y0 = 5.0 * j; /* wall from (x0,y0) along y */
+				for (double s = 0.0; s < 5.0; s += 0.08) {
+					if (s > 2.0 && s < 2.0 + door && i > 0 && i < 20)
+						continue;
+					if (o == 0)
+						pmap_add(&gmap, x0, y0 + s, 0.005);
+					else
+						pmap_add(&gmap, y0 + s, x0, 0.005);
+				}
+			}
+		}
+	}
+	/* the same walls as segments for the ray caster, only around the rooms used */
+	for (int i = 0; i <= 20; i++) {
+		for (int j = 0; j < 20; j++) {
+			double x0 = 5.0 * i, y0 = 5.0 * j;
+			if (i > 0 && i < 20) {
+				synth_seg(&big, x0, y0, x0, y0 + 2.0);
+				synth_seg(&big, x0, y0 + 2.0 + door, x0, y0 + 5.0);
+				synth_seg(&big, y0, x0, y0 + 2.0, x0);
+				synth_seg(&big, y0 + 2.0 + door, x0, y0 + 5.0, x0);
+			} else {
+				synth_seg(&big, x0, y0, x0, y0 + 5.0);
+				synth_seg(&big, y0, x0, y0 + 5.0, x0);
+			}
+		}
+	}
+	printf("\nmission step: m_k = 4 x 181 beams fused, aligned to and fused into M_k of "
+	       "%u points\n",
+	       (unsigned)gmap.n);
+	struct rng r;
+	rng_seed(&r, 99);
+	struct icp_params p;
+	icp_params_default(&p, 8.0, 0.01);
+	struct fuse_params fp;
+	fuse_params_default(&fp, 8.0, 0.01);
+	scan_init_lms(&sref, 180, 1.0, 8.0);
+	int n = 0, fails = 0;
+	unsigned npart = 0;
+	for (int k = 0; k < nsteps; k++) {
+		/* a pose inside a room, 1 m from its walls */
+		int ci = (int)rng_below(&r, 18) + 1, cj = (int)rng_below(&r, 18) + 1;
+		struct pose2 pose = {5.0 * ci + rng_range(&r, 1.0, 4.0),
+				     5.0 * cj + rng_range(&r, 1.0, 4.0), rng_range(&r, -3, 3)};
+		pmap_init(&part, 0.0);
+		for (int s = 0; s < 4; s++) {
+			struct pose2 rel = {0.0, 0.0, s * GEOM_PI / 2};
+			synth_scan(&big, pose_compose(pose, rel), 0.01, &r, &sref);
+			size_t np = scan_to_points(&sref, &rel, pts, SCAN_MAX_BEAMS, NULL);
+			fuse_insert(&part, pts, NULL, np, &fp, &fws, NULL);
+		}
+		size_t nm = 0;
+		for (uint32_t i = 0; i < part.n && nm < ICP_MAX_POINTS; i++)
+			mpts[nm++] = (struct vec2){part.pts[i].x, part.pts[i].y};
+		npart += (unsigned)nm;
+		struct pose2 guess = {pose.x + 0.1 * rng_gauss(&r), pose.y + 0.1 * rng_gauss(&r),
+				      pose.theta + geom_deg2rad(3.0) * rng_gauss(&r)};
+		struct icp_result res_;
+		double best = INFINITY, bestf = INFINITY;
+		for (int rep = 0; rep < 3; rep++) {
+			double t0 = now_us();
+			icp_align(&gmap, mpts, nm, guess, &p, &mws, &res_);
+			double dt = now_us() - t0;
+			best = dt < best ? dt : best;
+		}
+		if (!res_.valid) {
+			fails++;
+			continue;
+		}
+		/* fusion into the global map (once: it changes the map) */
+		static struct vec2 wp[ICP_MAX_POINTS];
+		for (size_t i = 0; i < nm; i++)
+			wp[i] = pose_apply(res_.t, mpts[i]);
+		double t0 = now_us();
+		fuse_insert(&gmap, wp, NULL, nm, &fp, &fws, NULL);
+		bestf = now_us() - t0;
+		et[n] = 1000.0 * hypot(res_.t.x - pose.x, res_.t.y - pose.y);
+		er[n] = geom_rad2deg(fabs(geom_angle_diff(res_.t.theta, pose.theta)));
+		tus[n] = best;
+		tus2[n] = bestf;
+		n++;
+	}
+	printf("m_k pts  align t50_us t95_us | fuse t50_us t95_us | et50 et95 mm | er50 er95 deg | "
+	       "fail\n");
+	double a50 = quant(tus, n, 0.5), a95 = quant(tus, n, 0.95);
+	double f50 = quant(tus2, n, 0.5), f95 = quant(tus2, n, 0.95);
+	printf("%7.0f        %7.0f %6.0f | %11.0f %6.0f | %4.1f %4.1f    | %5.3f %5.3f     | "
+	       "%d/%d\n",
+	       nsteps ? (double)npart / nsteps : 0.0, a50, a95, f50, f95, quant(et, n, 0.5),
+	       quant(et, n, 0.95), quant(er, n, 0.5), quant(er, n, 0.95), fails, n + fails);
+}
+
 int main(int argc, char **argv)
 {
 	int npairs = argc > 1 ? atoi(argv[1]) : 300;
@@ -165,5 +277,6 @@ int main(int argc, char **argv)
 					run_row(cold ? "cold" : "odom", geo[g].fov, geo[g].res,
 						(enum path)path, (enum icp_metric)m, npairs,
 						1000u + g, cold);
+	mission_rows(npairs / 10 > 5 ? npairs / 10 : 5);
 	return 0;
 }

@@ -11,7 +11,7 @@
 #include "core/rng.h"
 #include "core/scan.h"
 
-#define SYNTH_MAX_SEGS 256u /* segments of one synthetic world */
+#define SYNTH_MAX_SEGS 2048u /* segments of one synthetic world (the bench grid: 1680) */
 
 struct synth_world {
 	struct vec2 a[SYNTH_MAX_SEGS], b[SYNTH_MAX_SEGS];

@@ -63,14 +63,14 @@ static int align(enum path path, enum icp_metric metric, struct pose2 guess, str
 }
 
 /* Random sensor poses in the room's free middle, displaced by up to 0.5 m / 20 deg. */
-static void recover(void (*make_world)(struct synth_world *), enum path path,
-		    enum icp_metric metric, uint64_t seed)
+static void recover_geo(void (*make_world)(struct synth_world *), enum path path,
+			enum icp_metric metric, uint64_t seed, unsigned fov_deg, double res_deg)
 {
 	struct rng r;
 	rng_seed(&r, seed);
 	make_world(&world);
-	assert_int_equal(scan_init_lms(&sa, 180, 1.0, R_MAX_M), NBV_OK);
-	assert_int_equal(scan_init_lms(&sb, 180, 1.0, R_MAX_M), NBV_OK);
+	assert_int_equal(scan_init_lms(&sa, fov_deg, res_deg, R_MAX_M), NBV_OK);
+	assert_int_equal(scan_init_lms(&sb, fov_deg, res_deg, R_MAX_M), NBV_OK);
 	double worst_t = 0, worst_r = 0;
 	for (int k = 0; k < TRIALS; k++) {
 		struct pose2 a = {rng_range(&r, -1.0, 1.0), rng_range(&r, -1.0, 1.0),
@@ -102,6 +102,12 @@ static void recover(void (*make_world)(struct synth_world *), enum path path,
 	bool pl = metric == ICP_POINT_TO_LINE;
 	assert_true(worst_t < (pl ? MAX_ERR_PL_M : MAX_ERR_PP_M));
 	assert_true(worst_r < (pl ? MAX_ERR_PL_D : MAX_ERR_PP_D));
+}
+
+static void recover(void (*make_world)(struct synth_world *), enum path path,
+		    enum icp_metric metric, uint64_t seed)
+{
+	recover_geo(make_world, path, metric, seed, 180, 1.0);
 }
 
 static void test_room_scan_pl(void **s)
@@ -153,6 +159,50 @@ static void test_cave_map_pp(void **s)
 {
 	(void)s;
 	recover(synth_world_cave, PATH_MAP, ICP_POINT_TO_POINT, 32);
+}
+
+/* The other LMS geometries: 361 beams over 180 deg, 401 over 100 deg. */
+static void test_room_361_401(void **s)
+{
+	(void)s;
+	recover_geo(synth_world_clutter, PATH_SCAN, ICP_POINT_TO_LINE, 41, 180, 0.5);
+	recover_geo(synth_world_clutter, PATH_SCAN, ICP_POINT_TO_POINT, 42, 180, 0.5);
+	recover_geo(synth_world_clutter, PATH_SCAN, ICP_POINT_TO_LINE, 43, 100, 0.25);
+	recover_geo(synth_world_clutter, PATH_MAP, ICP_POINT_TO_LINE, 44, 100, 0.25);
+}
+
+/* Both reference types find the exact nearest neighbours, so they agree closely (the
+ * normals differ slightly: a beam chain versus a disc of map points). */
+static void test_scan_and_map_paths_agree(void **s)
+{
+	(void)s;
+	struct rng r;
+	rng_seed(&r, 51);
+	synth_world_cave(&world);
+	scan_init_lms(&sa, 180, 1.0, R_MAX_M);
+	scan_init_lms(&sb, 180, 1.0, R_MAX_M);
+	for (int k = 0; k < 6; k++) {
+		struct pose2 a = {rng_range(&r, -1, 1), rng_range(&r, -1, 1), rng_range(&r, -3, 3)};
+		struct pose2 d = {rng_range(&r, -0.2, 0.2), rng_range(&r, -0.2, 0.2),
+				  rng_range(&r, -0.1, 0.1)};
+		synth_scan(&world, a, SIGMA_M, &r, &sa);
+		synth_scan(&world, pose_compose(a, d), SIGMA_M, &r, &sb);
+		for (int m = 0; m <= 1; m++) {
+			struct icp_result r1, r2;
+			assert_int_equal(align(PATH_SCAN, (enum icp_metric)m, pose_identity(), &r1),
+					 NBV_OK);
+			assert_int_equal(align(PATH_MAP, (enum icp_metric)m, pose_identity(), &r2),
+					 NBV_OK);
+			assert_true(hypot(r1.t.x - r2.t.x, r1.t.y - r2.t.y) < 0.002);
+			assert_true(fabs(geom_angle_diff(r1.t.theta, r2.t.theta)) <
+				    geom_deg2rad(0.05));
+			if (m == ICP_POINT_TO_POINT) {
+				/* no normals in the steps: the very same pairs and estimate */
+				assert_true(hypot(r1.t.x - r2.t.x, r1.t.y - r2.t.y) < 1e-9);
+				assert_int_equal(r1.iterations, r2.iterations);
+			}
+		}
+	}
 }
 
 /* The corridor without end: nothing fixes the position along its axis. */
@@ -437,6 +487,8 @@ int main(void)
 		cmocka_unit_test(test_clutter_map_pp),
 		cmocka_unit_test(test_cave_scan_pl),
 		cmocka_unit_test(test_cave_map_pp),
+		cmocka_unit_test(test_room_361_401),
+		cmocka_unit_test(test_scan_and_map_paths_agree),
 		cmocka_unit_test(test_corridor_is_degenerate),
 		cmocka_unit_test(test_single_wall_is_degenerate),
 		cmocka_unit_test(test_corridor_with_end_covariance),
