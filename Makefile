@@ -47,7 +47,7 @@ LDLIBS  += $(SERIAL_LIBS) -lz -lutil -lpthread -lm
 
 .DELETE_ON_ERROR:
 .SECONDARY:
-.PHONY: all test bench run fuzz hdr-check fmt fmt-check deps deps-check clean check-core \
+.PHONY: all test bench cross run fuzz hdr-check fmt fmt-check deps deps-check clean check-core \
 	install
 
 PROGS := $(basename $(notdir $(wildcard firmware/nbvmap.c firmware/nbvsim.c)))
@@ -126,6 +126,8 @@ test: check-core $(TEST_BINS) $(PROG_BINS)
 
 bench: $(BENCH_BINS) $(PROG_BINS)
 	$(Q)for b in $(BENCH_BINS); do echo "== $$b"; NBV_BUILD=$(BUILD) $$b || exit 1; done
+	$(Q)if command -v $(CROSS_CC) >/dev/null; then $(MAKE) --no-print-directory cross; \
+		else echo "cross: $(CROSS_CC) not installed, Cortex-M4F build skipped"; fi
 
 run: all
 	$(Q)./$(BUILD)/nbvmap explore --out out && \
@@ -149,6 +151,26 @@ fuzz: $(FUZZ_BINS)
 		echo "== fuzz $$n for $(FUZZ_SECONDS) s"; \
 		$$f -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 $(FUZZ_DIR)/corpus/$$n \
 			$$( [ -d $$c ] && echo $$c ) 2>&1 | tail -n 12 || exit 1; done
+
+# ---- portability: the core for a Cortex-M4F (no heap, freestanding; compiled, not run) ---
+CROSS_CC    ?= arm-none-eabi-gcc
+CROSS_SIZE  ?= arm-none-eabi-size
+CROSS_NM    ?= arm-none-eabi-nm
+CROSS_FLAGS := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -ffreestanding \
+	-Os -ffunction-sections -fdata-sections
+CROSS_DIR   := $(BUILD)/cortex-m4
+CROSS_OBJS  := $(patsubst %.c,$(CROSS_DIR)/%.o,$(CORE_SRCS))
+$(CROSS_DIR)/%.o: %.c
+	@mkdir -p $(@D)
+	@$(if $(Q),echo "  ARMCC   $<")
+	$(Q)$(CROSS_CC) -I. $(WARN) $(CROSS_FLAGS) -c $< -o $@
+cross: $(CROSS_OBJS) $(CROSS_DIR)/tests/cross/sizes.o
+	@echo "core/ for Cortex-M4F ($(CROSS_CC) $(CROSS_FLAGS)): code and data per object"
+	$(Q)$(CROSS_SIZE) -t $(CROSS_OBJS)
+	@echo "state structures at the default capacities (bytes, on the target):"
+	$(Q)$(CROSS_NM) -S --size-sort $(CROSS_DIR)/tests/cross/sizes.o | \
+		while read -r addr size kind name; do \
+			printf '  %-28s %10d\n' "$${name#nbv_sizeof_}" "$$((0x$$size))"; done
 
 # ---- headers, format ----------------------------------------------------------------
 HDRS := $(sort $(wildcard core/*.h drivers/*.h sim/*.h firmware/*.h))
