@@ -929,6 +929,12 @@ static int build_map(const struct map_meta *m, const uint8_t *pgm, size_t len, c
 		diag_set(diag, file, r.line, "16-bit PGM (maxval %u) is not supported", maxval);
 		return NBV_EUNSUP;
 	}
+	if (ascii && (len - r.pos) / 2 < (size_t)width * height - 1) {
+		/* each ASCII pixel takes a digit and a separator: refuse before allocating */
+		diag_set(diag, file, 0, "truncated pixel data: %zu bytes for %zu pixels",
+			 len - r.pos, (size_t)width * height);
+		return NBV_EPARSE;
+	}
 	if (!ascii) {
 		if (r.pos >= len || !isspace(pgm[r.pos])) {
 			diag_set(diag, file, r.line, "no whitespace after maxval");
