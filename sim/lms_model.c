@@ -60,9 +60,19 @@ int sim_lms_codes(const struct sim_world *w, struct pose2 pose, const struct sim
 	double start = -geom_deg2rad((double)p->fov_deg / 2.0), step = geom_deg2rad(p->res_deg);
 	double echo = fmax(p->echo_range_m, dev_max);
 	struct vec2 o = {pose.x, pose.y};
+	/* beam directions by rotation, re-anchored with cos/sin every 16 beams */
+	double cs = cos(step), sn = sin(step);
+	struct vec2 d = {1.0, 0.0};
 	for (unsigned i = 0; i < n; i++) {
-		double a = pose.theta + start + (double)i * step;
-		double r = sim_world_raycast(w, o, a, echo);
+		if (i % 16u == 0) {
+			double a = pose.theta + start + (double)i * step;
+			d.x = cos(a);
+			d.y = sin(a);
+		} else {
+			struct vec2 e = {d.x * cs - d.y * sn, d.x * sn + d.y * cs};
+			d = e;
+		}
+		double r = sim_world_raycast_dir(w, o, d, echo);
 		if (true_m)
 			true_m[i] = r;
 		uint16_t c;

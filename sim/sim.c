@@ -29,6 +29,7 @@ struct sim {
 	uint16_t fault_code;
 	unsigned odom_fail_n;
 	int odom_fail_err;
+	uint32_t odom_missed; /* consecutive failed odometry reads (heartbeat age) */
 	char scan_err[96], base_err[96];
 };
 
@@ -294,10 +295,12 @@ static int b_read_odom(void *ctx, struct base_odom *out, uint32_t timeout_ms)
 	sim_step(s);
 	if (s->odom_fail_n) {
 		s->odom_fail_n--;
+		s->odom_missed++;
 		snprintf(s->base_err, sizeof(s->base_err), "sim-base: injected fault (%s)",
 			 nbv_strerror(s->odom_fail_err));
 		return s->odom_fail_err;
 	}
+	s->odom_missed = 0;
 	out->pose = s->base.odom;
 	out->t_s = s->base.t_s;
 	out->v_mps = s->base.odom_v_mps;
@@ -328,7 +331,8 @@ static int b_status(void *ctx, struct base_status *out)
 	out->enabled = s->enabled;
 	out->fault = s->fault_code != 0;
 	out->quick_stopped = s->quick_stopped;
-	out->heartbeat_age_ms = 0;
+	/* the drives' feedback is as old as the cycles whose odometry was lost */
+	out->heartbeat_age_ms = (uint32_t)(s->odom_missed * s->cfg.base.dt_s * 1000.0 + 0.5);
 	out->fault_code = s->fault_code;
 	snprintf(out->text, sizeof(out->text), "%s%s%s",
 		 s->fault_code      ? "fault"

@@ -12,7 +12,11 @@
  * taken does not change the odometry noise and vice versa).
  *
  * Faults for safety tests: sim_fail_scanner()/sim_fail_odom() make the next n reads
- * fail with a given error; sim_base_fault() puts the base in a drive fault.
+ * fail with a given error (a failed odometry read still advances the world: time goes
+ * on, and the status reports the feedback's age); sim_base_fault() puts the base in a
+ * drive fault.
+ *
+ * Not thread-safe: one thread drives a sim (the wire emulators serialise their calls).
  */
 #ifndef NBV_SIM_SIM_H
 #define NBV_SIM_SIM_H

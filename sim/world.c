@@ -13,6 +13,7 @@
 #define BUCKET_ENTRIES_MAX (1u << 26)  /* segment references in the bucket index */
 #define FILE_MAX_BYTES     (64L << 20) /* a world file larger than 64 MiB is refused */
 #define MIN_U(a, b)        ((a) < (b) ? (a) : (b))
+#define BUCKET_EXACT_CLEAR 8u   /* buckets: exact clearances this close to a segment */
 #define SEG_EPS            1e-9 /* relative slack so rays cannot slip through joints */
 
 /* ---- diagnostics --------------------------------------------------------------------- */
@@ -133,6 +134,7 @@ void sim_world_free(struct sim_world *w)
 	free(w->bstart);
 	free(w->bseg);
 	free(w->bskip);
+	free(w->bclear);
 	free(w);
 }
 
@@ -176,48 +178,72 @@ static int build_buckets(struct sim_world *w)
 		return NBV_EIO;
 	double half_diag2 = 0.5000001 * res * res; /* (res * sqrt(2) / 2)^2 */
 	uint32_t *fill = NULL;
+	/*
+	 * A bucket lists a segment when its centre is within the half diagonal of it (the
+	 * segment may touch the square). Such a bucket is a neighbour of the bucket of some
+	 * sample taken every half bucket along the segment, so walking the samples and their
+	 * 3 x 3 neighbourhoods finds them all in time linear in the segment's length; stamp[]
+	 * (segment index + 1 per pass) keeps each bucket once per segment.
+	 */
+	uint32_t *stamp = calloc(nb, sizeof(*stamp));
+	if (!stamp)
+		return NBV_EIO;
 	for (int pass = 0; pass < 2; pass++) {
 		for (size_t k = 0; k < w->n_seg; k++) {
 			const struct sim_seg *s = &w->seg[k];
-			uint32_t i0 = (uint32_t)((fmin(s->a.x, s->b.x) - w->box_m) / res);
-			uint32_t i1 = (uint32_t)((fmax(s->a.x, s->b.x) - w->box_m) / res);
-			uint32_t j0 = (uint32_t)((fmin(s->a.y, s->b.y) - w->boy_m) / res);
-			uint32_t j1 = (uint32_t)((fmax(s->a.y, s->b.y) - w->boy_m) / res);
-			i1 = i1 < w->bw ? i1 : w->bw - 1;
-			j1 = j1 < w->bh ? j1 : w->bh - 1;
-			bool axis = s->a.x == s->b.x || s->a.y == s->b.y;
-			for (uint32_t j = j0; j <= j1; j++) {
-				for (uint32_t i = i0; i <= i1; i++) {
-					if (!axis) {
-						struct vec2 c = {w->box_m + (i + 0.5) * res,
-								 w->boy_m + (j + 0.5) * res};
+			uint32_t mark = (uint32_t)((size_t)pass * w->n_seg + k + 1);
+			double len = vec2_dist(s->a, s->b);
+			size_t ns = (size_t)ceil(len / (0.5 * res)) + 1;
+			for (size_t t = 0; t <= ns; t++) {
+				double u = (double)t / (double)ns;
+				double px = s->a.x + u * (s->b.x - s->a.x);
+				double py = s->a.y + u * (s->b.y - s->a.y);
+				int64_t ci = (int64_t)floor((px - w->box_m) / res);
+				int64_t cj = (int64_t)floor((py - w->boy_m) / res);
+				for (int64_t j = cj - 1; j <= cj + 1; j++) {
+					if (j < 0 || j >= (int64_t)w->bh)
+						continue;
+					for (int64_t i = ci - 1; i <= ci + 1; i++) {
+						if (i < 0 || i >= (int64_t)w->bw)
+							continue;
+						size_t bk = (size_t)j * w->bw + (size_t)i;
+						if (stamp[bk] == mark)
+							continue;
+						struct vec2 c = {w->box_m + ((double)i + 0.5) * res,
+								 w->boy_m +
+									 ((double)j + 0.5) * res};
 						if (geom_seg_dist2(c, s->a, s->b) > half_diag2)
 							continue;
+						stamp[bk] = mark;
+						if (pass == 0)
+							w->bstart[bk + 1]++;
+						else
+							w->bseg[fill[bk]++] = (uint32_t)k;
 					}
-					size_t b = (size_t)j * w->bw + i;
-					if (pass == 0)
-						w->bstart[b + 1]++;
-					else
-						w->bseg[fill[b]++] = (uint32_t)k;
 				}
 			}
 		}
 		if (pass == 0) {
 			for (size_t b = 0; b < nb; b++) {
-				if ((uint64_t)w->bstart[b] + w->bstart[b + 1] > BUCKET_ENTRIES_MAX)
+				if ((uint64_t)w->bstart[b] + w->bstart[b + 1] >
+				    BUCKET_ENTRIES_MAX) {
+					free(stamp);
 					return NBV_EFULL;
+				}
 				w->bstart[b + 1] += w->bstart[b];
 			}
 			w->bseg = malloc(((size_t)w->bstart[nb] + 1) * sizeof(*w->bseg));
 			fill = malloc(nb * sizeof(*fill));
 			if (!w->bseg || !fill) {
 				free(fill);
+				free(stamp);
 				return NBV_EIO;
 			}
 			memcpy(fill, w->bstart, nb * sizeof(*fill));
 		}
 	}
 	free(fill);
+	free(stamp);
 	/* chessboard distance to the nearest non-empty bucket (two-pass chamfer, exact) */
 	w->bskip = malloc(nb);
 	if (!w->bskip)
@@ -253,20 +279,39 @@ static int build_buckets(struct sim_world *w)
 			}
 			w->bskip[b] = (uint8_t)v;
 		}
+	/*
+	 * Clearance of each bucket square: every point in it is at least this far from every
+	 * segment. Exact ring search (minus the half diagonal) near segments; far from them
+	 * the chessboard bound (c - 1) buckets, which keeps loading linear in the buckets.
+	 */
+	w->bclear = malloc(nb * sizeof(*w->bclear));
+	if (!w->bclear)
+		return NBV_EIO;
+	double hd = res * 0.70710678118654757;
+	for (uint32_t j = 0; j < bh; j++)
+		for (uint32_t i = 0; i < bw; i++) {
+			size_t b = (size_t)j * bw + i;
+			unsigned c = w->bskip[b];
+			double cl = 0.0;
+			if (c > BUCKET_EXACT_CLEAR) {
+				cl = (double)(c - 1) * res;
+			} else if (c > 0) {
+				struct vec2 ctr = {w->box_m + (i + 0.5) * res,
+						   w->boy_m + (j + 0.5) * res};
+				double r = (double)(c + 1) * res;
+				double dd = sim_world_obstacle_dist(w, ctr, r);
+				cl = (isfinite(dd) ? dd : r) - hd;
+				cl = cl > (double)(c - 1) * res ? cl : (double)(c - 1) * res;
+			}
+			w->bclear[b] = (float)(cl * (1.0 - 1e-6)); /* float rounding stays below */
+		}
 	return NBV_OK;
 }
 
-static bool point_in_poly(struct vec2 p, const struct vec2 *v, size_t n)
+static int cmp_double(const void *a, const void *b)
 {
-	bool in = false;
-	for (size_t a = 0, b = n - 1; a < n; b = a++) {
-		if ((v[a].y > p.y) != (v[b].y > p.y)) {
-			double x = v[b].x + (p.y - v[b].y) * (v[a].x - v[b].x) / (v[a].y - v[b].y);
-			if (p.x < x)
-				in = !in;
-		}
-	}
-	return in;
+	double x = *(const double *)a, y = *(const double *)b;
+	return (x > y) - (x < y);
 }
 
 /* Mark free cells 4-connected to the raster border as OUTSIDE. */
@@ -330,24 +375,47 @@ static int rasterise_text(struct sim_world *w, const struct builder *b)
 	g->cell = calloc((size_t)g->w * g->h, 1);
 	if (!g->cell)
 		return NBV_EIO;
-	/* polygon insides: cell centres inside (even-odd) */
+	/*
+	 * Polygon insides: cell centres inside by the even-odd rule, one scanline a row (the
+	 * edge crossings of the row's centre line, sorted, fill [x_2k, x_2k+1)), so a large
+	 * polygon costs rows x vertices rather than cells x vertices.
+	 */
+	double *xs = NULL;
+	size_t cap_xs = 0;
 	for (size_t k = 0; k < b->n_poly; k++) {
 		const struct vec2 *v = b->pv + b->poly_start[k];
 		size_t n = (k + 1 < b->n_poly ? b->poly_start[k + 1] : b->n_pv) - b->poly_start[k];
-		struct vec2 lo = v[0], hi = v[0];
-		for (size_t t = 1; t < n; t++) {
-			lo.x = fmin(lo.x, v[t].x), lo.y = fmin(lo.y, v[t].y);
-			hi.x = fmax(hi.x, v[t].x), hi.y = fmax(hi.y, v[t].y);
+		if (grow((void **)&xs, &cap_xs, n, sizeof(*xs)) != NBV_OK) {
+			free(xs);
+			return NBV_EIO;
 		}
-		uint32_t i0 = (uint32_t)((lo.x - g->ox_m) / res),
-			 i1 = (uint32_t)((hi.x - g->ox_m) / res);
-		uint32_t j0 = (uint32_t)((lo.y - g->oy_m) / res),
-			 j1 = (uint32_t)((hi.y - g->oy_m) / res);
-		for (uint32_t j = j0; j <= j1 && j < g->h; j++)
-			for (uint32_t i = i0; i <= i1 && i < g->w; i++)
-				if (point_in_poly(sim_grid_centre(g, i, j), v, n))
-					g->cell[(size_t)j * g->w + i] = SIM_CELL_SOLID;
+		double ylo = v[0].y, yhi = v[0].y;
+		for (size_t t = 1; t < n; t++) {
+			ylo = fmin(ylo, v[t].y);
+			yhi = fmax(yhi, v[t].y);
+		}
+		int64_t j0 = (int64_t)floor((ylo - g->oy_m) / res),
+			j1 = (int64_t)((yhi - g->oy_m) / res);
+		j0 = j0 < 0 ? 0 : j0;
+		for (int64_t j = j0; j <= j1 && j < (int64_t)g->h; j++) {
+			double y = g->oy_m + ((double)j + 0.5) * res;
+			size_t m = 0;
+			for (size_t a = 0, c = n - 1; a < n; c = a++)
+				if ((v[a].y > y) != (v[c].y > y))
+					xs[m++] = v[c].x + (y - v[c].y) * (v[a].x - v[c].x) /
+								   (v[a].y - v[c].y);
+			qsort(xs, m, sizeof(*xs), cmp_double);
+			for (size_t q = 0; q + 1 < m; q += 2) {
+				double i0 = ceil((xs[q] - g->ox_m) / res - 0.5);
+				double i1 = ceil((xs[q + 1] - g->ox_m) / res - 0.5);
+				i0 = i0 < 0.0 ? 0.0 : i0;
+				i1 = i1 > (double)g->w ? (double)g->w : i1;
+				for (double i = i0; i < i1; i += 1.0)
+					g->cell[(size_t)j * g->w + (size_t)i] = SIM_CELL_SOLID;
+			}
+		}
 	}
+	free(xs);
 	/* walls and edges: samples a third of a cell apart, so the line is 8-connected */
 	for (size_t k = 0; k < w->n_seg; k++) {
 		struct vec2 a = w->seg[k].a, c = w->seg[k].b;
@@ -385,14 +453,19 @@ static int default_start(struct sim_world *w)
 			double ring = (double)(k - 1) * g->res_m;
 			if (best < INFINITY && ring * ring > best)
 				break;
-			for (int64_t dj = -k; dj <= k; dj++) {
-				/* the ring's border only: full rows at |dj| = k, two cells
-				 * elsewhere */
-				int64_t stride = (dj == -k || dj == k) ? 1 : 2 * k;
-				for (int64_t di = -k; di <= k; di += stride) {
+			/* the ring's border, clipped to the raster: full rows at |dj| = k, two
+			 * cells elsewhere (so a ring costs O(k) however far it reaches out) */
+			int64_t jlo = -k > -cj ? -k : -cj;
+			int64_t jhi = k < (int64_t)g->h - 1 - cj ? k : (int64_t)g->h - 1 - cj;
+			int64_t ilo = -k > -ci ? -k : -ci;
+			int64_t ihi = k < (int64_t)g->w - 1 - ci ? k : (int64_t)g->w - 1 - ci;
+			for (int64_t dj = jlo; dj <= jhi; dj++) {
+				bool full = dj == -k || dj == k;
+				int64_t stride = full ? 1 : 2 * k;
+				for (int64_t di = full ? ilo : -k; di <= (full ? ihi : k);
+				     di += stride) {
 					int64_t i = ci + di, j = cj + dj;
-					if (i < 0 || j < 0 || i >= (int64_t)g->w ||
-					    j >= (int64_t)g->h)
+					if (i < 0 || i >= (int64_t)g->w)
 						continue;
 					if (g->cell[(size_t)j * g->w + (size_t)i] != want)
 						continue;
@@ -1213,10 +1286,9 @@ double sim_world_raycast(const struct sim_world *w, struct vec2 o, double angle_
 }
 
 /*
- * Amanatides-Woo walk over the buckets with empty-space skipping: in a bucket whose
- * Chebyshev distance to the nearest non-empty bucket is c >= 2, every bucket within c - 1
- * is empty, so the ray can jump (c - 1) bucket sides at once (sphere tracing on the
- * bucket grid) and the walk restarts from there.
+ * Amanatides-Woo walk over the buckets with empty-space skipping: every point of an
+ * empty bucket is at least its clearance from every segment, so the ray can jump that
+ * far at once (sphere tracing on the bucket grid) and the walk restarts from there.
  */
 double sim_world_raycast_dir(const struct sim_world *w, struct vec2 o, struct vec2 d, double max_m)
 {
@@ -1244,6 +1316,9 @@ double sim_world_raycast_dir(const struct sim_world *w, struct vec2 o, struct ve
 	if (t0 > t1)
 		return INFINITY;
 	int si = d.x > 0.0 ? 1 : -1, sj = d.y > 0.0 ? 1 : -1;
+	/* reciprocals once per ray: the walk below multiplies instead of dividing */
+	double ires = 1.0 / res;
+	double idx = d.x != 0.0 ? 1.0 / d.x : 0.0, idy = d.y != 0.0 ? 1.0 / d.y : 0.0;
 	double tdx = d.x != 0.0 ? res / fabs(d.x) : INFINITY;
 	double tdy = d.y != 0.0 ? res / fabs(d.y) : INFINITY;
 	double tcur = t0, best = INFINITY;
@@ -1253,23 +1328,23 @@ double sim_world_raycast_dir(const struct sim_world *w, struct vec2 o, struct ve
 	uint32_t steps = w->bw + w->bh + 2u;
 	for (uint32_t it = 0; it < steps; it++) {
 		if (locate) {
-			double px = (o.x + tcur * d.x - x0) / res,
-			       py = (o.y + tcur * d.y - y0) / res;
+			double px = (o.x + tcur * d.x - x0) * ires,
+			       py = (o.y + tcur * d.y - y0) * ires;
 			/* px, py >= -rounding after the clip: truncation then clamping is floor */
 			i = (int64_t)px;
 			j = (int64_t)py;
 			i = i < 0 ? 0 : (i >= (int64_t)w->bw ? (int64_t)w->bw - 1 : i);
 			j = j < 0 ? 0 : (j >= (int64_t)w->bh ? (int64_t)w->bh - 1 : j);
-			tmx = d.x != 0.0 ? (x0 + (double)(i + (si > 0)) * res - o.x) / d.x
+			tmx = d.x != 0.0 ? (x0 + (double)(i + (si > 0)) * res - o.x) * idx
 					 : INFINITY;
-			tmy = d.y != 0.0 ? (y0 + (double)(j + (sj > 0)) * res - o.y) / d.y
+			tmy = d.y != 0.0 ? (y0 + (double)(j + (sj > 0)) * res - o.y) * idy
 					 : INFINITY;
 			locate = false;
 		}
 		size_t b = (size_t)j * w->bw + (size_t)i;
-		uint8_t c = w->bskip[b];
-		if (c >= 2) {
-			tcur += (double)(c - 1) * res;
+		double cl = w->bclear[b];
+		if (cl > 0.75 * res) { /* a shorter jump costs more than the DDA step it saves */
+			tcur += cl;
 			if (tcur > t1)
 				break;
 			locate = true;
@@ -1313,12 +1388,17 @@ double sim_world_obstacle_dist(const struct sim_world *w, struct vec2 p, double 
 		int64_t ci = (int64_t)fx, cj = (int64_t)fy;
 		int64_t kmax = (int64_t)(w->bw > w->bh ? w->bw : w->bh);
 		for (int64_t k = 0; k <= kmax; k++) {
-			for (int64_t dj = -k; dj <= k; dj++) {
+			/* the ring's border clipped to the grid (see default_start) */
+			int64_t jlo = -k > -cj ? -k : -cj;
+			int64_t jhi = k < (int64_t)w->bh - 1 - cj ? k : (int64_t)w->bh - 1 - cj;
+			int64_t ilo = -k > -ci ? -k : -ci;
+			int64_t ihi = k < (int64_t)w->bw - 1 - ci ? k : (int64_t)w->bw - 1 - ci;
+			for (int64_t dj = jlo; dj <= jhi; dj++) {
 				int64_t j = cj + dj;
-				if (j < 0 || j >= (int64_t)w->bh)
-					continue;
-				int64_t stride = (dj == -k || dj == k) ? 1 : 2 * k;
-				for (int64_t di = -k; di <= k; di += stride) {
+				bool full = dj == -k || dj == k;
+				int64_t stride = full ? 1 : 2 * k;
+				for (int64_t di = full ? ilo : -k; di <= (full ? ihi : k);
+				     di += stride) {
 					int64_t i = ci + di;
 					if (i < 0 || i >= (int64_t)w->bw)
 						continue;

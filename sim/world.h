@@ -102,6 +102,7 @@ struct sim_world {
 	uint32_t *bstart; /* bw*bh + 1 offsets into bseg */
 	uint32_t *bseg;
 	uint8_t *bskip; /* bw*bh: chessboard distance (buckets) to a non-empty one, cap 255 */
+	float *bclear;  /* bw*bh: lower bound of the distance from the bucket to any segment (m) */
 };
 
 /*

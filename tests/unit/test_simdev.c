@@ -201,9 +201,17 @@ static void test_coverage_and_faults(void **state)
 	assert_int_equal(scanner_read(&sc, &scan, 0), NBV_ETIMEDOUT);
 	assert_int_equal(scanner_read(&sc, &scan, 0), NBV_OK);
 	struct base_odom od;
-	sim_fail_odom(s, 1, NBV_ETIMEDOUT);
-	assert_int_equal(base_read_odom(&b, &od, 0), NBV_ETIMEDOUT);
+	sim_fail_odom(s, 3, NBV_ETIMEDOUT);
+	double t0 = sim_time_s(s);
+	for (int k = 0; k < 3; k++)
+		assert_int_equal(base_read_odom(&b, &od, 0), NBV_ETIMEDOUT);
+	struct base_status hb;
+	base_status(&b, &hb);
+	assert_int_equal(hb.heartbeat_age_ms, 60);
 	assert_int_equal(base_read_odom(&b, &od, 0), NBV_OK);
+	assert_true(fabs(od.t_s - (t0 + 0.08)) < 1e-9); /* time went on meanwhile */
+	base_status(&b, &hb);
+	assert_int_equal(hb.heartbeat_age_ms, 0);
 	/* a drive fault refuses enable */
 	base_enable(&b);
 	sim_base_fault(s, 0x2310);

@@ -80,6 +80,16 @@ static void test_parse_good(void **state)
 	assert_false(w->has_start);
 	assert_string_equal(w->name, "world");
 	sim_world_free(w);
+
+	/* a concave (L-shaped) polygon: only its inside is solid */
+	w = parse("wall 0 0 6 0\nwall 6 0 6 6\nwall 6 6 0 6\nwall 0 6 0 0\n"
+		  "poly 1 1 5 1 5 5 4 5 4 2 1 2\n");
+	struct vec2 in1 = {4.5, 4.0}, in2 = {2.0, 1.5}, notch = {2.0, 4.0}, past = {5.5, 3.0};
+	assert_int_equal(sim_world_cell_at(w, in1), SIM_CELL_SOLID);
+	assert_int_equal(sim_world_cell_at(w, in2), SIM_CELL_SOLID);
+	assert_int_equal(sim_world_cell_at(w, notch), SIM_CELL_FREE);
+	assert_int_equal(sim_world_cell_at(w, past), SIM_CELL_FREE);
+	sim_world_free(w);
 }
 
 static void test_default_start(void **state)
