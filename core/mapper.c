@@ -34,6 +34,8 @@ void mapper_params_default(struct mapper_params *p)
 	p->raster_cell_m = RASTER_DEFAULT_CELL_M;
 	p->noecho_free_m = 8.0;
 	p->icp_enable = true;
+	icp_params_default(&p->icp, p->r_max_m, p->sigma_m);
+	p->fuse_passes = 8;
 	p->strategy = EXPLORE_STRAT_J;
 	p->generator = EXPLORE_GEN_CIRCLE;
 	p->k_circle = 16;
@@ -78,6 +80,10 @@ int mapper_params_check(const struct mapper_params *p, const char **bad_name)
 	CHECK(p->pmap_cell_m > 0.0 && p->pmap_cell_m <= 10.0, "pmap_cell");
 	CHECK(p->raster_cell_m >= 0.01 && p->raster_cell_m <= 1.0, "raster_cell");
 	CHECK(p->noecho_free_m >= 0.0 && p->noecho_free_m <= p->r_max_m, "noecho_free");
+	CHECK(p->fuse_passes >= 1 && p->fuse_passes <= 64, "fuse_passes");
+	CHECK(p->icp.max_iter >= 1 && p->icp.max_iter <= 1000, "icp_max_iter");
+	CHECK(p->icp.d_max_m > 0.0 && p->icp.d_min_m > 0.0 && p->icp.d_min_m <= p->icp.d_max_m,
+	      "icp_d_max");
 	CHECK((unsigned)p->strategy < (unsigned)EXPLORE_STRATEGIES, "strategy");
 	CHECK((unsigned)p->generator < 2u, "generator");
 	CHECK(p->k_circle >= 1 && p->k_circle <= EXPLORE_MAX_CANDS, "k_circle");
@@ -106,8 +112,6 @@ int mapper_init(struct mapper *m, const struct mapper_params *prm, struct pose2 
 {
 	if (!m || !prm || mapper_params_check(prm, NULL) != NBV_OK)
 		return NBV_EINVAL;
-	if (prm->icp_enable)
-		return NBV_EUNSUP; /* until core/icp.h lands: odometry-only mapping for now */
 	m->prm = *prm;
 	struct explore_params *x = &m->xprm;
 	explore_params_default(x);
@@ -121,6 +125,12 @@ int mapper_init(struct mapper *m, const struct mapper_params *prm, struct pose2 
 	x->gb_area_min_m2 = prm->gb_area_min_m2;
 	x->view_rays = prm->view_rays;
 	x->n_model = prm->n_model;
+	fuse_params_default(&m->fprm, prm->r_max_m, prm->sigma_m);
+	m->fprm.d_fuse_m = prm->d_fuse_m;
+	m->fprm.sigma_min_m = prm->sigma_min_m;
+	m->fprm.sigma_m = prm->sigma_m;
+	m->fprm.max_passes = prm->fuse_passes;
+	icp_workspace_init(&m->icpws);
 	reach_params_default(&m->rprm);
 	m->rprm.robot_radius_m = prm->robot_radius_m;
 	m->rprm.margin_m = prm->margin_m;
@@ -170,11 +180,23 @@ static struct pose2 align(struct mapper *m, const struct pmap *ref, const struct
 	memset(out, 0, sizeof(*out));
 	out->guess = guess;
 	out->result = guess;
-	(void)m;
-	(void)ref;
-	(void)pts;
-	(void)n;
-	return guess;
+	if (!m->prm.icp_enable || n == 0 || ref->n == 0)
+		return guess;
+	struct icp_result r;
+	out->ran = true;
+	int rc = icp_align(ref, pts, n, guess, &m->prm.icp, &m->icpws, &r);
+	out->iterations = r.iterations;
+	out->pairs = r.pairs;
+	out->residual_m = r.residual_m;
+	out->status = (uint8_t)r.status;
+	if (rc != NBV_OK || !r.valid)
+		return guess; /* SPEC 2.3: fall back to odometry, and say so (ok = false) */
+	out->ok = true;
+	out->result = r.t;
+	out->cov_xx = r.cov[0][0];
+	out->cov_yy = r.cov[1][1];
+	out->cov_tt = r.cov[2][2];
+	return r.t;
 }
 
 /* ---- point chains (a) ----------------------------------------------------------------- */
@@ -267,6 +289,9 @@ int mapper_build_partial(struct mapper *m, const struct scan *const scans[MAPPER
 	}
 	if (total == 0)
 		return NBV_EDEGEN;
+	/* SPEC 2.2: the aligned points are fused into m_k (2.4) */
+	struct fuse_stats fst;
+	(void)fuse_map(&m->partial, &m->fprm, &fst);
 	m->n_k = m->partial.n;
 	m->a_m = fmax(mapper_chain_length(m, &m->partial, (struct vec2){0, 0}, m->prm.chain_gap_m),
 		      m->prm.r_max_m);
@@ -297,6 +322,15 @@ int mapper_localize(struct mapper *m, struct mapper_step_result *res)
 	} else {
 		res->global.guess = res->global.result = guess;
 	}
+	/* the current pose error: the alignment's deviation where it is known, never below
+	 * the configured floor */
+	m->v_theta_rad = m->prm.v0_theta_rad;
+	m->v_xy_m = m->prm.v0_xy_m;
+	if (res->global.ok) {
+		m->v_theta_rad = fmax(m->v_theta_rad, sqrt(fmax(res->global.cov_tt, 0.0)));
+		m->v_xy_m =
+			fmax(m->v_xy_m, sqrt(fmax(res->global.cov_xx + res->global.cov_yy, 0.0)));
+	}
 	m->obs_pose = obs;
 	m->pose = pose_compose(obs, m->rel[MAPPER_SCANS - 1u]);
 	res->pose = m->pose;
@@ -310,16 +344,28 @@ int mapper_fuse(struct mapper *m, struct mapper_step_result *res)
 		return NBV_EINVAL;
 	if (!m->localized)
 		return NBV_ESTATE;
-	int status = NBV_OK;
-	for (uint32_t i = 0; i < m->partial.n; i++) {
-		struct vec2 p = pose_apply(m->obs_pose,
-					   (struct vec2){m->partial.pts[i].x, m->partial.pts[i].y});
-		if (pmap_add(&m->global, p.x, p.y, m->partial.pts[i].sigma) < 0) {
-			status = NBV_EFULL;
-			break;
-		}
-		res->added++;
+	/* SPEC 2.5: new points carry sigma_p combined with the alignment's uncertainty
+	 * (translation, and rotation times the distance from the observation position) */
+	double c_xy = 0.0, c_tt = 0.0;
+	if (res->global.ok) {
+		c_xy = 0.5 * fmax(res->global.cov_xx + res->global.cov_yy, 0.0);
+		c_tt = fmax(res->global.cov_tt, 0.0);
 	}
+	uint32_t n = m->partial.n < MAPPER_PARTIAL_CAP ? m->partial.n : MAPPER_PARTIAL_CAP;
+	for (uint32_t i = 0; i < n; i++) {
+		const struct pmap_point *q = &m->partial.pts[i];
+		m->pts[i] = pose_apply(m->obs_pose, (struct vec2){q->x, q->y});
+		double r2 = q->x * q->x + q->y * q->y;
+		m->sig[i] = sqrt(q->sigma * q->sigma + c_xy + c_tt * r2);
+	}
+	struct fuse_stats fst;
+	int status = fuse_insert(&m->global, m->pts, m->sig, n, &m->fprm, &m->fusews, &fst);
+	res->fused = fst.fused;
+	res->added = fst.added;
+	res->merged = fst.merged;
+	res->dropped = fst.full;
+	if (status != NBV_OK && status != NBV_EFULL)
+		status = NBV_EFAULT; /* cannot happen with checked arguments: report, never hide */
 	for (unsigned i = 0; i < MAPPER_SCANS; i++)
 		raster_add_scan(&m->ras, m->scans[i], pose_compose(m->obs_pose, m->rel[i]),
 				m->prm.noecho_free_m);

@@ -32,7 +32,9 @@
 #include <stdint.h>
 
 #include "core/explore.h"
+#include "core/fuse.h"
 #include "core/geom.h"
+#include "core/icp.h"
 #include "core/pmap.h"
 #include "core/raster.h"
 #include "core/reach.h"
@@ -56,15 +58,19 @@ int mapper_motion_parse(const char *name, enum mapper_motion_model *out); /* NBV
  */
 struct mapper_params {
 	/* sensor and maps */
-	double r_max_m;       /* "r_max": range cap of the mission (m), default 8 */
-	double sigma_m;       /* "sigma": sensor accuracy, sigma_p of a fresh point (m), 0.01 */
-	double sigma_min_m;   /* "sigma_min": floor of a fused point's sigma (m), 0.002 */
-	double d_fuse_m;      /* "d_fuse": fusion distance (m), default r_max / 100 = 0.08 */
-	double pmap_cell_m;   /* "pmap_cell": point-map index cell (m), 0.25 */
-	double raster_cell_m; /* "raster_cell": free-space raster cell (m), 0.1 */
-	double noecho_free_m; /* "noecho_free": beams without echo are free up to (m); default
-				 r_max (simulator, reflective rooms), 0 for dark surfaces */
-	bool icp_enable;      /* "icp": align by ICP (true) or trust odometry (false), true */
+	double r_max_m;        /* "r_max": range cap of the mission (m), default 8 */
+	double sigma_m;        /* "sigma": sensor accuracy, sigma_p of a fresh point (m), 0.01 */
+	double sigma_min_m;    /* "sigma_min": floor of a fused point's sigma (m), 0.002 */
+	double d_fuse_m;       /* "d_fuse": fusion distance (m), default r_max / 100 = 0.08 */
+	double pmap_cell_m;    /* "pmap_cell": point-map index cell (m), 0.25 */
+	double raster_cell_m;  /* "raster_cell": free-space raster cell (m), 0.1 */
+	double noecho_free_m;  /* "noecho_free": beams without echo are free up to (m); default
+				  r_max (simulator, reflective rooms), 0 for dark surfaces */
+	bool icp_enable;       /* "icp": align by ICP (true) or trust odometry (false), true */
+	struct icp_params icp; /* ICP tuning (core/icp.h names, prefixed "icp_"); defaults
+				  from icp_params_default(r_max 8 m, sigma 0.01 m), absolute
+				  values: they do not follow a later change of r_max */
+	unsigned fuse_passes;  /* "fuse_passes": bound on clustering passes, 8 */
 	/* exploration (SPEC 2.7-2.11) */
 	enum explore_strategy strategy;   /* "strategy": j | gb | frontier | random, j */
 	enum explore_generator generator; /* "generator": circle | rim, circle */
@@ -108,6 +114,7 @@ struct mapper_match {
 	struct pose2 guess;  /* first guess (odometry) */
 	struct pose2 result; /* pose used */
 	double cov_xx, cov_yy, cov_tt; /* covariance diagonal (m^2, m^2, rad^2), 0 if unknown */
+	uint8_t status;                /* enum icp_status of the attempt */
 };
 
 /* The plan for reaching the selected candidate, from the pose after the last scan. */
@@ -136,6 +143,8 @@ struct mapper_step_result {
 	struct pose2 pose;          /* robot pose estimate at the last scan (world) */
 	/* global map */
 	uint32_t fused, added; /* points of m_k fused into M_k / added to it */
+	uint32_t merged;       /* pairs merged by the clustering after the insert */
+	uint32_t dropped;      /* points of m_k that found no room (map full) */
 	uint32_t map_points;   /* |M_k| after the step */
 	double free_area_m2;   /* known free area of the raster */
 	/* selection */
@@ -175,8 +184,12 @@ struct mapper {
 	double a_m;                 /* map length one observation covers (m) */
 	struct explore_cand cands[EXPLORE_MAX_CANDS];
 	uint32_t n_cands;
+	struct fuse_params fprm; /* derived from prm */
 	/* workspaces */
+	struct icp_workspace icpws;
+	struct fuse_workspace fusews;
 	struct vec2 pts[MAPPER_PARTIAL_CAP];
+	double sig[MAPPER_PARTIAL_CAP];
 	double bearing[MAPPER_PARTIAL_CAP];
 	uint32_t order[MAPPER_PARTIAL_CAP];
 };

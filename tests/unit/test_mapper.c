@@ -152,7 +152,8 @@ static void test_first_step(void **state)
 	assert_int_equal(mapper_step(&mp, scan_ptrs, odom, &res), NBV_OK);
 	assert_int_equal(res.status, NBV_OK);
 	assert_int_equal(res.step, 0);
-	assert_true(res.partial_points > 400 && res.partial_points <= 4 * 181);
+	/* 4 x 181 beams see every direction twice: fusion leaves about one point a beam */
+	assert_true(res.partial_points > 250 && res.partial_points < 4 * 181);
 	assert_true(res.map_points > 0 && res.map_points <= res.partial_points);
 	/* visible wall length from (0,0): ~ 8 + 5 + 5 + 5 + 5 + 1 m plus what the door shows */
 	assert_true(res.a_m > 25.0 && res.a_m < 45.0);
@@ -231,13 +232,70 @@ static void test_mission_small(void **state)
 	assert_true(map_rms(&mp.global) < 0.005);
 }
 
+/*
+ * Odometry drifts (each move adds 2 % of its length in x, 1 % in y and 0.02 rad to the
+ * odometry error) and ranges carry 1 cm noise. With ICP the pose error stays at the
+ * centimetre level and the map sharp; without it the same run is visibly worse.
+ */
+static double drift_mission(bool icp, double *pose_err, unsigned *steps_out)
+{
+	setup_world(room, sizeof(room) / sizeof(room[0]));
+	noise_m = 0.01;
+	struct mapper_params p;
+	mapper_params_default(&p);
+	p.icp_enable = icp;
+	p.step_limit = 8;
+	assert_int_equal(mapper_init(&mp, &p, pose_identity()), NBV_OK);
+	struct pose2 truth = pose_identity(), err = pose_identity();
+	struct mapper_step_result res;
+	unsigned steps = 0;
+	for (; steps < 10; steps++) {
+		struct pose2 odom[MAPPER_SCANS];
+		observe(truth, err, odom);
+		assert_int_equal(mapper_step(&mp, scan_ptrs, odom, &res), NBV_OK);
+		if (icp && steps > 0)
+			assert_true(res.global.ran);
+		if (res.selected < 0)
+			break;
+		const struct mapper_leg *l = &res.motion.legs[res.motion.n_legs - 1];
+		double heading = truth.theta + 1.5 * GEOM_PI, len = res.motion.length_m;
+		for (unsigned i = 0; i < res.motion.n_legs; i++)
+			heading += res.motion.legs[i].turn_rad;
+		/* the robot goes where the mapper believes the target is; the map is in the
+		 * mapper's world, which is the true world as long as the estimate is good */
+		truth = pose_make(l->to.x, l->to.y, heading);
+		err = pose_compose(err, pose_make(0.02 * len, 0.01 * len, 0.02));
+	}
+	struct pose2 est = mp.pose;
+	struct pose2 last = pose_make(truth.x, truth.y, truth.theta + 1.5 * GEOM_PI);
+	*pose_err = hypot(est.x - last.x, est.y - last.y);
+	*steps_out = steps;
+	return map_rms(&mp.global);
+}
+
+static void test_mission_drift_icp(void **state)
+{
+	(void)state;
+	double e_icp, e_odo;
+	unsigned s_icp, s_odo;
+	double rms_icp = drift_mission(true, &e_icp, &s_icp);
+	double rms_odo = drift_mission(false, &e_odo, &s_odo);
+	print_message("drift mission: icp %u steps rms %.4f m pose err %.4f m; odometry %u steps "
+		      "rms %.4f m pose err %.4f m\n",
+		      s_icp, rms_icp, e_icp, s_odo, rms_odo, e_odo);
+	assert_true(s_icp >= 2);
+	assert_true(rms_icp < 0.02);
+	assert_true(e_icp < 0.05);
+	assert_true(rms_odo > rms_icp);
+}
+
 static void test_map_full(void **state)
 {
 	(void)state;
 	setup_world(room, sizeof(room) / sizeof(room[0]));
 	struct mapper_params p = base_params();
 	assert_int_equal(mapper_init(&mp, &p, pose_identity()), NBV_OK);
-	assert_int_equal(pmap_set_capacity(&mp.global, 300), NBV_OK);
+	assert_int_equal(pmap_set_capacity(&mp.global, 100), NBV_OK);
 	struct pose2 odom[MAPPER_SCANS];
 	observe(pose_identity(), pose_identity(), odom);
 	struct mapper_step_result res;
@@ -245,7 +303,8 @@ static void test_map_full(void **state)
 	assert_int_equal(res.status, NBV_EFULL);
 	assert_int_equal(res.end, EXPLORE_END_MAP_FULL);
 	assert_int_equal(res.selected, -1);
-	assert_int_equal(mp.global.n, 300);
+	assert_int_equal(mp.global.n, 100);
+	assert_true(res.dropped > 0);
 	assert_int_equal(res.motion.n_legs, 0);
 }
 
@@ -275,9 +334,13 @@ static void test_step_limit_and_turn(void **state)
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
-		cmocka_unit_test(test_params),     cmocka_unit_test(test_chain_length),
-		cmocka_unit_test(test_first_step), cmocka_unit_test(test_mission_small),
-		cmocka_unit_test(test_map_full),   cmocka_unit_test(test_step_limit_and_turn),
+		cmocka_unit_test(test_params),
+		cmocka_unit_test(test_chain_length),
+		cmocka_unit_test(test_first_step),
+		cmocka_unit_test(test_mission_small),
+		cmocka_unit_test(test_map_full),
+		cmocka_unit_test(test_mission_drift_icp),
+		cmocka_unit_test(test_step_limit_and_turn),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
