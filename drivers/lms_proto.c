@@ -342,7 +342,7 @@ int lms_b0_decode(const uint8_t *data, size_t n, uint8_t meas_mode, struct lms_b
 		}
 		uint16_t v = meas_mode == 0x0F ? w : (uint16_t)(w & mi.mask);
 		out->value[i] = v;
-		out->flags[i] = mi.shift < 16 ? (uint8_t)(w >> mi.shift) : 0;
+		out->flags[i] = (uint8_t)(mi.shift < 16 ? (unsigned)w >> mi.shift : 0u);
 		out->beam[i] = lms_value_status(v, mi.mask);
 	}
 	return NBV_OK;

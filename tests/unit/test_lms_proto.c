@@ -30,6 +30,11 @@ static size_t hex(const char *s, uint8_t *out, size_t cap)
 	return n;
 }
 
+/* TL p.102 T7-123: write config, mode 00, unit 01 */
+static const char vec_config_write[] =
+	"02 00 23 00 77 00 00 46 00 00 00 01 00 00 02 02 02 00 00 0A 0A 50 64 00 0A 0A 50 80 00 0A "
+	"0A 50 64 00 00 00 00 02 00 7B 4B";
+
 /* Host -> LMS test vectors (reference 4, first table). */
 static const char *const host_vectors[] = {
 	"02 00 02 00 30 01 31 18",
@@ -52,8 +57,7 @@ static const char *const host_vectors[] = {
 	"02 00 05 00 3B 64 00 64 00 1D 0F",
 	"02 00 06 00 20 27 1B 00 2B 01 FF FE",
 	"02 00 02 00 66 00 9C 4E",
-	"02 00 23 00 77 00 00 46 00 00 00 01 00 00 02 02 02 00 00 0A 0A 50 64 00 0A 0A 50 80 00 0A "
-	"0A 50 64 00 00 00 00 02 00 7B 4B",
+	vec_config_write,
 };
 
 /* LMS -> host test vectors (reference 4, second table). */
