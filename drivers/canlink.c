@@ -8,6 +8,7 @@
 #include "core/nbv_err.h"
 #include "drivers/candump.h"
 #include "drivers/canlink_socketcan.h"
+#include "drivers/slcan.h"
 
 int canlink_send(const struct canlink *l, const struct canlink_frame *f, uint32_t timeout_ms)
 {
@@ -103,6 +104,10 @@ static void prep_socketcan(void *ctx)
 {
 	canlink_socketcan_init(ctx);
 }
+static void prep_slcan(void *ctx)
+{
+	slcan_init(ctx);
+}
 static void prep_candump_compat(void *ctx)
 {
 	memset(ctx, 0, sizeof(struct candump_reader));
@@ -116,6 +121,7 @@ static void prep_candump_strict(void *ctx)
 
 static const struct spec_backend backends[] = {
 	{"socketcan", &canlink_socketcan_ops, sizeof(struct canlink_socketcan), prep_socketcan},
+	{"slcan", &slcan_ops, sizeof(struct slcan), prep_slcan},
 	{"candump", &candump_reader_ops, sizeof(struct candump_reader), prep_candump_compat},
 	{"candump-strict", &candump_reader_ops, sizeof(struct candump_reader), prep_candump_strict},
 };
