@@ -337,6 +337,27 @@ static void test_custom_nodes_and_signs(void **state)
 	can_harness_destroy(&H);
 }
 
+static void test_position_counter_wrap(void **state)
+{
+	(void)state;
+	struct base b = setup_base(NULL);
+	/* Both counters just below the 32-bit wrap, moving across it. */
+	cia402_emu_set_position(&H.emu, 0, 2147483647.0 - 5000);
+	cia402_emu_set_position(&H.emu, 1, -2147483648.0 + 5000);
+	H.truth_pos[0] = H.emu.d[0].pos_counts;
+	H.truth_pos[1] = H.emu.d[1].pos_counts;
+	enable_ok(&b);
+	struct base_odom o = drive(&b, 0, 0, 2);
+	H.truth = pose_identity();
+	o = drive(&b, 0.6, 0, 100);
+	assert_int_equal(base_stop(&b), NBV_OK);
+	o = drive(&b, 0, 0, 2);
+	assert_true(H.emu.d[0].pos_counts > 2147483648.0); /* really wrapped */
+	assert_true(o.pose.x > 1.0);
+	pose_close(o.pose, H.truth, 0.003, 0.003);
+	can_harness_destroy(&H);
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
@@ -351,6 +372,7 @@ int main(void)
 		cmocka_unit_test(test_busoff_stops_base),
 		cmocka_unit_test(test_enable_fails_without_drives),
 		cmocka_unit_test(test_custom_nodes_and_signs),
+		cmocka_unit_test(test_position_counter_wrap),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
