@@ -486,7 +486,7 @@ static int reader_recv(void *ctx, struct canlink_frame *f, uint32_t timeout_ms)
 		if (!r->have_t) {
 			r->have_t = true;
 			r->t0_s = t;
-			r->clock_s = t;
+			r->clock_s = 0;
 		} else if (t > r->last_ts_s) {
 			r->clock_s += t - r->last_ts_s;
 		}

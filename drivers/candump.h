@@ -131,7 +131,7 @@ struct candump_reader {
 	uint32_t line_no;
 	double t0_s;      /* log time of the first frame */
 	double last_ts_s; /* log time of the last frame read */
-	double clock_s;   /* monotonic replay clock: log time, backward jumps add nothing */
+	double clock_s;   /* replay clock: log time since the first frame, monotonic */
 	bool have_t;
 	struct candump_line line; /* the last frame line read */
 	struct canlink_status st;
@@ -144,7 +144,10 @@ int candump_reader_init_fp(struct candump_reader *r, FILE *fp, enum candump_mode
 /* Open a reader on a file. NBV_OK, NBV_ENOENT, NBV_EIO. */
 int candump_reader_open(struct candump_reader *r, const char *path, enum candump_mode mode);
 struct canlink candump_reader_link(struct candump_reader *r);
-/* The replay clock (seconds of log time, monotonic): usable as a driver clock. */
+/*
+ * The replay clock: seconds of log time since the log's first frame (0 before it), made
+ * monotonic (a backward jump adds nothing, as canplayer re-syncs). A driver clock.
+ */
 double candump_reader_clock(void *reader);
 
 /*

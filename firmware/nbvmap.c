@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "firmware/cmd.h"
+#include "firmware/cmd_base.h"
 
 #ifndef NBV_VERSION
 #define NBV_VERSION "0.1"
@@ -19,6 +20,7 @@ static const struct nbv_cmd {
 	const char *summary;
 } cmds[] = {
 	{"explore", cmd_explore, "run the mapping mission (simulator or robot)"},
+	{"base", cmd_base, "CAN base: status, guarded test drive, replay a candump log"},
 	{"help", cmd_help, "list the subcommands, or `help CMD` for one"},
 };
 #define N_CMDS (sizeof cmds / sizeof cmds[0])

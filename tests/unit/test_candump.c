@@ -319,14 +319,15 @@ static void test_reader_writer(void **state)
 	struct canlink_frame g;
 	assert_int_equal(canlink_recv(&l, &g, 0), NBV_OK);
 	assert_true(canlink_frame_equal(&g, &f1));
-	assert_true(candump_reader_clock(&r) == 10.5);
+	assert_true(candump_reader_clock(&r) == 0.0);
+	assert_true(r.t0_s == 10.5);
 	assert_int_equal(canlink_recv(&l, &g, 0), NBV_OK);
 	assert_true(canlink_frame_equal(&g, &f2));
 	assert_int_equal(r.line.dir, 'R');
 	assert_int_equal(canlink_recv(&l, &g, 0), NBV_OK);
 	assert_true(canlink_frame_equal(&g, &f3));
 	double c = candump_reader_clock(&r);
-	assert_true(c > 10.5399 && c < 10.5401);
+	assert_true(c > 0.0399 && c < 0.0401);
 	assert_int_equal(canlink_recv(&l, &g, 0), NBV_OK);
 	assert_int_equal(g.id, 0x7FF);
 	assert_true(candump_reader_clock(&r) == c); /* backward jump adds nothing */

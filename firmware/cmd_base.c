@@ -1,0 +1,504 @@
+/*
+ * `nbvmap base status|drive|replay` (see firmware/cmd_base.h): the Robuter driver
+ * (drivers/robuter.h) on a transport chosen by a spec string, for bring-up on the robot,
+ * a guarded test drive, and odometry reconstruction from a recorded bus.
+ */
+#include "firmware/cmd_base.h"
+
+#include <errno.h>
+#include <math.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/nbv_err.h"
+#include "drivers/candump.h"
+#include "drivers/canlink.h"
+#include "drivers/robuter.h"
+#include "firmware/cmd.h"
+#include "firmware/config.h"
+
+/* Guard rails of the test drive (a person stands next to the robot). */
+#define BASE_DRIVE_MAX_MPS   0.5
+#define BASE_DRIVE_MAX_RADPS 1.0
+#define BASE_DRIVE_MAX_S     30.0
+#define BASE_REPLAY_IDLE_MS  1000u /* live replay ends after this long without a cycle */
+
+static volatile sig_atomic_t stop_requested;
+
+static void on_signal(int sig)
+{
+	(void)sig;
+	stop_requested = 1;
+}
+
+static void install_signals(void)
+{
+	struct sigaction sa;
+	memset(&sa, 0, sizeof sa);
+	sa.sa_handler = on_signal;
+	sigemptyset(&sa.sa_mask);
+	sigaction(SIGINT, &sa, NULL);
+	sigaction(SIGTERM, &sa, NULL);
+}
+
+static void usage(FILE *fp)
+{
+	fprintf(fp,
+		"usage: nbvmap base status [--can SPEC] [--record FILE] [options]\n"
+		"       nbvmap base drive  [--can SPEC] [--v MPS] [--omega RADPS] [--duration S]\n"
+		"                          [--record FILE] [options]\n"
+		"       nbvmap base replay (--candump FILE | --can SPEC) [--out FILE] [--strict]\n"
+		"                          [--print-every N] [options]\n"
+		"\n"
+		"  --can SPEC          socketcan:IFACE | slcan:DEV[@BITRATE] | candump:FILE\n"
+		"                      (default socketcan:can0; slcan default 500000 bit/s)\n"
+		"  --record FILE       write every frame sent and received (candump -l format)\n"
+		"  --candump FILE      replay: read this candump log (same as --can candump:FILE)\n"
+		"  --strict            replay: any malformed log line is an error\n"
+		"  --out FILE          replay: trajectory file 't x y theta' (default "
+		"odom_replay.txt)\n"
+		"  --print-every N     replay: print every N-th sample (default 10; 0 = summary "
+		"only)\n"
+		"  --v MPS --omega RADPS --duration S   drive: command (limits %.1f m/s, %.1f "
+		"rad/s,\n"
+		"                      %.0f s); Ctrl-C quick-stops\n"
+		"  --config FILE       read the [can] section of an nbvmap configuration file\n"
+		"  --left-node N --right-node N --controller-node N      (1, 2, 5)\n"
+		"  --wheel-radius M --track M --cpr COUNTS --gear RATIO  (0.12, 0.60, 8024, 1)\n"
+		"  --sign-left S --sign-right S --vel-unit CPS           (+1, -1, 1)\n"
+		"  --sync-hz HZ --stale-cycles N --no-pdo-config         (50, 5)\n",
+		BASE_DRIVE_MAX_MPS, BASE_DRIVE_MAX_RADPS, BASE_DRIVE_MAX_S);
+}
+
+struct base_opts {
+	const char *can;
+	const char *record;
+	const char *candump;
+	const char *out;
+	bool strict;
+	long print_every;
+	double v, omega, duration_s;
+	struct robuter_config rc;
+};
+
+static int num(const char *s, double *out)
+{
+	char *end;
+	errno = 0;
+	double v = strtod(s, &end);
+	if (errno || end == s || *end || !isfinite(v))
+		return NBV_EPARSE;
+	*out = v;
+	return NBV_OK;
+}
+
+static int apply_config_file(struct base_opts *o, const char *path)
+{
+	static struct nbv_config c; /* large; start-up only */
+	char err[256];
+	if (cfg_defaults(&c) != NBV_OK || cfg_load_file(&c, path, err, sizeof err) != NBV_OK) {
+		fprintf(stderr, "nbvmap base: %s\n", err);
+		return NBV_EPARSE;
+	}
+	static char can[CFG_STR_MAX + 16];
+	if (c.can[0]) {
+		/* A bare interface name in the configuration means SocketCAN. */
+		if (strchr(c.can, ':'))
+			snprintf(can, sizeof can, "%s", c.can);
+		else
+			snprintf(can, sizeof can, "socketcan:%s", c.can);
+		o->can = can;
+	}
+	o->rc.node_left = (uint8_t)c.can_left_node;
+	o->rc.node_right = (uint8_t)c.can_right_node;
+	o->rc.wheel_radius_m = c.wheel_radius_m;
+	o->rc.track_m = c.track_m;
+	o->rc.sync_hz = (double)c.sync_hz;
+	return NBV_OK;
+}
+
+static int parse(struct base_opts *o, int argc, char **argv)
+{
+	for (int i = 0; i < argc; i++) {
+		const char *a = argv[i];
+		const char *val = i + 1 < argc ? argv[i + 1] : NULL;
+		double d = 0;
+		int need = 1;
+#define IS(name) (strcmp(a, name) == 0)
+		if (IS("--strict")) {
+			o->strict = true;
+			need = 0;
+		} else if (IS("--no-pdo-config")) {
+			o->rc.configure_pdos = false;
+			need = 0;
+		} else if (IS("--help") || IS("-h")) {
+			usage(stdout);
+			return 1;
+		}
+		if (!need)
+			continue;
+		if (!val) {
+			fprintf(stderr, "nbvmap base: %s needs a value (or is unknown)\n", a);
+			return NBV_EPARSE;
+		}
+		i++;
+		if (IS("--can"))
+			o->can = val;
+		else if (IS("--record"))
+			o->record = val;
+		else if (IS("--candump"))
+			o->candump = val;
+		else if (IS("--out"))
+			o->out = val;
+		else if (IS("--config")) {
+			if (apply_config_file(o, val))
+				return NBV_EPARSE;
+		} else {
+			if (num(val, &d)) {
+				fprintf(stderr, "nbvmap base: %s: '%s' is not a number\n", a, val);
+				return NBV_EPARSE;
+			}
+			bool is_int = d == floor(d);
+			if (IS("--print-every") && is_int && d >= 0)
+				o->print_every = (long)d;
+			else if (IS("--v"))
+				o->v = d;
+			else if (IS("--omega"))
+				o->omega = d;
+			else if (IS("--duration"))
+				o->duration_s = d;
+			else if (IS("--left-node") && is_int && d >= 1 && d <= 127)
+				o->rc.node_left = (uint8_t)d;
+			else if (IS("--right-node") && is_int && d >= 1 && d <= 127)
+				o->rc.node_right = (uint8_t)d;
+			else if (IS("--controller-node") && is_int && d >= 1 && d <= 127)
+				o->rc.controller_node = (uint8_t)d;
+			else if (IS("--wheel-radius"))
+				o->rc.wheel_radius_m = d;
+			else if (IS("--track"))
+				o->rc.track_m = d;
+			else if (IS("--cpr"))
+				o->rc.counts_per_rev = d;
+			else if (IS("--gear"))
+				o->rc.gear_ratio = d;
+			else if (IS("--sign-left") && (d == 1 || d == -1))
+				o->rc.sign_left = (int)d;
+			else if (IS("--sign-right") && (d == 1 || d == -1))
+				o->rc.sign_right = (int)d;
+			else if (IS("--vel-unit"))
+				o->rc.vel_unit_cps = d;
+			else if (IS("--sync-hz"))
+				o->rc.sync_hz = d;
+			else if (IS("--stale-cycles") && is_int && d >= 1)
+				o->rc.stale_cycles = (unsigned)d;
+			else {
+				fprintf(stderr, "nbvmap base: unknown option or bad value: %s %s\n",
+					a, val);
+				return NBV_EPARSE;
+			}
+		}
+#undef IS
+	}
+	char why[160];
+	if (robuter_check_config(&o->rc, why, sizeof why)) {
+		fprintf(stderr, "nbvmap base: %s\n", why);
+		return NBV_EPARSE;
+	}
+	return NBV_OK;
+}
+
+/* An open transport, optionally wrapped by the recorder. */
+struct link_set {
+	struct canlink raw;
+	struct candump_writer w;
+	struct candump_tee tee;
+	struct canlink use;
+	bool recording;
+};
+
+static int open_link(struct link_set *ls, const char *spec, const char *record)
+{
+	memset(ls, 0, sizeof *ls);
+	char why[700];
+	int rc = canlink_open_spec(&ls->raw, spec, why, sizeof why);
+	if (rc) {
+		fprintf(stderr, "nbvmap base: cannot open %s: %s\n", spec, why);
+		/* A missing device or log is a device failure, a bad spec is usage. */
+		return rc == NBV_EINVAL ? NBV_EPARSE : rc == NBV_ENOENT ? NBV_EIO : rc;
+	}
+	ls->use = ls->raw;
+	if (record) {
+		/* The record names the interface of a socketcan spec, else "can0". */
+		const char *ifn = "can0";
+		if (strncmp(spec, "socketcan:", 10) == 0 && strlen(spec + 10) < CANDUMP_IFNAMSIZ)
+			ifn = spec + 10;
+		rc = candump_writer_open(&ls->w, record, ifn);
+		if (rc) {
+			fprintf(stderr, "nbvmap base: cannot write %s: %s\n", record,
+				strerror(ls->w.last_errno));
+			canlink_free(&ls->raw);
+			return rc;
+		}
+		ls->use =
+			candump_tee_link(&ls->tee, ls->raw, &ls->w, canopen_clock_monotonic, NULL);
+		ls->recording = true;
+	}
+	return NBV_OK;
+}
+
+static void close_link(struct link_set *ls)
+{
+	if (ls->recording) {
+		if (candump_writer_close(&ls->w))
+			fprintf(stderr, "nbvmap base: writing the record failed\n");
+		else
+			fprintf(stderr, "nbvmap base: recorded %u frames\n", ls->w.lines);
+	}
+	canlink_free(&ls->raw);
+}
+
+static int cmd_status(struct base_opts *o)
+{
+	struct link_set ls;
+	int rc = open_link(&ls, o->can, o->record);
+	if (rc)
+		return nbv_exit_code(rc);
+	static struct robuter r;
+	rc = robuter_init(&r, ls.use, &o->rc, NULL, NULL);
+	if (rc) {
+		fprintf(stderr, "nbvmap base: %s\n", r.err);
+		close_link(&ls);
+		return NBV_EXIT_USAGE;
+	}
+	/* Read-only: listen to heartbeats for a while, then read the drives by SDO. */
+	(void)canopen_wait(&r.co, 300, NULL, NULL);
+	int worst = NBV_OK;
+	for (int i = 0; i < 2; i++) {
+		uint8_t n = r.node[i];
+		struct canopen_node *cn = canopen_node(&r.co, n);
+		printf("node %u (%s): heartbeat %s", n, i ? "right" : "left",
+		       cn->hb_seen ? "" : "none heard");
+		if (cn->hb_seen)
+			printf("state 0x%02X", cn->nmt_state);
+		uint32_t sw = 0, ec = 0, dt = 0, pos = 0;
+		int a = canopen_sdo_upload(&r.co, n, 0x1000, 0, &dt, NULL, o->rc.sdo_timeout_ms);
+		int b = a ? a : canopen_sdo_upload(&r.co, n, 0x6041, 0, &sw, NULL, 100);
+		int c = b ? b : canopen_sdo_upload(&r.co, n, 0x603F, 0, &ec, NULL, 100);
+		int d = c ? c : canopen_sdo_upload(&r.co, n, 0x6064, 0, &pos, NULL, 100);
+		if (d) {
+			printf(", SDO: %s\n", r.co.err);
+			worst = d;
+			continue;
+		}
+		printf(", device type 0x%08X, statusword 0x%04X (%s), error 0x%04X (%s), "
+		       "position %d\n",
+		       dt, sw, cia402_state_name(cia402_decode((uint16_t)sw)), ec,
+		       canopen_emcy_text((uint16_t)ec), (int32_t)pos);
+		if (cn->emcy_count)
+			printf("  last EMCY 0x%04X (%s), register 0x%02X\n", cn->emcy.code,
+			       canopen_emcy_text(cn->emcy.code), cn->emcy.reg);
+	}
+	struct canlink_status st;
+	canlink_status(&ls.use, &st);
+	printf("bus: %s, rx %u, tx %u, error frames %u, dropped %u\n", canlink_state_name(st.state),
+	       st.rx_frames, st.tx_frames, st.err_frames, st.rx_dropped);
+	close_link(&ls);
+	return nbv_exit_code(worst);
+}
+
+static int cmd_drive(struct base_opts *o)
+{
+	if (fabs(o->v) > BASE_DRIVE_MAX_MPS || fabs(o->omega) > BASE_DRIVE_MAX_RADPS ||
+	    !(o->duration_s >= 0 && o->duration_s <= BASE_DRIVE_MAX_S)) {
+		fprintf(stderr,
+			"nbvmap base drive: refused: limits are |v| <= %.1f m/s, |omega| <= %.1f "
+			"rad/s, duration <= %.0f s\n",
+			BASE_DRIVE_MAX_MPS, BASE_DRIVE_MAX_RADPS, BASE_DRIVE_MAX_S);
+		return NBV_EXIT_USAGE;
+	}
+	struct link_set ls;
+	int rc = open_link(&ls, o->can, o->record);
+	if (rc)
+		return nbv_exit_code(rc);
+	static struct robuter r;
+	o->rc.max_wheel_mps = BASE_DRIVE_MAX_MPS + BASE_DRIVE_MAX_RADPS * o->rc.track_m / 2;
+	rc = robuter_init(&r, ls.use, &o->rc, NULL, NULL);
+	struct base b = robuter_base(&r);
+	install_signals();
+	if (!rc)
+		rc = base_enable(&b);
+	if (rc) {
+		fprintf(stderr, "nbvmap base drive: enable failed: %s\n", base_last_error(&b));
+		close_link(&ls);
+		return nbv_exit_code(rc);
+	}
+	printf("enabled; driving v=%.3f m/s omega=%.3f rad/s for %.1f s\n", o->v, o->omega,
+	       o->duration_s);
+	rc = base_set_velocity(&b, o->v, o->omega);
+	struct base_odom od;
+	memset(&od, 0, sizeof od);
+	double t0 = -1;
+	unsigned k = 0;
+	while (!rc && !stop_requested) {
+		rc = base_read_odom(&b, &od, 500);
+		if (rc)
+			break;
+		if (t0 < 0)
+			t0 = od.t_s;
+		if (k++ % 25 == 0)
+			printf("t %.2f  x %.3f y %.3f theta %.3f  v %.3f omega %.3f\n", od.t_s - t0,
+			       od.pose.x, od.pose.y, od.pose.theta, od.v_mps, od.omega_radps);
+		if (od.t_s - t0 >= o->duration_s)
+			break;
+	}
+	int exit_code;
+	if (rc || stop_requested) {
+		if (rc)
+			fprintf(stderr, "nbvmap base drive: %s\n", base_last_error(&b));
+		base_quick_stop(&b);
+		fprintf(stderr, "nbvmap base drive: quick stop%s\n",
+			stop_requested ? " (interrupted)" : "");
+		/* Keep the cycle (and heartbeat) alive briefly so the drives see the command. */
+		for (int i = 0; i < 10; i++)
+			(void)base_read_odom(&b, &od, 100);
+		exit_code = rc ? nbv_exit_code(rc) : NBV_EXIT_SAFETY;
+	} else {
+		rc = base_stop(&b);
+		if (rc) {
+			fprintf(stderr, "nbvmap base drive: stop: %s\n", base_last_error(&b));
+			base_quick_stop(&b);
+		}
+		exit_code = nbv_exit_code(rc);
+	}
+	printf("final pose x %.3f y %.3f theta %.3f\n", r.pose.x, r.pose.y, r.pose.theta);
+	close_link(&ls);
+	return exit_code;
+}
+
+static int cmd_replay(struct base_opts *o)
+{
+	static char spec[1100];
+	if (o->candump) {
+		if (strlen(o->candump) > 1000) {
+			fprintf(stderr, "nbvmap base replay: path too long\n");
+			return NBV_EXIT_USAGE;
+		}
+		snprintf(spec, sizeof spec, "%s:%s", o->strict ? "candump-strict" : "candump",
+			 o->candump);
+	} else if (o->can) {
+		snprintf(spec, sizeof spec, "%s", o->can);
+	} else {
+		fprintf(stderr, "nbvmap base replay: give --candump FILE or --can SPEC\n");
+		return NBV_EXIT_USAGE;
+	}
+	struct link_set ls;
+	int rc = open_link(&ls, spec, NULL);
+	if (rc)
+		return nbv_exit_code(rc);
+	bool from_log = ls.raw.ops == &candump_reader_ops;
+	const char *out = o->out ? o->out : "odom_replay.txt";
+	FILE *fp = fopen(out, "w");
+	if (!fp) {
+		fprintf(stderr, "nbvmap base replay: cannot write %s: %s\n", out, strerror(errno));
+		close_link(&ls);
+		return NBV_EXIT_ERROR;
+	}
+	fprintf(fp,
+		"# nbvmap base replay of %s\n# t_s x_m y_m theta_rad (t from the first "
+		"sample)\n",
+		spec);
+	static struct robuter r;
+	o->rc.listen_only = true;
+	rc = robuter_init(&r, ls.use, &o->rc, from_log ? candump_reader_clock : NULL,
+			  from_log ? ls.raw.ctx : NULL);
+	if (rc) {
+		fprintf(stderr, "nbvmap base replay: %s\n", r.err);
+		fclose(fp);
+		close_link(&ls);
+		return NBV_EXIT_USAGE;
+	}
+	struct base b = robuter_base(&r);
+	install_signals();
+	struct base_odom od;
+	double t0 = 0;
+	unsigned long n = 0;
+	/* A log ends with NBV_ECLOSED; a live bus ends after BASE_REPLAY_IDLE_MS of silence.
+	 * The log's own gaps are in log time, so a long one does not end the replay. */
+	uint32_t idle = from_log ? 3600u * 1000u : BASE_REPLAY_IDLE_MS;
+	for (;;) {
+		if (stop_requested)
+			break;
+		rc = base_read_odom(&b, &od, idle);
+		if (rc)
+			break;
+		if (n == 0)
+			t0 = od.t_s;
+		fprintf(fp, "%.6f %.6f %.6f %.6f\n", od.t_s - t0, od.pose.x, od.pose.y,
+			od.pose.theta);
+		if (o->print_every && n % (unsigned long)o->print_every == 0)
+			printf("t %.3f  x %.4f y %.4f theta %.4f  v %.3f omega %.3f\n", od.t_s - t0,
+			       od.pose.x, od.pose.y, od.pose.theta, od.v_mps, od.omega_radps);
+		n++;
+	}
+	int exit_code = NBV_EXIT_OK;
+	bool normal_end =
+		rc == NBV_ECLOSED || (rc == NBV_ETIMEDOUT && !from_log && n > 0) || stop_requested;
+	if (!normal_end) {
+		fprintf(stderr, "nbvmap base replay: %s\n", base_last_error(&b));
+		exit_code = nbv_exit_code(rc);
+	}
+	if (fclose(fp) != 0) {
+		fprintf(stderr, "nbvmap base replay: writing %s failed\n", out);
+		exit_code = NBV_EXIT_ERROR;
+	}
+	struct canlink_status st;
+	canlink_status(&ls.use, &st);
+	if (n == 0 && exit_code == NBV_EXIT_OK) {
+		fprintf(stderr,
+			"nbvmap base replay: no odometry sample (no TPDO1 from nodes %u and "
+			"%u)\n",
+			o->rc.node_left, o->rc.node_right);
+		exit_code = NBV_EXIT_DEVICE;
+	}
+	printf("replay: %lu samples over %.3f s, frames %u (skipped %u), final pose x %.4f y %.4f "
+	       "theta %.4f%s -> %s\n",
+	       n, n ? od.t_s - t0 : 0.0, st.rx_frames, st.rx_dropped, r.pose.x, r.pose.y,
+	       r.pose.theta, r.fault ? " (a drive reported a fault)" : "", out);
+	close_link(&ls);
+	return exit_code;
+}
+
+int cmd_base(int argc, char **argv)
+{
+	if (argc < 2) {
+		usage(stderr);
+		return NBV_EXIT_USAGE;
+	}
+	const char *sub = argv[1];
+	if (strcmp(sub, "--help") == 0 || strcmp(sub, "-h") == 0 || strcmp(sub, "help") == 0) {
+		usage(stdout);
+		return NBV_EXIT_OK;
+	}
+	static struct base_opts o;
+	memset(&o, 0, sizeof o);
+	o.can = "socketcan:can0";
+	o.print_every = 10;
+	o.duration_s = 5;
+	robuter_default_config(&o.rc);
+	int rc = parse(&o, argc - 2, argv + 2);
+	if (rc == 1)
+		return NBV_EXIT_OK;
+	if (rc)
+		return NBV_EXIT_USAGE;
+	if (strcmp(sub, "status") == 0)
+		return cmd_status(&o);
+	if (strcmp(sub, "drive") == 0)
+		return cmd_drive(&o);
+	if (strcmp(sub, "replay") == 0)
+		return cmd_replay(&o);
+	fprintf(stderr, "nbvmap base: unknown subcommand '%s' (status, drive, replay)\n", sub);
+	usage(stderr);
+	return NBV_EXIT_USAGE;
+}
