@@ -358,6 +358,51 @@ static void test_position_counter_wrap(void **state)
 	can_harness_destroy(&H);
 }
 
+/* The emulator's real-time thread on a thread-safe bus (no idle hook), real clock. */
+static void test_emulator_thread_real_time(void **state)
+{
+	(void)state;
+	static struct canbus bus;
+	assert_int_equal(canbus_init(&bus), NBV_OK);
+	struct canlink ctrl, drv;
+	canbus_attach(&bus, &ctrl);
+	canbus_attach(&bus, &drv);
+	static struct cia402_emu emu;
+	struct cia402_emu_config ec[2] = {cia402_emu_default_config(1),
+					  cia402_emu_default_config(2)};
+	assert_int_equal(cia402_emu_init(&emu, drv, ec, 2), NBV_OK);
+	assert_int_equal(cia402_emu_thread_start(&emu, 1), NBV_OK);
+	struct robuter_config c;
+	robuter_default_config(&c);
+	/* Real time on a loaded CI machine: tolerate late cycles (behaviour, not timing). */
+	c.stale_cycles = 100;
+	c.controller_consumer_ms = 5000;
+	c.drive_consumer_ms = 5000;
+	c.sdo_timeout_ms = 1000;
+	static struct robuter r;
+	assert_int_equal(robuter_init(&r, ctrl, &c, NULL, NULL), NBV_OK);
+	struct base b = robuter_base(&r);
+	int rc = base_enable(&b);
+	if (rc)
+		print_error("enable: %s\n", base_last_error(&b));
+	assert_int_equal(rc, NBV_OK);
+	assert_int_equal(base_set_velocity(&b, 0.3, 0), NBV_OK);
+	struct base_odom o;
+	for (int k = 0; k < 25; k++)
+		assert_int_equal(base_read_odom(&b, &o, 500), NBV_OK);
+	assert_true(o.pose.x > 0.02); /* moving: 0.5 s with a 1 m/s^2 ramp */
+	assert_true(o.v_mps > 0.2);
+	assert_int_equal(base_quick_stop(&b), NBV_OK);
+	for (int k = 0; k < 15; k++)
+		(void)base_read_odom(&b, &o, 500);
+	cia402_emu_lock(&emu);
+	double v0 = emu.d[0].vel_cps;
+	cia402_emu_unlock(&emu);
+	assert_true(v0 == 0.0);
+	cia402_emu_thread_stop(&emu);
+	canbus_destroy(&bus);
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
@@ -373,6 +418,7 @@ int main(void)
 		cmocka_unit_test(test_enable_fails_without_drives),
 		cmocka_unit_test(test_custom_nodes_and_signs),
 		cmocka_unit_test(test_position_counter_wrap),
+		cmocka_unit_test(test_emulator_thread_real_time),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
