@@ -21,6 +21,7 @@ static const struct nbv_cmd {
 } cmds[] = {
 	{"explore", cmd_explore, "run the mapping mission (simulator or robot)"},
 	{"base", cmd_base, "CAN base: status, guarded test drive, replay a candump log"},
+	{"match", cmd_match, "scan-match a recorded CARMEN log against its reference poses"},
 	{"help", cmd_help, "list the subcommands, or `help CMD` for one"},
 };
 #define N_CMDS (sizeof cmds / sizeof cmds[0])
