@@ -35,6 +35,8 @@ static const char *errno_name(int e)
 	case ENOBUFS: return "ENOBUFS";
 	case EPERM: return "EPERM";
 	case EINVAL: return "EINVAL";
+	case ECONNRESET: return "ECONNRESET";
+	case EPIPE: return "EPIPE";
 	default: return "errno";
 	}
 }
@@ -58,7 +60,9 @@ static int fail(struct canlink_socketcan *s, int e, const char *what)
 	case EAFNOSUPPORT:
 	case EPROTONOSUPPORT: return NBV_EUNSUP;
 	case ENODEV: return NBV_ENOENT;
-	case ENETDOWN: return NBV_ECLOSED;
+	case ENETDOWN:
+	case ECONNRESET:
+	case EPIPE: return NBV_ECLOSED;
 	case EAGAIN: return NBV_ETIMEDOUT;
 	default: return NBV_EIO;
 	}
@@ -114,6 +118,17 @@ static int sc_open(void *ctx, const char *arg)
 		close(fd);
 		return fail(s, e, "bind");
 	}
+	s->fd = fd;
+	s->st.state = CANLINK_STATE_ACTIVE;
+	return NBV_OK;
+}
+
+int canlink_socketcan_attach_fd(struct canlink_socketcan *s, int fd, const char *ifname)
+{
+	if (!s || fd < 0 || !ifname || strlen(ifname) >= sizeof s->ifname)
+		return NBV_EINVAL;
+	canlink_socketcan_init(s);
+	memcpy(s->ifname, ifname, strlen(ifname) + 1);
 	s->fd = fd;
 	s->st.state = CANLINK_STATE_ACTIVE;
 	return NBV_OK;
@@ -231,6 +246,11 @@ static int sc_recv(void *ctx, struct canlink_frame *f, uint32_t timeout_ms)
 	ssize_t k = recvmsg(s->fd, &msg, 0);
 	if (k < 0)
 		return fail(s, errno, "recvmsg");
+	if (k == 0) {
+		snprintf(s->err, sizeof s->err, "socketcan: %s: end of stream", s->ifname);
+		s->st.state = CANLINK_STATE_CLOSED;
+		return NBV_ECLOSED;
+	}
 	if (k != (ssize_t)sizeof cf) {
 		snprintf(s->err, sizeof s->err, "socketcan: short frame (%zd bytes, CAN_MTU 16)",
 			 k);

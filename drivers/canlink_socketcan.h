@@ -44,6 +44,13 @@ extern const struct canlink_ops canlink_socketcan_ops;
 void canlink_socketcan_init(struct canlink_socketcan *s);
 struct canlink canlink_socketcan_link(struct canlink_socketcan *s);
 /*
+ * Use an already open descriptor that carries struct can_frame records (16 bytes each):
+ * a CAN_RAW socket set up elsewhere, or, in tests, one end of an AF_UNIX SOCK_SEQPACKET
+ * pair, so the frame conversion, error frames, bus state and timeouts run without kernel
+ * CAN. The descriptor is closed by close(). NBV_OK or NBV_EINVAL.
+ */
+int canlink_socketcan_attach_fd(struct canlink_socketcan *s, int fd, const char *ifname);
+/*
  * Replace the receive filters (n = 0: receive nothing but error frames). NBV_OK, NBV_EINVAL
  * (n too large), NBV_ESTATE (not open), NBV_EIO.
  */
