@@ -21,7 +21,9 @@
  * return NBV_EPROTO (the adapter refused a frame: TX buffer full or channel closed).
  * Status lines "Fxx" (bit 2 error warning, 5 error passive, 7 bus error) and newer-kernel
  * style state lines "sX..." (X = a/w/p/b) and error lines "e..." become error frames and
- * update the bus state. Anything else is counted in rx_dropped and skipped.
+ * update the bus state. Anything else is counted in rx_dropped and skipped. Frames that
+ * arrive while open() waits for a command's reply are discarded (the channel is not open
+ * to the caller yet).
  */
 #ifndef NBV_SLCAN_H
 #define NBV_SLCAN_H

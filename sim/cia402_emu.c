@@ -527,7 +527,7 @@ static void nmt(struct cia402_emu *e, unsigned i, uint8_t cmd)
 		int32_t tv = d->target_vel;
 		double v = d->vel_cps;
 		reset_app(e, i);
-		d->st = st == CIA402_NOT_READY ? CIA402_NOT_READY : st;
+		d->st = st;
 		d->cw = cw;
 		d->mode = mode;
 		d->mode_display = mode;

@@ -9,7 +9,8 @@
  * consumer of the controller's heartbeat (0x1016:01) whose timeout sends EMCY 0x8130 and
  * quick-stops the drive, an SDO expedited server for the objects below, RPDOs (applied
  * on receipt for transmission types 254/255, at the next SYNC for 0..240) and TPDOs sent
- * on SYNC (every n-th for type n) with the configured mapping, the CiA 402 state machine
+ * on SYNC (every n-th for type n; event-driven types 254/255 are not transmitted by this
+ * emulator) with the configured mapping, the CiA 402 state machine
  * (strict: 0x06 -> 0x07 -> 0x0F, fault reset on the rising edge of bit 7), profile
  * velocity mode with acceleration/deceleration ramps (0x6083/0x6084; quick stop 0x6085,
  * then switch on disabled as quick-stop option code 2), and position integration.
