@@ -13,6 +13,7 @@
 
 #include "core/explore.h"
 #include "core/geom.h"
+#include "core/icp.h"
 #include "core/mapper.h"
 #include "core/nbv_err.h"
 
@@ -24,6 +25,7 @@ static const char *const generator_names[] = {"circle", "rim", NULL};
 static const char *const motion_names[] = {"straight", "planned", NULL};
 static const char *const nmodel_names[] = {"count", "raster", NULL};
 static const char *const unit_names[] = {"mm", "cm", NULL};
+static const char *const metric_names[] = {"point_to_point", "point_to_line", NULL};
 
 /*
  * Ranges are sanity bounds, not tuning advice: they reject typing errors (a sigma of
@@ -104,6 +106,35 @@ const struct cfg_entry cfg_table[] = {
 	 "rewrite map.txt and map.svg every n steps, 0: at the end only", NULL},
 	{"quiet", "mission", CFG_BOOL, OFF(quiet), "false", 0, 0, "",
 	 "no progress line per step on stderr", NULL},
+	{"fuse_passes", "mission", CFG_INT, OFF(fuse_passes), "8", 1, 64, "",
+	 "bound on the clustering passes of the fusion per step", NULL},
+	/* [icp] */
+	{"icp_metric", "icp", CFG_ENUM, OFF(icp_metric), "point_to_line", 0, 0, "",
+	 "error metric: point_to_line (Censi's PL-ICP) or point_to_point", metric_names},
+	{"icp_d_max_m", "icp", CFG_DOUBLE, OFF(icp_d_max_m), "0", 0, 10.0, "m",
+	 "initial correspondence gate d_max, 0: r_max_m/10", NULL},
+	{"icp_d_min_m", "icp", CFG_DOUBLE, OFF(icp_d_min_m), "0", 0, 10.0, "m",
+	 "floor of the shrinking gate, 0: 5 sigma_m", NULL},
+	{"icp_shrink_k", "icp", CFG_DOUBLE, OFF(icp_shrink_k), "0", 0, 100.0, "",
+	 "the gate shrinks to this many RMS pair distances, 0: ICP default", NULL},
+	{"icp_max_iter", "icp", CFG_INT, OFF(icp_max_iter), "0", 0, 1000, "",
+	 "iteration cap, 0: ICP default", NULL},
+	{"icp_eps_xy_m", "icp", CFG_DOUBLE, OFF(icp_eps_xy_m), "0", 0, 0.1, "m",
+	 "convergence: translation step below this, 0: ICP default", NULL},
+	{"icp_eps_theta_rad", "icp", CFG_DOUBLE, OFF(icp_eps_theta_rad), "0", 0, 0.1, "rad",
+	 "convergence: rotation step below this, 0: ICP default", NULL},
+	{"icp_min_pairs", "icp", CFG_INT, OFF(icp_min_pairs), "0", 0, 8192, "",
+	 "fewer pairs: the alignment fails (odometry is used), 0: ICP default", NULL},
+	{"icp_max_corr_xy_m", "icp", CFG_DOUBLE, OFF(icp_max_corr_xy_m), "0", 0, 100.0, "m",
+	 "a correction beyond this is divergence, 0: r_max_m/4", NULL},
+	{"icp_max_corr_theta_rad", "icp", CFG_DOUBLE, OFF(icp_max_corr_theta_rad), "0", 0, 3.15,
+	 "rad", "a rotation correction beyond this is divergence, 0: ICP default", NULL},
+	{"icp_degen_min", "icp", CFG_DOUBLE, OFF(icp_degen_min), "0", 0, 1.0, "",
+	 "least normalised information eigenvalue (degenerate below), 0: ICP default", NULL},
+	{"icp_normal_radius_m", "icp", CFG_DOUBLE, OFF(icp_normal_radius_m), "0", 0, 10.0, "m",
+	 "neighbourhood of a map point's PCA normal, 0: r_max_m/32", NULL},
+	{"icp_jump_m", "icp", CFG_DOUBLE, OFF(icp_jump_m), "0", 0, 10.0, "m",
+	 "neighbouring beams farther apart give no line, 0: r_max_m/20", NULL},
 	/* [motion] */
 	{"v_max_mps", "motion", CFG_DOUBLE, OFF(v_max_mps), "0.5", 0.01, 3.0, "m/s",
 	 "forward speed limit", NULL},
@@ -170,7 +201,7 @@ const struct cfg_entry cfg_table[] = {
 const size_t cfg_table_len = sizeof(cfg_table) / sizeof(cfg_table[0]);
 
 /* The sections in the order --print-config writes them. */
-static const char *const section_names[] = {"mission", "motion", "lms", "can", "sim"};
+static const char *const section_names[] = {"mission", "icp", "motion", "lms", "can", "sim"};
 #define N_SECTIONS (sizeof(section_names) / sizeof(section_names[0]))
 
 static void errf(char *err, size_t err_len, const char *fmt, ...)
@@ -510,8 +541,8 @@ static int parse_line(struct nbv_config *c, const char *fname, uint32_t lineno, 
 		int sec = find_section(name);
 		if (sec < 0) {
 			errf(err, err_len,
-			     "%s: unknown section [%s] (mission, motion, lms, can, sim)", where,
-			     name);
+			     "%s: unknown section [%s] (mission, icp, motion, lms, can, sim)",
+			     where, name);
 			return NBV_EPARSE;
 		}
 		*section = sec;
@@ -948,10 +979,56 @@ static void range_text(const struct cfg_entry *e, char *out, size_t out_len)
 	}
 }
 
+/* Rows whose 0 means "derived": where the mapper's value lives (for print-config). */
+static const struct {
+	const char *name;
+	size_t offset; /* in struct mapper_params */
+	bool is_unsigned;
+} derived_rows[] = {
+	{"d_fuse_m", offsetof(struct mapper_params, d_fuse_m), false},
+	{"noecho_free_m", offsetof(struct mapper_params, noecho_free_m), false},
+	{"icp_d_max_m", offsetof(struct mapper_params, icp.d_max_m), false},
+	{"icp_d_min_m", offsetof(struct mapper_params, icp.d_min_m), false},
+	{"icp_shrink_k", offsetof(struct mapper_params, icp.shrink_k), false},
+	{"icp_max_iter", offsetof(struct mapper_params, icp.max_iter), true},
+	{"icp_eps_xy_m", offsetof(struct mapper_params, icp.eps_xy_m), false},
+	{"icp_eps_theta_rad", offsetof(struct mapper_params, icp.eps_theta_rad), false},
+	{"icp_min_pairs", offsetof(struct mapper_params, icp.min_pairs), true},
+	{"icp_max_corr_xy_m", offsetof(struct mapper_params, icp.max_corr_xy_m), false},
+	{"icp_max_corr_theta_rad", offsetof(struct mapper_params, icp.max_corr_theta_rad), false},
+	{"icp_degen_min", offsetof(struct mapper_params, icp.degen_min), false},
+	{"icp_normal_radius_m", offsetof(struct mapper_params, icp.normal_radius_m), false},
+	{"icp_jump_m", offsetof(struct mapper_params, icp.jump_m), false},
+};
+
+/* The value the mapper will use for row e when it is a derived row; false otherwise. */
+static bool effective_text(const struct mapper_params *prm, const struct cfg_entry *e, char *out,
+			   size_t len)
+{
+	for (size_t i = 0; i < sizeof derived_rows / sizeof derived_rows[0]; i++) {
+		if (strcmp(derived_rows[i].name, e->name) != 0)
+			continue;
+		const char *field = (const char *)prm + derived_rows[i].offset;
+		if (derived_rows[i].is_unsigned) {
+			unsigned u;
+			memcpy(&u, field, sizeof u);
+			snprintf(out, len, "%u", u);
+		} else {
+			double d;
+			memcpy(&d, field, sizeof d);
+			fmt_double(d, out, len);
+		}
+		return true;
+	}
+	return false;
+}
+
 int cfg_print(const struct nbv_config *c, FILE *fp)
 {
 	if (!c || !fp)
 		return NBV_EINVAL;
+	struct mapper_params prm;
+	bool have_prm = cfg_mapper_params(c, &prm, NULL, 0) == NBV_OK;
 	fprintf(fp, "# nbvmap explore configuration (nbvmap explore --print-config)\n");
 	for (size_t s = 0; s < N_SECTIONS; s++) {
 		fprintf(fp, "\n[%s]\n", section_names[s]);
@@ -962,7 +1039,11 @@ int cfg_print(const struct nbv_config *c, FILE *fp)
 			char val[CFG_STR_MAX], range[160];
 			cfg_format_value(c, e, val, sizeof val);
 			range_text(e, range, sizeof range);
-			fprintf(fp, "# %s; %s\n%s =%s%s\n", e->help, range, e->name,
+			char eff[48];
+			bool derived = have_prm && strcmp(val, "0") == 0 &&
+				       effective_text(&prm, e, eff, sizeof eff);
+			fprintf(fp, "# %s; %s%s%s\n%s =%s%s\n", e->help, range,
+				derived ? "; now " : "", derived ? eff : "", e->name,
 				val[0] ? " " : "", val);
 		}
 	}
@@ -971,6 +1052,10 @@ int cfg_print(const struct nbv_config *c, FILE *fp)
 
 void cfg_print_help(FILE *fp)
 {
+	static struct nbv_config defaults;
+	struct mapper_params prm;
+	bool have_prm = cfg_defaults(&defaults) == NBV_OK &&
+			cfg_mapper_params(&defaults, &prm, NULL, 0) == NBV_OK;
 	fprintf(fp, "usage: nbvmap explore [--config FILE] [--print-config] [--OPTION VALUE ...]\n"
 		    "\n"
 		    "Runs the mapping mission: on the in-process simulator (default, world\n"
@@ -1001,7 +1086,11 @@ void cfg_print_help(FILE *fp)
 			case CFG_ENUM: snprintf(arg, sizeof arg, "--%s NAME", e->name); break;
 			default: snprintf(arg, sizeof arg, "--%s N", e->name); break;
 			}
-			fprintf(fp, "  %-24s %s\n  %-24s default %s%s%s\n", arg, e->help, "", def,
+			char eff[48];
+			bool derived = have_prm && strcmp(e->def, "0") == 0 &&
+				       effective_text(&prm, e, eff, sizeof eff);
+			fprintf(fp, "  %-24s %s\n  %-24s default %s%s%s%s%s%s\n", arg, e->help, "",
+				def, derived ? " (= " : "", derived ? eff : "", derived ? ")" : "",
 				range[0] ? "; " : "", range);
 		}
 	}
@@ -1050,6 +1139,34 @@ int cfg_mapper_params(const struct nbv_config *c, struct mapper_params *p, char 
 	p->plan_cell_m = c->plan_cell_m;
 	p->step_limit = (uint32_t)c->step_limit;
 	p->seed = c->seed;
+	p->fuse_passes = (unsigned)c->fuse_passes;
+	/* ICP: the defaults for this r_max and sigma, then every value the file sets. */
+	icp_params_default(&p->icp, c->r_max_m, c->sigma_m);
+	p->icp.metric = (enum icp_metric)c->icp_metric;
+	if (c->icp_d_max_m > 0)
+		p->icp.d_max_m = c->icp_d_max_m;
+	if (c->icp_d_min_m > 0)
+		p->icp.d_min_m = c->icp_d_min_m;
+	if (c->icp_shrink_k > 0)
+		p->icp.shrink_k = c->icp_shrink_k;
+	if (c->icp_max_iter > 0)
+		p->icp.max_iter = (unsigned)c->icp_max_iter;
+	if (c->icp_eps_xy_m > 0)
+		p->icp.eps_xy_m = c->icp_eps_xy_m;
+	if (c->icp_eps_theta_rad > 0)
+		p->icp.eps_theta_rad = c->icp_eps_theta_rad;
+	if (c->icp_min_pairs > 0)
+		p->icp.min_pairs = (unsigned)c->icp_min_pairs;
+	if (c->icp_max_corr_xy_m > 0)
+		p->icp.max_corr_xy_m = c->icp_max_corr_xy_m;
+	if (c->icp_max_corr_theta_rad > 0)
+		p->icp.max_corr_theta_rad = c->icp_max_corr_theta_rad;
+	if (c->icp_degen_min > 0)
+		p->icp.degen_min = c->icp_degen_min;
+	if (c->icp_normal_radius_m > 0)
+		p->icp.normal_radius_m = c->icp_normal_radius_m;
+	if (c->icp_jump_m > 0)
+		p->icp.jump_m = c->icp_jump_m;
 	const char *bad = NULL;
 	if (mapper_params_check(p, &bad) != NBV_OK) {
 		errf(err, err_len, "configuration: the mapper rejects its parameter '%s'",

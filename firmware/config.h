@@ -6,7 +6,7 @@
  * File grammar (one statement a line; '#' or ';' starts a comment anywhere):
  *
  *     line     := blank | section | pair
- *     section  := '[' name ']'            mission, motion, lms, can or sim (optional)
+ *     section  := '[' name ']'            mission, icp, motion, lms, can, sim (optional)
  *     pair     := name '=' value          the same name as the flag --name
  *
  * Names are the table's (r_max_m, strategy, ...). Values are trimmed; strings keep inner
@@ -99,6 +99,21 @@ struct nbv_config {
 	uint64_t seed;           /* PRNG seed (rim candidates, random strategy, simulator) */
 	long snapshot_every;     /* write map.txt/map.svg every n steps, 0: at the end only */
 	bool quiet;              /* no progress lines */
+	long fuse_passes;        /* bound on clustering passes per step */
+	/* [icp] (0 for a length: derived from r_max_m / sigma_m as icp_params_default) */
+	int icp_metric;                /* enum icp_metric */
+	double icp_d_max_m;            /* initial correspondence gate, 0: r_max/10 */
+	double icp_d_min_m;            /* floor of the shrinking gate, 0: 5 sigma */
+	double icp_shrink_k;           /* gate shrinks to this many RMS pair distances */
+	long icp_max_iter;             /* iteration cap */
+	double icp_eps_xy_m;           /* convergence: translation step */
+	double icp_eps_theta_rad;      /* convergence: rotation step */
+	long icp_min_pairs;            /* fewer pairs: the alignment fails */
+	double icp_max_corr_xy_m;      /* |t - guess| beyond: divergence, 0: r_max/4 */
+	double icp_max_corr_theta_rad; /* |theta - guess| beyond: divergence */
+	double icp_degen_min;          /* smallest normalised information eigenvalue */
+	double icp_normal_radius_m;    /* PCA normal neighbourhood, 0: r_max/32 */
+	double icp_jump_m;             /* scan neighbours farther apart give no line, 0: r_max/20 */
 	/* [motion] */
 	double v_max_mps;        /* forward speed limit */
 	double omega_max_radps;  /* turn rate limit */

@@ -35,7 +35,7 @@ static const char world_text[] = "name tworooms\n"
 				 "poly 7.5 3.5 8.5 3.5 8.5 4.2 7.5 4.2\n";
 
 /* Mission options that keep a run small and quick on this world. */
-#define SMALL_OPTS "--r_max_m 4 --icp false --strategy frontier --step_limit 12 --quiet"
+#define SMALL_OPTS "--r_max_m 4 --strategy frontier --step_limit 12 --quiet"
 
 static char dir[64], world[128], prog[256];
 static char buf[8 << 20];
@@ -137,8 +137,13 @@ static void test_full_run(void **state)
 	size_t tl;
 	const char *truth = json_find_key(buf, n, "truth", &tl);
 	assert_non_null(truth);
+	/* the real mapper with ICP on the simulator: nearly all of it, and accurately (seed 1
+	 * gives 99 % and 15 mm; other seeds 99-100 % and up to 64 mm) */
 	double cov = json_num(truth, tl, "coverage");
-	assert_true(cov > 0.5 && cov <= 1.0);
+	assert_true(cov > 0.9 && cov <= 1.0);
+	double rms = json_num(truth, tl, "map_err_rms_m");
+	assert_true(rms > 0.0 && rms < 0.08);
+	assert_true(json_num(truth, tl, "pose_err_m") < 0.1);
 	assert_true(json_num(truth, tl, "collisions") == 0);
 
 	/* run.jsonl: every line valid JSON; start, one step record per step, end */
@@ -191,8 +196,8 @@ static void test_full_run(void **state)
 		}
 		double x, y, s;
 		assert_int_equal(sscanf(line, "%lf %lf %lf", &x, &y, &s), 3);
-		/* inside the world (with slack for odometry-only mapping) */
-		assert_true(x > -1.5 && x < 11.5 && y > -1.5 && y < 6.5 && s > 0);
+		/* inside the world, give or take the map error */
+		assert_true(x > -0.5 && x < 10.5 && y > -0.5 && y < 5.5 && s > 0 && s < 0.05);
 		data++;
 	}
 	assert_int_equal(header_points, points);
@@ -221,7 +226,7 @@ static void test_progress_lines(void **state)
 	(void)state;
 	char args[512];
 	snprintf(args, sizeof args,
-		 "explore --world '%s' --out '%s/p' --r_max_m 4 --icp false --strategy frontier "
+		 "explore --world '%s' --out '%s/p' --r_max_m 4 --strategy frontier "
 		 "--step_limit 2",
 		 world, dir);
 	assert_int_equal(run(args), NBV_EXIT_OK);

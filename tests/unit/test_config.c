@@ -12,6 +12,7 @@
 #include <cmocka.h>
 
 #include "core/explore.h"
+#include "core/icp.h"
 #include "core/mapper.h"
 #include "core/nbv_err.h"
 #include "firmware/config.h"
@@ -77,7 +78,17 @@ static void test_matches_core(void **state)
 	assert_true(a.robot_radius_m == b.robot_radius_m && a.margin_m == b.margin_m);
 	assert_true(a.free_halfwidth_m == b.free_halfwidth_m && a.motion == b.motion);
 	assert_true(a.plan_cell_m == b.plan_cell_m && a.step_limit == b.step_limit);
-	assert_true(a.seed == b.seed);
+	assert_true(a.seed == b.seed && a.fuse_passes == b.fuse_passes);
+	/* ICP: the configuration's defaults are icp_params_default's, field for field */
+	assert_int_equal(a.icp.metric, b.icp.metric);
+	assert_true(a.icp.d_max_m == b.icp.d_max_m && a.icp.d_min_m == b.icp.d_min_m);
+	assert_true(a.icp.shrink_k == b.icp.shrink_k && a.icp.max_iter == b.icp.max_iter);
+	assert_true(a.icp.eps_xy_m == b.icp.eps_xy_m && a.icp.eps_theta_rad == b.icp.eps_theta_rad);
+	assert_true(a.icp.min_pairs == b.icp.min_pairs && a.icp.sigma_m == b.icp.sigma_m);
+	assert_true(a.icp.max_corr_xy_m == b.icp.max_corr_xy_m);
+	assert_true(a.icp.max_corr_theta_rad == b.icp.max_corr_theta_rad);
+	assert_true(a.icp.degen_min == b.icp.degen_min);
+	assert_true(a.icp.normal_radius_m == b.icp.normal_radius_m && a.icp.jump_m == b.icp.jump_m);
 	/* each enum choice is the core's name for that value */
 	const struct cfg_entry *e = cfg_find("strategy");
 	for (int i = 0; i < EXPLORE_STRATEGIES; i++)
@@ -97,6 +108,11 @@ static void test_matches_core(void **state)
 	assert_int_equal(parse_text("r_max_m = 4\n"), NBV_OK);
 	assert_int_equal(cfg_mapper_params(&cfg, &a, err, sizeof err), NBV_OK);
 	assert_true(fabs(a.d_fuse_m - 0.04) < 1e-15 && a.noecho_free_m == 4.0);
+	assert_true(fabs(a.icp.d_max_m - 0.4) < 1e-15 && fabs(a.icp.max_corr_xy_m - 1.0) < 1e-15);
+	assert_int_equal(parse_text("[icp]\nicp_d_max_m = 0.3\nicp_metric = point_to_point\n"),
+			 NBV_OK);
+	assert_int_equal(cfg_mapper_params(&cfg, &a, err, sizeof err), NBV_OK);
+	assert_true(a.icp.d_max_m == 0.3 && a.icp.metric == ICP_POINT_TO_POINT);
 }
 
 static void test_file_ok(void **state)
@@ -165,7 +181,7 @@ static void test_file_errors(void **state)
 		 "robot.conf:1: bad value 'maybe' for quiet (true or false)"},
 		{"[motion\n", NBV_EPARSE, "robot.conf:1: expected ']' to close the section header"},
 		{"[robot]\n", NBV_EPARSE,
-		 "robot.conf:1: unknown section [robot] (mission, motion, lms, can, sim)"},
+		 "robot.conf:1: unknown section [robot] (mission, icp, motion, lms, can, sim)"},
 		{"[motion]\nr_max_m = 8\n", NBV_EPARSE,
 		 "robot.conf:2: r_max_m belongs in [mission], not [motion]"},
 		{"r_max_m 8\n", NBV_EPARSE, "robot.conf:1: expected 'name = value'"},
