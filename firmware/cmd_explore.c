@@ -38,7 +38,10 @@ int cmd_explore(int argc, char **argv)
 		/* The simulator fails on its configuration (world not found or malformed,
 		 * start in a wall); real devices fail as devices. */
 		bool real = cfg.lms[0] || cfg.can[0];
-		return real ? NBV_EXIT_DEVICE : rc == NBV_EIO ? NBV_EXIT_ERROR : NBV_EXIT_USAGE;
+		if (real)
+			return rc == NBV_EINVAL || rc == NBV_EPARSE ? NBV_EXIT_USAGE
+								    : NBV_EXIT_DEVICE;
+		return rc == NBV_EIO ? NBV_EXIT_ERROR : NBV_EXIT_USAGE;
 	}
 	if (!cfg.quiet)
 		fprintf(stderr,

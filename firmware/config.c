@@ -159,8 +159,8 @@ const struct cfg_entry cfg_table[] = {
 	/* [lms] */
 	{"lms", "lms", CFG_STRING, OFF(lms), "", 0, 0, "",
 	 "LMS 2xx serial device (e.g. /dev/ttyUSB0), empty: the simulator", NULL},
-	{"lms_baud", "lms", CFG_INT, OFF(lms_baud), "38400", 0, 500000, "baud",
-	 "line speed: 9600, 19200, 38400, 500000, 0: detect", NULL},
+	{"lms_baud", "lms", CFG_INT, OFF(lms_baud), "38400", 9600, 500000, "baud",
+	 "session line speed: 9600, 19200, 38400 or 500000 (the device's is detected)", NULL},
 	{"lms_fov_deg", "lms", CFG_INT, OFF(lms_fov_deg), "180", 100, 180, "deg",
 	 "scanner field of view: 100 or 180", NULL},
 	{"lms_res_deg", "lms", CFG_DOUBLE, OFF(lms_res_deg), "1", 0.25, 1.0, "deg",
@@ -180,6 +180,16 @@ const struct cfg_entry cfg_table[] = {
 	 "distance between the drive wheels", NULL},
 	{"sync_hz", "can", CFG_INT, OFF(sync_hz), "50", 1, 1000, "Hz",
 	 "SYNC rate = control cycle (the simulator steps at this rate too)", NULL},
+	{"can_controller_node", "can", CFG_INT, OFF(can_controller_node), "5", 1, 127, "",
+	 "the controller's own node id (its heartbeat is 0x700 + id)", NULL},
+	{"can_counts_per_rev", "can", CFG_DOUBLE, OFF(can_counts_per_rev), "8024", 1, 1e7, "",
+	 "encoder counts per motor revolution", NULL},
+	{"can_gear_ratio", "can", CFG_DOUBLE, OFF(can_gear_ratio), "1", 0.001, 1000.0, "",
+	 "motor revolutions per wheel revolution", NULL},
+	{"can_sign_left", "can", CFG_INT, OFF(can_sign_left), "1", -1, 1, "",
+	 "+1 or -1: direction of the left encoder counts when driving forward", NULL},
+	{"can_sign_right", "can", CFG_INT, OFF(can_sign_right), "-1", -1, 1, "",
+	 "+1 or -1: the same for the right wheel (mirrored motor: -1)", NULL},
 	/* [sim] */
 	{"sim_sigma_m", "sim", CFG_DOUBLE, OFF(sim_sigma_m), "0.01", 0, 0.5, "m",
 	 "simulated LMS range noise (1 sigma), 0: noise-free", NULL},
@@ -795,13 +805,13 @@ int cfg_validate(const struct nbv_config *c, char *err, size_t err_len)
 	char where[CFG_STR_MAX + 32];
 	const char *k;
 
-	static const long bauds[] = {0, 9600, 19200, 38400, 500000};
+	static const long bauds[] = {9600, 19200, 38400, 500000};
 	bool baud_ok = false;
 	for (size_t i = 0; i < sizeof bauds / sizeof bauds[0]; i++)
 		baud_ok = baud_ok || c->lms_baud == bauds[i];
 	if (!baud_ok) {
 		origin_text(c, "lms_baud", where, sizeof where);
-		errf(err, err_len, "%s: lms_baud = %ld is not one of 0, 9600, 19200, 38400, 500000",
+		errf(err, err_len, "%s: lms_baud = %ld is not one of 9600, 19200, 38400, 500000",
 		     where, c->lms_baud);
 		return NBV_EINVAL;
 	}
@@ -852,6 +862,22 @@ int cfg_validate(const struct nbv_config *c, char *err, size_t err_len)
 		origin_text(c, k, where, sizeof where);
 		errf(err, err_len, "%s: plan_cell_m = %g must not be below raster_cell_m = %g",
 		     where, c->plan_cell_m, c->raster_cell_m);
+		return NBV_EINVAL;
+	}
+	if (c->can_sign_left == 0 || c->can_sign_right == 0) {
+		k = c->can_sign_left == 0 ? "can_sign_left" : "can_sign_right";
+		origin_text(c, k, where, sizeof where);
+		errf(err, err_len, "%s: %s must be +1 or -1", where, k);
+		return NBV_EINVAL;
+	}
+	if (c->can_controller_node == c->can_left_node ||
+	    c->can_controller_node == c->can_right_node) {
+		k = blame(c, "can_controller_node",
+			  c->can_controller_node == c->can_left_node ? "can_left_node"
+								     : "can_right_node");
+		origin_text(c, k, where, sizeof where);
+		errf(err, err_len, "%s: can_controller_node = %ld is a drive's node id", where,
+		     c->can_controller_node);
 		return NBV_EINVAL;
 	}
 	if (c->can_left_node == c->can_right_node) {

@@ -127,17 +127,22 @@ struct nbv_config {
 	long scan_discard;       /* scans dropped after coming to rest (stale buffers) */
 	/* [lms] */
 	char lms[CFG_STR_MAX]; /* scanner device, "" for the simulator */
-	long lms_baud;         /* 0 (detect), 9600, 19200, 38400, 500000 */
+	long lms_baud;         /* session rate: 9600, 19200, 38400, 500000 */
 	long lms_fov_deg;      /* 100 or 180 */
 	double lms_res_deg;    /* 1, 0.5 or 0.25 */
 	int lms_unit;          /* enum nbv_range_unit */
 	/* [can] */
-	char can[CFG_STR_MAX]; /* CAN interface, "" for the simulator */
-	long can_left_node;    /* CiA 402 node id of the left drive */
-	long can_right_node;   /* node id of the right drive */
-	double wheel_radius_m; /* drive wheel radius */
-	double track_m;        /* wheel separation */
-	long sync_hz;          /* SYNC / control cycle rate */
+	char can[CFG_STR_MAX];     /* CAN interface, "" for the simulator */
+	long can_left_node;        /* CiA 402 node id of the left drive */
+	long can_right_node;       /* node id of the right drive */
+	double wheel_radius_m;     /* drive wheel radius */
+	double track_m;            /* wheel separation */
+	long sync_hz;              /* SYNC / control cycle rate */
+	long can_controller_node;  /* the controller's own node id (heartbeat producer) */
+	double can_counts_per_rev; /* encoder counts per motor revolution */
+	double can_gear_ratio;     /* motor revolutions per wheel revolution */
+	long can_sign_left;        /* +1 or -1: counts direction for forward motion */
+	long can_sign_right;
 	/* [sim] */
 	double sim_sigma_m;             /* simulated range noise (0: noise-free) */
 	double sim_dropout;             /* probability of a weak-return beam */

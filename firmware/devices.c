@@ -11,6 +11,10 @@
 #include <unistd.h>
 
 #include "core/nbv_err.h"
+#include "drivers/canlink.h"
+#include "drivers/lms.h"
+#include "drivers/robuter.h"
+#include "drivers/serlink.h"
 #include "sim/metrics.h"
 #include "sim/sim.h"
 #include "sim/world.h"
@@ -111,24 +115,79 @@ int dev_resolve_world(const char *name, char *path, size_t path_len, char *err, 
 }
 
 /*
- * The seams for the real devices: the LMS 2xx driver (serial) and the CiA 402 base
- * driver (CAN) are opened here from the [lms] and [can] sections. They return
- * NBV_EUNSUP until those drivers are wired in.
+ * The real devices (one set a process: their state is static, set up once at start-up).
+ * The LMS is only opened here; its bring-up (baud detection, variant, units, streaming)
+ * runs at scanner_start() in the mission, so a device that does not answer is reported
+ * as the mission's device failure with the driver's reason.
  */
+static struct serlink_port lms_port;
+static struct lms_dev lms;
+static bool lms_open;
+static struct canlink can_link;
+static struct robuter robuter;
+static bool can_open;
+
 static int open_lms(const struct nbv_config *c, struct scanner *out, char *err, size_t err_len)
 {
-	(void)out;
-	errf(err, err_len, "lms = %s: the LMS 2xx driver is not wired into nbvmap explore yet",
-	     c->lms);
-	return NBV_EUNSUP;
+	/* Any rate will do for the open: the driver detects the device's and switches. */
+	int rc = serlink_open(&lms_port, c->lms, 9600, NULL, NULL);
+	if (rc != NBV_OK) {
+		errf(err, err_len, "lms = %s: cannot open: %s", c->lms, lms_port.err);
+		return rc;
+	}
+	lms_open = true;
+	struct lms_params p;
+	lms_params_default(&p);
+	p.baud = (unsigned)c->lms_baud;
+	p.fov_deg = (unsigned)c->lms_fov_deg;
+	p.res_deg = c->lms_res_deg;
+	p.unit = c->lms_unit == NBV_UNIT_CM ? LMS_UNIT_CM : LMS_UNIT_MM;
+	p.r_cap_m = c->r_max_m;
+	p.streaming = 1;
+	rc = lms_init(&lms, lms_port.link, &p, NULL, NULL);
+	if (rc != NBV_OK) {
+		errf(err, err_len, "lms = %s: %s", c->lms, lms_last_error(&lms));
+		return rc;
+	}
+	*out = lms_scanner(&lms);
+	return NBV_OK;
 }
 
 static int open_can_base(const struct nbv_config *c, struct base *out, char *err, size_t err_len)
 {
-	(void)out;
-	errf(err, err_len, "can = %s: the CAN base driver is not wired into nbvmap explore yet",
-	     c->can);
-	return NBV_EUNSUP;
+	/* "can0" is short for "socketcan:can0"; any other transport spec is passed on. */
+	char spec[CFG_STR_MAX + 16];
+	snprintf(spec, sizeof spec, "%s%s", strchr(c->can, ':') ? "" : "socketcan:", c->can);
+	char why[512];
+	int rc = canlink_open_spec(&can_link, spec, why, sizeof why);
+	if (rc != NBV_OK) {
+		errf(err, err_len, "can = %s: %s", c->can, why);
+		return rc;
+	}
+	can_open = true;
+	struct robuter_config rc_cfg;
+	robuter_default_config(&rc_cfg);
+	rc_cfg.node_left = (uint8_t)c->can_left_node;
+	rc_cfg.node_right = (uint8_t)c->can_right_node;
+	rc_cfg.controller_node = (uint8_t)c->can_controller_node;
+	rc_cfg.wheel_radius_m = c->wheel_radius_m;
+	rc_cfg.track_m = c->track_m;
+	rc_cfg.counts_per_rev = c->can_counts_per_rev;
+	rc_cfg.gear_ratio = c->can_gear_ratio;
+	rc_cfg.sign_left = (int)c->can_sign_left;
+	rc_cfg.sign_right = (int)c->can_sign_right;
+	rc_cfg.sync_hz = (double)c->sync_hz;
+	if (robuter_check_config(&rc_cfg, why, sizeof why) != NBV_OK) {
+		errf(err, err_len, "can = %s: %s", c->can, why);
+		return NBV_EINVAL;
+	}
+	rc = robuter_init(&robuter, can_link, &rc_cfg, NULL, NULL);
+	if (rc != NBV_OK) {
+		errf(err, err_len, "can = %s: %s", c->can, robuter.err);
+		return rc;
+	}
+	*out = robuter_base(&robuter);
+	return NBV_OK;
 }
 
 static int open_sim(const struct nbv_config *c, struct nbv_devices *d, char *err, size_t err_len)
@@ -210,6 +269,14 @@ void dev_close(struct nbv_devices *d)
 {
 	if (!d)
 		return;
+	if (lms_open) {
+		serlink_close(&lms_port.link);
+		lms_open = false;
+	}
+	if (can_open) {
+		canlink_free(&can_link);
+		can_open = false;
+	}
 	if (d->sim)
 		sim_destroy(d->sim);
 	if (d->world)

@@ -5,6 +5,7 @@
  */
 #include <dirent.h>
 #include <math.h>
+#include <pty.h>
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -288,6 +289,38 @@ static void test_exit_codes(void **state)
 	assert_int_equal(run(args), NBV_EXIT_ERROR);
 }
 
+/*
+ * The real drivers behind the seam: an LMS on a pty that never answers and a base on a
+ * CAN transport. The devices open (the LMS driver talks only at bring-up), then the
+ * mission fails at the scanner's bring-up with the driver's reason, and says so.
+ */
+static void test_real_devices(void **state)
+{
+	(void)state;
+	int master, slave;
+	char pty[128], args[1024], empty[160];
+	assert_int_equal(openpty(&master, &slave, pty, NULL, NULL), 0);
+	snprintf(args, sizeof args, "explore --lms %s --can bogus:x --out '%s/real'", pty, dir);
+	assert_int_equal(run(args), NBV_EXIT_USAGE);
+	slurp_in("err.txt");
+	assert_non_null(strstr(buf, "can = bogus:x: unknown CAN transport 'bogus'"));
+	snprintf(empty, sizeof empty, "%s/empty.log", dir);
+	FILE *fp = fopen(empty, "w");
+	assert_non_null(fp);
+	fclose(fp);
+	snprintf(args, sizeof args, "explore --lms %s --can candump:%s --out '%s/real'", pty, empty,
+		 dir);
+	assert_int_equal(run(args), NBV_EXIT_DEVICE);
+	slurp_in("err.txt");
+	assert_non_null(strstr(buf, "robot: LMS on "));
+	assert_non_null(strstr(buf, "starting the scanner: timed out: lms: no answer"));
+	size_t n = slurp_in("real/summary.json");
+	assert_true(json_check(buf, n));
+	assert_int_equal((int)json_num(buf, n, "exit_code"), NBV_EXIT_DEVICE);
+	close(slave);
+	close(master);
+}
+
 /* In-process: a mission on the simulator with the configuration of SMALL_OPTS. */
 static struct nbv_config cfg;
 static struct nbv_devices dev;
@@ -388,6 +421,7 @@ int main(void)
 		cmocka_unit_test(test_full_run),
 		cmocka_unit_test(test_progress_lines),
 		cmocka_unit_test(test_exit_codes),
+		cmocka_unit_test(test_real_devices),
 		cmocka_unit_test(test_scanner_failure),
 		cmocka_unit_test(test_odometry_failure),
 		cmocka_unit_test(test_move_timeout_is_safety),

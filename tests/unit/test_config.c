@@ -280,7 +280,7 @@ static void test_args(void **state)
 	assert_int_equal(args(h, 4, &cli), NBV_OK);
 	assert_true(cli.help);
 	/* file errors come through cfg_parse_args with the file's name and line */
-	path = write_tmp("[lms]\nlms_baud = 12\nlms_baud = 13\n");
+	path = write_tmp("[lms]\nlms_baud = 9600\nlms_baud = 19200\n");
 	const char *c1[] = {"explore", "--config", path, NULL};
 	assert_int_equal(args(c1, 3, &cli), NBV_EPARSE);
 	char want[160];
@@ -298,7 +298,7 @@ static void test_validate(void **state)
 	assert_int_equal(args(a, 3, &cli), NBV_EINVAL);
 	char want[200];
 	snprintf(want, sizeof want,
-		 "%s:2: lms_baud = 12345 is not one of 0, 9600, 19200, 38400, 500000", path);
+		 "%s:2: lms_baud = 12345 is not one of 9600, 19200, 38400, 500000", path);
 	assert_string_equal(err, want);
 	unlink(path);
 	static const struct {
@@ -321,6 +321,10 @@ static void test_validate(void **state)
 		 "r_max_m/4 = 2"},
 		{{"explore", "--can_right_node", "1"},
 		 "option --can_right_node: can_left_node and can_right_node must differ (both 1)"},
+		{{"explore", "--can_sign_left", "0"},
+		 "option --can_sign_left: can_sign_left must be +1 or -1"},
+		{{"explore", "--can_controller_node", "2"},
+		 "option --can_controller_node: can_controller_node = 2 is a drive's node id"},
 		{{"explore", "--lms", "/dev/ttyUSB0"},
 		 "option --lms: set both lms and can (real robot) or neither (simulator): the "
 		 "simulated scanner needs the simulated base"},
