@@ -139,7 +139,7 @@ static void test_full_run(void **state)
 	const char *truth = json_find_key(buf, n, "truth", &tl);
 	assert_non_null(truth);
 	/* the real mapper with ICP on the simulator: nearly all of it, and accurately (seed 1
-	 * gives 99 % and 15 mm; other seeds 99-100 % and up to 64 mm) */
+	 * gives 99.9 % and 24 mm; seeds 2-5 99-100 % and 6-64 mm) */
 	double cov = json_num(truth, tl, "coverage");
 	assert_true(cov > 0.9 && cov <= 1.0);
 	double rms = json_num(truth, tl, "map_err_rms_m");
