@@ -62,6 +62,7 @@ struct mission {
 	double wall0_s;
 	struct mapper_step_result res; /* the last step's */
 	bool have_res;
+	bool mapper_ready; /* mapper_init succeeded: mp holds this run's maps */
 	size_t n_est, n_true, n_obs, n_walls;
 };
 
@@ -681,8 +682,9 @@ static void finish(void)
 	(void)scanner_stop(&M.dev->scanner);
 	s->mission_s = M.have_t ? M.t_last_s - M.t_first_s : 0.0;
 	s->wall_s = now_s() - M.wall0_s;
-	s->map_points = mp.global.n;
-	if (M.dev->simulated && dev_truth_metrics(M.dev, &mp.global, &s->tm) == NBV_OK) {
+	s->map_points = M.mapper_ready ? mp.global.n : 0;
+	if (M.mapper_ready && M.dev->simulated &&
+	    dev_truth_metrics(M.dev, &mp.global, &s->tm) == NBV_OK) {
 		s->truth = true;
 		struct pose2 t;
 		if (dev_truth_pose(M.dev, &t) && M.have_res) {
@@ -704,7 +706,7 @@ static void finish(void)
 	jw_num(&w, "distance_m", s->distance_m);
 	jw_end(&w);
 	int rc1 = runlog.fd >= 0 ? append_record(&w) : NBV_OK;
-	int rc2 = M.have_res || mp.global.n ? write_snapshot(s->steps) : NBV_OK;
+	int rc2 = M.mapper_ready ? write_snapshot(s->steps) : NBV_OK;
 	int rc3 = write_summary();
 	(void)linelog_close(&runlog);
 	if ((rc1 != NBV_OK || rc2 != NBV_OK || rc3 != NBV_OK) && s->exit_code == NBV_EXIT_OK) {
@@ -791,6 +793,7 @@ int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mi
 	if (dev_truth_pose(dev, &start))
 		M.have_truth = true;
 	rc = mapper_init(&mp, &prm, start);
+	M.mapper_ready = rc == NBV_OK;
 	if (rc != NBV_OK) {
 		snprintf(msg, sizeof msg, "the mapper refuses to start: %s%s", nbv_strerror(rc),
 			 rc == NBV_EUNSUP && prm.icp_enable
