@@ -193,6 +193,9 @@ fmt-check:
 install: all
 	install -d $(DESTDIR)$(PREFIX)/bin
 	install -m 755 $(PROG_BINS) $(DESTDIR)$(PREFIX)/bin/
+	install -d $(DESTDIR)$(PREFIX)/share/nbvmap/worlds
+	install -m 644 $(wildcard sim/worlds/*.world sim/worlds/*.yaml sim/worlds/*.pgm) \
+		$(DESTDIR)$(PREFIX)/share/nbvmap/worlds/
 
 clean:
 	rm -rf $(BUILD) out
