@@ -16,6 +16,10 @@
 #define ICP_SETTLE_THETA_RAD 0.001
 /* Longest correspondence cycle detected as convergence (iterations). */
 #define ICP_CYCLE 4u
+/* Tuning: beam spacings a depth jump must exceed (a surface up to 75 deg incidence) */
+#define ICP_JUMP_BEAMS 4.0
+/* Tuning: a scan normal's window reaches at least this many beam spacings each side */
+#define ICP_NORMAL_BEAMS 2.5
 /* Tuning: point-to-line residual gate, in RMS of the last iteration. */
 #define ICP_GATE_K 3.0
 /* Marks a filled beam direction table. */
@@ -40,6 +44,7 @@ void icp_params_default(struct icp_params *p, double r_max_m, double sigma_m)
 	p->max_corr_xy_m = r_max_m / 4.0;
 	p->max_corr_theta_rad = geom_deg2rad(60.0);
 	p->degen_min = 0.005;
+	p->max_fit_m = 5.0 * sigma_m;
 	p->normal_radius_m = r_max_m / 32.0;
 	p->jump_m = r_max_m / 20.0;
 }
@@ -63,7 +68,7 @@ static bool params_ok(const struct icp_params *p)
 	       p->shrink_k > 0.0 && p->max_iter >= 1 && p->max_iter <= 100000u &&
 	       p->eps_xy_m >= 0.0 && p->eps_theta_rad >= 0.0 && p->sigma_m > 0.0 &&
 	       p->max_corr_xy_m > 0.0 && p->max_corr_theta_rad > 0.0 && p->degen_min >= 0.0 &&
-	       p->normal_radius_m > 0.0 && p->jump_m > 0.0;
+	       p->normal_radius_m > 0.0 && p->jump_m > 0.0 && p->max_fit_m > 0.0;
 }
 
 static void result_reset(struct icp_result *out, struct pose2 guess)
@@ -333,12 +338,26 @@ static void pairs_apply(struct icp_pair *pr, unsigned m, struct pose2 d)
  * spread room and near (normal noise)^2 along a corridor's axis; below degen_min the
  * alignment is not trusted.
  */
+static double gate_floor2(const struct icp_params *p)
+{
+	return 2.0 * ICP_GATE_K * ICP_GATE_K * p->sigma_m * p->sigma_m;
+}
+
 static int finish(const struct icp_params *p, struct icp_pair *pr, unsigned m, struct pose2 t,
 		  double gate2, struct icp_result *out)
 {
 	double cx, cy, lever, h[3][3], g[3], sse, rows;
 	centre_of(pr, m, p->d_min_m, &cx, &cy, &lever);
+	if (!(gate2 < INFINITY)) {
+		/* point-to-point ran without a gate: derive one from an ungated pass, so that
+		 * the fit, degeneracy and covariance below see the same kind of inliers */
+		accumulate_pl(pr, m, cx, cy, lever, INFINITY, h, g, &sse, &rows);
+		gate2 = rows > 0.0 ? ICP_GATE_K * ICP_GATE_K * sse / rows : INFINITY;
+		if (gate2 < gate_floor2(p))
+			gate2 = gate_floor2(p);
+	}
 	accumulate_pl(pr, m, cx, cy, lever, gate2, h, g, &sse, &rows);
+	out->fit_m = rows > 0 ? sqrt(sse / rows) : 0.0;
 	if (p->metric == ICP_POINT_TO_POINT) {
 		double W = 0, s = 0;
 		for (unsigned i = 0; i < m; i++) {
@@ -347,8 +366,11 @@ static int finish(const struct icp_params *p, struct icp_pair *pr, unsigned m, s
 		}
 		out->residual_m = W > 0 ? sqrt(s / W) : 0.0;
 	} else {
-		out->residual_m = rows > 0 ? sqrt(sse / rows) : 0.0;
+		out->residual_m = out->fit_m;
 	}
+	/* a wrong local minimum leaves the inliers far off their lines */
+	if (!(out->fit_m <= p->max_fit_m) || rows < 3.0)
+		return fail(out, NBV_EDEGEN, ICP_POOR_FIT);
 	double hn[3][3];
 	for (int i = 0; i < 3; i++)
 		for (int j = 0; j < 3; j++)
@@ -408,7 +430,7 @@ static int icp_run(const struct icp_params *p, struct pose2 guess, icp_find_fn f
 	 * the noise of two points) are left out: the rejection distance, set by the point
 	 * distances along the lines, lets through pairs from surfaces the other scan does
 	 * not see. */
-	double gate_min2 = 2.0 * ICP_GATE_K * ICP_GATE_K * p->sigma_m * p->sigma_m;
+	double gate_min2 = gate_floor2(p);
 	double gate2 = INFINITY;
 	struct pose2 hist[ICP_CYCLE];
 	unsigned n_hist = 0;
@@ -690,7 +712,7 @@ static unsigned scan_points(const struct scan *s, const struct icp_dir_table *d,
  * sweep (the window moves monotonically with k) and summed from prefix sums, so the cost
  * is O(n) whatever the window size (at 0.25 deg and 1 m a window holds ~60 beams).
  */
-static void scan_normals(struct icp_scan_workspace *ws, const struct icp_params *p)
+static void scan_normals(struct icp_scan_workspace *ws, const struct icp_params *p, double step_rad)
 {
 	unsigned n = ws->n_ref;
 	double(*ps)[SCAN_MAX_BEAMS + 1] = ws->ps;
@@ -706,21 +728,36 @@ static void scan_normals(struct icp_scan_workspace *ws, const struct icp_params 
 		ps[3][k + 1] = ps[3][k] + x * y;
 		ps[4][k + 1] = ps[4][k] + y * y;
 	}
+	/*
+	 * Far from the sensor the beams spread: at range r neighbouring points of one
+	 * surface are r dphi / cos(incidence) apart. The jump limit and the normal window
+	 * grow with that spacing (ICP_JUMP_BEAMS, ICP_NORMAL_BEAMS), so that a wall 30 m
+	 * away still has lines, and not only within jump_m / normal_radius_m.
+	 */
 	double j2 = p->jump_m * p->jump_m, r2 = p->normal_radius_m * p->normal_radius_m;
 	/* seg[k]: last index of the run holding k */
 	uint16_t *seg = ws->seg;
 	seg[n - 1] = (uint16_t)(n - 1);
 	for (unsigned k = n - 1; k-- > 0;) {
 		double dx = ws->rx[k + 1] - ws->rx[k], dy = ws->ry[k + 1] - ws->ry[k];
-		seg[k] = dx * dx + dy * dy <= j2 ? seg[k + 1] : (uint16_t)k;
+		double ux = ws->ux[k + 1] - ws->ux[k], uy = ws->uy[k + 1] - ws->uy[k];
+		double rr = ws->rr[k] > ws->rr[k + 1] ? ws->rr[k] : ws->rr[k + 1];
+		/* |u_k+1 - u_k| is the angle between the two beams (invalid ones between) */
+		double lim2 = ICP_JUMP_BEAMS * ICP_JUMP_BEAMS * rr * rr * (ux * ux + uy * uy);
+		if (lim2 < j2)
+			lim2 = j2;
+		seg[k] = dx * dx + dy * dy <= lim2 ? seg[k + 1] : (uint16_t)k;
 	}
+	double nb2 = ICP_NORMAL_BEAMS * ICP_NORMAL_BEAMS * step_rad * step_rad;
 	unsigned lo = 0, hi = 0;
 	for (unsigned k = 0; k < n; k++) {
+		double rk2 = nb2 * ws->rr[k] * ws->rr[k];
+		double w2 = rk2 > r2 ? rk2 : r2;
 		if (k > 0 && seg[k - 1] != seg[k])
 			lo = k; /* a new run starts at k */
 		while (lo < k) {
 			double dx = ws->rx[lo] - ws->rx[k], dy = ws->ry[lo] - ws->ry[k];
-			if (dx * dx + dy * dy <= r2)
+			if (dx * dx + dy * dy <= w2)
 				break;
 			lo++;
 		}
@@ -728,7 +765,7 @@ static void scan_normals(struct icp_scan_workspace *ws, const struct icp_params 
 			hi = k;
 		while (hi < seg[k]) {
 			double dx = ws->rx[hi + 1] - ws->rx[k], dy = ws->ry[hi + 1] - ws->ry[k];
-			if (dx * dx + dy * dy > r2)
+			if (dx * dx + dy * dy > w2)
 				break;
 			hi++;
 		}
@@ -866,7 +903,7 @@ int icp_match_scans(const struct scan *ref, const struct scan *data, struct pose
 		scan_points(data, dir_table(ws, data), ws->dx, ws->dy, NULL, NULL, NULL, ws->dbeam);
 	if (ws->n_ref == 0 || ws->n_data == 0)
 		return fail(out, NBV_EDEGEN, ICP_EMPTY);
-	scan_normals(ws, p);
+	scan_normals(ws, p, ref->step_rad);
 	struct scan_ctx c = {ws, p};
 	return icp_run(p, guess, scan_find, NULL, &c, ws->pairs, out);
 }

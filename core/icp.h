@@ -23,7 +23,9 @@
  * iteration cap (converged false, still valid if the checks below pass).
  *
  * Validity: at least min_pairs pairs; the estimate within max_corr of the guess and
- * finite (else ICP_DIVERGED); the point-to-line information of the final pairs
+ * finite (else ICP_DIVERGED); the RMS point-to-line distance of the inliers at most
+ * max_fit_m (else ICP_POOR_FIT: a wrong local minimum); the point-to-line information of
+ * the final pairs
  * well conditioned in all three directions (else ICP_DEGENERATE: a straight wall, a
  * corridor without visible end). The covariance is s^2 (J^T J)^-1 of the point-to-line
  * rows (s^2 the residual variance, floored at sigma^2), whatever the metric.
@@ -87,6 +89,7 @@ enum icp_status {
 	ICP_DIVERGED = 4,   /* the estimate left the plausible region or became non-finite */
 	ICP_BAD_ARG = 5,    /* invalid parameters or arguments */
 	ICP_TOO_MANY = 6,   /* more data points than ICP_MAX_POINTS */
+	ICP_POOR_FIT = 7,   /* converged, but the inliers lie far off their lines (fit_m) */
 };
 
 /*
@@ -111,6 +114,7 @@ struct icp_params {
 	double normal_radius_m;    /* neighbourhood of a PCA normal (r_max/32) */
 	double jump_m;             /* scan reference: neighbour beams farther apart than this
 				    * (r_max/20) are a depth jump, not one surface */
+	double max_fit_m;          /* fit_m above this is a wrong minimum (5 sigma) */
 };
 
 /*
@@ -124,6 +128,8 @@ struct icp_result {
 	unsigned iterations;    /* iterations run */
 	unsigned pairs;         /* correspondences used in the last iteration */
 	double residual_m;      /* RMS of the minimised error over the last pairs */
+	double fit_m;           /* RMS point-to-line distance of the inlier pairs (both
+				 * metrics: the validity check against max_fit_m) */
 	double cov[3][3];       /* covariance of (x m, y m, theta rad) */
 	double info_min;        /* smallest normalised information eigenvalue (degeneracy) */
 	int reason;             /* NBV_OK, or the NBV_* error the call returned */
