@@ -45,6 +45,8 @@ void icp_params_default(struct icp_params *p, double r_max_m, double sigma_m)
 	p->max_corr_theta_rad = geom_deg2rad(60.0);
 	p->degen_min = 0.005;
 	p->max_fit_m = 5.0 * sigma_m;
+	p->restarts = 4;
+	p->restart_theta_rad = geom_deg2rad(5.0);
 	p->normal_radius_m = r_max_m / 32.0;
 	p->jump_m = r_max_m / 20.0;
 }
@@ -68,7 +70,8 @@ static bool params_ok(const struct icp_params *p)
 	       p->shrink_k > 0.0 && p->max_iter >= 1 && p->max_iter <= 100000u &&
 	       p->eps_xy_m >= 0.0 && p->eps_theta_rad >= 0.0 && p->sigma_m > 0.0 &&
 	       p->max_corr_xy_m > 0.0 && p->max_corr_theta_rad > 0.0 && p->degen_min >= 0.0 &&
-	       p->normal_radius_m > 0.0 && p->jump_m > 0.0 && p->max_fit_m > 0.0;
+	       p->normal_radius_m > 0.0 && p->jump_m > 0.0 && p->max_fit_m > 0.0 &&
+	       p->restarts <= 64u && p->restart_theta_rad >= 0.0;
 }
 
 static void result_reset(struct icp_result *out, struct pose2 guess)
@@ -513,6 +516,37 @@ static int icp_run(const struct icp_params *p, struct pose2 guess, icp_find_fn f
 }
 
 /*
+ * icp_run() from the guess and, when that lands in a wrong minimum (poor fit) or
+ * diverges, from up to p->restarts guesses turned by +-restart_theta_rad, +-2x, ...:
+ * a heading error of several degrees puts the far points beyond d_max, and restarts in
+ * heading are what recovers most of those on real logs. The first valid result wins.
+ */
+static int icp_solve(const struct icp_params *p, struct pose2 guess, icp_find_fn find,
+		     icp_normals_fn normals, void *ctx, struct icp_pair *pairs,
+		     struct icp_result *out)
+{
+	int rc = icp_run(p, guess, find, normals, ctx, pairs, out);
+	unsigned iters = out->iterations;
+	for (unsigned r = 0; r < p->restarts && !out->valid; r++) {
+		if (out->status != ICP_POOR_FIT && out->status != ICP_DIVERGED)
+			break;
+		double k = (double)(r / 2u + 1u) * ((r & 1u) ? -1.0 : 1.0);
+		struct pose2 g = guess;
+		g.theta = geom_angle_norm(g.theta + k * p->restart_theta_rad);
+		result_reset(out, g);
+		rc = icp_run(p, g, find, normals, ctx, pairs, out);
+		iters += out->iterations;
+		out->restarts = r + 1u;
+		if (out->valid &&
+		    fabs(geom_angle_diff(out->t.theta, guess.theta)) > p->max_corr_theta_rad) {
+			rc = fail(out, NBV_EDEGEN, ICP_DIVERGED);
+		}
+	}
+	out->iterations = iters;
+	return rc;
+}
+
+/*
  * Kind and normal of a neighbourhood from its point sums s = {x, y, xx, xy, yy} over n
  * points: a line when the spread across the principal axis is well below the spread
  * along it; a corner, blob or pole otherwise; loose with fewer than 3 points.
@@ -649,7 +683,7 @@ int icp_align(const struct pmap *ref, const struct vec2 *pts, size_t n, struct p
 		ws->gen = 1;
 	}
 	struct map_ctx c = {ref, pts, n, p, ws};
-	return icp_run(p, guess, map_find, map_normals, &c, ws->pairs, out);
+	return icp_solve(p, guess, map_find, map_normals, &c, ws->pairs, out);
 }
 
 /* ---- scan reference ------------------------------------------------------------------ */
@@ -905,5 +939,5 @@ int icp_match_scans(const struct scan *ref, const struct scan *data, struct pose
 		return fail(out, NBV_EDEGEN, ICP_EMPTY);
 	scan_normals(ws, p, ref->step_rad);
 	struct scan_ctx c = {ws, p};
-	return icp_run(p, guess, scan_find, NULL, &c, ws->pairs, out);
+	return icp_solve(p, guess, scan_find, NULL, &c, ws->pairs, out);
 }

@@ -22,6 +22,9 @@
  * estimate returning within eps to one of the last 4 (a pairing cycle), else the
  * iteration cap (converged false, still valid if the checks below pass).
  *
+ * A start that ends in a wrong minimum (ICP_POOR_FIT) or diverges is retried from the
+ * guess turned by +-5 and +-10 degrees (restarts); the first valid result counts.
+ *
  * Validity: at least min_pairs pairs; the estimate within max_corr of the guess and
  * finite (else ICP_DIVERGED); the RMS point-to-line distance of the inliers at most
  * max_fit_m (else ICP_POOR_FIT: a wrong local minimum); the point-to-line information of
@@ -115,6 +118,9 @@ struct icp_params {
 	double jump_m;             /* scan reference: neighbour beams farther apart than this
 				    * (r_max/20) are a depth jump, not one surface */
 	double max_fit_m;          /* fit_m above this is a wrong minimum (5 sigma) */
+	unsigned restarts;         /* after a wrong minimum or divergence, retry from the
+				    * guess turned by +-1, +-2 x restart_theta_rad (4) */
+	double restart_theta_rad;  /* heading step of the restarts (5 deg) */
 };
 
 /*
@@ -125,7 +131,8 @@ struct icp_result {
 	bool valid;
 	bool converged;         /* step below eps (or a pairing cycle) before the cap */
 	struct pose2 t;         /* data -> reference transform */
-	unsigned iterations;    /* iterations run */
+	unsigned iterations;    /* iterations run (all starts) */
+	unsigned restarts;      /* extra starts tried (0: the guess was enough) */
 	unsigned pairs;         /* correspondences used in the last iteration */
 	double residual_m;      /* RMS of the minimised error over the last pairs */
 	double fit_m;           /* RMS point-to-line distance of the inlier pairs (both
