@@ -205,6 +205,61 @@ static void test_scan_and_map_paths_agree(void **s)
 	}
 }
 
+/* A 25 degree heading error puts far points beyond d_max: a start may end in a wrong
+ * minimum. It must never be reported valid; the heading restarts recover most. */
+static void test_wrong_minimum_and_restarts(void **s)
+{
+	(void)s;
+	struct rng r;
+	rng_seed(&r, 3);
+	synth_world_clutter(&world);
+	scan_init_lms(&sa, 180, 1.0, R_MAX_M);
+	scan_init_lms(&sb, 180, 1.0, R_MAX_M);
+	struct icp_params p;
+	icp_params_default(&p, R_MAX_M, SIGMA_M);
+	unsigned ok0 = 0, ok1 = 0, trials = 24, retried = 0;
+	for (unsigned k = 0; k < trials; k++) {
+		struct pose2 a = {rng_range(&r, -1, 1), rng_range(&r, -1, 1), rng_range(&r, -3, 3)};
+		struct pose2 d = {rng_range(&r, -0.2, 0.2), rng_range(&r, -0.2, 0.2),
+				  rng_range(&r, -0.1, 0.1)};
+		synth_scan(&world, a, SIGMA_M, &r, &sa);
+		synth_scan(&world, pose_compose(a, d), SIGMA_M, &r, &sb);
+		struct pose2 g = d;
+		g.theta += geom_deg2rad(k % 2 ? 25.0 : -25.0);
+		struct icp_result r0, r1;
+		p.restarts = 0;
+		icp_match_scans(&sa, &sb, g, &p, &sws, &r0);
+		assert_int_equal(r0.restarts, 0);
+		if (r0.valid) {
+			ok0++;
+			assert_true(hypot(r0.t.x - d.x, r0.t.y - d.y) < MAX_ERR_PL_M);
+		} else {
+			assert_true(r0.status == ICP_POOR_FIT || r0.status == ICP_DIVERGED);
+		}
+		p.restarts = 4;
+		icp_match_scans(&sa, &sb, g, &p, &sws, &r1);
+		retried += r1.restarts > 0;
+		if (r1.valid) {
+			ok1++;
+			assert_true(hypot(r1.t.x - d.x, r1.t.y - d.y) < MAX_ERR_PL_M);
+			assert_true(fabs(geom_angle_diff(r1.t.theta, d.theta)) <
+				    geom_deg2rad(MAX_ERR_PL_D));
+		}
+	}
+	assert_true(ok0 < trials); /* the case is hard enough to need them */
+	assert_true(retried > 0);
+	assert_true(ok1 > ok0);
+	assert_true(ok1 >= trials - 2u);
+	/* data from another world cannot fit: never valid */
+	synth_world_room(&world);
+	synth_scan(&world, pose_make(0.5, 0.5, 0.3), SIGMA_M, &r, &sa);
+	synth_world_cave(&world);
+	synth_scan(&world, pose_make(0.0, 0.0, 1.0), SIGMA_M, &r, &sb);
+	struct icp_result res;
+	assert_int_equal(icp_match_scans(&sa, &sb, pose_identity(), &p, &sws, &res), NBV_EDEGEN);
+	assert_false(res.valid);
+}
+
 /* The corridor without end: nothing fixes the position along its axis. */
 static void test_corridor_is_degenerate(void **s)
 {
@@ -489,6 +544,7 @@ int main(void)
 		cmocka_unit_test(test_cave_map_pp),
 		cmocka_unit_test(test_room_361_401),
 		cmocka_unit_test(test_scan_and_map_paths_agree),
+		cmocka_unit_test(test_wrong_minimum_and_restarts),
 		cmocka_unit_test(test_corridor_is_degenerate),
 		cmocka_unit_test(test_single_wall_is_degenerate),
 		cmocka_unit_test(test_corridor_with_end_covariance),
