@@ -10,7 +10,7 @@
  * Time per match: each match runs REPS times on the same input and the fastest run
  * counts (the machine is shared: the minimum is the algorithm, the rest is other
  * processes); the table gives the median and p95 over the pairs of those minima.
- * Prints a table; asserts nothing. Usage: bench_icp [pairs per row, default 300].
+ * Prints a table; asserts nothing. Usage: bench_icp [pairs per row, default 200].
  */
 #include <math.h>
 #include <stdio.h>
@@ -38,7 +38,7 @@ static struct icp_workspace mws;
 static struct pmap map;
 static struct vec2 pts[SCAN_MAX_BEAMS];
 static double et[MAX_PAIRS], er[MAX_PAIRS], tus[MAX_PAIRS], tus2[MAX_PAIRS];
-static struct pmap gmap, part;
+static struct pmap gmap, part, scratch;
 static struct fuse_workspace fws;
 static struct vec2 mpts[ICP_MAX_POINTS];
 
@@ -152,7 +152,7 @@ static void run_row(const char *scen, unsigned fov, double res, enum path path,
  * ~50 000 points (a 20 x 20 grid of 5 m rooms with doorways, walls sampled every
  * d_fuse = 8 cm, sigma 5 mm), a partial map m_k of four 181-beam scans 90 degrees apart
  * fused into a pmap, aligned to the global map from a disturbed guess (icp_align), then
- * fused into it (fuse_insert). Times are best of REPS on copies.
+ * fused into it (fuse_insert). Times are best of 3 (fusion on copies of the map).
  */
 static void mission_rows(int nsteps)
 {
@@ -232,13 +232,18 @@ static void mission_rows(int nsteps)
 			fails++;
 			continue;
 		}
-		/* fusion into the global map (once: it changes the map) */
+		/* fusion into the global map: timed on copies, then done for real */
 		static struct vec2 wp[ICP_MAX_POINTS];
 		for (size_t i = 0; i < nm; i++)
 			wp[i] = pose_apply(res_.t, mpts[i]);
-		double t0 = now_us();
+		for (int rep = 0; rep < 3; rep++) {
+			memcpy(&scratch, &gmap, sizeof(gmap)); /* fusion changes the map */
+			double t0 = now_us();
+			fuse_insert(&scratch, wp, NULL, nm, &fp, &fws, NULL);
+			double dt = now_us() - t0;
+			bestf = dt < bestf ? dt : bestf;
+		}
 		fuse_insert(&gmap, wp, NULL, nm, &fp, &fws, NULL);
-		bestf = now_us() - t0;
 		et[n] = 1000.0 * hypot(res_.t.x - pose.x, res_.t.y - pose.y);
 		er[n] = geom_rad2deg(fabs(geom_angle_diff(res_.t.theta, pose.theta)));
 		tus[n] = best;
@@ -257,9 +262,9 @@ static void mission_rows(int nsteps)
 
 int main(int argc, char **argv)
 {
-	int npairs = argc > 1 ? atoi(argv[1]) : 300;
+	int npairs = argc > 1 ? atoi(argv[1]) : 200;
 	if (npairs < 1 || npairs > MAX_PAIRS)
-		npairs = 300;
+		npairs = 200;
 	synth_world_cave(&world);
 	icp_workspace_init(&mws);
 	printf("ICP on synthetic cave scans, sigma 0.01 m, r_max 8 m, %d pairs per row\n", npairs);
