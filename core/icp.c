@@ -74,6 +74,11 @@ static bool params_ok(const struct icp_params *p)
 	       p->restarts <= 64u && p->restart_theta_rad >= 0.0;
 }
 
+static bool pose_finite(struct pose2 t)
+{
+	return isfinite(t.x) && isfinite(t.y) && isfinite(t.theta);
+}
+
 static void result_reset(struct icp_result *out, struct pose2 guess)
 {
 	memset(out, 0, sizeof(*out));
@@ -676,6 +681,11 @@ int icp_align(const struct pmap *ref, const struct vec2 *pts, size_t n, struct p
 		return fail(out, NBV_EINVAL, ICP_BAD_ARG);
 	if (n > ICP_MAX_POINTS)
 		return fail(out, NBV_EFULL, ICP_TOO_MANY);
+	if (!pose_finite(guess))
+		return fail(out, NBV_EINVAL, ICP_BAD_ARG);
+	for (size_t i = 0; i < n; i++)
+		if (!isfinite(pts[i].x) || !isfinite(pts[i].y))
+			return fail(out, NBV_EINVAL, ICP_BAD_ARG);
 	if (n == 0 || ref->n == 0)
 		return fail(out, NBV_EDEGEN, ICP_EMPTY);
 	if (++ws->gen == 0) {
@@ -928,7 +938,9 @@ int icp_match_scans(const struct scan *ref, const struct scan *data, struct pose
 	result_reset(out, guess);
 	if (!ref || !data || !ws || !params_ok(p) || ref->n_beams > SCAN_MAX_BEAMS ||
 	    data->n_beams > SCAN_MAX_BEAMS || !(ref->step_rad > 0.0) ||
-	    (double)(ref->n_beams > 0 ? ref->n_beams - 1 : 0) * ref->step_rad > GEOM_PI + 1e-9)
+	    (double)(ref->n_beams > 0 ? ref->n_beams - 1 : 0) * ref->step_rad > GEOM_PI + 1e-9 ||
+	    !pose_finite(guess) || !isfinite(ref->start_rad) || !isfinite(data->start_rad) ||
+	    !isfinite(data->step_rad))
 		return fail(out, NBV_EINVAL, ICP_BAD_ARG);
 	uint16_t rbeam[SCAN_MAX_BEAMS];
 	ws->n_ref =

@@ -438,6 +438,15 @@ static void test_bad_arguments(void **s)
 	bad = p;
 	bad.metric = (enum icp_metric)7;
 	assert_int_equal(icp_align(&map, q, 1, pose_identity(), &bad, &mws, &res), NBV_EINVAL);
+	/* non-finite data or guess */
+	struct vec2 qn[1] = {{NAN, 0}};
+	assert_int_equal(icp_align(&map, qn, 1, pose_identity(), &p, &mws, &res), NBV_EINVAL);
+	assert_int_equal(icp_align(&map, q, 1, pose_make(0, INFINITY, 0), &p, &mws, &res),
+			 NBV_EINVAL);
+	scan_init_lms(&sa, 180, 1.0, R_MAX_M);
+	scan_init_lms(&sb, 180, 1.0, R_MAX_M);
+	assert_int_equal(icp_match_scans(&sa, &sb, pose_make(NAN, 0, 0), &p, &sws, &res),
+			 NBV_EINVAL);
 	/* too many data points: EFULL, nothing dropped silently */
 	res.valid = true;
 	assert_int_equal(icp_align(&map, q, ICP_MAX_POINTS + 1u, pose_identity(), &p, &mws, &res),
