@@ -77,6 +77,54 @@ enum sim_cell sim_world_cell_at(const struct sim_world *w, struct vec2 p)
 	return (enum sim_cell)w->grid.cell[(size_t)j * w->grid.w + i];
 }
 
+/*
+ * The cells of the square ring at Chebyshev distance k around (ci, cj) that lie in a
+ * w x h grid, as up to four clipped sides (each a row or a column range). Walking rings
+ * this way costs the number of cells actually in the grid, however far a ring reaches.
+ */
+struct ring {
+	int n;
+	int64_t i0[4], i1[4], j0[4], j1[4];
+};
+
+static void ring_sides(int64_t ci, int64_t cj, int64_t k, int64_t w, int64_t h, struct ring *r)
+{
+	int64_t ilo = ci - k < 0 ? 0 : ci - k, ihi = ci + k > w - 1 ? w - 1 : ci + k;
+	int64_t jlo = cj - k + 1 < 0 ? 0 : cj - k + 1,
+		jhi = cj + k - 1 > h - 1 ? h - 1 : cj + k - 1;
+	r->n = 0;
+#define SIDE(a, b, c, d)                                                                           \
+	do {                                                                                       \
+		if ((a) <= (b) && (c) <= (d)) {                                                    \
+			r->i0[r->n] = (a);                                                         \
+			r->i1[r->n] = (b);                                                         \
+			r->j0[r->n] = (c);                                                         \
+			r->j1[r->n] = (d);                                                         \
+			r->n++;                                                                    \
+		}                                                                                  \
+	} while (0)
+	if (k == 0) {
+		SIDE(ci, ci, cj, cj);
+		return;
+	}
+	if (cj - k >= 0)
+		SIDE(ilo, ihi, cj - k, cj - k); /* bottom row */
+	if (cj + k < h)
+		SIDE(ilo, ihi, cj + k, cj + k); /* top row */
+	if (ci - k >= 0)
+		SIDE(ci - k, ci - k, jlo, jhi); /* left column */
+	if (ci + k < w)
+		SIDE(ci + k, ci + k, jlo, jhi); /* right column */
+#undef SIDE
+}
+
+/* Rings beyond this around (ci, cj) hold no cell of the grid. */
+static int64_t ring_max(int64_t ci, int64_t cj, int64_t w, int64_t h)
+{
+	int64_t a = ci > w - 1 - ci ? ci : w - 1 - ci, b = cj > h - 1 - cj ? cj : h - 1 - cj;
+	return a > b ? a : b;
+}
+
 /* ---- building ------------------------------------------------------------------------- */
 
 /* Growing arrays used while parsing; the world keeps the segment array. */
@@ -441,7 +489,7 @@ static int default_start(struct sim_world *w)
 {
 	const struct sim_grid *g = &w->grid;
 	int64_t ci = g->w / 2, cj = g->h / 2;
-	int64_t kmax = (int64_t)(g->w > g->h ? g->w : g->h);
+	int64_t kmax = ring_max(ci, cj, g->w, g->h);
 	struct vec2 centre = sim_grid_centre(g, (uint32_t)ci, (uint32_t)cj);
 	for (int pass = 0; pass < 3; pass++) {
 		double clear = pass == 0 ? SIM_WORLD_START_CLEAR_M : 0.0;
@@ -453,34 +501,24 @@ static int default_start(struct sim_world *w)
 			double ring = (double)(k - 1) * g->res_m;
 			if (best < INFINITY && ring * ring > best)
 				break;
-			/* the ring's border, clipped to the raster: full rows at |dj| = k, two
-			 * cells elsewhere (so a ring costs O(k) however far it reaches out) */
-			int64_t jlo = -k > -cj ? -k : -cj;
-			int64_t jhi = k < (int64_t)g->h - 1 - cj ? k : (int64_t)g->h - 1 - cj;
-			int64_t ilo = -k > -ci ? -k : -ci;
-			int64_t ihi = k < (int64_t)g->w - 1 - ci ? k : (int64_t)g->w - 1 - ci;
-			for (int64_t dj = jlo; dj <= jhi; dj++) {
-				bool full = dj == -k || dj == k;
-				int64_t stride = full ? 1 : 2 * k;
-				for (int64_t di = full ? ilo : -k; di <= (full ? ihi : k);
-				     di += stride) {
-					int64_t i = ci + di, j = cj + dj;
-					if (i < 0 || i >= (int64_t)g->w)
-						continue;
-					if (g->cell[(size_t)j * g->w + (size_t)i] != want)
-						continue;
-					struct vec2 p =
-						sim_grid_centre(g, (uint32_t)i, (uint32_t)j);
-					double d = vec2_dist2(p, centre);
-					if (d >= best)
-						continue;
-					if (clear > 0.0 &&
-					    sim_world_obstacle_dist(w, p, clear) < clear)
-						continue;
-					best = d;
-					bp = p;
-				}
-			}
+			struct ring r;
+			ring_sides(ci, cj, k, g->w, g->h, &r);
+			for (int sd = 0; sd < r.n; sd++)
+				for (int64_t j = r.j0[sd]; j <= r.j1[sd]; j++)
+					for (int64_t i = r.i0[sd]; i <= r.i1[sd]; i++) {
+						if (g->cell[(size_t)j * g->w + (size_t)i] != want)
+							continue;
+						struct vec2 p = sim_grid_centre(g, (uint32_t)i,
+										(uint32_t)j);
+						double d = vec2_dist2(p, centre);
+						if (d >= best)
+							continue;
+						if (clear > 0.0 &&
+						    sim_world_obstacle_dist(w, p, clear) < clear)
+							continue;
+						best = d;
+						bp = p;
+					}
 		}
 		if (best < INFINITY) {
 			w->start = pose_make(bp.x, bp.y, 0.0);
@@ -1386,29 +1424,22 @@ double sim_world_obstacle_dist(const struct sim_world *w, struct vec2 p, double 
 			best2 = fmin(best2, geom_seg_dist2(p, w->seg[k].a, w->seg[k].b));
 	} else {
 		int64_t ci = (int64_t)fx, cj = (int64_t)fy;
-		int64_t kmax = (int64_t)(w->bw > w->bh ? w->bw : w->bh);
+		int64_t kmax = ring_max(ci, cj, w->bw, w->bh);
 		for (int64_t k = 0; k <= kmax; k++) {
-			/* the ring's border clipped to the grid (see default_start) */
-			int64_t jlo = -k > -cj ? -k : -cj;
-			int64_t jhi = k < (int64_t)w->bh - 1 - cj ? k : (int64_t)w->bh - 1 - cj;
-			int64_t ilo = -k > -ci ? -k : -ci;
-			int64_t ihi = k < (int64_t)w->bw - 1 - ci ? k : (int64_t)w->bw - 1 - ci;
-			for (int64_t dj = jlo; dj <= jhi; dj++) {
-				int64_t j = cj + dj;
-				bool full = dj == -k || dj == k;
-				int64_t stride = full ? 1 : 2 * k;
-				for (int64_t di = full ? ilo : -k; di <= (full ? ihi : k);
-				     di += stride) {
-					int64_t i = ci + di;
-					if (i < 0 || i >= (int64_t)w->bw)
-						continue;
-					size_t b = (size_t)j * w->bw + (size_t)i;
-					for (uint32_t e = w->bstart[b]; e < w->bstart[b + 1]; e++) {
-						const struct sim_seg *s = &w->seg[w->bseg[e]];
-						best2 = fmin(best2, geom_seg_dist2(p, s->a, s->b));
+			struct ring r;
+			ring_sides(ci, cj, k, w->bw, w->bh, &r);
+			for (int sd = 0; sd < r.n; sd++)
+				for (int64_t j = r.j0[sd]; j <= r.j1[sd]; j++)
+					for (int64_t i = r.i0[sd]; i <= r.i1[sd]; i++) {
+						size_t b = (size_t)j * w->bw + (size_t)i;
+						for (uint32_t e = w->bstart[b];
+						     e < w->bstart[b + 1]; e++) {
+							const struct sim_seg *sg =
+								&w->seg[w->bseg[e]];
+							best2 = fmin(best2, geom_seg_dist2(p, sg->a,
+											   sg->b));
+						}
 					}
-				}
-			}
 			double reach = (double)k * res; /* ring k+1 is at least this far */
 			if (best2 <= reach * reach || reach > max_m)
 				break;
