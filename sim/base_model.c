@@ -23,7 +23,7 @@ void sim_base_params_default(struct sim_base_params *p)
 {
 	sim_base_params_exact(p);
 	p->scale_dist = 0.005;
-	p->scale_turn = 0.01;
+	p->scale_turn = 0.005;
 	p->bias_turn_rad_per_m = 0.002;
 	p->sigma_dist_m_per_m = 0.01;
 	p->sigma_turn_rad_per_rad = 0.01;

@@ -56,8 +56,8 @@ struct sim_base_params {
 /*
  * Defaults: dt 0.02 s, v 0.5 m/s, omega 1.0 rad/s, a 0.5 m/s^2, alpha 1.5 rad/s^2,
  * quick stop 2 m/s^2, wheel radius 0.12 m, track 0.60 m, robot radius 0.30 m; odometry
- * error scale 0.5 % / 1 %, bias 0.002 rad/m, random 0.01 m/sqrt(m), 0.01 rad/sqrt(rad),
- * 0.005 rad/sqrt(m): a typical wheeled indoor base.
+ * error scale 0.5 % (distance and turn), bias 0.002 rad/m, random 0.01 m/sqrt(m), 0.01
+ * rad/sqrt(rad), 0.005 rad/sqrt(m): a typical wheeled indoor base.
  */
 void sim_base_params_default(struct sim_base_params *p);
 

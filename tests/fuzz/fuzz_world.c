@@ -23,10 +23,12 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 			__builtin_trap();
 	}
 	(void)sim_world_obstacle_dist(w, s, 1e9);
+	/* coverage on small rasters only: a big world's flood fill just slows the fuzzer */
 	struct sim_coverage c;
-	if (sim_cov_init(&c, w, w->start) == 0)
+	if ((size_t)w->grid.w * w->grid.h <= (1u << 18) && sim_cov_init(&c, w, w->start) == 0) {
 		sim_cov_add_ray(&c, s, 0.3, 8.0);
-	sim_cov_free(&c);
+		sim_cov_free(&c);
+	}
 	sim_world_free(w);
 	return 0;
 }
