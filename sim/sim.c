@@ -161,6 +161,14 @@ int sim_scan_codes(struct sim *s, uint16_t codes[SCAN_MAX_BEAMS])
 	return n;
 }
 
+int sim_set_lms_params(struct sim *s, const struct sim_lms_params *p)
+{
+	if (!s || sim_lms_params_check(p) != NBV_OK)
+		return NBV_EINVAL;
+	s->cfg.lms = *p;
+	return NBV_OK;
+}
+
 void sim_fail_scanner(struct sim *s, unsigned n, int err)
 {
 	s->scan_fail_n = n;

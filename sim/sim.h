@@ -16,6 +16,11 @@
  * on, and the status reports the feedback's age); sim_base_fault() puts the base in a
  * drive fault.
  *
+ * Wire emulators: the LMS emulator takes raw codes with sim_scan_codes(); the CiA 402
+ * emulator commands wheel speeds on sim_base_model(), powers the drives through the
+ * in-process base operations (enable, quick_stop: without power the model's command is
+ * zero) and calls sim_step() once per SYNC.
+ *
  * Not thread-safe: one thread drives a sim (the wire emulators serialise their calls).
  */
 #ifndef NBV_SIM_SIM_H
@@ -88,6 +93,12 @@ int sim_set_true_pose(struct sim *s, struct pose2 p);
  * number of beams or NBV_EINVAL.
  */
 int sim_scan_codes(struct sim *s, uint16_t codes[SCAN_MAX_BEAMS]);
+
+/*
+ * Change the LMS variant / units / noise at run time (the LMS emulator reconfigures the
+ * device). NBV_OK or NBV_EINVAL (parameters unchanged).
+ */
+int sim_set_lms_params(struct sim *s, const struct sim_lms_params *p);
 
 /* Fault injection: the next n reads return err (a negative nbv_err). */
 void sim_fail_scanner(struct sim *s, unsigned n, int err);

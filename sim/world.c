@@ -186,17 +186,16 @@ void sim_world_free(struct sim_world *w)
 	free(w);
 }
 
-static void seg_bbox(const struct sim_world *w)
+static void seg_bbox(struct sim_world *w)
 {
-	struct sim_world *m = (struct sim_world *)w;
-	m->lo.x = m->lo.y = INFINITY;
-	m->hi.x = m->hi.y = -INFINITY;
+	w->lo.x = w->lo.y = INFINITY;
+	w->hi.x = w->hi.y = -INFINITY;
 	for (size_t k = 0; k < w->n_seg; k++) {
 		const struct sim_seg *s = &w->seg[k];
-		m->lo.x = fmin(m->lo.x, fmin(s->a.x, s->b.x));
-		m->lo.y = fmin(m->lo.y, fmin(s->a.y, s->b.y));
-		m->hi.x = fmax(m->hi.x, fmax(s->a.x, s->b.x));
-		m->hi.y = fmax(m->hi.y, fmax(s->a.y, s->b.y));
+		w->lo.x = fmin(w->lo.x, fmin(s->a.x, s->b.x));
+		w->lo.y = fmin(w->lo.y, fmin(s->a.y, s->b.y));
+		w->hi.x = fmax(w->hi.x, fmax(s->a.x, s->b.x));
+		w->hi.y = fmax(w->hi.y, fmax(s->a.y, s->b.y));
 	}
 }
 

@@ -221,9 +221,19 @@ static void test_coverage_and_faults(void **state)
 	assert_int_equal(base_enable(&b), NBV_EFAULT);
 	sim_base_fault(s, 0);
 	assert_int_equal(base_enable(&b), NBV_OK);
-	/* raw codes for the wire emulator */
+	/* raw codes for the wire emulator, in the variant it configures */
 	uint16_t codes[SCAN_MAX_BEAMS];
 	assert_int_equal(sim_scan_codes(s, codes), 181);
+	struct sim_lms_params lp = sim_config_of(s)->lms;
+	lp.fov_deg = 100;
+	lp.res_deg = 0.25;
+	assert_int_equal(sim_set_lms_params(s, &lp), NBV_OK);
+	assert_int_equal(sim_scan_codes(s, codes), 401);
+	assert_int_equal(scanner_read(&sc, &scan, 0), NBV_OK);
+	assert_int_equal(scan.n_beams, 401);
+	lp.res_deg = 0.3;
+	assert_int_equal(sim_set_lms_params(s, &lp), NBV_EINVAL);
+	assert_int_equal(sim_scan_codes(s, codes), 401);
 	sim_destroy(s);
 	sim_world_free(w);
 }
