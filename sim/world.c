@@ -125,6 +125,48 @@ static int64_t ring_max(int64_t ci, int64_t cj, int64_t w, int64_t h)
 	return a > b ? a : b;
 }
 
+/*
+ * Chessboard distance transform in place (two-pass chamfer, exact for this metric):
+ * d[] holds 0 at seed cells and 255 elsewhere on entry; cells beyond the border count as
+ * seeds when border_is_seed.
+ */
+static void chamfer(uint8_t *d, uint32_t w, uint32_t h, bool border_is_seed)
+{
+	unsigned edge = border_is_seed ? 0u : 255u;
+	for (uint32_t j = 0; j < h; j++)
+		for (uint32_t i = 0; i < w; i++) {
+			size_t b = (size_t)j * w + i;
+			unsigned v = d[b];
+			if (!v)
+				continue;
+			unsigned l = i > 0 ? d[b - 1] : edge;
+			unsigned dn = j > 0 ? d[b - w] : edge;
+			unsigned dl = i > 0 && j > 0 ? d[b - w - 1] : edge;
+			unsigned dr = i + 1 < w && j > 0 ? d[b - w + 1] : edge;
+			v = MIN_U(v, l + 1u);
+			v = MIN_U(v, dn + 1u);
+			v = MIN_U(v, dl + 1u);
+			v = MIN_U(v, dr + 1u);
+			d[b] = (uint8_t)v;
+		}
+	for (uint32_t j = h; j-- > 0;)
+		for (uint32_t i = w; i-- > 0;) {
+			size_t b = (size_t)j * w + i;
+			unsigned v = d[b];
+			if (!v)
+				continue;
+			unsigned r = i + 1 < w ? d[b + 1] : edge;
+			unsigned up = j + 1 < h ? d[b + w] : edge;
+			unsigned ur = i + 1 < w && j + 1 < h ? d[b + w + 1] : edge;
+			unsigned ul = i > 0 && j + 1 < h ? d[b + w - 1] : edge;
+			v = MIN_U(v, r + 1u);
+			v = MIN_U(v, up + 1u);
+			v = MIN_U(v, ur + 1u);
+			v = MIN_U(v, ul + 1u);
+			d[b] = (uint8_t)v;
+		}
+}
+
 /* ---- building ------------------------------------------------------------------------- */
 
 /* Growing arrays used while parsing; the world keeps the segment array. */
@@ -179,6 +221,7 @@ void sim_world_free(struct sim_world *w)
 		return;
 	free(w->seg);
 	free(w->grid.cell);
+	free(w->cdist);
 	free(w->bstart);
 	free(w->bseg);
 	free(w->bskip);
@@ -291,41 +334,14 @@ static int build_buckets(struct sim_world *w)
 	}
 	free(fill);
 	free(stamp);
-	/* chessboard distance to the nearest non-empty bucket (two-pass chamfer, exact) */
+	/* chessboard distance to the nearest non-empty bucket */
 	w->bskip = malloc(nb);
 	if (!w->bskip)
 		return NBV_EIO;
 	uint32_t bw = w->bw, bh = w->bh;
-	for (uint32_t j = 0; j < bh; j++)
-		for (uint32_t i = 0; i < bw; i++) {
-			size_t b = (size_t)j * bw + i;
-			unsigned v = w->bstart[b + 1] > w->bstart[b] ? 0u : 255u;
-			if (v && i > 0)
-				v = MIN_U(v, w->bskip[b - 1] + 1u);
-			if (v && j > 0) {
-				v = MIN_U(v, w->bskip[b - bw] + 1u);
-				if (i > 0)
-					v = MIN_U(v, w->bskip[b - bw - 1] + 1u);
-				if (i + 1 < bw)
-					v = MIN_U(v, w->bskip[b - bw + 1] + 1u);
-			}
-			w->bskip[b] = (uint8_t)v;
-		}
-	for (uint32_t j = bh; j-- > 0;)
-		for (uint32_t i = bw; i-- > 0;) {
-			size_t b = (size_t)j * bw + i;
-			unsigned v = w->bskip[b];
-			if (v && i + 1 < bw)
-				v = MIN_U(v, w->bskip[b + 1] + 1u);
-			if (v && j + 1 < bh) {
-				v = MIN_U(v, w->bskip[b + bw] + 1u);
-				if (i + 1 < bw)
-					v = MIN_U(v, w->bskip[b + bw + 1] + 1u);
-				if (i > 0)
-					v = MIN_U(v, w->bskip[b + bw - 1] + 1u);
-			}
-			w->bskip[b] = (uint8_t)v;
-		}
+	for (size_t b = 0; b < nb; b++)
+		w->bskip[b] = w->bstart[b + 1] > w->bstart[b] ? 0 : 255;
+	chamfer(w->bskip, bw, bh, false);
 	/*
 	 * Clearance of each bucket square: every point in it is at least this far from every
 	 * segment. Exact ring search (minus the half diagonal) near segments; far from them
@@ -1144,6 +1160,15 @@ static int build_map(const struct map_meta *m, const uint8_t *pgm, size_t len, c
 		diag_set(diag, file, 0, "no free pixel");
 		return NBV_EPARSE;
 	}
+	/* chessboard distance of each pixel to a solid one (outside the image is solid) */
+	w->cdist = malloc((size_t)width * height);
+	if (!w->cdist) {
+		diag_set(diag, file, 0, "out of memory");
+		return NBV_EIO;
+	}
+	for (size_t k = 0; k < (size_t)width * height; k++)
+		w->cdist[k] = g->cell[k] == SIM_CELL_FREE ? 255 : 0;
+	chamfer(w->cdist, width, height, true);
 	return finish_world(w, NULL, file, 0, diag);
 }
 
@@ -1316,6 +1341,83 @@ static inline double ray_hit(struct vec2 o, struct vec2 d, const struct sim_seg 
 	return nt / den;
 }
 
+/*
+ * Maps: the obstacle boundary is exactly the edges between free and solid pixels, so a
+ * DDA walk over the pixels meets the same first crossing as the segments do. Free pixels
+ * at chessboard distance c >= 3 from any solid one let the ray jump (c - 1) pixels at
+ * once (every pixel within c - 1 is free). Returns false when the walk does not apply
+ * (the ray starts outside the image or in a solid pixel).
+ */
+static bool grid_ray(const struct sim_world *w, struct vec2 o, struct vec2 d, double max_m,
+		     double *hit)
+{
+	const struct sim_grid *g = &w->grid;
+	uint32_t ui, uj;
+	if (!sim_grid_cell_of(g, o, &ui, &uj) || g->cell[(size_t)uj * g->w + ui] != SIM_CELL_FREE)
+		return false;
+	double res = g->res_m, ires = 1.0 / res;
+	int si = d.x > 0.0 ? 1 : -1, sj = d.y > 0.0 ? 1 : -1;
+	double idx = d.x != 0.0 ? 1.0 / d.x : 0.0, idy = d.y != 0.0 ? 1.0 / d.y : 0.0;
+	double tdx = d.x != 0.0 ? res * fabs(idx) : INFINITY;
+	double tdy = d.y != 0.0 ? res * fabs(idy) : INFINITY;
+	int64_t i = ui, j = uj;
+	double tcur = 0.0, tmx = 0.0, tmy = 0.0;
+	bool locate = true;
+	uint64_t steps = (uint64_t)g->w + g->h + 2u;
+	for (uint64_t it = 0; it < steps; it++) {
+		if (locate) {
+			double px = (o.x + tcur * d.x - g->ox_m) * ires;
+			double py = (o.y + tcur * d.y - g->oy_m) * ires;
+			i = (int64_t)px;
+			j = (int64_t)py;
+			i = i < 0 ? 0 : (i >= (int64_t)g->w ? (int64_t)g->w - 1 : i);
+			j = j < 0 ? 0 : (j >= (int64_t)g->h ? (int64_t)g->h - 1 : j);
+			tmx = d.x != 0.0 ? (g->ox_m + (double)(i + (si > 0)) * res - o.x) * idx
+					 : INFINITY;
+			tmy = d.y != 0.0 ? (g->oy_m + (double)(j + (sj > 0)) * res - o.y) * idy
+					 : INFINITY;
+			locate = false;
+		}
+		unsigned c = w->cdist[(size_t)j * g->w + (size_t)i];
+		if (c == 0) {
+			/* only reachable through rounding right after a jump: count it as the hit
+			 */
+			*hit = tcur;
+			return true;
+		}
+		if (c >= 3) {
+			/* a hair short of c - 1 pixels, so rounding cannot carry it into a solid
+			 * one */
+			tcur += ((double)(c - 1) - 1e-6) * res;
+			if (tcur > max_m)
+				break;
+			locate = true;
+			continue;
+		}
+		/* step to the next pixel; entering a solid one (or leaving the image) is the hit */
+		double tenter;
+		if (tmx < tmy) {
+			tenter = tmx;
+			tmx += tdx;
+			i += si;
+		} else {
+			tenter = tmy;
+			tmy += tdy;
+			j += sj;
+		}
+		if (tenter > max_m)
+			break;
+		if (i < 0 || j < 0 || i >= (int64_t)g->w || j >= (int64_t)g->h ||
+		    g->cell[(size_t)j * g->w + (size_t)i] != SIM_CELL_FREE) {
+			*hit = tenter;
+			return true;
+		}
+		tcur = tenter;
+	}
+	*hit = INFINITY;
+	return true;
+}
+
 double sim_world_raycast(const struct sim_world *w, struct vec2 o, double angle_rad, double max_m)
 {
 	struct vec2 d = {cos(angle_rad), sin(angle_rad)};
@@ -1331,6 +1433,9 @@ double sim_world_raycast_dir(const struct sim_world *w, struct vec2 o, struct ve
 {
 	if (!w || !w->bstart || !(max_m > 0.0))
 		return INFINITY;
+	double hit;
+	if (w->cdist && grid_ray(w, o, d, max_m, &hit))
+		return hit;
 	double res = w->bres_m;
 	double x0 = w->box_m, y0 = w->boy_m;
 	double x1 = x0 + res * w->bw, y1 = y0 + res * w->bh;

@@ -101,6 +101,8 @@ struct sim_world {
 	double bres_m, box_m, boy_m;
 	uint32_t *bstart; /* bw*bh + 1 offsets into bseg */
 	uint32_t *bseg;
+	uint8_t *
+		cdist; /* maps: grid.w*grid.h chessboard distance (cells) to a solid one, cap 255 */
 	uint8_t *bskip; /* bw*bh: chessboard distance (buckets) to a non-empty one, cap 255 */
 	float *bclear;  /* bw*bh: lower bound of the distance from the bucket to any segment (m) */
 };

@@ -438,6 +438,8 @@ static void test_raycast_vs_brute(void **state)
 	check_against_brute("sim/worlds/office.world", 3000);
 	check_against_brute("sim/worlds/cluttered_hall.world", 3000);
 	check_against_brute("sim/worlds/explorebench_loop.yaml", 500);
+	check_against_brute("sim/worlds/stage_cave.yaml", 1500);
+	check_against_brute("sim/worlds/stage_hospital_section.yaml", 1500);
 }
 
 static void test_raycast_square(void **state)
