@@ -1,6 +1,6 @@
 /*
- * libFuzzer (fuzz_pgm): map_server YAML + PGM parsing (sim_world_parse_map). Input layout: the first
- * byte is the YAML length n (0..255), then n bytes of YAML, then the PGM bytes.
+ * libFuzzer (fuzz_pgm): map_server YAML + PGM parsing (sim_world_parse_map). Input layout: the
+ * first byte is the YAML length n (0..255), then n bytes of YAML, then the PGM bytes.
  */
 #include <math.h>
 #include <stddef.h>
