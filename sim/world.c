@@ -77,6 +77,96 @@ enum sim_cell sim_world_cell_at(const struct sim_world *w, struct vec2 p)
 	return (enum sim_cell)w->grid.cell[(size_t)j * w->grid.w + i];
 }
 
+/*
+ * The cells of the square ring at Chebyshev distance k around (ci, cj) that lie in a
+ * w x h grid, as up to four clipped sides (each a row or a column range). Walking rings
+ * this way costs the number of cells actually in the grid, however far a ring reaches.
+ */
+struct ring {
+	int n;
+	int64_t i0[4], i1[4], j0[4], j1[4];
+};
+
+static void ring_sides(int64_t ci, int64_t cj, int64_t k, int64_t w, int64_t h, struct ring *r)
+{
+	int64_t ilo = ci - k < 0 ? 0 : ci - k, ihi = ci + k > w - 1 ? w - 1 : ci + k;
+	int64_t jlo = cj - k + 1 < 0 ? 0 : cj - k + 1,
+		jhi = cj + k - 1 > h - 1 ? h - 1 : cj + k - 1;
+	r->n = 0;
+#define SIDE(a, b, c, d)                                                                           \
+	do {                                                                                       \
+		if ((a) <= (b) && (c) <= (d)) {                                                    \
+			r->i0[r->n] = (a);                                                         \
+			r->i1[r->n] = (b);                                                         \
+			r->j0[r->n] = (c);                                                         \
+			r->j1[r->n] = (d);                                                         \
+			r->n++;                                                                    \
+		}                                                                                  \
+	} while (0)
+	if (k == 0) {
+		SIDE(ci, ci, cj, cj);
+		return;
+	}
+	if (cj - k >= 0)
+		SIDE(ilo, ihi, cj - k, cj - k); /* bottom row */
+	if (cj + k < h)
+		SIDE(ilo, ihi, cj + k, cj + k); /* top row */
+	if (ci - k >= 0)
+		SIDE(ci - k, ci - k, jlo, jhi); /* left column */
+	if (ci + k < w)
+		SIDE(ci + k, ci + k, jlo, jhi); /* right column */
+#undef SIDE
+}
+
+/* Rings beyond this around (ci, cj) hold no cell of the grid. */
+static int64_t ring_max(int64_t ci, int64_t cj, int64_t w, int64_t h)
+{
+	int64_t a = ci > w - 1 - ci ? ci : w - 1 - ci, b = cj > h - 1 - cj ? cj : h - 1 - cj;
+	return a > b ? a : b;
+}
+
+/*
+ * Chessboard distance transform in place (two-pass chamfer, exact for this metric):
+ * d[] holds 0 at seed cells and 255 elsewhere on entry; cells beyond the border count as
+ * seeds when border_is_seed.
+ */
+static void chamfer(uint8_t *d, uint32_t w, uint32_t h, bool border_is_seed)
+{
+	unsigned edge = border_is_seed ? 0u : 255u;
+	for (uint32_t j = 0; j < h; j++)
+		for (uint32_t i = 0; i < w; i++) {
+			size_t b = (size_t)j * w + i;
+			unsigned v = d[b];
+			if (!v)
+				continue;
+			unsigned l = i > 0 ? d[b - 1] : edge;
+			unsigned dn = j > 0 ? d[b - w] : edge;
+			unsigned dl = i > 0 && j > 0 ? d[b - w - 1] : edge;
+			unsigned dr = i + 1 < w && j > 0 ? d[b - w + 1] : edge;
+			v = MIN_U(v, l + 1u);
+			v = MIN_U(v, dn + 1u);
+			v = MIN_U(v, dl + 1u);
+			v = MIN_U(v, dr + 1u);
+			d[b] = (uint8_t)v;
+		}
+	for (uint32_t j = h; j-- > 0;)
+		for (uint32_t i = w; i-- > 0;) {
+			size_t b = (size_t)j * w + i;
+			unsigned v = d[b];
+			if (!v)
+				continue;
+			unsigned r = i + 1 < w ? d[b + 1] : edge;
+			unsigned up = j + 1 < h ? d[b + w] : edge;
+			unsigned ur = i + 1 < w && j + 1 < h ? d[b + w + 1] : edge;
+			unsigned ul = i > 0 && j + 1 < h ? d[b + w - 1] : edge;
+			v = MIN_U(v, r + 1u);
+			v = MIN_U(v, up + 1u);
+			v = MIN_U(v, ur + 1u);
+			v = MIN_U(v, ul + 1u);
+			d[b] = (uint8_t)v;
+		}
+}
+
 /* ---- building ------------------------------------------------------------------------- */
 
 /* Growing arrays used while parsing; the world keeps the segment array. */
@@ -131,6 +221,7 @@ void sim_world_free(struct sim_world *w)
 		return;
 	free(w->seg);
 	free(w->grid.cell);
+	free(w->cdist);
 	free(w->bstart);
 	free(w->bseg);
 	free(w->bskip);
@@ -138,17 +229,16 @@ void sim_world_free(struct sim_world *w)
 	free(w);
 }
 
-static void seg_bbox(const struct sim_world *w)
+static void seg_bbox(struct sim_world *w)
 {
-	struct sim_world *m = (struct sim_world *)w;
-	m->lo.x = m->lo.y = INFINITY;
-	m->hi.x = m->hi.y = -INFINITY;
+	w->lo.x = w->lo.y = INFINITY;
+	w->hi.x = w->hi.y = -INFINITY;
 	for (size_t k = 0; k < w->n_seg; k++) {
 		const struct sim_seg *s = &w->seg[k];
-		m->lo.x = fmin(m->lo.x, fmin(s->a.x, s->b.x));
-		m->lo.y = fmin(m->lo.y, fmin(s->a.y, s->b.y));
-		m->hi.x = fmax(m->hi.x, fmax(s->a.x, s->b.x));
-		m->hi.y = fmax(m->hi.y, fmax(s->a.y, s->b.y));
+		w->lo.x = fmin(w->lo.x, fmin(s->a.x, s->b.x));
+		w->lo.y = fmin(w->lo.y, fmin(s->a.y, s->b.y));
+		w->hi.x = fmax(w->hi.x, fmax(s->a.x, s->b.x));
+		w->hi.y = fmax(w->hi.y, fmax(s->a.y, s->b.y));
 	}
 }
 
@@ -244,41 +334,14 @@ static int build_buckets(struct sim_world *w)
 	}
 	free(fill);
 	free(stamp);
-	/* chessboard distance to the nearest non-empty bucket (two-pass chamfer, exact) */
+	/* chessboard distance to the nearest non-empty bucket */
 	w->bskip = malloc(nb);
 	if (!w->bskip)
 		return NBV_EIO;
 	uint32_t bw = w->bw, bh = w->bh;
-	for (uint32_t j = 0; j < bh; j++)
-		for (uint32_t i = 0; i < bw; i++) {
-			size_t b = (size_t)j * bw + i;
-			unsigned v = w->bstart[b + 1] > w->bstart[b] ? 0u : 255u;
-			if (v && i > 0)
-				v = MIN_U(v, w->bskip[b - 1] + 1u);
-			if (v && j > 0) {
-				v = MIN_U(v, w->bskip[b - bw] + 1u);
-				if (i > 0)
-					v = MIN_U(v, w->bskip[b - bw - 1] + 1u);
-				if (i + 1 < bw)
-					v = MIN_U(v, w->bskip[b - bw + 1] + 1u);
-			}
-			w->bskip[b] = (uint8_t)v;
-		}
-	for (uint32_t j = bh; j-- > 0;)
-		for (uint32_t i = bw; i-- > 0;) {
-			size_t b = (size_t)j * bw + i;
-			unsigned v = w->bskip[b];
-			if (v && i + 1 < bw)
-				v = MIN_U(v, w->bskip[b + 1] + 1u);
-			if (v && j + 1 < bh) {
-				v = MIN_U(v, w->bskip[b + bw] + 1u);
-				if (i + 1 < bw)
-					v = MIN_U(v, w->bskip[b + bw + 1] + 1u);
-				if (i > 0)
-					v = MIN_U(v, w->bskip[b + bw - 1] + 1u);
-			}
-			w->bskip[b] = (uint8_t)v;
-		}
+	for (size_t b = 0; b < nb; b++)
+		w->bskip[b] = w->bstart[b + 1] > w->bstart[b] ? 0 : 255;
+	chamfer(w->bskip, bw, bh, false);
 	/*
 	 * Clearance of each bucket square: every point in it is at least this far from every
 	 * segment. Exact ring search (minus the half diagonal) near segments; far from them
@@ -441,7 +504,7 @@ static int default_start(struct sim_world *w)
 {
 	const struct sim_grid *g = &w->grid;
 	int64_t ci = g->w / 2, cj = g->h / 2;
-	int64_t kmax = (int64_t)(g->w > g->h ? g->w : g->h);
+	int64_t kmax = ring_max(ci, cj, g->w, g->h);
 	struct vec2 centre = sim_grid_centre(g, (uint32_t)ci, (uint32_t)cj);
 	for (int pass = 0; pass < 3; pass++) {
 		double clear = pass == 0 ? SIM_WORLD_START_CLEAR_M : 0.0;
@@ -453,34 +516,24 @@ static int default_start(struct sim_world *w)
 			double ring = (double)(k - 1) * g->res_m;
 			if (best < INFINITY && ring * ring > best)
 				break;
-			/* the ring's border, clipped to the raster: full rows at |dj| = k, two
-			 * cells elsewhere (so a ring costs O(k) however far it reaches out) */
-			int64_t jlo = -k > -cj ? -k : -cj;
-			int64_t jhi = k < (int64_t)g->h - 1 - cj ? k : (int64_t)g->h - 1 - cj;
-			int64_t ilo = -k > -ci ? -k : -ci;
-			int64_t ihi = k < (int64_t)g->w - 1 - ci ? k : (int64_t)g->w - 1 - ci;
-			for (int64_t dj = jlo; dj <= jhi; dj++) {
-				bool full = dj == -k || dj == k;
-				int64_t stride = full ? 1 : 2 * k;
-				for (int64_t di = full ? ilo : -k; di <= (full ? ihi : k);
-				     di += stride) {
-					int64_t i = ci + di, j = cj + dj;
-					if (i < 0 || i >= (int64_t)g->w)
-						continue;
-					if (g->cell[(size_t)j * g->w + (size_t)i] != want)
-						continue;
-					struct vec2 p =
-						sim_grid_centre(g, (uint32_t)i, (uint32_t)j);
-					double d = vec2_dist2(p, centre);
-					if (d >= best)
-						continue;
-					if (clear > 0.0 &&
-					    sim_world_obstacle_dist(w, p, clear) < clear)
-						continue;
-					best = d;
-					bp = p;
-				}
-			}
+			struct ring r;
+			ring_sides(ci, cj, k, g->w, g->h, &r);
+			for (int sd = 0; sd < r.n; sd++)
+				for (int64_t j = r.j0[sd]; j <= r.j1[sd]; j++)
+					for (int64_t i = r.i0[sd]; i <= r.i1[sd]; i++) {
+						if (g->cell[(size_t)j * g->w + (size_t)i] != want)
+							continue;
+						struct vec2 p = sim_grid_centre(g, (uint32_t)i,
+										(uint32_t)j);
+						double d = vec2_dist2(p, centre);
+						if (d >= best)
+							continue;
+						if (clear > 0.0 &&
+						    sim_world_obstacle_dist(w, p, clear) < clear)
+							continue;
+						best = d;
+						bp = p;
+					}
 		}
 		if (best < INFINITY) {
 			w->start = pose_make(bp.x, bp.y, 0.0);
@@ -1107,6 +1160,15 @@ static int build_map(const struct map_meta *m, const uint8_t *pgm, size_t len, c
 		diag_set(diag, file, 0, "no free pixel");
 		return NBV_EPARSE;
 	}
+	/* chessboard distance of each pixel to a solid one (outside the image is solid) */
+	w->cdist = malloc((size_t)width * height);
+	if (!w->cdist) {
+		diag_set(diag, file, 0, "out of memory");
+		return NBV_EIO;
+	}
+	for (size_t k = 0; k < (size_t)width * height; k++)
+		w->cdist[k] = g->cell[k] == SIM_CELL_FREE ? 255 : 0;
+	chamfer(w->cdist, width, height, true);
 	return finish_world(w, NULL, file, 0, diag);
 }
 
@@ -1279,6 +1341,83 @@ static inline double ray_hit(struct vec2 o, struct vec2 d, const struct sim_seg 
 	return nt / den;
 }
 
+/*
+ * Maps: the obstacle boundary is exactly the edges between free and solid pixels, so a
+ * DDA walk over the pixels meets the same first crossing as the segments do. Free pixels
+ * at chessboard distance c >= 3 from any solid one let the ray jump (c - 1) pixels at
+ * once (every pixel within c - 1 is free). Returns false when the walk does not apply
+ * (the ray starts outside the image or in a solid pixel).
+ */
+static bool grid_ray(const struct sim_world *w, struct vec2 o, struct vec2 d, double max_m,
+		     double *hit)
+{
+	const struct sim_grid *g = &w->grid;
+	uint32_t ui, uj;
+	if (!sim_grid_cell_of(g, o, &ui, &uj) || g->cell[(size_t)uj * g->w + ui] != SIM_CELL_FREE)
+		return false;
+	double res = g->res_m, ires = 1.0 / res;
+	int si = d.x > 0.0 ? 1 : -1, sj = d.y > 0.0 ? 1 : -1;
+	double idx = d.x != 0.0 ? 1.0 / d.x : 0.0, idy = d.y != 0.0 ? 1.0 / d.y : 0.0;
+	double tdx = d.x != 0.0 ? res * fabs(idx) : INFINITY;
+	double tdy = d.y != 0.0 ? res * fabs(idy) : INFINITY;
+	int64_t i = ui, j = uj;
+	double tcur = 0.0, tmx = 0.0, tmy = 0.0;
+	bool locate = true;
+	uint64_t steps = (uint64_t)g->w + g->h + 2u;
+	for (uint64_t it = 0; it < steps; it++) {
+		if (locate) {
+			double px = (o.x + tcur * d.x - g->ox_m) * ires;
+			double py = (o.y + tcur * d.y - g->oy_m) * ires;
+			i = (int64_t)px;
+			j = (int64_t)py;
+			i = i < 0 ? 0 : (i >= (int64_t)g->w ? (int64_t)g->w - 1 : i);
+			j = j < 0 ? 0 : (j >= (int64_t)g->h ? (int64_t)g->h - 1 : j);
+			tmx = d.x != 0.0 ? (g->ox_m + (double)(i + (si > 0)) * res - o.x) * idx
+					 : INFINITY;
+			tmy = d.y != 0.0 ? (g->oy_m + (double)(j + (sj > 0)) * res - o.y) * idy
+					 : INFINITY;
+			locate = false;
+		}
+		unsigned c = w->cdist[(size_t)j * g->w + (size_t)i];
+		if (c == 0) {
+			/* only reachable through rounding right after a jump: count it as the hit
+			 */
+			*hit = tcur;
+			return true;
+		}
+		if (c >= 3) {
+			/* a hair short of c - 1 pixels, so rounding cannot carry it into a solid
+			 * one */
+			tcur += ((double)(c - 1) - 1e-6) * res;
+			if (tcur > max_m)
+				break;
+			locate = true;
+			continue;
+		}
+		/* step to the next pixel; entering a solid one (or leaving the image) is the hit */
+		double tenter;
+		if (tmx < tmy) {
+			tenter = tmx;
+			tmx += tdx;
+			i += si;
+		} else {
+			tenter = tmy;
+			tmy += tdy;
+			j += sj;
+		}
+		if (tenter > max_m)
+			break;
+		if (i < 0 || j < 0 || i >= (int64_t)g->w || j >= (int64_t)g->h ||
+		    g->cell[(size_t)j * g->w + (size_t)i] != SIM_CELL_FREE) {
+			*hit = tenter;
+			return true;
+		}
+		tcur = tenter;
+	}
+	*hit = INFINITY;
+	return true;
+}
+
 double sim_world_raycast(const struct sim_world *w, struct vec2 o, double angle_rad, double max_m)
 {
 	struct vec2 d = {cos(angle_rad), sin(angle_rad)};
@@ -1294,6 +1433,9 @@ double sim_world_raycast_dir(const struct sim_world *w, struct vec2 o, struct ve
 {
 	if (!w || !w->bstart || !(max_m > 0.0))
 		return INFINITY;
+	double hit;
+	if (w->cdist && grid_ray(w, o, d, max_m, &hit))
+		return hit;
 	double res = w->bres_m;
 	double x0 = w->box_m, y0 = w->boy_m;
 	double x1 = x0 + res * w->bw, y1 = y0 + res * w->bh;
@@ -1386,29 +1528,22 @@ double sim_world_obstacle_dist(const struct sim_world *w, struct vec2 p, double 
 			best2 = fmin(best2, geom_seg_dist2(p, w->seg[k].a, w->seg[k].b));
 	} else {
 		int64_t ci = (int64_t)fx, cj = (int64_t)fy;
-		int64_t kmax = (int64_t)(w->bw > w->bh ? w->bw : w->bh);
+		int64_t kmax = ring_max(ci, cj, w->bw, w->bh);
 		for (int64_t k = 0; k <= kmax; k++) {
-			/* the ring's border clipped to the grid (see default_start) */
-			int64_t jlo = -k > -cj ? -k : -cj;
-			int64_t jhi = k < (int64_t)w->bh - 1 - cj ? k : (int64_t)w->bh - 1 - cj;
-			int64_t ilo = -k > -ci ? -k : -ci;
-			int64_t ihi = k < (int64_t)w->bw - 1 - ci ? k : (int64_t)w->bw - 1 - ci;
-			for (int64_t dj = jlo; dj <= jhi; dj++) {
-				int64_t j = cj + dj;
-				bool full = dj == -k || dj == k;
-				int64_t stride = full ? 1 : 2 * k;
-				for (int64_t di = full ? ilo : -k; di <= (full ? ihi : k);
-				     di += stride) {
-					int64_t i = ci + di;
-					if (i < 0 || i >= (int64_t)w->bw)
-						continue;
-					size_t b = (size_t)j * w->bw + (size_t)i;
-					for (uint32_t e = w->bstart[b]; e < w->bstart[b + 1]; e++) {
-						const struct sim_seg *s = &w->seg[w->bseg[e]];
-						best2 = fmin(best2, geom_seg_dist2(p, s->a, s->b));
+			struct ring r;
+			ring_sides(ci, cj, k, w->bw, w->bh, &r);
+			for (int sd = 0; sd < r.n; sd++)
+				for (int64_t j = r.j0[sd]; j <= r.j1[sd]; j++)
+					for (int64_t i = r.i0[sd]; i <= r.i1[sd]; i++) {
+						size_t b = (size_t)j * w->bw + (size_t)i;
+						for (uint32_t e = w->bstart[b];
+						     e < w->bstart[b + 1]; e++) {
+							const struct sim_seg *sg =
+								&w->seg[w->bseg[e]];
+							best2 = fmin(best2, geom_seg_dist2(p, sg->a,
+											   sg->b));
+						}
 					}
-				}
-			}
 			double reach = (double)k * res; /* ring k+1 is at least this far */
 			if (best2 <= reach * reach || reach > max_m)
 				break;
