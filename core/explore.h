@@ -123,6 +123,8 @@ struct explore_cand {
 	uint32_t rays_unknown;            /* raster view: rays reaching unknown */
 	uint32_t rays_frontier;           /* raster view: rays crossing a frontier */
 	bool viewed;                      /* raster view computed */
+	bool far;                         /* a far-frontier goal (mapper's fallback), not a
+					     generated local candidate */
 	double score;                     /* the strategy's score, lower is better */
 };
 

@@ -6,6 +6,23 @@
 #include "core/nbv_err.h"
 
 static const char *const motion_names[] = {"straight", "planned"};
+static const char *const align_names[] = {"plain", "trimmed"};
+
+const char *mapper_align_name(enum mapper_align a)
+{
+	return (unsigned)a < 2u ? align_names[a] : "?";
+}
+
+int mapper_align_parse(const char *name, enum mapper_align *out)
+{
+	for (unsigned i = 0; name && i < 2u; i++) {
+		if (strcmp(name, align_names[i]) == 0) {
+			*out = (enum mapper_align)i;
+			return NBV_OK;
+		}
+	}
+	return NBV_EINVAL;
+}
 
 const char *mapper_motion_name(enum mapper_motion_model mm)
 {
@@ -36,6 +53,15 @@ void mapper_params_default(struct mapper_params *p)
 	p->icp_enable = true;
 	icp_params_default(&p->icp, p->r_max_m, p->sigma_m);
 	p->fuse_passes = 8;
+	p->align = MAPPER_ALIGN_TRIMMED;
+	p->overlap_m = 0.5;
+	p->trim_keep = 0.8;
+	p->fine_d_max_m = 0.2;
+	p->partial_max_dxy_m = 0.15;
+	p->global_max_dxy_m = 0.5;
+	p->max_dtheta_rad = 0.2;
+	p->partial_rot = MAPPER_ROT_FALLBACK;
+	p->global_rot = true;
 	p->strategy = EXPLORE_STRAT_J;
 	p->generator = EXPLORE_GEN_CIRCLE;
 	p->k_circle = 16;
@@ -56,6 +82,8 @@ void mapper_params_default(struct mapper_params *p)
 	p->free_halfwidth_m = 0.20;
 	p->motion = MAPPER_MOTION_STRAIGHT;
 	p->plan_cell_m = 0.2;
+	p->far_k = 16;
+	p->far_sep_m = 2.0;
 	p->step_limit = 200;
 	p->seed = 1;
 }
@@ -84,6 +112,14 @@ int mapper_params_check(const struct mapper_params *p, const char **bad_name)
 	CHECK(p->icp.max_iter >= 1 && p->icp.max_iter <= 1000, "icp_max_iter");
 	CHECK(p->icp.d_max_m > 0.0 && p->icp.d_min_m > 0.0 && p->icp.d_min_m <= p->icp.d_max_m,
 	      "icp_d_max");
+	CHECK((unsigned)p->align < 2u, "align");
+	CHECK((unsigned)p->partial_rot < 3u, "partial_rot");
+	CHECK(p->overlap_m > 0.0 && p->overlap_m <= 10.0, "overlap");
+	CHECK(p->trim_keep > 0.0 && p->trim_keep <= 1.0, "trim_keep");
+	CHECK(p->fine_d_max_m > 0.0 && p->fine_d_max_m <= 10.0, "fine_d_max");
+	CHECK(p->partial_max_dxy_m > 0.0, "partial_max_dxy");
+	CHECK(p->global_max_dxy_m > 0.0, "global_max_dxy");
+	CHECK(p->max_dtheta_rad > 0.0 && p->max_dtheta_rad <= GEOM_PI, "max_dtheta");
 	CHECK((unsigned)p->strategy < (unsigned)EXPLORE_STRATEGIES, "strategy");
 	CHECK((unsigned)p->generator < 2u, "generator");
 	CHECK(p->k_circle >= 1 && p->k_circle <= EXPLORE_MAX_CANDS, "k_circle");
@@ -105,6 +141,8 @@ int mapper_params_check(const struct mapper_params *p, const char **bad_name)
 	CHECK((unsigned)p->motion < 2u, "motion");
 	CHECK(p->plan_cell_m >= p->raster_cell_m && p->plan_cell_m <= 1.0, "plan_cell");
 	CHECK(p->step_limit >= 1, "step_limit");
+	CHECK(p->far_k <= EXPLORE_MAX_CANDS / 2u, "far_k");
+	CHECK(p->far_sep_m >= 0.0, "far_sep");
 	return NBV_OK;
 }
 
@@ -170,33 +208,181 @@ static void result_clear(struct mapper_step_result *res, const struct mapper *m)
 
 /* ---- alignment and fusion ------------------------------------------------------------ */
 
+/* Heapsort helpers (also used for the point chains below). */
+static void sort_by_key(const double *key, uint32_t *idx, size_t n);
+
+/* One icp_align() call, recorded into out. Returns true when the result is usable. */
+static bool icp_once(struct mapper *m, const struct pmap *ref, const struct vec2 *pts, size_t n,
+		     struct pose2 guess, const struct icp_params *ip, struct mapper_match *out,
+		     struct icp_result *r)
+{
+	int rc = icp_align(ref, pts, n, guess, ip, &m->icpws, r);
+	out->iterations += r->iterations;
+	out->pairs = r->pairs;
+	out->residual_m = r->residual_m;
+	out->status = (uint8_t)r->status;
+	return rc == NBV_OK && r->valid;
+}
+
 /*
  * Align pts (n points in their own frame) to the reference map from the guess; fills
- * out and returns the pose to use (the guess when ICP is off or fails).
+ * out and returns the pose to use (the guess when ICP is off or fails: SPEC 2.3, the
+ * caller falls back to odometry and out->ok says so).
+ *
+ * MAPPER_ALIGN_PLAIN is one icp_align() call over all points (the SPEC's procedure).
+ * MAPPER_ALIGN_TRIMMED (default) guards it against the partial overlap every mission
+ * alignment has (a scan or a partial map always shows space the reference has never
+ * seen, whose points pair with the wrong surfaces inside d_max and pull the estimate
+ * off, even from an exact guess):
+ *  1. overlap: only points with a reference point within overlap_m of their guessed
+ *     position take part;
+ *  2. coarse pass: icp_align() with the configured parameters;
+ *  3. trim: the points' nearest-reference distances at the coarse result; the
+ *     trim_keep fraction nearest (and within fine_d_max) is kept;
+ *  4. fine pass from the coarse result, d_max = fine_d_max;
+ *  5. plausibility: a result farther than max_dxy / max_dtheta from the guess is
+ *     rejected (odometry between two scans or two observation positions cannot be that
+ *     wrong; ICP that far off has converged on the wrong structure).
  */
 static struct pose2 align(struct mapper *m, const struct pmap *ref, const struct vec2 *pts,
-			  size_t n, struct pose2 guess, struct mapper_match *out)
+			  size_t n, struct pose2 guess, double max_dxy, double max_dth,
+			  struct mapper_match *out)
 {
 	memset(out, 0, sizeof(*out));
 	out->guess = guess;
 	out->result = guess;
 	if (!m->prm.icp_enable || n == 0 || ref->n == 0)
 		return guess;
-	struct icp_result r;
 	out->ran = true;
-	int rc = icp_align(ref, pts, n, guess, &m->prm.icp, &m->icpws, &r);
-	out->iterations = r.iterations;
-	out->pairs = r.pairs;
-	out->residual_m = r.residual_m;
-	out->status = (uint8_t)r.status;
-	if (rc != NBV_OK || !r.valid)
-		return guess; /* SPEC 2.3: fall back to odometry, and say so (ok = false) */
+	struct icp_result r;
+	struct icp_params ip = m->prm.icp;
+	ip.max_corr_xy_m = fmin(ip.max_corr_xy_m, max_dxy);
+	ip.max_corr_theta_rad = fmin(ip.max_corr_theta_rad, max_dth);
+	struct pose2 t;
+	if (m->prm.align == MAPPER_ALIGN_PLAIN) {
+		if (!icp_once(m, ref, pts, n, guess, &ip, out, &r))
+			return guess;
+		t = r.t;
+	} else {
+		if (n > MAPPER_PARTIAL_CAP)
+			n = MAPPER_PARTIAL_CAP;
+		size_t k = 0;
+		for (size_t i = 0; i < n; i++) {
+			struct vec2 w = pose_apply(guess, pts[i]);
+			if (pmap_nearest(ref, w.x, w.y, m->prm.overlap_m, PMAP_NIL, NULL) >= 0)
+				m->apts[k++] = pts[i];
+		}
+		out->used = (uint32_t)k;
+		if (!icp_once(m, ref, m->apts, k, guess, &ip, out, &r))
+			return guess;
+		struct pose2 coarse = r.t;
+		double lim2 = m->prm.fine_d_max_m * m->prm.fine_d_max_m;
+		for (size_t i = 0; i < k; i++) {
+			struct vec2 w = pose_apply(coarse, m->apts[i]);
+			double d2 = INFINITY;
+			if (pmap_nearest(ref, w.x, w.y, m->prm.fine_d_max_m, PMAP_NIL, &d2) < 0)
+				d2 = INFINITY;
+			m->adist[i] = d2;
+			m->order[i] = (uint32_t)i;
+		}
+		sort_by_key(m->adist, m->order, k);
+		size_t keep = (size_t)((double)k * m->prm.trim_keep + 0.5);
+		size_t kk = 0;
+		for (size_t j = 0; j < keep && j < k; j++) {
+			uint32_t i = m->order[j];
+			if (m->adist[i] > lim2)
+				break;
+			m->pts2[kk++] = m->apts[i];
+		}
+		out->used = (uint32_t)kk;
+		struct icp_params fine = ip;
+		fine.d_max_m = fmax(fmin(ip.d_max_m, m->prm.fine_d_max_m), ip.d_min_m);
+		if (!icp_once(m, ref, m->pts2, kk, coarse, &fine, out, &r))
+			return guess;
+		t = r.t;
+	}
+	if (hypot(t.x - guess.x, t.y - guess.y) > max_dxy ||
+	    fabs(geom_angle_diff(t.theta, guess.theta)) > max_dth) {
+		out->status = (uint8_t)ICP_DIVERGED;
+		return guess;
+	}
 	out->ok = true;
-	out->result = r.t;
+	out->result = t;
 	out->cov_xx = r.cov[0][0];
 	out->cov_yy = r.cov[1][1];
 	out->cov_tt = r.cov[2][2];
-	return r.t;
+	return t;
+}
+
+/*
+ * Rotation-only alignment for the partial map: the robot turns in place between its
+ * four scans (the scanner sits on the rotation axis, core/scan.h), so the translation
+ * of scan i relative to scan 1 is known (the odometry guess, ~0) and only the heading
+ * is uncertain (1-2 % of each 90-degree turn). General ICP has to estimate three
+ * degrees of freedom from a 90-degree overlap and fails or slides in corridors, where
+ * the translation along the corridor is unconstrained; the heading alone is always
+ * well constrained by the walls. Iterates nearest-neighbour pairs and the closed-form
+ * rotation about the sensor (the angle of sum(p x q), sum(p . q)), with the pair
+ * distance gate shrinking from overlap_m to fine_d_max_m. Returns true and the refined
+ * pose when enough pairs agree.
+ */
+#define ROT_ITER      30u  /* iteration cap (converges in ~5-10) */
+#define ROT_MIN_PAIRS 20u  /* fewer pairs: no constraint worth trusting */
+#define ROT_EPS_RAD   1e-6 /* convergence */
+static bool align_rotation(struct mapper *m, const struct pmap *ref, const struct vec2 *pts,
+			   size_t n, struct pose2 guess, struct mapper_match *out)
+{
+	struct pose2 t = guess;
+	double gate = m->prm.fine_d_max_m * 2.0;
+	uint32_t pairs = 0;
+	double rms = 0.0;
+	if (n > MAPPER_PARTIAL_CAP)
+		n = MAPPER_PARTIAL_CAP;
+	for (unsigned it = 0; it < ROT_ITER; it++) {
+		/* pairs within the gate, then only the nearer 80 % of them (trimmed) */
+		size_t k = 0;
+		for (size_t i = 0; i < n; i++) {
+			struct vec2 w = pose_apply(t, pts[i]);
+			double d2;
+			int32_t j = pmap_nearest(ref, w.x, w.y, gate, PMAP_NIL, &d2);
+			if (j < 0)
+				continue;
+			m->apts[k] = (struct vec2){w.x - t.x, w.y - t.y};
+			m->pts2[k] = (struct vec2){ref->pts[j].x - t.x, ref->pts[j].y - t.y};
+			m->adist[k] = d2;
+			m->order[k] = (uint32_t)k;
+			k++;
+		}
+		if (k < ROT_MIN_PAIRS)
+			return false;
+		sort_by_key(m->adist, m->order, k);
+		size_t keep = (size_t)((double)k * m->prm.trim_keep + 0.5);
+		double sx = 0.0, sd = 0.0, se = 0.0;
+		for (size_t jj = 0; jj < keep; jj++) {
+			uint32_t i = m->order[jj];
+			struct vec2 a = m->apts[i], b = m->pts2[i];
+			sx += a.x * b.y - a.y * b.x;
+			sd += a.x * b.x + a.y * b.y;
+			se += m->adist[i];
+		}
+		pairs = (uint32_t)keep;
+		if (pairs < ROT_MIN_PAIRS)
+			return false;
+		rms = sqrt(se / (double)pairs);
+		double dth = atan2(sx, sd);
+		t.theta = geom_angle_norm(t.theta + dth);
+		out->iterations++;
+		/* the gate follows the residual down to the fine pass's d_max */
+		gate = fmax(m->prm.fine_d_max_m, fmin(gate, 3.0 * rms));
+		if (fabs(dth) < ROT_EPS_RAD)
+			break;
+	}
+	if (fabs(geom_angle_diff(t.theta, guess.theta)) > m->prm.max_dtheta_rad)
+		return false;
+	out->pairs = pairs;
+	out->residual_m = rms;
+	out->result = t;
+	return true;
 }
 
 /* ---- point chains (a) ----------------------------------------------------------------- */
@@ -277,8 +463,21 @@ int mapper_build_partial(struct mapper *m, const struct scan *const scans[MAPPER
 		struct pose2 guess = pose_between(odom[0], odom[i]);
 		struct pose2 rel = guess;
 		if (i > 0 && m->partial.n > 0)
-			rel = align(m, &m->partial, m->pts, n, guess, &res->partial[i - 1u]);
-		else if (i > 0)
+			rel = align(m, &m->partial, m->pts, n, guess, m->prm.partial_max_dxy_m,
+				    m->prm.max_dtheta_rad, &res->partial[i - 1u]);
+		/* general ICP failed (or is not wanted): the heading alone */
+		struct mapper_match *pm = &res->partial[i - 1u];
+		if (i > 0 && m->prm.icp_enable && m->partial.n > 0 &&
+		    (m->prm.partial_rot == MAPPER_ROT_ALWAYS ||
+		     (m->prm.partial_rot == MAPPER_ROT_FALLBACK && !pm->ok))) {
+			pm->ran = true;
+			if (align_rotation(m, &m->partial, m->pts, n, guess, pm)) {
+				pm->ok = true;
+				pm->rot_only = true;
+				pm->status = (uint8_t)ICP_OK;
+				rel = pm->result;
+			}
+		} else if (i > 0)
 			res->partial[i - 1u].guess = res->partial[i - 1u].result = guess;
 		m->rel[i] = rel;
 		for (size_t k = 0; k < n; k++) {
@@ -318,7 +517,17 @@ int mapper_localize(struct mapper *m, struct mapper_step_result *res)
 			n = MAPPER_PARTIAL_CAP;
 		for (uint32_t i = 0; i < n; i++)
 			m->pts[i] = (struct vec2){m->partial.pts[i].x, m->partial.pts[i].y};
-		obs = align(m, &m->global, m->pts, n, guess, &res->global);
+		obs = align(m, &m->global, m->pts, n, guess, m->prm.global_max_dxy_m,
+			    m->prm.max_dtheta_rad, &res->global);
+		/* General ICP failed (typically degenerate: a corridor leaves the translation
+		 * along it unconstrained). The heading is still well determined, and heading is
+		 * what ruins a map: keep the odometry translation, align the heading. */
+		if (!res->global.ok && m->prm.icp_enable && m->prm.global_rot &&
+		    align_rotation(m, &m->global, m->pts, n, guess, &res->global)) {
+			res->global.ok = true;
+			res->global.rot_only = true;
+			obs = res->global.result;
+		}
 	} else {
 		res->global.guess = res->global.result = guess;
 	}
@@ -403,6 +612,74 @@ static void plan_motion(const struct mapper *m, const struct explore_cand *c,
 	}
 }
 
+/*
+ * Far-frontier goals: the candidates of SPEC 2.7 all lie within r_max/2 of the robot, so
+ * once its neighbourhood is explored the mission would end (low gain or no candidate)
+ * with unexplored space elsewhere in the map. This fallback looks at every frontier
+ * cell, keeps those the planner reaches (a traversable coarse cell next to it), and
+ * adds up to far_k of them, nearest by path first and at least far_sep_m apart, as
+ * candidates with planned paths; they are then scored by the same criterion.
+ */
+static uint32_t add_far_goals(struct mapper *m, struct vec2 p, uint32_t first)
+{
+	reach_plan_from(&m->plan, &m->global, &m->ras, &m->rprm, p, m->prm.plan_cell_m, 1e9);
+	size_t nf = raster_frontiers(&m->ras, m->fx, m->fy, MAPPER_MAX_FRONTIERS);
+	if (nf > MAPPER_MAX_FRONTIERS)
+		nf = MAPPER_MAX_FRONTIERS;
+	size_t k = 0;
+	for (size_t i = 0; i < nf; i++) {
+		struct vec2 c = raster_cell_centre(&m->ras, m->fx[i], m->fy[i]);
+		int32_t cx, cy;
+		if (!reach_plan_cell(&m->plan, c, &cx, &cy))
+			continue;
+		/* the best traversable coarse cell within 2 cells of the frontier */
+		double best = INFINITY;
+		int32_t bx = 0, by = 0;
+		for (int32_t dy = -2; dy <= 2; dy++)
+			for (int32_t dx = -2; dx <= 2; dx++) {
+				double d = reach_plan_cell_dist(&m->plan, cx + dx, cy + dy);
+				if (d < best) {
+					best = d;
+					bx = cx + dx;
+					by = cy + dy;
+				}
+			}
+		if (!isfinite(best))
+			continue;
+		m->fx[k] = bx; /* reuse: now the goal's coarse cell */
+		m->fy[k] = by;
+		m->fdist[k] = best;
+		m->forder[k] = (uint32_t)k;
+		k++;
+	}
+	sort_by_key(m->fdist, m->forder, k);
+	uint32_t n = first;
+	double sep2 = m->prm.far_sep_m * m->prm.far_sep_m;
+	for (size_t j = 0; j < k && n < EXPLORE_MAX_CANDS && n - first < m->prm.far_k; j++) {
+		uint32_t i = m->forder[j];
+		struct vec2 g = reach_plan_centre(&m->plan, m->fx[i], m->fy[i]);
+		bool near = vec2_dist2(g, p) < sep2;
+		for (uint32_t c = first; c < n && !near; c++)
+			near = vec2_dist2(g, m->cands[c].q) < sep2;
+		if (near)
+			continue;
+		struct explore_cand *c = &m->cands[n];
+		memset(c, 0, sizeof(*c));
+		c->q = g;
+		c->far = true;
+		double len = 0.0;
+		int nl = reach_plan_path(&m->plan, &m->global, &m->ras, &m->rprm, g, c->legs, &len);
+		if (nl <= 0)
+			continue; /* not a usable goal: try the next one */
+		c->verdict = REACH_OK;
+		c->reachable = true;
+		c->n_legs = (uint8_t)nl;
+		c->c_m = len;
+		n++;
+	}
+	return n - first;
+}
+
 int mapper_score(struct mapper *m, struct mapper_step_result *res)
 {
 	if (!m || !res)
@@ -460,6 +737,21 @@ int mapper_score(struct mapper *m, struct mapper_step_result *res)
 	enum explore_end end = EXPLORE_END_NONE;
 	res->selected =
 		explore_select(&m->xprm, m->prm.strategy, m->cands, m->n_cands, &m->rng, &end);
+	if (res->selected < 0 && m->prm.far_k > 0 &&
+	    (end == EXPLORE_END_LOW_GAIN || end == EXPLORE_END_NO_CANDIDATE)) {
+		uint32_t nfar = add_far_goals(m, p, m->n_cands);
+		if (nfar > 0) {
+			res->n_far = nfar;
+			m->n_cands += nfar;
+			res->n_reachable += nfar;
+			res->n_eligible =
+				(uint32_t)explore_score(&m->global, &m->ras, &m->xprm, &sit,
+							m->prm.strategy, m->cands, m->n_cands);
+			res->n_cands = m->n_cands;
+			res->selected = explore_select(&m->xprm, m->prm.strategy, m->cands,
+						       m->n_cands, &m->rng, &end);
+		}
+	}
 	res->end = end;
 	if (res->selected >= 0)
 		plan_motion(m, &m->cands[res->selected], &res->motion);

@@ -43,6 +43,9 @@
 
 #define MAPPER_SCANS       4u                              /* 4 x 90 degrees (SPEC 2.2) */
 #define MAPPER_PARTIAL_CAP (MAPPER_SCANS * SCAN_MAX_BEAMS) /* points of one m_k: 1604 */
+/* Frontier cells the far-goal search considers (the first ones in raster order beyond
+ * it are ignored): 8192 cells are 800 m of frontier at 0.1 m, far more than a floor. */
+#define MAPPER_MAX_FRONTIERS 8192u
 
 /* The motion model of reachability and of the plan handed to the controller. */
 enum mapper_motion_model {
@@ -52,25 +55,55 @@ enum mapper_motion_model {
 const char *mapper_motion_name(enum mapper_motion_model m); /* "straight", "planned" */
 int mapper_motion_parse(const char *name, enum mapper_motion_model *out); /* NBV_OK/EINVAL */
 
+/* How scans and partial maps are aligned (see mapper.c, align()). */
+enum mapper_align {
+	MAPPER_ALIGN_PLAIN = 0,   /* one icp_align() over all points (SPEC 2.3 as written) */
+	MAPPER_ALIGN_TRIMMED = 1, /* overlap filter, coarse pass, trim, fine pass, plausibility */
+};
+const char *mapper_align_name(enum mapper_align a);               /* "plain", "trimmed" */
+int mapper_align_parse(const char *name, enum mapper_align *out); /* NBV_OK/EINVAL */
+
+/* When the partial map's scans are aligned by heading only (rotation in place). */
+enum mapper_rot {
+	MAPPER_ROT_NEVER = 0,    /* general ICP only (SPEC 2.2 as written) */
+	MAPPER_ROT_FALLBACK = 1, /* when general ICP fails or is implausible */
+	MAPPER_ROT_ALWAYS = 2,   /* heading only, always */
+};
+
 /*
  * Every parameter of the mapper, with its configuration name, default and unit. The
  * controller exposes each one as an option under the quoted name.
  */
 struct mapper_params {
 	/* sensor and maps */
-	double r_max_m;        /* "r_max": range cap of the mission (m), default 8 */
-	double sigma_m;        /* "sigma": sensor accuracy, sigma_p of a fresh point (m), 0.01 */
-	double sigma_min_m;    /* "sigma_min": floor of a fused point's sigma (m), 0.002 */
-	double d_fuse_m;       /* "d_fuse": fusion distance (m), default r_max / 100 = 0.08 */
-	double pmap_cell_m;    /* "pmap_cell": point-map index cell (m), 0.25 */
-	double raster_cell_m;  /* "raster_cell": free-space raster cell (m), 0.1 */
-	double noecho_free_m;  /* "noecho_free": beams without echo are free up to (m); default
-				  r_max (simulator, reflective rooms), 0 for dark surfaces */
-	bool icp_enable;       /* "icp": align by ICP (true) or trust odometry (false), true */
-	struct icp_params icp; /* ICP tuning (core/icp.h names, prefixed "icp_"); defaults
-				  from icp_params_default(r_max 8 m, sigma 0.01 m), absolute
-				  values: they do not follow a later change of r_max */
-	unsigned fuse_passes;  /* "fuse_passes": bound on clustering passes, 8 */
+	double r_max_m;           /* "r_max": range cap of the mission (m), default 8 */
+	double sigma_m;           /* "sigma": sensor accuracy, sigma_p of a fresh point (m), 0.01 */
+	double sigma_min_m;       /* "sigma_min": floor of a fused point's sigma (m), 0.002 */
+	double d_fuse_m;          /* "d_fuse": fusion distance (m), default r_max / 100 = 0.08 */
+	double pmap_cell_m;       /* "pmap_cell": point-map index cell (m), 0.25 */
+	double raster_cell_m;     /* "raster_cell": free-space raster cell (m), 0.1 */
+	double noecho_free_m;     /* "noecho_free": beams without echo are free up to (m); default
+				     r_max (simulator, reflective rooms), 0 for dark surfaces */
+	bool icp_enable;          /* "icp": align by ICP (true) or trust odometry (false), true */
+	struct icp_params icp;    /* ICP tuning (core/icp.h names, prefixed "icp_"); defaults
+				     from icp_params_default(r_max 8 m, sigma 0.01 m), absolute
+				     values: they do not follow a later change of r_max */
+	unsigned fuse_passes;     /* "fuse_passes": bound on clustering passes, 8 */
+	enum mapper_align align;  /* "align": plain | trimmed, trimmed */
+	double overlap_m;         /* "overlap": trimmed: a point takes part when the reference has a
+				     point within this of its guessed position (m), 0.5 */
+	double trim_keep;         /* "trim_keep": trimmed: fraction of points kept for the fine
+				     pass (nearest first), 0.8 */
+	double fine_d_max_m;      /* "fine_d_max": trimmed: d_max of the fine pass (m), 0.2 */
+	double partial_max_dxy_m; /* "partial_max_dxy": reject a scan alignment that moves the
+				     odometry guess more than this (m), 0.15 (the robot turns
+				     in place between the four scans) */
+	double global_max_dxy_m;  /* "global_max_dxy": the same for the localization (m), 0.5 */
+	double max_dtheta_rad;    /* "max_dtheta": the same for the heading (rad), 0.2 */
+	enum mapper_rot partial_rot; /* "partial_rot": never | fallback | always: align the
+					partial map's scans by heading only, fallback */
+	bool global_rot;             /* "global_rot": when the localization's ICP fails, align
+					the heading alone (keep the odometry translation), true */
 	/* exploration (SPEC 2.7-2.11) */
 	enum explore_strategy strategy;   /* "strategy": j | gb | frontier | random, j */
 	enum explore_generator generator; /* "generator": circle | rim, circle */
@@ -94,6 +127,10 @@ struct mapper_params {
 	double free_halfwidth_m; /* "free_halfwidth": corridor that must be known free (m), 0.20 */
 	enum mapper_motion_model motion; /* "motion": straight | planned, straight */
 	double plan_cell_m;              /* "plan_cell": planner grid cell (m), 0.2 */
+	uint32_t far_k;   /* "far_k": when no local candidate is worth going to, up to
+			     this many frontier goals anywhere in the planner window are
+			     scored too (0: off, the paper's behaviour), default 16 */
+	double far_sep_m; /* "far_sep": frontier goals at least this far apart (m), 2 */
 	/* mission */
 	uint32_t step_limit; /* "step_limit": observation positions at most, 200 */
 	uint64_t seed;       /* "seed": PRNG seed (rim candidates, random strategy), 1 */
@@ -115,6 +152,8 @@ struct mapper_match {
 	struct pose2 result; /* pose used */
 	double cov_xx, cov_yy, cov_tt; /* covariance diagonal (m^2, m^2, rad^2), 0 if unknown */
 	uint8_t status;                /* enum icp_status of the attempt */
+	uint32_t used;                 /* points that took part (trimmed: after the trim) */
+	bool rot_only;                 /* the heading-only alignment gave the result */
 };
 
 /* The plan for reaching the selected candidate, from the pose after the last scan. */
@@ -151,6 +190,7 @@ struct mapper_step_result {
 	const struct explore_cand *cands; /* the scored candidates (inside struct mapper,
 					     valid until the next step) */
 	uint32_t n_cands, n_reachable, n_eligible;
+	uint32_t n_far;              /* of which far-frontier goals (the fallback ran) */
 	int selected;                /* index into cands, -1 when the mission ends */
 	enum explore_end end;        /* EXPLORE_END_NONE while the mission goes on */
 	struct mapper_motion motion; /* how to get to the selected candidate */
@@ -189,7 +229,12 @@ struct mapper {
 	struct icp_workspace icpws;
 	struct fuse_workspace fusews;
 	struct vec2 pts[MAPPER_PARTIAL_CAP];
+	struct vec2 apts[MAPPER_PARTIAL_CAP], pts2[MAPPER_PARTIAL_CAP];
+	double adist[MAPPER_PARTIAL_CAP];
 	double sig[MAPPER_PARTIAL_CAP];
+	int32_t fx[MAPPER_MAX_FRONTIERS], fy[MAPPER_MAX_FRONTIERS]; /* frontier goal search */
+	double fdist[MAPPER_MAX_FRONTIERS];
+	uint32_t forder[MAPPER_MAX_FRONTIERS];
 	double bearing[MAPPER_PARTIAL_CAP];
 	uint32_t order[MAPPER_PARTIAL_CAP];
 };

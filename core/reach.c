@@ -291,6 +291,37 @@ int reach_plan_from(struct reach_plan *pl, const struct pmap *map, const struct 
 	return NBV_OK;
 }
 
+bool reach_plan_cell(const struct reach_plan *pl, struct vec2 p, int32_t *cx, int32_t *cy)
+{
+	double gx = floor((p.x - pl->origin.x) / pl->cell_m);
+	double gy = floor((p.y - pl->origin.y) / pl->cell_m);
+	if (!(gx >= 0 && gy >= 0 && gx < (double)REACH_PLAN_DIM && gy < (double)REACH_PLAN_DIM))
+		return false;
+	*cx = (int32_t)gx;
+	*cy = (int32_t)gy;
+	return true;
+}
+
+struct vec2 reach_plan_centre(const struct reach_plan *pl, int32_t cx, int32_t cy)
+{
+	return plan_centre(pl, cx, cy);
+}
+
+double reach_plan_cell_dist(const struct reach_plan *pl, int32_t cx, int32_t cy)
+{
+	if (cx < 0 || cy < 0 || cx >= (int32_t)REACH_PLAN_DIM || cy >= (int32_t)REACH_PLAN_DIM)
+		return INFINITY;
+	return (double)pl->dist_m[(uint32_t)cy * REACH_PLAN_DIM + (uint32_t)cx];
+}
+
+double reach_plan_dist(const struct reach_plan *pl, struct vec2 p)
+{
+	int32_t cx, cy;
+	if (!reach_plan_cell(pl, p, &cx, &cy))
+		return INFINITY;
+	return reach_plan_cell_dist(pl, cx, cy);
+}
+
 int reach_plan_path(const struct reach_plan *pl, const struct pmap *map, const struct raster *ras,
 		    const struct reach_params *p, struct vec2 goal, struct vec2 *legs,
 		    double *len_m)

@@ -70,7 +70,7 @@ enum reach_verdict reach_segment(const struct pmap *map, const struct raster *ra
 /* ---- planned paths (option) -------------------------------------------------------- */
 
 #ifndef REACH_PLAN_DIM
-#define REACH_PLAN_DIM 128u /* coarse cells a side: 25.6 m at 0.2 m, > 2 r_max + margin */
+#define REACH_PLAN_DIM 256u /* coarse cells a side: 51.2 m at 0.2 m (far frontiers too) */
 #endif
 #define REACH_PLAN_CELLS (REACH_PLAN_DIM * REACH_PLAN_DIM)
 #define REACH_MAX_LEGS   8u /* straight legs of a planned path (tuning: rooms off corridors) */
@@ -102,6 +102,15 @@ struct reach_plan {
 int reach_plan_from(struct reach_plan *pl, const struct pmap *map, const struct raster *ras,
 		    const struct reach_params *p, struct vec2 start, double plan_cell_m,
 		    double max_dist_m);
+
+/* Path length from the last search's start to the coarse cell holding p (m), INFINITY
+ * when unreached or outside the window. */
+double reach_plan_dist(const struct reach_plan *pl, struct vec2 p);
+/* Centre of the coarse cell holding p and its up to 8 neighbours' (for goal search). */
+bool reach_plan_cell(const struct reach_plan *pl, struct vec2 p, int32_t *cx, int32_t *cy);
+struct vec2 reach_plan_centre(const struct reach_plan *pl, int32_t cx, int32_t cy);
+/* Path length of coarse cell (cx, cy), INFINITY when unreached or outside. */
+double reach_plan_cell_dist(const struct reach_plan *pl, int32_t cx, int32_t cy);
 
 /*
  * A path from the last search's start to goal: at most REACH_MAX_LEGS waypoints

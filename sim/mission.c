@@ -21,7 +21,7 @@ void sim_mission_params_default(struct sim_mission_params *p)
 	p->max_steps = 200;
 	p->v_mps = 0.5;
 	p->omega_radps = 0.8;
-	p->move_timeout_s = 120.0;
+	p->move_timeout_s = 60.0;
 	p->coverage_mark = 0.9;
 }
 
@@ -198,6 +198,13 @@ int sim_mission_run(struct sim *s, struct mapper *m, const struct mapper_params 
 				rc = rotate_to(&r, atan2(dy, dx));
 			if (rc == NBV_OK)
 				rc = drive_to(&r, t);
+		}
+		if (rc == NBV_ETIMEDOUT) {
+			/* The move did not end: the base model stopped the robot at an obstacle the
+			 * map put elsewhere (a localization error). Observe from where it stands.
+			 */
+			out->blocked_moves++;
+			rc = settle(&r);
 		}
 	}
 	base_stop(&r.base);

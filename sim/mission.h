@@ -57,6 +57,8 @@ struct sim_mission_result {
 	double max_pose_err_m;        /* largest position error at any step */
 	uint32_t map_points;
 	uint32_t collisions;    /* contacts the base model prevented */
+	uint32_t blocked_moves; /* moves that timed out (stopped at an obstacle); the mission
+				   then observes from where the robot stands */
 	uint32_t icp_fallbacks; /* global alignments that fell back to odometry */
 	double sim_time_s;      /* virtual mission time */
 };

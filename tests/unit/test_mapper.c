@@ -289,6 +289,117 @@ static void test_mission_drift_icp(void **state)
 	assert_true(rms_odo > rms_icp);
 }
 
+/* A featureless corridor (2 m wide, 40 m long): general ICP cannot fix the translation
+ * along it, the heading-only alignment still fixes the heading. */
+static const struct seg corridor[] = {
+	{{-20, -1}, {20, -1}},
+	{{-20, 1}, {20, 1}},
+	{{-20, -1}, {-20, 1}},
+	{{20, -1}, {20, 1}},
+};
+
+static void test_partial_heading_in_corridor(void **state)
+{
+	(void)state;
+	setup_world(corridor, sizeof(corridor) / sizeof(corridor[0]));
+	noise_m = 0.01;
+	struct mapper_params p;
+	mapper_params_default(&p);
+	assert_int_equal(mapper_init(&mp, &p, pose_identity()), NBV_OK);
+	/* odometry over-reports every 90-degree turn by 2 % (0.031 rad) */
+	struct pose2 odom[MAPPER_SCANS];
+	for (unsigned i = 0; i < MAPPER_SCANS; i++) {
+		take_scan(&scans[i], pose_make(0, 0, (double)i * GEOM_PI / 2.0));
+		odom[i] = pose_make(0, 0, (double)i * GEOM_PI / 2.0 * 1.02);
+	}
+	struct mapper_step_result res;
+	assert_int_equal(mapper_build_partial(&mp, scan_ptrs, odom, &res), NBV_OK);
+	for (unsigned i = 1; i < MAPPER_SCANS; i++) {
+		double err = geom_angle_diff(mp.rel[i].theta, (double)i * GEOM_PI / 2.0);
+		double odo = geom_angle_diff(odom[i].theta, (double)i * GEOM_PI / 2.0);
+		assert_true(res.partial[i - 1].ran);
+		assert_true(res.partial[i - 1].ok);
+		assert_true(fabs(err) < 0.005);
+		assert_true(fabs(odo) > 0.03);
+		assert_true(hypot(mp.rel[i].x, mp.rel[i].y) < 0.15);
+	}
+	/* with the heading-only alignment off and plain ICP the same input is not fixed as
+	 * well (or falls back to the wrong odometry) */
+	p.partial_rot = MAPPER_ROT_NEVER;
+	p.align = MAPPER_ALIGN_PLAIN;
+	assert_int_equal(mapper_init(&mp, &p, pose_identity()), NBV_OK);
+	assert_int_equal(mapper_build_partial(&mp, scan_ptrs, odom, &res), NBV_OK);
+	double worst = 0;
+	for (unsigned i = 1; i < MAPPER_SCANS; i++) {
+		double err = fabs(geom_angle_diff(mp.rel[i].theta, (double)i * GEOM_PI / 2.0));
+		err += hypot(mp.rel[i].x, mp.rel[i].y) / 8.0; /* translation as heading at 8 m */
+		worst = fmax(worst, err);
+	}
+	print_message("corridor: worst plain-ICP error %.4f rad-equivalent\n", worst);
+	assert_true(worst > 0.005);
+}
+
+/* A 5 m x 5 m room with a 1.2 m door east into a 3 m wide, 20 m long corridor: every
+ * circle candidate 4 m from the room's north-west corner is outside the room or behind
+ * a wall, so without the far-frontier goals the mission ends at the door (low gain or
+ * no candidate); with them it follows the corridor. */
+static const struct seg long_corr[] = {
+	{{-2.5, -2.5}, {2.5, -2.5}}, {{-2.5, 2.5}, {2.5, 2.5}},   {{-2.5, -2.5}, {-2.5, 2.5}},
+	{{2.5, -2.5}, {2.5, -0.6}},  {{2.5, 0.6}, {2.5, 2.5}},    {{2.5, -1.5}, {22.5, -1.5}},
+	{{2.5, 1.5}, {22.5, 1.5}},   {{22.5, -1.5}, {22.5, 1.5}},
+};
+
+static unsigned run_corridor(uint32_t far_k, double *x_reached, enum explore_end *end)
+{
+	setup_world(long_corr, sizeof(long_corr) / sizeof(long_corr[0]));
+	struct mapper_params p = base_params();
+	p.far_k = far_k;
+	p.n_model = EXPLORE_N_RASTER;
+	p.step_limit = 20;
+	struct pose2 truth = pose_make(-1.5, 1.8, 0.0); /* north-west corner of the room */
+	assert_int_equal(mapper_init(&mp, &p, truth), NBV_OK);
+	struct mapper_step_result res;
+	unsigned far_used = 0;
+	*x_reached = 0;
+	for (unsigned steps = 0; steps < 20; steps++) {
+		struct pose2 odom[MAPPER_SCANS];
+		observe(truth, pose_identity(), odom);
+		assert_int_equal(mapper_step(&mp, scan_ptrs, odom, &res), NBV_OK);
+		if (res.selected < 0)
+			break;
+		far_used += res.cands[res.selected].far ? 1u : 0u;
+		const struct mapper_leg *l = &res.motion.legs[res.motion.n_legs - 1];
+		truth = pose_make(l->to.x, l->to.y, 0.0);
+		*x_reached = fmax(*x_reached, truth.x);
+		/* every waypoint of the plan is inside the building, clear of the walls */
+		for (unsigned i = 0; i < res.motion.n_legs; i++) {
+			struct vec2 w = res.motion.legs[i].to;
+			bool in_room = fabs(w.x) < 2.05 && fabs(w.y) < 2.05;
+			bool in_corr = w.x > 2.0 && w.x < 22.05 && fabs(w.y) < 1.05;
+			assert_true(in_room || in_corr);
+		}
+	}
+	*end = res.end;
+	return far_used;
+}
+
+static void test_far_frontiers(void **state)
+{
+	(void)state;
+	double x_far, x_local;
+	enum explore_end e_far, e_local;
+	unsigned used = run_corridor(16, &x_far, &e_far);
+	run_corridor(0, &x_local, &e_local);
+	print_message("corridor: far goals used %u, reached x %.1f m (%s); without: %.1f m (%s)\n",
+		      used, x_far, explore_end_name(e_far), x_local, explore_end_name(e_local));
+	assert_true(used >= 1);
+	assert_true(x_far > 10.0);
+	assert_true(x_local < 5.0); /* stuck in or at the door of the room */
+	assert_true(x_far > x_local + 10.0);
+	assert_true(e_local == EXPLORE_END_NO_CANDIDATE || e_local == EXPLORE_END_LOW_GAIN);
+	assert_true(e_far != EXPLORE_END_ERROR);
+}
+
 static void test_map_full(void **state)
 {
 	(void)state;
@@ -340,6 +451,8 @@ int main(void)
 		cmocka_unit_test(test_mission_small),
 		cmocka_unit_test(test_map_full),
 		cmocka_unit_test(test_mission_drift_icp),
+		cmocka_unit_test(test_partial_heading_in_corridor),
+		cmocka_unit_test(test_far_frontiers),
 		cmocka_unit_test(test_step_limit_and_turn),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
