@@ -462,23 +462,23 @@ int mapper_build_partial(struct mapper *m, const struct scan *const scans[MAPPER
 		total += (unsigned)n;
 		struct pose2 guess = pose_between(odom[0], odom[i]);
 		struct pose2 rel = guess;
-		if (i > 0 && m->partial.n > 0)
+		if (i > 0) {
+			struct mapper_match *pm = &res->partial[i - 1u];
 			rel = align(m, &m->partial, m->pts, n, guess, m->prm.partial_max_dxy_m,
-				    m->prm.max_dtheta_rad, &res->partial[i - 1u]);
-		/* general ICP failed (or is not wanted): the heading alone */
-		struct mapper_match *pm = &res->partial[i - 1u];
-		if (i > 0 && m->prm.icp_enable && m->partial.n > 0 &&
-		    (m->prm.partial_rot == MAPPER_ROT_ALWAYS ||
-		     (m->prm.partial_rot == MAPPER_ROT_FALLBACK && !pm->ok))) {
-			pm->ran = true;
-			if (align_rotation(m, &m->partial, m->pts, n, guess, pm)) {
-				pm->ok = true;
-				pm->rot_only = true;
-				pm->status = (uint8_t)ICP_OK;
-				rel = pm->result;
+				    m->prm.max_dtheta_rad, pm);
+			/* general ICP failed (or is not wanted): the heading alone */
+			if (m->prm.icp_enable && m->partial.n > 0 && n > 0 &&
+			    (m->prm.partial_rot == MAPPER_ROT_ALWAYS ||
+			     (m->prm.partial_rot == MAPPER_ROT_FALLBACK && !pm->ok))) {
+				pm->ran = true;
+				if (align_rotation(m, &m->partial, m->pts, n, guess, pm)) {
+					pm->ok = true;
+					pm->rot_only = true;
+					pm->status = (uint8_t)ICP_OK;
+					rel = pm->result;
+				}
 			}
-		} else if (i > 0)
-			res->partial[i - 1u].guess = res->partial[i - 1u].result = guess;
+		}
 		m->rel[i] = rel;
 		for (size_t k = 0; k < n; k++) {
 			struct vec2 p = pose_apply(rel, m->pts[k]);
