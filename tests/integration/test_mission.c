@@ -1,0 +1,53 @@
+/*
+ * Whole missions: the real mapper (core/mapper.h) on the in-process simulator through
+ * the driver interfaces (sim/mission.h), one per bundled text world and the baseline
+ * strategies on one of them (test_mission_maps.c: the map_server worlds), checked
+ * against the
+ * ground truth. The bounds are what the missions reach at the fixed seed, with a margin
+ * (measured with tests/bench/bench_mapper.c, which prints the same numbers); worlds where
+ * localization is known to fail are checked for what does hold (termination, coverage),
+ * and their map error is printed, not hidden (README: known limits).
+ *
+ * Settings (tests/support/mission_check.c): mapper defaults except robot_radius 0.30 m
+ * (the simulated base's disc), the raster N(q) model, and the strategy and motion model
+ * named per case.
+ */
+#include <math.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#include "core/mapper.h"
+#include "tests/support/mission_check.h"
+
+/* Measured at seed 1 (README table); bounds leave a margin over those numbers. */
+#define J        EXPLORE_STRAT_J
+#define STRAIGHT MAPPER_MOTION_STRAIGHT
+#define PLANNED  MAPPER_MOTION_PLANNED
+static const struct mission_case cases[] = {
+	/* text worlds */
+	{"sim/worlds/office.world", J, PLANNED, 40, 0.90, 0.04, 0.10},
+	{"sim/worlds/office.world", J, STRAIGHT, 40, 0.55, 0.04, 0.10},
+	{"sim/worlds/maze.world", J, STRAIGHT, 30, 0.85, 0.03, 0.10},
+	{"sim/worlds/cluttered_hall.world", J, STRAIGHT, 30, 0.90, 0.03, 0.10},
+	/* open hall: only pillars within range in its middle; localization drifts (limit) */
+	{"sim/worlds/open_hall.world", J, STRAIGHT, 30, 0.95, 0.0, 0.0},
+	/* the baselines behind the same interface */
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.90, 0.06, 0.10},
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_FRONTIER, STRAIGHT, 30, 0.95, 0.03, 0.10},
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_RANDOM, STRAIGHT, 30, 0.90, 0.03, 0.10},
+};
+
+int main(void)
+{
+	enum { N = sizeof(cases) / sizeof(cases[0]) };
+	static char names[N][96];
+	struct CMUnitTest tests[N];
+	mission_case_tests(cases, N, tests, names);
+	return cmocka_run_group_tests(tests, NULL, NULL);
+}
