@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "firmware/cmd.h"
+#include "firmware/cmd_lms.h"
 
 #ifndef NBV_VERSION
 #define NBV_VERSION "0.1"
@@ -20,6 +21,7 @@ static const struct nbv_cmd {
 } cmds[] = {
 	{"explore", cmd_explore, "run the mapping mission (simulator or robot)"},
 	{"match", cmd_match, "scan-match a recorded CARMEN log against its reference poses"},
+	{"lms", cmd_lms, "SICK LMS 2xx: decode a hex capture; probe, info, stream a device"},
 	{"help", cmd_help, "list the subcommands, or `help CMD` for one"},
 };
 #define N_CMDS (sizeof cmds / sizeof cmds[0])
