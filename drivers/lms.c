@@ -588,7 +588,12 @@ int lms_read_scan(struct lms_dev *d, struct scan *out, uint32_t timeout_ms)
 	}
 	if (!d->prm.streaming) {
 		static const uint8_t one = 0x01;
-		int rc = transact(d, LMS_CMD_SCAN, &one, 1, 0xB0, LMS_SCAN_POLL_MS, LMS_TRIES);
+		/* the reply starts within 60 ms but then takes its time on the line: a 0.25 deg
+		 * B0 (812 bytes) needs 846 ms at 9600 Bd */
+		unsigned beams = (unsigned)((double)d->prm.fov_deg / d->prm.res_deg + 1.0);
+		uint32_t line_ms = (uint32_t)((LMS_FRAME_OVH + 6u + 2u * beams) * 10000u / d->baud);
+		int rc = transact(d, LMS_CMD_SCAN, &one, 1, 0xB0, LMS_SCAN_POLL_MS + line_ms,
+				  LMS_TRIES);
 		if (rc != NBV_OK) {
 			if (d->saw_power_on)
 				return recover_reset(d, "unsolicited power-on telegram") == NBV_OK

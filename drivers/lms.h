@@ -34,7 +34,7 @@
 #define LMS_REPLY_MS        1000u  /* default reply deadline (STB's 1 s) */
 #define LMS_MODE_MS         3000u  /* 20h mode switch: up to 3 s (TL p.25) */
 #define LMS_CONFIG_WRITE_MS 15000u /* 77h: up to 15 s (STB) */
-#define LMS_SCAN_POLL_MS    500u   /* 30 01: <= 60 ms (0.25 deg) + margin */
+#define LMS_SCAN_POLL_MS    500u   /* 30 01: <= 60 ms (0.25 deg) + margin, + line time */
 #define LMS_BYTE_GAP_US     60u    /* pacing at 500 kBd: >= 55 us between bytes */
 #define LMS_N_RATES         4u
 

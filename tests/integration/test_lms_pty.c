@@ -253,6 +253,12 @@ static void test_9600_power_on_polled(void **state)
 		assert_true(match_sent(r, &r->scan) > 0);
 		assert_room_like(&r->scan);
 	}
+	/* a request the device does not know: ACK, then a logical NAK (92h), no retry */
+	uint32_t retries = r->dev.stats.retries;
+	assert_int_equal(lms_command(&r->dev, 0x45, NULL, 0, 0xC5, 500), NBV_EPROTO);
+	assert_int_equal(r->dev.stats.logical_naks, 1);
+	assert_int_equal(r->dev.stats.retries, retries);
+	assert_non_null(strstr(lms_last_error(&r->dev), "logical NAK"));
 	struct scanner_info info;
 	struct scanner sc = lms_scanner(&r->dev);
 	assert_int_equal(scanner_info(&sc, &info), NBV_OK);
@@ -422,6 +428,7 @@ static void test_link_faults(void **state)
 	r->ep.faults.truncate = 0.05;
 	r->ep.faults.ack_drop = 0.2;
 	r->ep.faults.ack_delay_ms = 20;
+	r->ep.faults.tx_drop = 0.0005;
 	rig_start_emu(r);
 	r->lp.baud = 500000;
 	assert_int_equal(bringup(r), NBV_OK);
