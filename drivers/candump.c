@@ -478,6 +478,10 @@ static int reader_recv(void *ctx, struct canlink_frame *f, uint32_t timeout_ms)
 				 r->line_no, nbv_strerror(rc));
 			return NBV_EPARSE;
 		}
+		if (r->only_if[0] && strcmp(r->only_if, r->line.ifname) != 0) {
+			r->st.rx_dropped++; /* another interface of a multi-interface log */
+			continue;
+		}
 		if (candump_to_canlink(&r->line.frame, f) != NBV_OK) {
 			r->st.rx_dropped++; /* CAN FD: not carried by the classic transport */
 			continue;
@@ -546,6 +550,14 @@ const struct canlink_ops candump_reader_ops = {
 struct canlink candump_reader_link(struct candump_reader *r)
 {
 	return (struct canlink){.ops = &candump_reader_ops, .ctx = r, .owned = false};
+}
+
+int candump_reader_only_iface(struct candump_reader *r, const char *ifname)
+{
+	if (!r || (ifname && strlen(ifname) >= sizeof r->only_if))
+		return NBV_EINVAL;
+	snprintf(r->only_if, sizeof r->only_if, "%s", ifname ? ifname : "");
+	return NBV_OK;
 }
 
 double candump_reader_clock(void *reader)

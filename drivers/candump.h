@@ -133,7 +133,8 @@ struct candump_reader {
 	double last_ts_s; /* log time of the last frame read */
 	double clock_s;   /* replay clock: log time since the first frame, monotonic */
 	bool have_t;
-	struct candump_line line; /* the last frame line read */
+	char only_if[CANDUMP_IFNAMSIZ]; /* replay only this interface ("" = all) */
+	struct candump_line line;       /* the last frame line read */
 	struct canlink_status st;
 	char err[160];
 };
@@ -144,6 +145,12 @@ int candump_reader_init_fp(struct candump_reader *r, FILE *fp, enum candump_mode
 /* Open a reader on a file. NBV_OK, NBV_ENOENT, NBV_EIO. */
 int candump_reader_open(struct candump_reader *r, const char *path, enum candump_mode mode);
 struct canlink candump_reader_link(struct candump_reader *r);
+/*
+ * Replay only the frames logged on interface ifname (candump -l any records several;
+ * NULL or "" = all). Frames of other interfaces are skipped and counted in rx_dropped.
+ * NBV_OK or NBV_EINVAL (name too long).
+ */
+int candump_reader_only_iface(struct candump_reader *r, const char *ifname);
 /*
  * The replay clock: seconds of log time since the log's first frame (0 before it), made
  * monotonic (a backward jump adds nothing, as canplayer re-syncs). A driver clock.

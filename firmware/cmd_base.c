@@ -57,6 +57,7 @@ static void usage(FILE *fp)
 		"  --record FILE       write every frame sent and received (candump -l format)\n"
 		"  --candump FILE      replay: read this candump log (same as --can candump:FILE)\n"
 		"  --strict            replay: any malformed log line is an error\n"
+		"  --iface NAME        replay: only frames logged on NAME (candump -l any logs)\n"
 		"  --out FILE          replay: trajectory file 't x y theta' (default "
 		"odom_replay.txt)\n"
 		"  --print-every N     replay: print every N-th sample (default 10; 0 = summary "
@@ -77,6 +78,7 @@ struct base_opts {
 	const char *record;
 	const char *candump;
 	const char *out;
+	const char *iface;
 	bool strict;
 	long print_every;
 	double v, omega, duration_s;
@@ -152,6 +154,8 @@ static int parse(struct base_opts *o, int argc, char **argv)
 			o->candump = val;
 		else if (IS("--out"))
 			o->out = val;
+		else if (IS("--iface"))
+			o->iface = val;
 		else if (IS("--config")) {
 			if (apply_config_file(o, val))
 				return NBV_EPARSE;
@@ -398,6 +402,12 @@ static int cmd_replay(struct base_opts *o)
 	if (rc)
 		return nbv_exit_code(rc);
 	bool from_log = ls.raw.ops == &candump_reader_ops;
+	if (o->iface && (!from_log || candump_reader_only_iface(ls.raw.ctx, o->iface))) {
+		fprintf(stderr,
+			"nbvmap base replay: --iface needs --candump and a name < 16 chars\n");
+		close_link(&ls);
+		return NBV_EXIT_USAGE;
+	}
 	const char *out = o->out ? o->out : "odom_replay.txt";
 	FILE *fp = fopen(out, "w");
 	if (!fp) {

@@ -368,6 +368,30 @@ static void test_reader_malformed(void **state)
 	}
 }
 
+static void test_reader_iface_filter(void **state)
+{
+	(void)state;
+	FILE *fp = tmpfile();
+	/* candump -l any: names right-aligned to the longest one. */
+	fputs("(1.000000)  can0 101#01\n(1.000100) vcan10 102#02\n(1.000200)  can0 103#03\n", fp);
+	rewind(fp);
+	struct candump_reader r;
+	candump_reader_init_fp(&r, fp, CANDUMP_STRICT);
+	assert_int_equal(candump_reader_only_iface(&r, "can0"), NBV_OK);
+	struct canlink l = candump_reader_link(&r);
+	struct canlink_frame g;
+	assert_int_equal(canlink_recv(&l, &g, 0), NBV_OK);
+	assert_int_equal(g.id, 0x101);
+	assert_int_equal(canlink_recv(&l, &g, 0), NBV_OK);
+	assert_int_equal(g.id, 0x103);
+	assert_int_equal(canlink_recv(&l, &g, 0), NBV_ECLOSED);
+	struct canlink_status st;
+	canlink_status(&l, &st);
+	assert_int_equal(st.rx_dropped, 1);
+	assert_int_equal(candump_reader_only_iface(&r, "a-name-longer-than-15"), NBV_EINVAL);
+	fclose(fp);
+}
+
 static void test_open_spec_errors(void **state)
 {
 	(void)state;
@@ -392,6 +416,7 @@ int main(void)
 		cmocka_unit_test(test_reader_writer),
 		cmocka_unit_test(test_reader_malformed),
 		cmocka_unit_test(test_open_spec_errors),
+		cmocka_unit_test(test_reader_iface_filter),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
