@@ -10,7 +10,9 @@
 #include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include <cmocka.h>
 
@@ -96,10 +98,101 @@ static void test_drive_over_slcan_pty(void **state)
 	canbus_destroy(&bus);
 }
 
+/* Start emulator + bridge on a fresh pty; the caller talks to pty.path. */
+static void serve(void)
+{
+	assert_int_equal(canbus_init(&bus), NBV_OK);
+	struct canlink ep_bridge, ep_emu;
+	canbus_attach(&bus, &ep_bridge);
+	canbus_attach(&bus, &ep_emu);
+	struct cia402_emu_config ec[2] = {cia402_emu_default_config(1),
+					  cia402_emu_default_config(2)};
+	assert_int_equal(cia402_emu_init(&emu, ep_emu, ec, 2), NBV_OK);
+	assert_int_equal(serlink_pty_open(&pty), NBV_OK);
+	assert_int_equal(slcan_bridge_init(&br, pty.master_fd, ep_bridge), NBV_OK);
+	assert_int_equal(cia402_emu_thread_start(&emu, 1), NBV_OK);
+	assert_int_equal(slcan_bridge_start(&br), NBV_OK);
+}
+
+static void unserve(void)
+{
+	slcan_bridge_stop(&br);
+	cia402_emu_thread_stop(&emu);
+	serlink_pty_close(&pty);
+	canbus_destroy(&bus);
+}
+
+/* The CLI end to end: status, a recorded test drive, and the replay of that record. */
+static void test_cli_status_drive_record_replay(void **state)
+{
+	(void)state;
+	const char *build = getenv("NBV_BUILD");
+	if (!build)
+		build = "build";
+	serve();
+	char rec[] = "/tmp/nbv_rec_XXXXXX", out[] = "/tmp/nbv_out_XXXXXX";
+	int f1 = mkstemp(rec), f2 = mkstemp(out);
+	assert_true(f1 >= 0 && f2 >= 0);
+	close(f1);
+	close(f2);
+	char cmd[1024];
+	snprintf(cmd, sizeof cmd, "%s/nbvmap base status --can slcan:%s >%s 2>&1", build, pty.path,
+		 out);
+	int rc = system(cmd);
+	assert_true(WIFEXITED(rc) && WEXITSTATUS(rc) == 0);
+	FILE *fp = fopen(out, "r");
+	char text[4096] = "";
+	size_t n = fread(text, 1, sizeof text - 1, fp);
+	text[n] = '\0';
+	fclose(fp);
+	assert_non_null(strstr(text, "node 1 (left)"));
+	assert_non_null(strstr(text, "statusword 0x0240 (switch on disabled)"));
+	assert_non_null(strstr(text, "device type 0x00020192"));
+	/* A guarded drive beyond the limits is refused before anything is sent. */
+	snprintf(cmd, sizeof cmd, "%s/nbvmap base drive --can slcan:%s --v 2 >/dev/null 2>&1",
+		 build, pty.path);
+	rc = system(cmd);
+	assert_true(WIFEXITED(rc) && WEXITSTATUS(rc) == 2);
+	snprintf(cmd, sizeof cmd,
+		 "%s/nbvmap base drive --can slcan:%s --v 0.2 --omega 0.1 --duration 1 "
+		 "--stale-cycles 100 --record %s >%s 2>&1",
+		 build, pty.path, rec, out);
+	rc = system(cmd);
+	if (!WIFEXITED(rc) || WEXITSTATUS(rc) != 0) {
+		fp = fopen(out, "r");
+		n = fread(text, 1, sizeof text - 1, fp);
+		text[n] = '\0';
+		fclose(fp);
+		print_error("drive: %s\n", text);
+	}
+	assert_true(WIFEXITED(rc) && WEXITSTATUS(rc) == 0);
+	unserve();
+	/* The record replays into a trajectory that went forward and turned left. */
+	snprintf(cmd, sizeof cmd,
+		 "%s/nbvmap base replay --candump %s --strict --out %s "
+		 "--print-every 0 >/dev/null",
+		 build, rec, out);
+	rc = system(cmd);
+	assert_true(WIFEXITED(rc) && WEXITSTATUS(rc) == 0);
+	fp = fopen(out, "r");
+	char line[200];
+	double t = 0, x = 0, y = 0, th = 0;
+	unsigned samples = 0;
+	while (fgets(line, sizeof line, fp))
+		if (line[0] != '#' && sscanf(line, "%lf %lf %lf %lf", &t, &x, &y, &th) == 4)
+			samples++;
+	fclose(fp);
+	assert_true(samples > 40);
+	assert_true(x > 0.05 && th > 0.02);
+	remove(rec);
+	remove(out);
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_drive_over_slcan_pty),
+		cmocka_unit_test(test_cli_status_drive_record_replay),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
