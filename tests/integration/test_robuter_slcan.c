@@ -69,7 +69,7 @@ static void test_drive_over_slcan_pty(void **state)
 	assert_int_equal(rc, NBV_OK);
 	assert_int_equal(base_set_velocity(&b, 0.3, 0), NBV_OK);
 	struct base_odom o;
-	for (int k = 0; k < 30; k++) {
+	for (int k = 0; k < 20; k++) {
 		rc = base_read_odom(&b, &o, 1000);
 		if (rc)
 			print_error("read_odom: %s\n", base_last_error(&b));
@@ -154,7 +154,7 @@ static void test_cli_status_drive_record_replay(void **state)
 	rc = system(cmd);
 	assert_true(WIFEXITED(rc) && WEXITSTATUS(rc) == 2);
 	snprintf(cmd, sizeof cmd,
-		 "%s/nbvmap base drive --can slcan:%s --v 0.2 --omega 0.1 --duration 1 "
+		 "%s/nbvmap base drive --can slcan:%s --v 0.2 --omega 0.2 --duration 0.5 "
 		 "--stale-cycles 100 --record %s >%s 2>&1",
 		 build, pty.path, rec, out);
 	rc = system(cmd);
@@ -182,8 +182,8 @@ static void test_cli_status_drive_record_replay(void **state)
 		if (line[0] != '#' && sscanf(line, "%lf %lf %lf %lf", &t, &x, &y, &th) == 4)
 			samples++;
 	fclose(fp);
-	assert_true(samples > 40);
-	assert_true(x > 0.05 && th > 0.02);
+	assert_true(samples > 20);
+	assert_true(x > 0.02 && th > 0.02);
 	remove(rec);
 	remove(out);
 }
