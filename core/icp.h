@@ -114,9 +114,11 @@ struct icp_params {
 	double max_corr_theta_rad; /* |theta - guess| beyond this is divergence (60 deg) */
 	double degen_min;          /* min normalised information eigenvalue (0.005; see icp.c:
 				    * a room gives ~0.2, a corridor without end ~3e-4) */
-	double normal_radius_m;    /* neighbourhood of a PCA normal (r_max/32) */
+	double normal_radius_m;    /* neighbourhood of a PCA normal (r_max/32; a scan's reaches
+				    * at least 2.5 beam spacings at the point's range) */
 	double jump_m;             /* scan reference: neighbour beams farther apart than this
-				    * (r_max/20) are a depth jump, not one surface */
+				    * (r_max/20) and than 4 beam spacings at their range are a
+				    * depth jump, not one surface */
 	double max_fit_m;          /* fit_m above this is a wrong minimum (5 sigma) */
 	unsigned restarts;         /* after a wrong minimum or divergence, retry from the
 				    * guess turned by +-1, +-2 x restart_theta_rad (4) */
