@@ -171,6 +171,35 @@ static void test_room_361_401(void **s)
 	recover_geo(synth_world_clutter, PATH_MAP, ICP_POINT_TO_LINE, 44, 100, 0.25);
 }
 
+/* Reference and data of different geometries (the direction cache keeps two). */
+static void test_mixed_geometries(void **s)
+{
+	(void)s;
+	struct rng r;
+	rng_seed(&r, 61);
+	synth_world_clutter(&world);
+	static const unsigned fov[3] = {180, 180, 100};
+	static const double res_deg[3] = {1.0, 0.5, 0.25};
+	icp_scan_workspace_init(&sws);
+	for (unsigned k = 0; k < 9; k++) {
+		unsigned ga = k % 3, gb = (k / 3) % 3;
+		scan_init_lms(&sa, fov[ga], res_deg[ga], R_MAX_M);
+		scan_init_lms(&sb, fov[gb], res_deg[gb], R_MAX_M);
+		struct pose2 a = {rng_range(&r, -1, 1), rng_range(&r, -1, 1), rng_range(&r, -3, 3)};
+		struct pose2 d = {0.1, -0.05, 0.04};
+		synth_scan(&world, a, SIGMA_M, &r, &sa);
+		synth_scan(&world, pose_compose(a, d), SIGMA_M, &r, &sb);
+		struct icp_result res;
+		struct icp_params p;
+		icp_params_default(&p, R_MAX_M, SIGMA_M);
+		assert_int_equal(icp_match_scans(&sa, &sb, pose_identity(), &p, &sws, &res),
+				 NBV_OK);
+		assert_true(hypot(res.t.x - d.x, res.t.y - d.y) < MAX_ERR_PL_M);
+		assert_true(fabs(geom_angle_diff(res.t.theta, d.theta)) <
+			    geom_deg2rad(MAX_ERR_PL_D));
+	}
+}
+
 /* Both reference types find the exact nearest neighbours, so they agree closely (the
  * normals differ slightly: a beam chain versus a disc of map points). */
 static void test_scan_and_map_paths_agree(void **s)
@@ -552,6 +581,7 @@ int main(void)
 		cmocka_unit_test(test_cave_scan_pl),
 		cmocka_unit_test(test_cave_map_pp),
 		cmocka_unit_test(test_room_361_401),
+		cmocka_unit_test(test_mixed_geometries),
 		cmocka_unit_test(test_scan_and_map_paths_agree),
 		cmocka_unit_test(test_wrong_minimum_and_restarts),
 		cmocka_unit_test(test_corridor_is_degenerate),
