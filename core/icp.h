@@ -22,8 +22,13 @@
  * estimate returning within eps to one of the last 4 (a pairing cycle), else the
  * iteration cap (converged false, still valid if the checks below pass).
  *
+ * A start that ends in a wrong minimum (ICP_POOR_FIT) or diverges is retried from the
+ * guess turned by +-5 and +-10 degrees (restarts); the first valid result counts.
+ *
  * Validity: at least min_pairs pairs; the estimate within max_corr of the guess and
- * finite (else ICP_DIVERGED); the point-to-line information of the final pairs
+ * finite (else ICP_DIVERGED); the RMS point-to-line distance of the inliers at most
+ * max_fit_m (else ICP_POOR_FIT: a wrong local minimum); the point-to-line information of
+ * the final pairs
  * well conditioned in all three directions (else ICP_DEGENERATE: a straight wall, a
  * corridor without visible end). The covariance is s^2 (J^T J)^-1 of the point-to-line
  * rows (s^2 the residual variance, floored at sigma^2), whatever the metric.
@@ -87,6 +92,7 @@ enum icp_status {
 	ICP_DIVERGED = 4,   /* the estimate left the plausible region or became non-finite */
 	ICP_BAD_ARG = 5,    /* invalid parameters or arguments */
 	ICP_TOO_MANY = 6,   /* more data points than ICP_MAX_POINTS */
+	ICP_POOR_FIT = 7,   /* converged, but the inliers lie far off their lines (fit_m) */
 };
 
 /*
@@ -108,9 +114,15 @@ struct icp_params {
 	double max_corr_theta_rad; /* |theta - guess| beyond this is divergence (60 deg) */
 	double degen_min;          /* min normalised information eigenvalue (0.005; see icp.c:
 				    * a room gives ~0.2, a corridor without end ~3e-4) */
-	double normal_radius_m;    /* neighbourhood of a PCA normal (r_max/32) */
+	double normal_radius_m;    /* neighbourhood of a PCA normal (r_max/32; a scan's reaches
+				    * at least 2.5 beam spacings at the point's range) */
 	double jump_m;             /* scan reference: neighbour beams farther apart than this
-				    * (r_max/20) are a depth jump, not one surface */
+				    * (r_max/20) and than 4 beam spacings at their range are a
+				    * depth jump, not one surface */
+	double max_fit_m;          /* fit_m above this is a wrong minimum (5 sigma) */
+	unsigned restarts;         /* after a wrong minimum or divergence, retry from the
+				    * guess turned by +-1, +-2 x restart_theta_rad (4) */
+	double restart_theta_rad;  /* heading step of the restarts (5 deg) */
 };
 
 /*
@@ -121,9 +133,12 @@ struct icp_result {
 	bool valid;
 	bool converged;         /* step below eps (or a pairing cycle) before the cap */
 	struct pose2 t;         /* data -> reference transform */
-	unsigned iterations;    /* iterations run */
+	unsigned iterations;    /* iterations run (all starts) */
+	unsigned restarts;      /* extra starts tried (0: the guess was enough) */
 	unsigned pairs;         /* correspondences used in the last iteration */
 	double residual_m;      /* RMS of the minimised error over the last pairs */
+	double fit_m;           /* RMS point-to-line distance of the inlier pairs (both
+				 * metrics: the validity check against max_fit_m) */
 	double cov[3][3];       /* covariance of (x m, y m, theta rad) */
 	double info_min;        /* smallest normalised information eigenvalue (degeneracy) */
 	int reason;             /* NBV_OK, or the NBV_* error the call returned */
