@@ -139,7 +139,7 @@ static void test_full_run(void **state)
 	const char *truth = json_find_key(buf, n, "truth", &tl);
 	assert_non_null(truth);
 	/* the real mapper with ICP on the simulator: nearly all of it, and accurately (seed 1
-	 * gives 99.9 % and 24 mm; seeds 2-5 99-100 % and 6-64 mm) */
+	 * gives 99.6 % and 14 mm in 12 steps; other seeds and versions 99-100 %, 6-64 mm) */
 	double cov = json_num(truth, tl, "coverage");
 	assert_true(cov > 0.9 && cov <= 1.0);
 	double rms = json_num(truth, tl, "map_err_rms_m");
@@ -174,9 +174,12 @@ static void test_full_run(void **state)
 			assert_non_null(json_find_key(line, ln, "global", &vl));
 			const char *cands = json_find_key(line, ln, "candidates", &vl);
 			assert_non_null(cands);
-			/* every candidate carries its terms */
-			assert_non_null(strstr(line, "\"EdH_nats\":"));
-			assert_non_null(strstr(line, "\"sigma_unc_m\":"));
+			/* every candidate carries its terms (a step that ends the mission by
+			 * the step limit has none) */
+			if (json_num(line, ln, "n_cands") > 0) {
+				assert_non_null(strstr(line, "\"EdH_nats\":"));
+				assert_non_null(strstr(line, "\"sigma_unc_m\":"));
+			}
 			chosen += strstr(line, "\"chosen\":true") != NULL;
 		}
 	}
