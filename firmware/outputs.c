@@ -31,7 +31,8 @@ int out_map_txt(struct atomic_file *f, const char *path, const struct pmap *map,
 		for (size_t i = 0; i < cfg_table_len; i++) {
 			char val[CFG_STR_MAX];
 			cfg_format_value(cfg, &cfg_table[i], val, sizeof val);
-			atomic_printf(f, "# param %s = %s\n", cfg_table[i].name, val);
+			atomic_printf(f, "# param %s =%s%s\n", cfg_table[i].name, val[0] ? " " : "",
+				      val);
 		}
 	}
 	for (uint32_t i = 0; i < map->n; i++) {
