@@ -226,6 +226,7 @@ static void match_json(struct jsonw *w, const char *key, const struct mapper_mat
 	jw_int(w, "iterations", m->iterations);
 	jw_int(w, "pairs", m->pairs);
 	jw_num(w, "residual_m", m->residual_m);
+	jw_int(w, "icp_status", m->status);
 	pose_json(w, "guess", m->guess);
 	pose_json(w, "result", m->result);
 	jw_arr(w, "cov");
@@ -309,6 +310,8 @@ static int record_step(const struct mapper_step_result *r, const struct step_tim
 	match_json(&w, "global", &r->global);
 	jw_int(&w, "fused", r->fused);
 	jw_int(&w, "added", r->added);
+	jw_int(&w, "merged", r->merged);
+	jw_int(&w, "dropped", r->dropped);
 	jw_int(&w, "map_points", r->map_points);
 	jw_num(&w, "free_area_m2", r->free_area_m2);
 	if (M.dev->simulated) {
