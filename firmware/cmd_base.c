@@ -11,6 +11,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "core/nbv_err.h"
 #include "drivers/candump.h"
@@ -213,6 +214,16 @@ static int parse(struct base_opts *o, int argc, char **argv)
 	return NBV_OK;
 }
 
+/* Wall-clock seconds for records: candump -l stamps frames with the real time too, so a
+ * record and a candump capture of the same bus line up. */
+static double wall_clock(void *user)
+{
+	(void)user;
+	struct timespec ts;
+	clock_gettime(CLOCK_REALTIME, &ts);
+	return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
+}
+
 /* An open transport, optionally wrapped by the recorder. */
 struct link_set {
 	struct canlink raw;
@@ -245,8 +256,7 @@ static int open_link(struct link_set *ls, const char *spec, const char *record)
 			canlink_free(&ls->raw);
 			return rc;
 		}
-		ls->use =
-			candump_tee_link(&ls->tee, ls->raw, &ls->w, canopen_clock_monotonic, NULL);
+		ls->use = candump_tee_link(&ls->tee, ls->raw, &ls->w, wall_clock, NULL);
 		ls->recording = true;
 	}
 	return NBV_OK;
