@@ -190,9 +190,21 @@ fmt-check:
 	$(Q)clang-format --dry-run -Werror $(FMT_FILES) && echo "format: clean"
 
 # ---- install, clean -----------------------------------------------------------------
+# Programs, bundled worlds (found by `--world NAME` via PREFIX/share/nbvmap/worlds), the
+# example robot configuration, the systemd unit and the udev rule example.
+SYSCONFDIR ?= /etc
 install: all
-	install -d $(DESTDIR)$(PREFIX)/bin
+	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/share/nbvmap/worlds \
+		$(DESTDIR)$(PREFIX)/share/doc/nbvmap $(DESTDIR)$(SYSCONFDIR)/nbvmap \
+		$(DESTDIR)$(PREFIX)/lib/systemd/system $(DESTDIR)$(PREFIX)/lib/udev/rules.d
 	install -m 755 $(PROG_BINS) $(DESTDIR)$(PREFIX)/bin/
+	install -m 644 $(wildcard sim/worlds/*.world sim/worlds/*.yaml sim/worlds/*.pgm \
+		sim/worlds/README.md) $(DESTDIR)$(PREFIX)/share/nbvmap/worlds/
+	install -m 644 README.md firmware/deploy/robot.conf $(DESTDIR)$(PREFIX)/share/doc/nbvmap/
+	install -m 644 firmware/deploy/robot.conf $(DESTDIR)$(SYSCONFDIR)/nbvmap/robot.conf.example
+	sed 's|/usr/local/bin/nbvmap|$(PREFIX)/bin/nbvmap|' firmware/deploy/nbvmap.service > \
+		$(DESTDIR)$(PREFIX)/lib/systemd/system/nbvmap.service
+	install -m 644 firmware/deploy/99-sick-lms.rules $(DESTDIR)$(PREFIX)/lib/udev/rules.d/
 
 clean:
 	rm -rf $(BUILD) out
