@@ -418,8 +418,11 @@ static int finish(const struct icp_params *p, struct icp_pair *pr, unsigned m, s
  * basin (a wrong pairing pulls along a whole line), and point-to-point converges slowly,
  * so these are the many steps, and they only need to bring the estimate into the basin.
  * Once a coarse step is below the thresholds, the metric's steps run on every point
- * until the step is below eps. (An intermediate level on every 2nd point was tried and
- * costs more: the switch to full resolution then needs as many steps as before.)
+ * until the step is below eps. Tried and rejected: an intermediate level on every 2nd
+ * point (the switch to full resolution then needs as many steps as before); point-to-line
+ * coarse steps (10-15 % faster on the synthetic benchmark, but wrong minima in the
+ * partial-map test and more failures on the real ACES log: 10.0 % against 8.2 % of the
+ * pairs off by over 10 cm).
  */
 #define ICP_COARSE_STRIDE    4u
 #define ICP_COARSE_XY_M      0.02 /* tuning */
