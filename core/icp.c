@@ -336,21 +336,23 @@ static void pairs_apply(struct icp_pair *pr, unsigned m, struct pose2 d)
 	}
 }
 
+/* Floor of the squared residual gate: ICP_GATE_K x the noise of a pair of points. */
+static double gate_floor2(const struct icp_params *p)
+{
+	return 2.0 * ICP_GATE_K * ICP_GATE_K * p->sigma_m * p->sigma_m;
+}
+
 /*
  * Final quality of the last pairs (moved to the final estimate): residual, degeneracy
  * and covariance, the latter two from the point-to-line information whatever the metric
  * (a point-to-point Hessian is isotropic in translation and cannot see a corridor).
  *
  * Degeneracy: the information matrix with the rotation column scaled by the RMS lever
- * arm, divided by the summed weight of its rows, has eigenvalues near 1/2 for a well
- * spread room and near (normal noise)^2 along a corridor's axis; below degen_min the
- * alignment is not trusted.
+ * arm, divided by the summed weight of its rows, has eigenvalues of 0.1-0.3 for a room
+ * and near (normal noise)^2 (~3e-4) along a corridor's axis; below degen_min the
+ * alignment is not trusted. A wrong minimum is caught before, by the RMS distance of the
+ * inliers to their lines (fit_m above max_fit_m).
  */
-static double gate_floor2(const struct icp_params *p)
-{
-	return 2.0 * ICP_GATE_K * ICP_GATE_K * p->sigma_m * p->sigma_m;
-}
-
 static int finish(const struct icp_params *p, struct icp_pair *pr, unsigned m, struct pose2 t,
 		  double gate2, struct icp_result *out)
 {
