@@ -239,15 +239,17 @@ static void accumulate_pl(const struct icp_pair *pr, unsigned m, double cx, doub
 			double e = q->nx * ex + q->ny * ey;
 			if (e * e > gate2)
 				continue;
-			h00 += w * q->nx * q->nx;
-			h01 += w * q->nx * q->ny;
-			h02 += w * q->nx * j2;
-			h11 += w * q->ny * q->ny;
-			h12 += w * q->ny * j2;
-			h22 += w * j2 * j2;
-			g0 += w * q->nx * e;
-			g1 += w * q->ny * e;
-			g2 += w * j2 * e;
+			/* weighted row once, then its products (no -ffast-math to do it) */
+			double wx = w * q->nx, wy = w * q->ny, wj = w * j2;
+			h00 += wx * q->nx;
+			h01 += wx * q->ny;
+			h02 += wx * j2;
+			h11 += wy * q->ny;
+			h12 += wy * j2;
+			h22 += wj * j2;
+			g0 += wx * e;
+			g1 += wy * e;
+			g2 += wj * e;
 			e2 += w * e * e;
 			nr += w;
 		} else {
