@@ -533,6 +533,43 @@ static void test_partial_map_union(void **s)
 	}
 }
 
+/* The mission's scan 2 against scan 1: a 90 degree turn in place, half the fields of view
+ * overlapping, odometry guess off by a few cm and degrees. */
+static void test_quarter_turn_scans(void **s)
+{
+	(void)s;
+	struct rng r;
+	rng_seed(&r, 88);
+	for (int w = 0; w < 3; w++) {
+		if (w == 0)
+			synth_world_room(&world);
+		else if (w == 1)
+			synth_world_clutter(&world);
+		else
+			synth_world_cave(&world);
+		scan_init_lms(&sa, 180, 0.5, R_MAX_M);
+		scan_init_lms(&sb, 180, 0.5, R_MAX_M);
+		for (int k = 0; k < 4; k++) {
+			struct pose2 a = {rng_range(&r, -1, 1), rng_range(&r, -1, 1),
+					  rng_range(&r, -3, 3)};
+			struct pose2 d = {rng_range(&r, -0.02, 0.02), rng_range(&r, -0.02, 0.02),
+					  (k & 1 ? -1 : 1) * GEOM_PI / 2 +
+						  rng_range(&r, -0.02, 0.02)};
+			synth_scan(&world, a, SIGMA_M, &r, &sa);
+			synth_scan(&world, pose_compose(a, d), SIGMA_M, &r, &sb);
+			struct pose2 g = {d.x + 0.05, d.y - 0.04, d.theta + geom_deg2rad(3.0)};
+			for (int path = 0; path <= 1; path++) {
+				struct icp_result res;
+				assert_int_equal(align((enum path)path, ICP_POINT_TO_LINE, g, &res),
+						 NBV_OK);
+				assert_true(hypot(res.t.x - d.x, res.t.y - d.y) < MAX_ERR_PL_M);
+				assert_true(fabs(geom_angle_diff(res.t.theta, d.theta)) <
+					    geom_deg2rad(MAX_ERR_PL_D));
+			}
+		}
+	}
+}
+
 /* Exact data converges to the exact transform, in few iterations. */
 static void test_noise_free_is_exact(void **s)
 {
@@ -590,6 +627,7 @@ int main(void)
 		cmocka_unit_test(test_empty_and_few),
 		cmocka_unit_test(test_bad_arguments),
 		cmocka_unit_test(test_partial_map_union),
+		cmocka_unit_test(test_quarter_turn_scans),
 		cmocka_unit_test(test_noise_free_is_exact),
 	};
 	return cmocka_run_group_tests(tests, setup, NULL);
