@@ -47,10 +47,10 @@
 #define SIM_WORLD_COORD_MAX_M   1000.0   /* |coordinate| bound: a 2 km site is plenty */
 #define SIM_WORLD_MAX_SEGS      1048576u /* 2^20: a 1000 x 1000 px PGM needs < 2e5 */
 #define SIM_WORLD_TEXT_RES_M    0.05     /* raster cell of text worlds (coverage) */
-#define SIM_WORLD_MAX_CELLS     2097152u /* 2^21 raster cells (70 x 70 m at 5 cm); coarser beyond */
+#define SIM_WORLD_MAX_CELLS     524288u  /* 2^19 raster cells (36 x 36 m at 5 cm; coarser beyond) */
 #define SIM_WORLD_PGM_MAX_SIDE  8192u    /* pixels a side */
 #define SIM_WORLD_BUCKET_M      0.25     /* segment bucket (tuning: ~ a few PGM pixels) */
-#define SIM_WORLD_MAX_BUCKETS   1048576u /* 2^20 buckets; coarser buckets when larger */
+#define SIM_WORLD_MAX_BUCKETS   262144u  /* 2^18 buckets (128 x 128 m at 0.25 m; coarser beyond) */
 #define SIM_WORLD_START_CLEAR_M 0.35     /* default start: clearance wanted (robot radius) */
 
 enum sim_cell {
