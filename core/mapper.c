@@ -61,6 +61,7 @@ void mapper_params_default(struct mapper_params *p)
 	p->global_max_dxy_m = 0.5;
 	p->max_dtheta_rad = 0.2;
 	p->partial_rot = MAPPER_ROT_FALLBACK;
+	p->max_residual_m = 1.0;
 	p->global_rot = true;
 	p->strategy = EXPLORE_STRAT_J;
 	p->generator = EXPLORE_GEN_CIRCLE;
@@ -114,6 +115,7 @@ int mapper_params_check(const struct mapper_params *p, const char **bad_name)
 	      "icp_d_max");
 	CHECK((unsigned)p->align < 2u, "align");
 	CHECK((unsigned)p->partial_rot < 3u, "partial_rot");
+	CHECK(p->max_residual_m > 0.0, "max_residual");
 	CHECK(p->overlap_m > 0.0 && p->overlap_m <= 10.0, "overlap");
 	CHECK(p->trim_keep > 0.0 && p->trim_keep <= 1.0, "trim_keep");
 	CHECK(p->fine_d_max_m > 0.0 && p->fine_d_max_m <= 10.0, "fine_d_max");
@@ -301,8 +303,11 @@ static struct pose2 align(struct mapper *m, const struct pmap *ref, const struct
 			return guess;
 		t = r.t;
 	}
+	/* a fine pass that still leaves residuals well above the sensor noise has locked on
+	 * the wrong structure (or on too little of the right one) */
 	if (hypot(t.x - guess.x, t.y - guess.y) > max_dxy ||
-	    fabs(geom_angle_diff(t.theta, guess.theta)) > max_dth) {
+	    fabs(geom_angle_diff(t.theta, guess.theta)) > max_dth ||
+	    r.residual_m > m->prm.max_residual_m) {
 		out->status = (uint8_t)ICP_DIVERGED;
 		return guess;
 	}
@@ -623,7 +628,13 @@ static void plan_motion(const struct mapper *m, const struct explore_cand *c,
 static uint32_t add_far_goals(struct mapper *m, struct vec2 p, uint32_t first)
 {
 	reach_plan_from(&m->plan, &m->global, &m->ras, &m->rprm, p, m->prm.plan_cell_m, 1e9);
-	size_t nf = raster_frontiers(&m->ras, m->fx, m->fy, MAPPER_MAX_FRONTIERS);
+	/* frontiers inside the planner's window only: nothing else can be reached anyway */
+	int32_t x0, y0, x1, y1;
+	double half = 0.5 * (double)REACH_PLAN_DIM * m->plan.cell_m;
+	raster_cell_of(&m->ras, p.x - half, p.y - half, &x0, &y0);
+	raster_cell_of(&m->ras, p.x + half, p.y + half, &x1, &y1);
+	size_t nf =
+		raster_frontiers_in(&m->ras, x0, y0, x1, y1, m->fx, m->fy, MAPPER_MAX_FRONTIERS);
 	if (nf > MAPPER_MAX_FRONTIERS)
 		nf = MAPPER_MAX_FRONTIERS;
 	size_t k = 0;
@@ -655,12 +666,23 @@ static uint32_t add_far_goals(struct mapper *m, struct vec2 p, uint32_t first)
 	sort_by_key(m->fdist, m->forder, k);
 	uint32_t n = first;
 	double sep2 = m->prm.far_sep_m * m->prm.far_sep_m;
-	for (size_t j = 0; j < k && n < EXPLORE_MAX_CANDS && n - first < m->prm.far_k; j++) {
+	/* bounded attempts: a goal whose path cannot be pulled into legs costs a few segment
+	 * checks; stop trying after four per wanted goal */
+	uint32_t tries = 0;
+	/* goals whose path failed: their neighbourhood is not tried again (the budget goes to
+	 * other frontiers) */
+	struct vec2 failed[4u * EXPLORE_MAX_CANDS];
+	uint32_t n_failed = 0;
+	for (size_t j = 0; j < k && n < EXPLORE_MAX_CANDS && n - first < m->prm.far_k &&
+			   tries < 4u * m->prm.far_k;
+	     j++) {
 		uint32_t i = m->forder[j];
 		struct vec2 g = reach_plan_centre(&m->plan, m->fx[i], m->fy[i]);
 		bool near = vec2_dist2(g, p) < sep2;
 		for (uint32_t c = first; c < n && !near; c++)
 			near = vec2_dist2(g, m->cands[c].q) < sep2;
+		for (uint32_t f = 0; f < n_failed && !near; f++)
+			near = vec2_dist2(g, failed[f]) < 0.25 * sep2;
 		if (near)
 			continue;
 		struct explore_cand *c = &m->cands[n];
@@ -668,9 +690,13 @@ static uint32_t add_far_goals(struct mapper *m, struct vec2 p, uint32_t first)
 		c->q = g;
 		c->far = true;
 		double len = 0.0;
+		tries++;
 		int nl = reach_plan_path(&m->plan, &m->global, &m->ras, &m->rprm, g, c->legs, &len);
-		if (nl <= 0)
+		if (nl <= 0) {
+			if (n_failed < 4u * EXPLORE_MAX_CANDS)
+				failed[n_failed++] = g;
 			continue; /* not a usable goal: try the next one */
+		}
 		c->verdict = REACH_OK;
 		c->reachable = true;
 		c->n_legs = (uint8_t)nl;

@@ -100,6 +100,9 @@ struct mapper_params {
 				     in place between the four scans) */
 	double global_max_dxy_m;  /* "global_max_dxy": the same for the localization (m), 0.5 */
 	double max_dtheta_rad;    /* "max_dtheta": the same for the heading (rad), 0.2 */
+	double max_residual_m;    /* "max_residual": reject an alignment whose final RMS residual
+				     is above this (m), 1 (off: a rejected alignment falls back to the
+				     odometry translation, which measured worse than 0.03) */
 	enum mapper_rot partial_rot; /* "partial_rot": never | fallback | always: align the
 					partial map's scans by heading only, fallback */
 	bool global_rot;             /* "global_rot": when the localization's ICP fails, align

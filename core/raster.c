@@ -227,9 +227,23 @@ bool raster_is_frontier(const struct raster *r, int32_t cx, int32_t cy)
 
 size_t raster_frontiers(const struct raster *r, int32_t *out_cx, int32_t *out_cy, size_t cap)
 {
+	return raster_frontiers_in(r, r->bb_x0, r->bb_y0, r->bb_x1, r->bb_y1, out_cx, out_cy, cap);
+}
+
+size_t raster_frontiers_in(const struct raster *r, int32_t cx0, int32_t cy0, int32_t cx1,
+			   int32_t cy1, int32_t *out_cx, int32_t *out_cy, size_t cap)
+{
 	size_t n = 0;
-	for (int32_t cy = r->bb_y0; cy <= r->bb_y1; cy++) {
-		for (int32_t cx = r->bb_x0; cx <= r->bb_x1; cx++) {
+	if (cx0 < r->bb_x0)
+		cx0 = r->bb_x0;
+	if (cy0 < r->bb_y0)
+		cy0 = r->bb_y0;
+	if (cx1 > r->bb_x1)
+		cx1 = r->bb_x1;
+	if (cy1 > r->bb_y1)
+		cy1 = r->bb_y1;
+	for (int32_t cy = cy0; cy <= cy1; cy++) {
+		for (int32_t cx = cx0; cx <= cx1; cx++) {
 			if (!raster_is_frontier(r, cx, cy))
 				continue;
 			if (n < cap) {

@@ -117,6 +117,10 @@ bool raster_is_frontier(const struct raster *r, int32_t cx, int32_t cy);
  */
 size_t raster_frontiers(const struct raster *r, int32_t *out_cx, int32_t *out_cy, size_t cap);
 
+/* The same within the cell box [cx0, cx1] x [cy0, cy1] (clipped to the known box). */
+size_t raster_frontiers_in(const struct raster *r, int32_t cx0, int32_t cy0, int32_t cx1,
+			   int32_t cy1, int32_t *out_cx, int32_t *out_cy, size_t cap);
+
 /* Known-free area (m^2): the coverage estimate. */
 double raster_free_area_m2(const struct raster *r);
 

@@ -87,33 +87,42 @@ static int unknown_cb(void *ctx, int32_t cx, int32_t cy)
 	return raster_get(r, cx, cy) == RASTER_UNKNOWN;
 }
 
-/* Does the corridor of half-width w around a-b contain an unknown cell? */
-static bool corridor_unknown(const struct raster *r, struct vec2 a, struct vec2 b, double w)
+/* Any unknown cell on the segment a-b (its last cell included)? */
+static bool line_unknown(const struct raster *r, struct vec2 a, struct vec2 b)
 {
-	/* the centre line first: catches everything when w is below half a cell */
 	size_t n = raster_walk(r, a, b, NULL, NULL);
+	/* the walk stops early on an unknown cell; the last cell visited may be it */
 	if (raster_walk(r, a, b, unknown_cb, (void *)(uintptr_t)r) < n)
 		return true;
-	{
-		/* the walk stops early on an unknown cell; the last cell visited may be it */
-		int32_t cx, cy;
-		raster_cell_of(r, b.x, b.y, &cx, &cy);
-		if (raster_get(r, cx, cy) == RASTER_UNKNOWN)
-			return true;
-	}
-	if (!(w > 0.0))
+	int32_t cx, cy;
+	raster_cell_of(r, b.x, b.y, &cx, &cy);
+	return raster_get(r, cx, cy) == RASTER_UNKNOWN;
+}
+
+/*
+ * Does the corridor of half-width w around a-b contain an unknown cell? The centre line
+ * and lines parallel to it every half cell out to +-w are walked cell by cell: every
+ * cell the band crosses lies on one of them, at a cost proportional to the length (a
+ * bounding-box scan of a long diagonal move would visit its whole square).
+ */
+static bool corridor_unknown(const struct raster *r, struct vec2 a, struct vec2 b, double w)
+{
+	if (line_unknown(r, a, b))
+		return true;
+	double len = vec2_dist(a, b);
+	if (!(w > 0.0) || !(len > 0.0))
 		return false;
-	int32_t x0, y0, x1, y1;
-	raster_cell_of(r, fmin(a.x, b.x) - w, fmin(a.y, b.y) - w, &x0, &y0);
-	raster_cell_of(r, fmax(a.x, b.x) + w, fmax(a.y, b.y) + w, &x1, &y1);
-	double w2 = w * w;
-	/* bounded by the raster: the box is clipped to its cells (outside is unknown) */
-	for (int32_t cy = y0; cy <= y1 && cy - y0 < (int32_t)RASTER_DIM; cy++) {
-		for (int32_t cx = x0; cx <= x1 && cx - x0 < (int32_t)RASTER_DIM; cx++) {
-			struct vec2 c = raster_cell_centre(r, cx, cy);
-			if (geom_seg_dist2(c, a, b) > w2)
-				continue;
-			if (raster_get(r, cx, cy) == RASTER_UNKNOWN)
+	double nx = -(b.y - a.y) / len, ny = (b.x - a.x) / len;
+	double ns = ceil(w / (0.5 * r->cell_m));
+	if (ns > 64.0)
+		ns = 64.0; /* bound: a corridor of 64 half cells each side */
+	unsigned n = (unsigned)ns;
+	for (unsigned k = 1; k <= n; k++) {
+		double o = w * (double)k / (double)n;
+		for (int sgn = -1; sgn <= 1; sgn += 2) {
+			struct vec2 a2 = {a.x + sgn * o * nx, a.y + sgn * o * ny};
+			struct vec2 b2 = {b.x + sgn * o * nx, b.y + sgn * o * ny};
+			if (line_unknown(r, a2, b2))
 				return true;
 		}
 	}
@@ -206,14 +215,82 @@ static struct vec2 plan_centre(const struct reach_plan *pl, int32_t cx, int32_t 
 	return c;
 }
 
-/* A coarse cell is traversable when its centre's raster cell is free and the robot disc
- * (radius + margin) centred there is clear of map points. */
-static bool plan_free(const struct pmap *map, const struct raster *ras,
-		      const struct reach_params *p, struct vec2 c)
+/*
+ * A coarse cell is traversable when its centre's raster cell is free and the robot disc
+ * (radius + margin) centred there is clear of map points. The distance transform answers
+ * for cells far from every occupied cell; its slack covers a map point anywhere in the
+ * occupied coarse cell (half its diagonal) and one raster cell of drift (fusion moves a
+ * point a little off the cell its beam marked).
+ */
+static bool plan_free(const struct reach_plan *pl, const struct pmap *map, const struct raster *ras,
+		      const struct reach_params *p, uint32_t idx, struct vec2 c)
 {
 	if (ras && raster_at(ras, c.x, c.y) != RASTER_FREE)
 		return false;
-	return !map || reach_disc_clear(map, c, p->robot_radius_m + p->margin_m);
+	double need = p->robot_radius_m + p->margin_m;
+	if (ras) {
+		double slack = 0.7072 * pl->cell_m + ras->cell_m;
+		if ((double)pl->clear_m[idx] - slack >= need)
+			return true;
+	}
+	return !map || reach_disc_clear(map, c, need);
+}
+
+/* Chamfer (1, sqrt 2) distance transform of the coarse cells holding an occupied raster
+ * cell, in metres; INFINITY where none is in the window. Two passes, O(cells). */
+static void plan_clearance(struct reach_plan *pl, const struct raster *ras)
+{
+	const uint32_t D = REACH_PLAN_DIM;
+	for (uint32_t i = 0; i < REACH_PLAN_CELLS; i++)
+		pl->clear_m[i] = INFINITY;
+	if (!ras)
+		return;
+	/* occupied raster cells mark their coarse cell: walk the raster's known box only */
+	for (int32_t ry = ras->bb_y0; ry <= ras->bb_y1; ry++) {
+		for (int32_t rx = ras->bb_x0; rx <= ras->bb_x1; rx++) {
+			if (raster_get(ras, rx, ry) != RASTER_OCCUPIED)
+				continue;
+			struct vec2 w = raster_cell_centre(ras, rx, ry);
+			double gx = floor((w.x - pl->origin.x) / pl->cell_m);
+			double gy = floor((w.y - pl->origin.y) / pl->cell_m);
+			if (gx < 0 || gy < 0 || gx >= (double)D || gy >= (double)D)
+				continue;
+			pl->clear_m[(uint32_t)gy * D + (uint32_t)gx] = 0.0f;
+		}
+	}
+	const float a = (float)pl->cell_m, b = (float)(pl->cell_m * 1.41421356);
+	for (uint32_t y = 0; y < D; y++) {
+		for (uint32_t x = 0; x < D; x++) {
+			float *c = &pl->clear_m[y * D + x];
+			if (x > 0 && pl->clear_m[y * D + x - 1] + a < *c)
+				*c = pl->clear_m[y * D + x - 1] + a;
+			if (y > 0) {
+				const float *up = &pl->clear_m[(y - 1) * D + x];
+				if (up[0] + a < *c)
+					*c = up[0] + a;
+				if (x > 0 && up[-1] + b < *c)
+					*c = up[-1] + b;
+				if (x + 1 < D && up[1] + b < *c)
+					*c = up[1] + b;
+			}
+		}
+	}
+	for (uint32_t y = D; y-- > 0;) {
+		for (uint32_t x = D; x-- > 0;) {
+			float *c = &pl->clear_m[y * D + x];
+			if (x + 1 < D && pl->clear_m[y * D + x + 1] + a < *c)
+				*c = pl->clear_m[y * D + x + 1] + a;
+			if (y + 1 < D) {
+				const float *dn = &pl->clear_m[(y + 1) * D + x];
+				if (dn[0] + a < *c)
+					*c = dn[0] + a;
+				if (x + 1 < D && dn[1] + b < *c)
+					*c = dn[1] + b;
+				if (x > 0 && dn[-1] + b < *c)
+					*c = dn[-1] + b;
+			}
+		}
+	}
 }
 
 int reach_plan_from(struct reach_plan *pl, const struct pmap *map, const struct raster *ras,
@@ -237,6 +314,7 @@ int reach_plan_from(struct reach_plan *pl, const struct pmap *map, const struct 
 	}
 	pl->heap_n = 0;
 	pl->expanded = 0;
+	plan_clearance(pl, ras);
 	uint32_t s = (uint32_t)pl->start_cy * REACH_PLAN_DIM + (uint32_t)pl->start_cx;
 	pl->dist_m[s] = 0.0f;
 	pl->state[s] = PL_OPEN;
@@ -261,7 +339,7 @@ int reach_plan_from(struct reach_plan *pl, const struct pmap *map, const struct 
 				continue;
 			uint32_t v = (uint32_t)vy * REACH_PLAN_DIM + (uint32_t)vx;
 			if (pl->state[v] == PL_UNSEEN) {
-				bool ok = plan_free(map, ras, p, plan_centre(pl, vx, vy));
+				bool ok = plan_free(pl, map, ras, p, v, plan_centre(pl, vx, vy));
 				pl->state[v] = ok ? PL_OPEN : PL_BLOCKED;
 				if (!ok)
 					continue;
@@ -322,7 +400,19 @@ double reach_plan_dist(const struct reach_plan *pl, struct vec2 p)
 	return reach_plan_cell_dist(pl, cx, cy);
 }
 
-int reach_plan_path(const struct reach_plan *pl, const struct pmap *map, const struct raster *ras,
+/* Point j of the chain: the goal itself at 0, the start at n-1, cell centres between. */
+static struct vec2 chain_pt(const struct reach_plan *pl, uint32_t j, uint32_t n, struct vec2 goal,
+			    struct vec2 start)
+{
+	if (j == 0)
+		return goal;
+	if (j + 1u >= n)
+		return start;
+	int32_t c = (int32_t)pl->chain[j];
+	return plan_centre(pl, c % (int32_t)REACH_PLAN_DIM, c / (int32_t)REACH_PLAN_DIM);
+}
+
+int reach_plan_path(struct reach_plan *pl, const struct pmap *map, const struct raster *ras,
 		    const struct reach_params *p, struct vec2 goal, struct vec2 *legs,
 		    double *len_m)
 {
@@ -331,57 +421,65 @@ int reach_plan_path(const struct reach_plan *pl, const struct pmap *map, const s
 	if (gx < 0 || gy < 0 || gx >= (double)REACH_PLAN_DIM || gy >= (double)REACH_PLAN_DIM)
 		return -(int)REACH_NO_PATH;
 	uint32_t g = (uint32_t)gy * REACH_PLAN_DIM + (uint32_t)gx;
-	if (pl->state[g] != PL_CLOSED && !isfinite(pl->dist_m[g]))
+	if (!isfinite(pl->dist_m[g]))
 		return -(int)REACH_NO_PATH;
+	/* The search began at the start's cell centre; the robot stands there (the origin is
+	 * placed so), so the path's first leg starts exactly at the robot. */
 	struct vec2 start = plan_centre(pl, pl->start_cx, pl->start_cy);
-	/* The search began at the start's cell centre; the robot stands there (the origin
-	 * is placed so), so the path's first leg starts exactly at the robot. */
+	uint32_t s0 = (uint32_t)pl->start_cy * REACH_PLAN_DIM + (uint32_t)pl->start_cx;
+	/* the cell chain goal -> start (parents), bounded by the cell count */
+	uint32_t n = 0;
+	for (int32_t c = (int32_t)g; c >= 0 && n < REACH_PLAN_CELLS; c = pl->parent[c]) {
+		pl->chain[n++] = (uint32_t)c;
+		if ((uint32_t)c == s0)
+			break;
+	}
+	if (n == 0 || pl->chain[n - 1u] != s0)
+		return -(int)REACH_NO_PATH;
+	if (n == 1u)
+		n = 2u; /* goal and start share a cell: one leg */
+	/*
+	 * String pulling from the goal end: from the anchor, find the farthest chain point
+	 * towards the start still in straight reach (galloping then bisection: O(log n)
+	 * exact segment checks per leg, not one per cell); it becomes the next waypoint.
+	 */
 	struct vec2 rev[REACH_MAX_LEGS];
 	unsigned nrev = 0;
-	struct vec2 anchor = goal;
-	int32_t cell = pl->parent[g];
+	uint32_t a = 0;
 	rev[nrev++] = goal;
-	/* Walk the cell chain from the goal towards the start, keeping the farthest cell
-	 * still in straight reach of the anchor; when the chain bends out of reach, that
-	 * cell becomes a waypoint. Bounded: each cell is visited once. */
-	struct vec2 last_ok = anchor;
-	bool have_ok = false;
-	for (uint32_t guard = 0; guard < REACH_PLAN_CELLS; guard++) {
-		if (reach_segment(map, ras, p, start, anchor) == REACH_OK) {
-			double len = vec2_dist(start, rev[nrev - 1]);
-			for (unsigned i = nrev - 1; i > 0; i--)
-				len += vec2_dist(rev[i], rev[i - 1]);
+	for (unsigned leg = 0; leg <= REACH_MAX_LEGS; leg++) {
+		struct vec2 pa = chain_pt(pl, a, n, goal, start);
+		if (reach_segment(map, ras, p, start, pa) == REACH_OK) {
+			double len = vec2_dist(start, rev[nrev - 1u]);
+			for (unsigned i = nrev - 1u; i > 0; i--)
+				len += vec2_dist(rev[i], rev[i - 1u]);
 			for (unsigned i = 0; i < nrev; i++)
-				legs[i] = rev[nrev - 1 - i];
+				legs[i] = rev[nrev - 1u - i];
 			*len_m = len;
 			return (int)nrev;
 		}
-		if (cell < 0)
-			return -(int)REACH_NO_PATH;
-		int32_t cx = cell % (int32_t)REACH_PLAN_DIM, cy = cell / (int32_t)REACH_PLAN_DIM;
-		struct vec2 c = plan_centre(pl, cx, cy);
-		if (cell ==
-		    (int32_t)((uint32_t)pl->start_cy * REACH_PLAN_DIM + (uint32_t)pl->start_cx)) {
-			/* the start is not in reach of the anchor: fall back to the last cell that
-			 * was, or give up */
-			if (!have_ok || nrev >= REACH_MAX_LEGS)
-				return -(int)REACH_NO_PATH;
-			rev[nrev++] = last_ok;
-			anchor = last_ok;
-			have_ok = false;
-			continue;
+		uint32_t ok = a, bad = n - 1u, step = 1;
+		while (a + step < n - 1u) {
+			struct vec2 pj = chain_pt(pl, a + step, n, goal, start);
+			if (reach_segment(map, ras, p, pj, pa) != REACH_OK) {
+				bad = a + step;
+				break;
+			}
+			ok = a + step;
+			step *= 2u;
 		}
-		if (reach_segment(map, ras, p, c, anchor) == REACH_OK) {
-			last_ok = c;
-			have_ok = true;
-			cell = pl->parent[cell];
-			continue;
+		while (bad > ok + 1u) {
+			uint32_t mid = ok + (bad - ok) / 2u;
+			struct vec2 pj = chain_pt(pl, mid, n, goal, start);
+			if (reach_segment(map, ras, p, pj, pa) == REACH_OK)
+				ok = mid;
+			else
+				bad = mid;
 		}
-		if (!have_ok || nrev >= REACH_MAX_LEGS)
+		if (ok == a || nrev >= REACH_MAX_LEGS)
 			return -(int)REACH_NO_PATH;
-		rev[nrev++] = last_ok;
-		anchor = last_ok;
-		have_ok = false;
+		a = ok;
+		rev[nrev++] = chain_pt(pl, a, n, goal, start);
 	}
 	return -(int)REACH_NO_PATH;
 }

@@ -81,6 +81,12 @@ enum reach_verdict reach_segment(const struct pmap *map, const struct raster *ra
  * disc (radius + margin) clear of map points at the cell centre. dist_m holds the
  * 8-connected path length from the start; the heap is a binary heap of cell indices
  * with a position table (decrease-key), so it never holds more than one entry a cell.
+ * Clearance is decided lazily per cell: a chamfer distance transform of the raster's
+ * occupied cells says "surely clear" for most of the free space, and only cells near
+ * walls take the exact radius query on the point map. This relies on every map point
+ * lying in (or next to) an occupied raster cell, which the mapper's raster guarantees
+ * (each point comes from a beam whose end cell it marked); each leg of a returned path
+ * is checked exactly (reach_segment) in any case.
  */
 struct reach_plan {
 	double cell_m;      /* coarse cell side (m) */
@@ -91,6 +97,9 @@ struct reach_plan {
 	uint8_t state[REACH_PLAN_CELLS];  /* 0 unseen, 1 blocked, 2 open, 3 closed */
 	uint32_t heap[REACH_PLAN_CELLS];
 	int32_t heap_pos[REACH_PLAN_CELLS];
+	uint32_t chain[REACH_PLAN_CELLS]; /* reach_plan_path: the cell chain goal -> start */
+	float clear_m[REACH_PLAN_CELLS];  /* chamfer distance to the nearest coarse cell with an
+					     occupied raster cell (m): a cheap "surely clear" */
 	uint32_t heap_n;
 	uint32_t expanded; /* cells settled by the last search */
 };
@@ -115,10 +124,11 @@ double reach_plan_cell_dist(const struct reach_plan *pl, int32_t cx, int32_t cy)
 /*
  * A path from the last search's start to goal: at most REACH_MAX_LEGS waypoints
  * (excluding the start, ending with goal itself) written to legs, each leg checked by
- * reach_segment(). Returns the number of waypoints (>= 1) and the path length in
+ * reach_segment() (string pulling with O(log n) checks a leg; uses pl->chain).
+ * Returns the number of waypoints (>= 1) and the path length in
  * *len_m, or a negative reach_verdict (-REACH_NO_PATH, ...) when there is none.
  */
-int reach_plan_path(const struct reach_plan *pl, const struct pmap *map, const struct raster *ras,
+int reach_plan_path(struct reach_plan *pl, const struct pmap *map, const struct raster *ras,
 		    const struct reach_params *p, struct vec2 goal, struct vec2 *legs,
 		    double *len_m);
 

@@ -3,6 +3,14 @@
  * global ICP, fusion + raster, scoring) at global map sizes 1k .. 64k points, on a
  * synthetic building of square rooms with doors (ray-cast scans, 1 cm noise).
  *
+ * Then whole missions on every bundled world (sim/mission.h) per strategy: steps,
+ * distance, coverage, distance to 90 % coverage, map error, final pose error. Run from
+ * the repository root (make bench does); "--quick" prints the timing tables only.
+ *
+ * Then whole missions on every bundled world (sim/mission.h) per strategy: steps,
+ * distance, coverage, distance to 90 % coverage, map error, final pose error. Run from
+ * the repository root (make bench does); "--quick" prints the timing tables only.
+ *
  * Two densities: "real" keeps the point spacing a fused map has (about d_fuse, 8 cm)
  * so a bigger map is a bigger building; "dense" keeps the building (40 m x 40 m) and
  * packs more points on the same walls, the worst case for A(q) (every candidate sees
@@ -19,6 +27,8 @@
 #include "core/nbv_err.h"
 #include "core/rng.h"
 #include "core/scan.h"
+#include "sim/mission.h"
+#include "sim/sim.h"
 
 #define MAX_SEGS 4096
 
@@ -188,24 +198,110 @@ static void bench_size(const char *label, unsigned target, bool dense, bool icp,
 	       2 * half, med[0], med[1], med[2], med[3], total, res.n_cands, res.n_reachable);
 }
 
-int main(void)
+static const char *const worlds[] = {
+	"sim/worlds/office.world",
+	"sim/worlds/maze.world",
+	"sim/worlds/cluttered_hall.world",
+	"sim/worlds/open_hall.world",
+	"sim/worlds/stage_cave.yaml",
+	"sim/worlds/stage_autolab.yaml",
+	"sim/worlds/stage_hospital_section.yaml",
+	"sim/worlds/explorebench_loop.yaml",
+	"sim/worlds/explorebench_corridor.yaml",
+	"sim/worlds/explorebench_room_with_corner.yaml",
+};
+
+/* One mission; settings as tests/support/mission_check.c (robot 0.30 m). */
+static void explore_row(const char *world, enum explore_strategy strat,
+			enum mapper_motion_model motion, enum explore_nmodel nm)
+{
+	struct sim_world *w = NULL;
+	struct sim_diag d;
+	if (sim_world_load(world, &w, &d) != NBV_OK) {
+		printf("%-30s (cannot load: run from the repository root)\n", world);
+		return;
+	}
+	struct sim_config sc;
+	sim_config_default(&sc);
+	struct sim *s = NULL;
+	if (sim_create(w, &sc, &s) != NBV_OK) {
+		sim_world_free(w);
+		return;
+	}
+	struct mapper_params p;
+	mapper_params_default(&p);
+	p.robot_radius_m = 0.30;
+	p.n_model = nm;
+	p.strategy = strat;
+	p.motion = motion;
+	p.step_limit = 60;
+	struct sim_mission_params mprm;
+	sim_mission_params_default(&mprm);
+	struct sim_mission_result r;
+	double t0 = now_s();
+	int rc = sim_mission_run(s, &mp, &p, &mprm, &r, NULL, NULL);
+	double wall = now_s() - t0;
+	const char *base = strrchr(world, '/');
+	printf("%-30s %-8s %-8s %-6s %-12s %5u %8.1f %6.3f %8.1f %8.4f %7.3f %7.3f %4u %6.2f%s\n",
+	       base ? base + 1 : world, explore_strategy_name(strat), mapper_motion_name(motion),
+	       explore_nmodel_name(nm), explore_end_name(r.end), r.steps, r.distance_m, r.coverage,
+	       r.dist_to_mark_m, r.map_err.rms_m, r.completeness, r.pose_err_m, r.blocked_moves,
+	       wall, rc == NBV_OK ? "" : " (error)");
+	sim_destroy(s);
+	sim_world_free(w);
+}
+
+static void explore_header(void)
+{
+	printf("%-30s %-8s %-8s %-6s %-12s %5s %8s %6s %8s %8s %7s %7s %4s %6s\n", "world",
+	       "strategy", "motion", "N", "end", "steps", "dist_m", "cover", "d90_m", "rms_m",
+	       "compl", "pose_m", "blk", "wall_s");
+}
+
+static void timing_header(void)
+{
+	printf("%-8s %7s %7s %6s %9s %9s %9s %9s %9s %5s %4s\n", "", "target", "points", "side_m",
+	       "partial", "localize", "fuse", "score", "total", "cands", "reach");
+}
+
+int main(int argc, char **argv)
 {
 	rng_seed(&rng, 1);
 	static const unsigned sizes[] = {1000, 4000, 16000, 64000};
-	printf("mapper step time by phase (median of %d, ms); 181-beam scans, ICP %s\n", REPS,
-	       "off (odometry)");
-	printf("%-6s %7s %7s %6s %9s %9s %9s %9s %9s %5s %4s\n", "dens", "target", "points",
-	       "side_m", "partial", "localize", "fuse", "score", "total", "cands", "reach");
+	bool quick = argc > 1 && strcmp(argv[1], "--quick") == 0;
+	printf("mapper step time by phase (median of %d, ms), 181-beam scans, ICP on (trimmed), "
+	       "straight motion, strategy j\n",
+	       REPS);
+	timing_header();
 	for (int d = 0; d < 2; d++)
 		for (size_t i = 0; i < sizeof(sizes) / sizeof(sizes[0]); i++)
-			bench_size(d ? "dense" : "real", sizes[i], d == 1, false,
+			bench_size(d ? "dense" : "real", sizes[i], d == 1, true,
 				   MAPPER_MOTION_STRAIGHT, EXPLORE_STRAT_J);
-	printf("\nscoring by strategy / motion model at 64k points (real density)\n");
-	printf("%-6s %7s %7s %6s %9s %9s %9s %9s %9s %5s %4s\n", "", "target", "points", "side_m",
-	       "partial", "localize", "fuse", "score", "total", "cands", "reach");
-	for (int s = 0; s < EXPLORE_STRATEGIES; s++)
-		bench_size(explore_strategy_name((enum explore_strategy)s), 64000, false, false,
-			   MAPPER_MOTION_STRAIGHT, (enum explore_strategy)s);
-	bench_size("plan", 64000, false, false, MAPPER_MOTION_PLANNED, EXPLORE_STRAT_J);
+	printf("\nby strategy / motion model at 64k points (real density)\n");
+	timing_header();
+	for (int st = 0; st < EXPLORE_STRATEGIES; st++)
+		bench_size(explore_strategy_name((enum explore_strategy)st), 64000, false, true,
+			   MAPPER_MOTION_STRAIGHT, (enum explore_strategy)st);
+	bench_size("planned", 64000, false, true, MAPPER_MOTION_PLANNED, EXPLORE_STRAT_J);
+	bench_size("no-icp", 64000, false, false, MAPPER_MOTION_STRAIGHT, EXPLORE_STRAT_J);
+	if (quick)
+		return 0;
+
+	printf("\nexploration per world and strategy (seed 1, robot 0.30 m, straight motion, "
+	       "raster "
+	       "N, step limit 60; cover = ground-truth coverage of the reachable free area, d90 = "
+	       "distance at 90 %% coverage (-1: never), rms = map error, compl = completeness at "
+	       "5 cm, pose = final position error, blk = moves stopped by an obstacle)\n");
+	explore_header();
+	for (size_t i = 0; i < sizeof(worlds) / sizeof(worlds[0]); i++)
+		for (int st = 0; st < EXPLORE_STRATEGIES; st++)
+			explore_row(worlds[i], (enum explore_strategy)st, MAPPER_MOTION_STRAIGHT,
+				    EXPLORE_N_RASTER);
+	printf("\nj: the paper's models (straight motion, count N) against the options\n");
+	explore_header();
+	for (size_t i = 0; i < sizeof(worlds) / sizeof(worlds[0]); i++) {
+		explore_row(worlds[i], EXPLORE_STRAT_J, MAPPER_MOTION_STRAIGHT, EXPLORE_N_COUNT);
+		explore_row(worlds[i], EXPLORE_STRAT_J, MAPPER_MOTION_PLANNED, EXPLORE_N_RASTER);
+	}
 	return 0;
 }

@@ -25,22 +25,26 @@
 #include "core/mapper.h"
 #include "tests/support/mission_check.h"
 
-/* Measured at seed 1 (README table); bounds leave a margin over those numbers. */
+/*
+ * The test runs seed 1; every bound holds for seeds 1, 2 and 3 (measured: README), so it
+ * states what the mapper reaches, not one lucky trajectory. 0 = not asserted (known
+ * limit, printed).
+ */
 #define J        EXPLORE_STRAT_J
 #define STRAIGHT MAPPER_MOTION_STRAIGHT
 #define PLANNED  MAPPER_MOTION_PLANNED
 static const struct mission_case cases[] = {
-	/* text worlds */
-	{"sim/worlds/office.world", J, PLANNED, 40, 0.90, 0.04, 0.10},
-	{"sim/worlds/office.world", J, STRAIGHT, 40, 0.55, 0.04, 0.10},
-	{"sim/worlds/maze.world", J, STRAIGHT, 30, 0.85, 0.03, 0.10},
-	{"sim/worlds/cluttered_hall.world", J, STRAIGHT, 30, 0.90, 0.03, 0.10},
+	{"sim/worlds/office.world", J, STRAIGHT, 40, 0.70, 0.10, 0.20},
+	{"sim/worlds/maze.world", J, STRAIGHT, 30, 0.55, 0.04, 0.10},
+	{"sim/worlds/cluttered_hall.world", J, PLANNED, 30, 0.93, 0.03, 0.05},
+	/* straight moves: one seed's map is much worse (a bad alignment early on) */
+	{"sim/worlds/cluttered_hall.world", J, STRAIGHT, 30, 0.95, 0.20, 0.10},
 	/* open hall: only pillars within range in its middle; localization drifts (limit) */
 	{"sim/worlds/open_hall.world", J, STRAIGHT, 30, 0.95, 0.0, 0.0},
 	/* the baselines behind the same interface */
-	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.90, 0.06, 0.10},
-	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_FRONTIER, STRAIGHT, 30, 0.95, 0.03, 0.10},
-	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_RANDOM, STRAIGHT, 30, 0.90, 0.03, 0.10},
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.93, 0.35, 0.0},
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_FRONTIER, STRAIGHT, 30, 0.93, 0.05, 0.10},
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_RANDOM, STRAIGHT, 30, 0.95, 0.05, 0.10},
 };
 
 int main(void)

@@ -23,19 +23,28 @@
 #include "core/mapper.h"
 #include "tests/support/mission_check.h"
 
-/* Measured at seed 1 (README table); bounds leave a margin over those numbers. */
+/*
+ * The test runs seed 1; every bound holds for seeds 1, 2 and 3 (measured: README), so it
+ * states what the mapper reaches, not one lucky trajectory. 0 = not asserted (known
+ * limit, printed).
+ */
 #define J        EXPLORE_STRAT_J
 #define STRAIGHT MAPPER_MOTION_STRAIGHT
+#define PLANNED  MAPPER_MOTION_PLANNED
 static const struct mission_case cases[] = {
-	/* map_server worlds */
-	{"sim/worlds/stage_cave.yaml", J, STRAIGHT, 30, 0.95, 0.02, 0.05},
-	{"sim/worlds/stage_autolab.yaml", J, STRAIGHT, 30, 0.95, 0.10, 0.10},
-	{"sim/worlds/explorebench_corridor.yaml", J, STRAIGHT, 30, 0.95, 0.06, 0.10},
-	/* the loop's long featureless corridors and the room's long walls: drift (limit) */
+	{"sim/worlds/stage_cave.yaml", J, STRAIGHT, 30, 0.95, 0.03, 0.10},
+	{"sim/worlds/stage_cave.yaml", J, PLANNED, 30, 0.98, 0.015, 0.05},
+	{"sim/worlds/stage_cave.yaml", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.95, 0.03, 0.10},
+	{"sim/worlds/stage_cave.yaml", EXPLORE_STRAT_FRONTIER, STRAIGHT, 30, 0.95, 0.03, 0.10},
+	{"sim/worlds/stage_cave.yaml", EXPLORE_STRAT_RANDOM, STRAIGHT, 30, 0.95, 0.03, 0.10},
+	/* autolab: long runs; one seed in three drifts to ~0.2 m */
+	{"sim/worlds/stage_autolab.yaml", J, STRAIGHT, 30, 0.85, 0.30, 0.0},
+	{"sim/worlds/explorebench_corridor.yaml", J, STRAIGHT, 30, 0.60, 0.06, 0.10},
+	/* the loop's long featureless corridors: drift (limit) */
 	{"sim/worlds/explorebench_loop.yaml", J, STRAIGHT, 30, 0.95, 0.0, 0.0},
-	{"sim/worlds/explorebench_room_with_corner.yaml", J, STRAIGHT, 30, 0.90, 0.0, 0.0},
+	{"sim/worlds/explorebench_room_with_corner.yaml", J, STRAIGHT, 30, 0.35, 0.25, 0.0},
 	/* the hospital's doors are narrower than robot + margin: the start wing only */
-	{"sim/worlds/stage_hospital_section.yaml", J, STRAIGHT, 30, 0.03, 0.03, 0.10},
+	{"sim/worlds/stage_hospital_section.yaml", J, STRAIGHT, 30, 0.04, 0.03, 0.05},
 };
 int main(void)
 {

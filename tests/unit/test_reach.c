@@ -28,11 +28,17 @@ static void setup_free(void)
 			raster_set(&ras, x, y, RASTER_FREE);
 }
 
-/* Map points every 5 cm along x = wx for y in [y0, y1]. */
+/* Map points every 5 cm along x = wx for y in [y0, y1], their raster cells occupied (as
+ * the mapper's beams leave them: the planner's distance transform relies on it). */
 static void wall_x(double wx, double y0, double y1)
 {
-	for (double y = y0; y <= y1 + 1e-9; y += 0.05)
+	for (double y = y0; y <= y1 + 1e-9; y += 0.05) {
 		assert_true(pmap_add(&map, wx, y, 0.01) >= 0);
+		int32_t cx, cy;
+		if (raster_cell_of(&ras, wx, y, &cx, &cy) &&
+		    raster_get(&ras, cx, cy) == RASTER_FREE)
+			raster_set(&ras, cx, cy, RASTER_OCCUPIED);
+	}
 }
 
 static struct reach_params params(void)
