@@ -6,6 +6,8 @@
 #include <string.h>
 
 #include "firmware/cmd.h"
+#include "firmware/cmd_base.h"
+#include "firmware/cmd_lms.h"
 
 #ifndef NBV_VERSION
 #define NBV_VERSION "0.1"
@@ -19,7 +21,9 @@ static const struct nbv_cmd {
 	const char *summary;
 } cmds[] = {
 	{"explore", cmd_explore, "run the mapping mission (simulator or robot)"},
+	{"base", cmd_base, "CAN base: status, guarded test drive, replay a candump log"},
 	{"match", cmd_match, "scan-match a recorded CARMEN log against its reference poses"},
+	{"lms", cmd_lms, "SICK LMS 2xx: decode a hex capture; probe, info, stream a device"},
 	{"help", cmd_help, "list the subcommands, or `help CMD` for one"},
 };
 #define N_CMDS (sizeof cmds / sizeof cmds[0])
