@@ -1,4 +1,4 @@
-/* nbvmap lms: decode captures; probe, describe and stream a real or emulated LMS. */
+/* nbvmap lms: decode captures; probe, describe and stream a real or emulated LMS; emulate one. */
 #include "firmware/cmd_lms.h"
 
 #include <errno.h>
@@ -12,6 +12,9 @@
 #include "drivers/lms_capture.h"
 #include "drivers/serlink.h"
 #include "firmware/cmd.h"
+#include "sim/lms_emu.h"
+#include "sim/sim.h"
+#include "sim/world.h"
 
 #define HEX_LINE_MAX 4096u /* longest capture line accepted */
 
@@ -36,7 +39,15 @@ static void lms_usage(FILE *fp)
 		"  --poll          stream: poll each scan (30 01) instead of streaming (20 24)\n"
 		"  --count N       stream: stop after N scans (default 10, 0 = until Ctrl-C)\n"
 		"  --power-wait MS wait this long for the power-on telegram first (default 0)\n"
-		"  --keep          leave the device at the session rate (default: back to 9600)\n");
+		"  --keep          leave the device at the session rate (default: back to 9600)\n"
+		"\n"
+		"       nbvmap lms emulate [--world FILE] [--dev-baud N] [--speedup X]\n"
+		"                          [--corrupt P] [--seconds S]\n"
+		"  emulate  serve an emulated LMS 200 on a new pseudo-terminal (its path is\n"
+		"           printed) until Ctrl-C: scans from the simulator at the world's start\n"
+		"           (default: a round room of radius 3 m); --dev-baud is the rate the\n"
+		"           device starts at (default 9600), --corrupt a per-byte corruption\n"
+		"           probability for fault tests\n");
 }
 
 /* ---- decode ----------------------------------------------------------------------------- */
@@ -353,6 +364,137 @@ static int do_device(int argc, char **argv, const char *what)
 	return exit_code;
 }
 
+/* ---- emulate ----------------------------------------------------------------------------- */
+
+static uint32_t round_k;
+static int round_read(void *ctx, struct scan *out, uint32_t timeout_ms)
+{
+	(void)ctx;
+	(void)timeout_ms;
+	scan_init_lms(out, 180, 0.5, 80.0);
+	round_k++;
+	for (unsigned i = 0; i < out->n_beams; i++) {
+		out->range_m[i] = 3.0 + 0.002 * (double)((round_k + i) % 5u); /* a little noise */
+		out->status[i] = SCAN_BEAM_OK;
+	}
+	return NBV_OK;
+}
+static const struct scanner_ops round_ops = {.read = round_read};
+
+static struct lms_emu emu; /* ~230 kB: static */
+
+static int do_emulate(int argc, char **argv)
+{
+	const char *world = NULL;
+	double speedup = 1.0, corrupt = 0.0, seconds = 0.0;
+	unsigned dev_baud = 9600;
+	for (int i = 2; i < argc; i++) {
+		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+		char *end = NULL;
+		if (!v) {
+			fprintf(stderr, "nbvmap lms emulate: %s needs a value (or is unknown)\n",
+				a);
+			return NBV_EXIT_USAGE;
+		}
+		i++;
+		if (strcmp(a, "--world") == 0) {
+			world = v;
+		} else if (strcmp(a, "--dev-baud") == 0) {
+			dev_baud = (unsigned)strtoul(v, &end, 10);
+			if (*end || lms_baud_mode(dev_baud) < 0) {
+				fprintf(stderr,
+					"nbvmap lms emulate: --dev-baud is 9600, 19200, 38400 "
+					"or 500000\n");
+				return NBV_EXIT_USAGE;
+			}
+		} else if (strcmp(a, "--speedup") == 0) {
+			speedup = strtod(v, &end);
+			if (*end || !(speedup >= 0.1 && speedup <= 100.0)) {
+				fprintf(stderr, "nbvmap lms emulate: --speedup is 0.1 .. 100\n");
+				return NBV_EXIT_USAGE;
+			}
+		} else if (strcmp(a, "--corrupt") == 0) {
+			corrupt = strtod(v, &end);
+			if (*end || !(corrupt >= 0.0 && corrupt <= 1.0)) {
+				fprintf(stderr, "nbvmap lms emulate: --corrupt is 0 .. 1\n");
+				return NBV_EXIT_USAGE;
+			}
+		} else if (strcmp(a, "--seconds") == 0) {
+			seconds = strtod(v, &end);
+			if (*end || !(seconds >= 0.0)) {
+				fprintf(stderr, "nbvmap lms emulate: --seconds is >= 0\n");
+				return NBV_EXIT_USAGE;
+			}
+		} else {
+			fprintf(stderr, "nbvmap lms emulate: unknown option '%s'\n", a);
+			return NBV_EXIT_USAGE;
+		}
+	}
+	struct sim_world *w = NULL;
+	struct sim *sim = NULL;
+	int exit_code = NBV_EXIT_OK;
+	struct serlink_pty pty = {-1, -1, ""};
+	struct lms_emu_params ep;
+	lms_emu_params_default(&ep);
+	ep.initial_baud = dev_baud;
+	ep.speedup = speedup;
+	ep.faults.tx_corrupt = corrupt;
+	ep.faults.rx_corrupt = corrupt;
+	ep.source.ops = &round_ops;
+	if (world) {
+		struct sim_diag diag;
+		char msg[300];
+		if (sim_world_load(world, &w, &diag) != NBV_OK) {
+			fprintf(stderr, "nbvmap lms emulate: %s\n",
+				sim_diag_format(&diag, msg, sizeof(msg)));
+			return NBV_EXIT_USAGE;
+		}
+		struct sim_config sc;
+		sim_config_default(&sc);
+		sc.lms.res_deg = 0.5; /* resampled by the emulator to the host's variant */
+		if (sim_create(w, &sc, &sim) != NBV_OK) {
+			fprintf(stderr, "nbvmap lms emulate: cannot start the simulator on %s\n",
+				world);
+			sim_world_free(w);
+			return NBV_EXIT_USAGE;
+		}
+		ep.source = sim_scanner(sim);
+		if (scanner_start(&ep.source) != NBV_OK) {
+			fprintf(stderr, "nbvmap lms emulate: simulator scanner: %s\n",
+				scanner_last_error(&ep.source));
+			exit_code = NBV_EXIT_ERROR;
+			goto out;
+		}
+	}
+	if (serlink_pty_open(&pty) != NBV_OK || lms_emu_start(&emu, pty.master_fd, &ep) != NBV_OK) {
+		fprintf(stderr, "nbvmap lms emulate: cannot create the pseudo-terminal\n");
+		exit_code = NBV_EXIT_ERROR;
+		goto out;
+	}
+	printf("emulated LMS200 on %s (device at %u Bd, speedup %g); Ctrl-C to stop\n", pty.path,
+	       dev_baud, speedup);
+	fflush(stdout);
+	signal(SIGINT, on_signal);
+	signal(SIGTERM, on_signal);
+	struct timespec tick = {0, 100000000L};
+	for (unsigned long t = 0; !stop_flag && (seconds == 0.0 || (double)t < seconds * 10.0); t++)
+		nanosleep(&tick, NULL);
+	lms_emu_stop(&emu);
+	struct lms_emu_stats st;
+	lms_emu_get_stats(&emu, &st);
+	printf("# %u requests, %u scans sent, %u rotations skipped, %u config writes, %u baud "
+	       "switches, %u NAK sent\n",
+	       st.requests, st.scans_sent, st.scans_skipped, st.config_writes, st.baud_switches,
+	       st.naks_sent);
+out:
+	serlink_pty_close(&pty);
+	if (sim)
+		sim_destroy(sim);
+	if (w)
+		sim_world_free(w);
+	return exit_code;
+}
+
 int cmd_lms(int argc, char **argv)
 {
 	if (argc < 2 || strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0) {
@@ -362,6 +504,8 @@ int cmd_lms(int argc, char **argv)
 	const char *sub = argv[1];
 	if (strcmp(sub, "decode") == 0)
 		return do_decode(argc, argv);
+	if (strcmp(sub, "emulate") == 0)
+		return do_emulate(argc, argv);
 	if (strcmp(sub, "probe") == 0 || strcmp(sub, "info") == 0 || strcmp(sub, "stream") == 0)
 		return do_device(argc, argv, sub);
 	fprintf(stderr, "nbvmap lms: unknown subcommand '%s'\n", sub);

@@ -4,6 +4,7 @@
  *   nbvmap lms probe  --dev PATH                  find the device's rate, read its type
  *   nbvmap lms info   --dev PATH [--baud N] ...   bring up, print the configuration
  *   nbvmap lms stream --dev PATH [--baud N] ...   bring up, print one line per scan
+ *   nbvmap lms emulate [--world FILE] ...         serve an emulated LMS on a new pty
  */
 #ifndef NBV_CMD_LMS_H
 #define NBV_CMD_LMS_H

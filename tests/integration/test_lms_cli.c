@@ -112,6 +112,13 @@ static void test_device_errors(void **state)
 	assert_int_equal(run(2, nodevarg), NBV_EXIT_USAGE);
 	const char *badres[] = {"lms", "info", "--dev", pty.path, "--res", "0.25", NULL};
 	assert_int_equal(run(6, badres), NBV_EXIT_USAGE); /* 0.25 needs --fov 100 */
+	/* emulate: runs for the time given, refuses a missing world */
+	const char *emu_ok[] = {"lms", "emulate", "--seconds", "0.2", "--dev-baud", "38400", NULL};
+	assert_int_equal(run(6, emu_ok), NBV_EXIT_OK);
+	const char *emu_bad[] = {"lms", "emulate", "--world", "/nonexistent.world", NULL};
+	assert_int_equal(run(4, emu_bad), NBV_EXIT_USAGE);
+	const char *emu_baud[] = {"lms", "emulate", "--dev-baud", "1200", NULL};
+	assert_int_equal(run(4, emu_baud), NBV_EXIT_USAGE);
 	/* a silent device */
 	lms_emu_stop(&emu);
 	emu_on = 0;
