@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "firmware/cmd.h"
+#include "firmware/cmd_base.h"
 #include "firmware/cmd_lms.h"
 
 #ifndef NBV_VERSION
@@ -20,8 +21,9 @@ static const struct nbv_cmd {
 	const char *summary;
 } cmds[] = {
 	{"explore", cmd_explore, "run the mapping mission (simulator or robot)"},
+	{"base", cmd_base, "CAN base: status, guarded test drive, replay a candump log"},
 	{"match", cmd_match, "scan-match a recorded CARMEN log against its reference poses"},
-	{"lms", cmd_lms, "SICK LMS 2xx: decode a hex capture; probe, info, stream a device"},
+	{"lms", cmd_lms, "SICK LMS 2xx: decode a hex capture; probe, info, stream, emulate"},
 	{"help", cmd_help, "list the subcommands, or `help CMD` for one"},
 };
 #define N_CMDS (sizeof cmds / sizeof cmds[0])

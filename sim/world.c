@@ -13,6 +13,7 @@
 #define BUCKET_ENTRIES_MAX (1u << 26)  /* segment references in the bucket index */
 #define FILE_MAX_BYTES     (64L << 20) /* a world file larger than 64 MiB is refused */
 #define MIN_U(a, b)        ((a) < (b) ? (a) : (b))
+#define BUCKET_EXACT_CLEAR 8u   /* buckets: exact clearances this close to a segment */
 #define SEG_EPS            1e-9 /* relative slack so rays cannot slip through joints */
 
 /* ---- diagnostics --------------------------------------------------------------------- */
@@ -76,6 +77,96 @@ enum sim_cell sim_world_cell_at(const struct sim_world *w, struct vec2 p)
 	return (enum sim_cell)w->grid.cell[(size_t)j * w->grid.w + i];
 }
 
+/*
+ * The cells of the square ring at Chebyshev distance k around (ci, cj) that lie in a
+ * w x h grid, as up to four clipped sides (each a row or a column range). Walking rings
+ * this way costs the number of cells actually in the grid, however far a ring reaches.
+ */
+struct ring {
+	int n;
+	int64_t i0[4], i1[4], j0[4], j1[4];
+};
+
+static void ring_sides(int64_t ci, int64_t cj, int64_t k, int64_t w, int64_t h, struct ring *r)
+{
+	int64_t ilo = ci - k < 0 ? 0 : ci - k, ihi = ci + k > w - 1 ? w - 1 : ci + k;
+	int64_t jlo = cj - k + 1 < 0 ? 0 : cj - k + 1,
+		jhi = cj + k - 1 > h - 1 ? h - 1 : cj + k - 1;
+	r->n = 0;
+#define SIDE(a, b, c, d)                                                                           \
+	do {                                                                                       \
+		if ((a) <= (b) && (c) <= (d)) {                                                    \
+			r->i0[r->n] = (a);                                                         \
+			r->i1[r->n] = (b);                                                         \
+			r->j0[r->n] = (c);                                                         \
+			r->j1[r->n] = (d);                                                         \
+			r->n++;                                                                    \
+		}                                                                                  \
+	} while (0)
+	if (k == 0) {
+		SIDE(ci, ci, cj, cj);
+		return;
+	}
+	if (cj - k >= 0)
+		SIDE(ilo, ihi, cj - k, cj - k); /* bottom row */
+	if (cj + k < h)
+		SIDE(ilo, ihi, cj + k, cj + k); /* top row */
+	if (ci - k >= 0)
+		SIDE(ci - k, ci - k, jlo, jhi); /* left column */
+	if (ci + k < w)
+		SIDE(ci + k, ci + k, jlo, jhi); /* right column */
+#undef SIDE
+}
+
+/* Rings beyond this around (ci, cj) hold no cell of the grid. */
+static int64_t ring_max(int64_t ci, int64_t cj, int64_t w, int64_t h)
+{
+	int64_t a = ci > w - 1 - ci ? ci : w - 1 - ci, b = cj > h - 1 - cj ? cj : h - 1 - cj;
+	return a > b ? a : b;
+}
+
+/*
+ * Chessboard distance transform in place (two-pass chamfer, exact for this metric):
+ * d[] holds 0 at seed cells and 255 elsewhere on entry; cells beyond the border count as
+ * seeds when border_is_seed.
+ */
+static void chamfer(uint8_t *d, uint32_t w, uint32_t h, bool border_is_seed)
+{
+	unsigned edge = border_is_seed ? 0u : 255u;
+	for (uint32_t j = 0; j < h; j++)
+		for (uint32_t i = 0; i < w; i++) {
+			size_t b = (size_t)j * w + i;
+			unsigned v = d[b];
+			if (!v)
+				continue;
+			unsigned l = i > 0 ? d[b - 1] : edge;
+			unsigned dn = j > 0 ? d[b - w] : edge;
+			unsigned dl = i > 0 && j > 0 ? d[b - w - 1] : edge;
+			unsigned dr = i + 1 < w && j > 0 ? d[b - w + 1] : edge;
+			v = MIN_U(v, l + 1u);
+			v = MIN_U(v, dn + 1u);
+			v = MIN_U(v, dl + 1u);
+			v = MIN_U(v, dr + 1u);
+			d[b] = (uint8_t)v;
+		}
+	for (uint32_t j = h; j-- > 0;)
+		for (uint32_t i = w; i-- > 0;) {
+			size_t b = (size_t)j * w + i;
+			unsigned v = d[b];
+			if (!v)
+				continue;
+			unsigned r = i + 1 < w ? d[b + 1] : edge;
+			unsigned up = j + 1 < h ? d[b + w] : edge;
+			unsigned ur = i + 1 < w && j + 1 < h ? d[b + w + 1] : edge;
+			unsigned ul = i > 0 && j + 1 < h ? d[b + w - 1] : edge;
+			v = MIN_U(v, r + 1u);
+			v = MIN_U(v, up + 1u);
+			v = MIN_U(v, ur + 1u);
+			v = MIN_U(v, ul + 1u);
+			d[b] = (uint8_t)v;
+		}
+}
+
 /* ---- building ------------------------------------------------------------------------- */
 
 /* Growing arrays used while parsing; the world keeps the segment array. */
@@ -130,23 +221,24 @@ void sim_world_free(struct sim_world *w)
 		return;
 	free(w->seg);
 	free(w->grid.cell);
+	free(w->cdist);
 	free(w->bstart);
 	free(w->bseg);
 	free(w->bskip);
+	free(w->bclear);
 	free(w);
 }
 
-static void seg_bbox(const struct sim_world *w)
+static void seg_bbox(struct sim_world *w)
 {
-	struct sim_world *m = (struct sim_world *)w;
-	m->lo.x = m->lo.y = INFINITY;
-	m->hi.x = m->hi.y = -INFINITY;
+	w->lo.x = w->lo.y = INFINITY;
+	w->hi.x = w->hi.y = -INFINITY;
 	for (size_t k = 0; k < w->n_seg; k++) {
 		const struct sim_seg *s = &w->seg[k];
-		m->lo.x = fmin(m->lo.x, fmin(s->a.x, s->b.x));
-		m->lo.y = fmin(m->lo.y, fmin(s->a.y, s->b.y));
-		m->hi.x = fmax(m->hi.x, fmax(s->a.x, s->b.x));
-		m->hi.y = fmax(m->hi.y, fmax(s->a.y, s->b.y));
+		w->lo.x = fmin(w->lo.x, fmin(s->a.x, s->b.x));
+		w->lo.y = fmin(w->lo.y, fmin(s->a.y, s->b.y));
+		w->hi.x = fmax(w->hi.x, fmax(s->a.x, s->b.x));
+		w->hi.y = fmax(w->hi.y, fmax(s->a.y, s->b.y));
 	}
 }
 
@@ -176,97 +268,113 @@ static int build_buckets(struct sim_world *w)
 		return NBV_EIO;
 	double half_diag2 = 0.5000001 * res * res; /* (res * sqrt(2) / 2)^2 */
 	uint32_t *fill = NULL;
+	/*
+	 * A bucket lists a segment when its centre is within the half diagonal of it (the
+	 * segment may touch the square). Such a bucket is a neighbour of the bucket of some
+	 * sample taken every half bucket along the segment, so walking the samples and their
+	 * 3 x 3 neighbourhoods finds them all in time linear in the segment's length; stamp[]
+	 * (segment index + 1 per pass) keeps each bucket once per segment.
+	 */
+	uint32_t *stamp = calloc(nb, sizeof(*stamp));
+	if (!stamp)
+		return NBV_EIO;
 	for (int pass = 0; pass < 2; pass++) {
 		for (size_t k = 0; k < w->n_seg; k++) {
 			const struct sim_seg *s = &w->seg[k];
-			uint32_t i0 = (uint32_t)((fmin(s->a.x, s->b.x) - w->box_m) / res);
-			uint32_t i1 = (uint32_t)((fmax(s->a.x, s->b.x) - w->box_m) / res);
-			uint32_t j0 = (uint32_t)((fmin(s->a.y, s->b.y) - w->boy_m) / res);
-			uint32_t j1 = (uint32_t)((fmax(s->a.y, s->b.y) - w->boy_m) / res);
-			i1 = i1 < w->bw ? i1 : w->bw - 1;
-			j1 = j1 < w->bh ? j1 : w->bh - 1;
-			bool axis = s->a.x == s->b.x || s->a.y == s->b.y;
-			for (uint32_t j = j0; j <= j1; j++) {
-				for (uint32_t i = i0; i <= i1; i++) {
-					if (!axis) {
-						struct vec2 c = {w->box_m + (i + 0.5) * res,
-								 w->boy_m + (j + 0.5) * res};
+			uint32_t mark = (uint32_t)((size_t)pass * w->n_seg + k + 1);
+			double len = vec2_dist(s->a, s->b);
+			size_t ns = (size_t)ceil(len / (0.5 * res)) + 1;
+			for (size_t t = 0; t <= ns; t++) {
+				double u = (double)t / (double)ns;
+				double px = s->a.x + u * (s->b.x - s->a.x);
+				double py = s->a.y + u * (s->b.y - s->a.y);
+				int64_t ci = (int64_t)floor((px - w->box_m) / res);
+				int64_t cj = (int64_t)floor((py - w->boy_m) / res);
+				for (int64_t j = cj - 1; j <= cj + 1; j++) {
+					if (j < 0 || j >= (int64_t)w->bh)
+						continue;
+					for (int64_t i = ci - 1; i <= ci + 1; i++) {
+						if (i < 0 || i >= (int64_t)w->bw)
+							continue;
+						size_t bk = (size_t)j * w->bw + (size_t)i;
+						if (stamp[bk] == mark)
+							continue;
+						struct vec2 c = {w->box_m + ((double)i + 0.5) * res,
+								 w->boy_m +
+									 ((double)j + 0.5) * res};
 						if (geom_seg_dist2(c, s->a, s->b) > half_diag2)
 							continue;
+						stamp[bk] = mark;
+						if (pass == 0)
+							w->bstart[bk + 1]++;
+						else
+							w->bseg[fill[bk]++] = (uint32_t)k;
 					}
-					size_t b = (size_t)j * w->bw + i;
-					if (pass == 0)
-						w->bstart[b + 1]++;
-					else
-						w->bseg[fill[b]++] = (uint32_t)k;
 				}
 			}
 		}
 		if (pass == 0) {
 			for (size_t b = 0; b < nb; b++) {
-				if ((uint64_t)w->bstart[b] + w->bstart[b + 1] > BUCKET_ENTRIES_MAX)
+				if ((uint64_t)w->bstart[b] + w->bstart[b + 1] >
+				    BUCKET_ENTRIES_MAX) {
+					free(stamp);
 					return NBV_EFULL;
+				}
 				w->bstart[b + 1] += w->bstart[b];
 			}
 			w->bseg = malloc(((size_t)w->bstart[nb] + 1) * sizeof(*w->bseg));
 			fill = malloc(nb * sizeof(*fill));
 			if (!w->bseg || !fill) {
 				free(fill);
+				free(stamp);
 				return NBV_EIO;
 			}
 			memcpy(fill, w->bstart, nb * sizeof(*fill));
 		}
 	}
 	free(fill);
-	/* chessboard distance to the nearest non-empty bucket (two-pass chamfer, exact) */
+	free(stamp);
+	/* chessboard distance to the nearest non-empty bucket */
 	w->bskip = malloc(nb);
 	if (!w->bskip)
 		return NBV_EIO;
 	uint32_t bw = w->bw, bh = w->bh;
+	for (size_t b = 0; b < nb; b++)
+		w->bskip[b] = w->bstart[b + 1] > w->bstart[b] ? 0 : 255;
+	chamfer(w->bskip, bw, bh, false);
+	/*
+	 * Clearance of each bucket square: every point in it is at least this far from every
+	 * segment. Exact ring search (minus the half diagonal) near segments; far from them
+	 * the chessboard bound (c - 1) buckets, which keeps loading linear in the buckets.
+	 */
+	w->bclear = malloc(nb * sizeof(*w->bclear));
+	if (!w->bclear)
+		return NBV_EIO;
+	double hd = res * 0.70710678118654757;
 	for (uint32_t j = 0; j < bh; j++)
 		for (uint32_t i = 0; i < bw; i++) {
 			size_t b = (size_t)j * bw + i;
-			unsigned v = w->bstart[b + 1] > w->bstart[b] ? 0u : 255u;
-			if (v && i > 0)
-				v = MIN_U(v, w->bskip[b - 1] + 1u);
-			if (v && j > 0) {
-				v = MIN_U(v, w->bskip[b - bw] + 1u);
-				if (i > 0)
-					v = MIN_U(v, w->bskip[b - bw - 1] + 1u);
-				if (i + 1 < bw)
-					v = MIN_U(v, w->bskip[b - bw + 1] + 1u);
+			unsigned c = w->bskip[b];
+			double cl = 0.0;
+			if (c > BUCKET_EXACT_CLEAR) {
+				cl = (double)(c - 1) * res;
+			} else if (c > 0) {
+				struct vec2 ctr = {w->box_m + (i + 0.5) * res,
+						   w->boy_m + (j + 0.5) * res};
+				double r = (double)(c + 1) * res;
+				double dd = sim_world_obstacle_dist(w, ctr, r);
+				cl = (isfinite(dd) ? dd : r) - hd;
+				cl = cl > (double)(c - 1) * res ? cl : (double)(c - 1) * res;
 			}
-			w->bskip[b] = (uint8_t)v;
-		}
-	for (uint32_t j = bh; j-- > 0;)
-		for (uint32_t i = bw; i-- > 0;) {
-			size_t b = (size_t)j * bw + i;
-			unsigned v = w->bskip[b];
-			if (v && i + 1 < bw)
-				v = MIN_U(v, w->bskip[b + 1] + 1u);
-			if (v && j + 1 < bh) {
-				v = MIN_U(v, w->bskip[b + bw] + 1u);
-				if (i + 1 < bw)
-					v = MIN_U(v, w->bskip[b + bw + 1] + 1u);
-				if (i > 0)
-					v = MIN_U(v, w->bskip[b + bw - 1] + 1u);
-			}
-			w->bskip[b] = (uint8_t)v;
+			w->bclear[b] = (float)(cl * (1.0 - 1e-6)); /* float rounding stays below */
 		}
 	return NBV_OK;
 }
 
-static bool point_in_poly(struct vec2 p, const struct vec2 *v, size_t n)
+static int cmp_double(const void *a, const void *b)
 {
-	bool in = false;
-	for (size_t a = 0, b = n - 1; a < n; b = a++) {
-		if ((v[a].y > p.y) != (v[b].y > p.y)) {
-			double x = v[b].x + (p.y - v[b].y) * (v[a].x - v[b].x) / (v[a].y - v[b].y);
-			if (p.x < x)
-				in = !in;
-		}
-	}
-	return in;
+	double x = *(const double *)a, y = *(const double *)b;
+	return (x > y) - (x < y);
 }
 
 /* Mark free cells 4-connected to the raster border as OUTSIDE. */
@@ -330,24 +438,47 @@ static int rasterise_text(struct sim_world *w, const struct builder *b)
 	g->cell = calloc((size_t)g->w * g->h, 1);
 	if (!g->cell)
 		return NBV_EIO;
-	/* polygon insides: cell centres inside (even-odd) */
+	/*
+	 * Polygon insides: cell centres inside by the even-odd rule, one scanline a row (the
+	 * edge crossings of the row's centre line, sorted, fill [x_2k, x_2k+1)), so a large
+	 * polygon costs rows x vertices rather than cells x vertices.
+	 */
+	double *xs = NULL;
+	size_t cap_xs = 0;
 	for (size_t k = 0; k < b->n_poly; k++) {
 		const struct vec2 *v = b->pv + b->poly_start[k];
 		size_t n = (k + 1 < b->n_poly ? b->poly_start[k + 1] : b->n_pv) - b->poly_start[k];
-		struct vec2 lo = v[0], hi = v[0];
-		for (size_t t = 1; t < n; t++) {
-			lo.x = fmin(lo.x, v[t].x), lo.y = fmin(lo.y, v[t].y);
-			hi.x = fmax(hi.x, v[t].x), hi.y = fmax(hi.y, v[t].y);
+		if (grow((void **)&xs, &cap_xs, n, sizeof(*xs)) != NBV_OK) {
+			free(xs);
+			return NBV_EIO;
 		}
-		uint32_t i0 = (uint32_t)((lo.x - g->ox_m) / res),
-			 i1 = (uint32_t)((hi.x - g->ox_m) / res);
-		uint32_t j0 = (uint32_t)((lo.y - g->oy_m) / res),
-			 j1 = (uint32_t)((hi.y - g->oy_m) / res);
-		for (uint32_t j = j0; j <= j1 && j < g->h; j++)
-			for (uint32_t i = i0; i <= i1 && i < g->w; i++)
-				if (point_in_poly(sim_grid_centre(g, i, j), v, n))
-					g->cell[(size_t)j * g->w + i] = SIM_CELL_SOLID;
+		double ylo = v[0].y, yhi = v[0].y;
+		for (size_t t = 1; t < n; t++) {
+			ylo = fmin(ylo, v[t].y);
+			yhi = fmax(yhi, v[t].y);
+		}
+		int64_t j0 = (int64_t)floor((ylo - g->oy_m) / res),
+			j1 = (int64_t)((yhi - g->oy_m) / res);
+		j0 = j0 < 0 ? 0 : j0;
+		for (int64_t j = j0; j <= j1 && j < (int64_t)g->h; j++) {
+			double y = g->oy_m + ((double)j + 0.5) * res;
+			size_t m = 0;
+			for (size_t a = 0, c = n - 1; a < n; c = a++)
+				if ((v[a].y > y) != (v[c].y > y))
+					xs[m++] = v[c].x + (y - v[c].y) * (v[a].x - v[c].x) /
+								   (v[a].y - v[c].y);
+			qsort(xs, m, sizeof(*xs), cmp_double);
+			for (size_t q = 0; q + 1 < m; q += 2) {
+				double i0 = ceil((xs[q] - g->ox_m) / res - 0.5);
+				double i1 = ceil((xs[q + 1] - g->ox_m) / res - 0.5);
+				i0 = i0 < 0.0 ? 0.0 : i0;
+				i1 = i1 > (double)g->w ? (double)g->w : i1;
+				for (double i = i0; i < i1; i += 1.0)
+					g->cell[(size_t)j * g->w + (size_t)i] = SIM_CELL_SOLID;
+			}
+		}
 	}
+	free(xs);
 	/* walls and edges: samples a third of a cell apart, so the line is 8-connected */
 	for (size_t k = 0; k < w->n_seg; k++) {
 		struct vec2 a = w->seg[k].a, c = w->seg[k].b;
@@ -373,7 +504,7 @@ static int default_start(struct sim_world *w)
 {
 	const struct sim_grid *g = &w->grid;
 	int64_t ci = g->w / 2, cj = g->h / 2;
-	int64_t kmax = (int64_t)(g->w > g->h ? g->w : g->h);
+	int64_t kmax = ring_max(ci, cj, g->w, g->h);
 	struct vec2 centre = sim_grid_centre(g, (uint32_t)ci, (uint32_t)cj);
 	for (int pass = 0; pass < 3; pass++) {
 		double clear = pass == 0 ? SIM_WORLD_START_CLEAR_M : 0.0;
@@ -385,29 +516,24 @@ static int default_start(struct sim_world *w)
 			double ring = (double)(k - 1) * g->res_m;
 			if (best < INFINITY && ring * ring > best)
 				break;
-			for (int64_t dj = -k; dj <= k; dj++) {
-				/* the ring's border only: full rows at |dj| = k, two cells
-				 * elsewhere */
-				int64_t stride = (dj == -k || dj == k) ? 1 : 2 * k;
-				for (int64_t di = -k; di <= k; di += stride) {
-					int64_t i = ci + di, j = cj + dj;
-					if (i < 0 || j < 0 || i >= (int64_t)g->w ||
-					    j >= (int64_t)g->h)
-						continue;
-					if (g->cell[(size_t)j * g->w + (size_t)i] != want)
-						continue;
-					struct vec2 p =
-						sim_grid_centre(g, (uint32_t)i, (uint32_t)j);
-					double d = vec2_dist2(p, centre);
-					if (d >= best)
-						continue;
-					if (clear > 0.0 &&
-					    sim_world_obstacle_dist(w, p, clear) < clear)
-						continue;
-					best = d;
-					bp = p;
-				}
-			}
+			struct ring r;
+			ring_sides(ci, cj, k, g->w, g->h, &r);
+			for (int sd = 0; sd < r.n; sd++)
+				for (int64_t j = r.j0[sd]; j <= r.j1[sd]; j++)
+					for (int64_t i = r.i0[sd]; i <= r.i1[sd]; i++) {
+						if (g->cell[(size_t)j * g->w + (size_t)i] != want)
+							continue;
+						struct vec2 p = sim_grid_centre(g, (uint32_t)i,
+										(uint32_t)j);
+						double d = vec2_dist2(p, centre);
+						if (d >= best)
+							continue;
+						if (clear > 0.0 &&
+						    sim_world_obstacle_dist(w, p, clear) < clear)
+							continue;
+						best = d;
+						bp = p;
+					}
 		}
 		if (best < INFINITY) {
 			w->start = pose_make(bp.x, bp.y, 0.0);
@@ -929,6 +1055,12 @@ static int build_map(const struct map_meta *m, const uint8_t *pgm, size_t len, c
 		diag_set(diag, file, r.line, "16-bit PGM (maxval %u) is not supported", maxval);
 		return NBV_EUNSUP;
 	}
+	if (ascii && (len - r.pos) / 2 < (size_t)width * height - 1) {
+		/* each ASCII pixel takes a digit and a separator: refuse before allocating */
+		diag_set(diag, file, 0, "truncated pixel data: %zu bytes for %zu pixels",
+			 len - r.pos, (size_t)width * height);
+		return NBV_EPARSE;
+	}
 	if (!ascii) {
 		if (r.pos >= len || !isspace(pgm[r.pos])) {
 			diag_set(diag, file, r.line, "no whitespace after maxval");
@@ -1028,6 +1160,15 @@ static int build_map(const struct map_meta *m, const uint8_t *pgm, size_t len, c
 		diag_set(diag, file, 0, "no free pixel");
 		return NBV_EPARSE;
 	}
+	/* chessboard distance of each pixel to a solid one (outside the image is solid) */
+	w->cdist = malloc((size_t)width * height);
+	if (!w->cdist) {
+		diag_set(diag, file, 0, "out of memory");
+		return NBV_EIO;
+	}
+	for (size_t k = 0; k < (size_t)width * height; k++)
+		w->cdist[k] = g->cell[k] == SIM_CELL_FREE ? 255 : 0;
+	chamfer(w->cdist, width, height, true);
 	return finish_world(w, NULL, file, 0, diag);
 }
 
@@ -1200,6 +1341,83 @@ static inline double ray_hit(struct vec2 o, struct vec2 d, const struct sim_seg 
 	return nt / den;
 }
 
+/*
+ * Maps: the obstacle boundary is exactly the edges between free and solid pixels, so a
+ * DDA walk over the pixels meets the same first crossing as the segments do. Free pixels
+ * at chessboard distance c >= 3 from any solid one let the ray jump (c - 1) pixels at
+ * once (every pixel within c - 1 is free). Returns false when the walk does not apply
+ * (the ray starts outside the image or in a solid pixel).
+ */
+static bool grid_ray(const struct sim_world *w, struct vec2 o, struct vec2 d, double max_m,
+		     double *hit)
+{
+	const struct sim_grid *g = &w->grid;
+	uint32_t ui, uj;
+	if (!sim_grid_cell_of(g, o, &ui, &uj) || g->cell[(size_t)uj * g->w + ui] != SIM_CELL_FREE)
+		return false;
+	double res = g->res_m, ires = 1.0 / res;
+	int si = d.x > 0.0 ? 1 : -1, sj = d.y > 0.0 ? 1 : -1;
+	double idx = d.x != 0.0 ? 1.0 / d.x : 0.0, idy = d.y != 0.0 ? 1.0 / d.y : 0.0;
+	double tdx = d.x != 0.0 ? res * fabs(idx) : INFINITY;
+	double tdy = d.y != 0.0 ? res * fabs(idy) : INFINITY;
+	int64_t i = ui, j = uj;
+	double tcur = 0.0, tmx = 0.0, tmy = 0.0;
+	bool locate = true;
+	uint64_t steps = (uint64_t)g->w + g->h + 2u;
+	for (uint64_t it = 0; it < steps; it++) {
+		if (locate) {
+			double px = (o.x + tcur * d.x - g->ox_m) * ires;
+			double py = (o.y + tcur * d.y - g->oy_m) * ires;
+			i = (int64_t)px;
+			j = (int64_t)py;
+			i = i < 0 ? 0 : (i >= (int64_t)g->w ? (int64_t)g->w - 1 : i);
+			j = j < 0 ? 0 : (j >= (int64_t)g->h ? (int64_t)g->h - 1 : j);
+			tmx = d.x != 0.0 ? (g->ox_m + (double)(i + (si > 0)) * res - o.x) * idx
+					 : INFINITY;
+			tmy = d.y != 0.0 ? (g->oy_m + (double)(j + (sj > 0)) * res - o.y) * idy
+					 : INFINITY;
+			locate = false;
+		}
+		unsigned c = w->cdist[(size_t)j * g->w + (size_t)i];
+		if (c == 0) {
+			/* only reachable through rounding right after a jump: count it as the hit
+			 */
+			*hit = tcur;
+			return true;
+		}
+		if (c >= 3) {
+			/* a hair short of c - 1 pixels, so rounding cannot carry it into a solid
+			 * one */
+			tcur += ((double)(c - 1) - 1e-6) * res;
+			if (tcur > max_m)
+				break;
+			locate = true;
+			continue;
+		}
+		/* step to the next pixel; entering a solid one (or leaving the image) is the hit */
+		double tenter;
+		if (tmx < tmy) {
+			tenter = tmx;
+			tmx += tdx;
+			i += si;
+		} else {
+			tenter = tmy;
+			tmy += tdy;
+			j += sj;
+		}
+		if (tenter > max_m)
+			break;
+		if (i < 0 || j < 0 || i >= (int64_t)g->w || j >= (int64_t)g->h ||
+		    g->cell[(size_t)j * g->w + (size_t)i] != SIM_CELL_FREE) {
+			*hit = tenter;
+			return true;
+		}
+		tcur = tenter;
+	}
+	*hit = INFINITY;
+	return true;
+}
+
 double sim_world_raycast(const struct sim_world *w, struct vec2 o, double angle_rad, double max_m)
 {
 	struct vec2 d = {cos(angle_rad), sin(angle_rad)};
@@ -1207,15 +1425,17 @@ double sim_world_raycast(const struct sim_world *w, struct vec2 o, double angle_
 }
 
 /*
- * Amanatides-Woo walk over the buckets with empty-space skipping: in a bucket whose
- * Chebyshev distance to the nearest non-empty bucket is c >= 2, every bucket within c - 1
- * is empty, so the ray can jump (c - 1) bucket sides at once (sphere tracing on the
- * bucket grid) and the walk restarts from there.
+ * Amanatides-Woo walk over the buckets with empty-space skipping: every point of an
+ * empty bucket is at least its clearance from every segment, so the ray can jump that
+ * far at once (sphere tracing on the bucket grid) and the walk restarts from there.
  */
 double sim_world_raycast_dir(const struct sim_world *w, struct vec2 o, struct vec2 d, double max_m)
 {
 	if (!w || !w->bstart || !(max_m > 0.0))
 		return INFINITY;
+	double hit;
+	if (w->cdist && grid_ray(w, o, d, max_m, &hit))
+		return hit;
 	double res = w->bres_m;
 	double x0 = w->box_m, y0 = w->boy_m;
 	double x1 = x0 + res * w->bw, y1 = y0 + res * w->bh;
@@ -1238,6 +1458,9 @@ double sim_world_raycast_dir(const struct sim_world *w, struct vec2 o, struct ve
 	if (t0 > t1)
 		return INFINITY;
 	int si = d.x > 0.0 ? 1 : -1, sj = d.y > 0.0 ? 1 : -1;
+	/* reciprocals once per ray: the walk below multiplies instead of dividing */
+	double ires = 1.0 / res;
+	double idx = d.x != 0.0 ? 1.0 / d.x : 0.0, idy = d.y != 0.0 ? 1.0 / d.y : 0.0;
 	double tdx = d.x != 0.0 ? res / fabs(d.x) : INFINITY;
 	double tdy = d.y != 0.0 ? res / fabs(d.y) : INFINITY;
 	double tcur = t0, best = INFINITY;
@@ -1247,23 +1470,23 @@ double sim_world_raycast_dir(const struct sim_world *w, struct vec2 o, struct ve
 	uint32_t steps = w->bw + w->bh + 2u;
 	for (uint32_t it = 0; it < steps; it++) {
 		if (locate) {
-			double px = (o.x + tcur * d.x - x0) / res,
-			       py = (o.y + tcur * d.y - y0) / res;
+			double px = (o.x + tcur * d.x - x0) * ires,
+			       py = (o.y + tcur * d.y - y0) * ires;
 			/* px, py >= -rounding after the clip: truncation then clamping is floor */
 			i = (int64_t)px;
 			j = (int64_t)py;
 			i = i < 0 ? 0 : (i >= (int64_t)w->bw ? (int64_t)w->bw - 1 : i);
 			j = j < 0 ? 0 : (j >= (int64_t)w->bh ? (int64_t)w->bh - 1 : j);
-			tmx = d.x != 0.0 ? (x0 + (double)(i + (si > 0)) * res - o.x) / d.x
+			tmx = d.x != 0.0 ? (x0 + (double)(i + (si > 0)) * res - o.x) * idx
 					 : INFINITY;
-			tmy = d.y != 0.0 ? (y0 + (double)(j + (sj > 0)) * res - o.y) / d.y
+			tmy = d.y != 0.0 ? (y0 + (double)(j + (sj > 0)) * res - o.y) * idy
 					 : INFINITY;
 			locate = false;
 		}
 		size_t b = (size_t)j * w->bw + (size_t)i;
-		uint8_t c = w->bskip[b];
-		if (c >= 2) {
-			tcur += (double)(c - 1) * res;
+		double cl = w->bclear[b];
+		if (cl > 0.75 * res) { /* a shorter jump costs more than the DDA step it saves */
+			tcur += cl;
 			if (tcur > t1)
 				break;
 			locate = true;
@@ -1305,24 +1528,22 @@ double sim_world_obstacle_dist(const struct sim_world *w, struct vec2 p, double 
 			best2 = fmin(best2, geom_seg_dist2(p, w->seg[k].a, w->seg[k].b));
 	} else {
 		int64_t ci = (int64_t)fx, cj = (int64_t)fy;
-		int64_t kmax = (int64_t)(w->bw > w->bh ? w->bw : w->bh);
+		int64_t kmax = ring_max(ci, cj, w->bw, w->bh);
 		for (int64_t k = 0; k <= kmax; k++) {
-			for (int64_t dj = -k; dj <= k; dj++) {
-				int64_t j = cj + dj;
-				if (j < 0 || j >= (int64_t)w->bh)
-					continue;
-				int64_t stride = (dj == -k || dj == k) ? 1 : 2 * k;
-				for (int64_t di = -k; di <= k; di += stride) {
-					int64_t i = ci + di;
-					if (i < 0 || i >= (int64_t)w->bw)
-						continue;
-					size_t b = (size_t)j * w->bw + (size_t)i;
-					for (uint32_t e = w->bstart[b]; e < w->bstart[b + 1]; e++) {
-						const struct sim_seg *s = &w->seg[w->bseg[e]];
-						best2 = fmin(best2, geom_seg_dist2(p, s->a, s->b));
+			struct ring r;
+			ring_sides(ci, cj, k, w->bw, w->bh, &r);
+			for (int sd = 0; sd < r.n; sd++)
+				for (int64_t j = r.j0[sd]; j <= r.j1[sd]; j++)
+					for (int64_t i = r.i0[sd]; i <= r.i1[sd]; i++) {
+						size_t b = (size_t)j * w->bw + (size_t)i;
+						for (uint32_t e = w->bstart[b];
+						     e < w->bstart[b + 1]; e++) {
+							const struct sim_seg *sg =
+								&w->seg[w->bseg[e]];
+							best2 = fmin(best2, geom_seg_dist2(p, sg->a,
+											   sg->b));
+						}
 					}
-				}
-			}
 			double reach = (double)k * res; /* ring k+1 is at least this far */
 			if (best2 <= reach * reach || reach > max_m)
 				break;
