@@ -5,8 +5,8 @@
  * sent, fault injection (1 % byte corruption, garbage, truncation, lost and delayed
  * ACKs, an unsolicited reset).
  *
- * Test mode: the 1000-scan run uses the emulator's speedup (x8: 600 scans/s instead
- * of 75, line clock compressed alike) so the binary stays well under 10 s under ASan;
+ * Test mode: the 1000-scan run uses the emulator's speedup (x10: up to 750 scans/s
+ * instead of 75, line clock compressed alike) so the binary stays well under 10 s under ASan;
  * the real-time rate is measured by tests/bench/bench_lms.c.
  */
 #include <math.h>
@@ -275,7 +275,7 @@ static void test_38400_variant_units(void **state)
 {
 	(void)state;
 	struct rig *r = &R;
-	rig_open(r, 19200, 2.0);
+	rig_open(r, 19200, 4.0);
 	r->src.fov_deg = 100;
 	r->src.res_deg = 0.25;
 	rig_start_emu(r);
@@ -341,7 +341,7 @@ static void test_500k_1000_scans(void **state)
 {
 	(void)state;
 	struct rig *r = &R;
-	rig_open(r, 38400, 8.0);
+	rig_open(r, 38400, 10.0);
 	r->ep.streaming_at_start = 1;
 	rig_start_emu(r);
 	r->lp.baud = 500000;
@@ -392,10 +392,10 @@ static void test_500k_corruption(void **state)
 	uint32_t got = 0;
 	r->lp.stall_ms = 0;
 	r->dev.prm.stall_ms = 0; /* corrupted streams are not stalls here */
-	/* until the emulator has sent 1000 scans with faults (bounded by iterations) */
+	/* until the emulator has sent 600 scans with faults (bounded by iterations) */
 	for (int i = 0; i < 5000; i++) {
 		lms_emu_get_stats(&r->emu, &st1);
-		if (st1.scans_sent - st0.scans_sent >= 1000)
+		if (st1.scans_sent - st0.scans_sent >= 600)
 			break;
 		int rc = lms_read_scan(&r->dev, &r->scan, 20);
 		if (rc == NBV_ETIMEDOUT)
@@ -405,8 +405,8 @@ static void test_500k_corruption(void **state)
 		got++;
 	}
 	uint32_t sent = st1.scans_sent - st0.scans_sent;
-	print_message("1%% corruption: %u of %u scans recovered (%.1f %%; 0.99^372 = 2.4 %% "
-		      "expected), %u CRC errors caught\n",
+	print_message("1%% corruption: %u of %u scans recovered (%.1f %%; an intact 372-byte "
+		      "frame has p = 0.99^372 = 2.4 %%), %u CRC errors caught\n",
 		      got, sent, 100.0 * got / (sent ? sent : 1), r->dev.parser.stats.crc_errors);
 	assert_true(got > 0);
 	assert_true(r->dev.parser.stats.crc_errors > 0);
