@@ -161,7 +161,10 @@ static void q_frame(struct lms_emu *e, const uint8_t *f, size_t n)
 
 static void respond(struct lms_emu *e, uint8_t code, const uint8_t *d, size_t n)
 {
-	int len = lms_build_response(e->frame, sizeof(e->frame), 0, code, d, n, 0x10);
+	pthread_mutex_lock(&e->mu);
+	uint8_t status = e->prm.faults.status ? e->prm.faults.status : 0x10; /* TL: healthy */
+	pthread_mutex_unlock(&e->mu);
+	int len = lms_build_response(e->frame, sizeof(e->frame), 0, code, d, n, status);
 	if (len > 0)
 		q_frame(e, e->frame, (size_t)len);
 }

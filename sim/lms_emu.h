@@ -49,6 +49,7 @@ struct lms_emu_faults {
 	double ack_drop;            /* per request: no ACK (the reply still follows) */
 	uint32_t ack_delay_ms;      /* delay before each ACK */
 	uint32_t reset_after_scans; /* unsolicited reset after this many B0s (0: never) */
+	uint8_t status;             /* status byte of every reply (0: a healthy 10h) */
 };
 
 struct lms_emu_params {

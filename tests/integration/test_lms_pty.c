@@ -474,6 +474,19 @@ static void test_unsolicited_reset(void **state)
 	lms_emu_get_stats(&r->emu, &st);
 	assert_int_equal(st.resets, 1);
 	assert_int_equal(r->dev.baud, 500000);
+	/* status byte severity: warning (2) passes and is counted, error (3) fails */
+	struct lms_emu_faults f = {0};
+	f.status = 0x12;
+	lms_emu_set_faults(&r->emu, &f);
+	uint32_t warn = r->dev.stats.status_warnings;
+	assert_int_equal(lms_command(&r->dev, LMS_CMD_STATUS, NULL, 0, 0xB1, 1000), NBV_OK);
+	assert_int_equal(r->dev.stats.status_warnings, warn + 1);
+	f.status = 0x13;
+	lms_emu_set_faults(&r->emu, &f);
+	assert_int_equal(lms_command(&r->dev, LMS_CMD_STATUS, NULL, 0, 0xB1, 1000), NBV_EFAULT);
+	assert_non_null(strstr(lms_last_error(&r->dev), "severity 3"));
+	/* the device keeps streaming: B0s now carry the error status and are refused */
+	assert_int_equal(lms_read_scan(&r->dev, &r->scan, 1000), NBV_EFAULT);
 	rig_close(r);
 }
 
