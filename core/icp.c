@@ -239,15 +239,17 @@ static void accumulate_pl(const struct icp_pair *pr, unsigned m, double cx, doub
 			double e = q->nx * ex + q->ny * ey;
 			if (e * e > gate2)
 				continue;
-			h00 += w * q->nx * q->nx;
-			h01 += w * q->nx * q->ny;
-			h02 += w * q->nx * j2;
-			h11 += w * q->ny * q->ny;
-			h12 += w * q->ny * j2;
-			h22 += w * j2 * j2;
-			g0 += w * q->nx * e;
-			g1 += w * q->ny * e;
-			g2 += w * j2 * e;
+			/* weighted row once, then its products (no -ffast-math to do it) */
+			double wx = w * q->nx, wy = w * q->ny, wj = w * j2;
+			h00 += wx * q->nx;
+			h01 += wx * q->ny;
+			h02 += wx * j2;
+			h11 += wy * q->ny;
+			h12 += wy * j2;
+			h22 += wj * j2;
+			g0 += wx * e;
+			g1 += wy * e;
+			g2 += wj * e;
 			e2 += w * e * e;
 			nr += w;
 		} else {
@@ -336,21 +338,23 @@ static void pairs_apply(struct icp_pair *pr, unsigned m, struct pose2 d)
 	}
 }
 
+/* Floor of the squared residual gate: ICP_GATE_K x the noise of a pair of points. */
+static double gate_floor2(const struct icp_params *p)
+{
+	return 2.0 * ICP_GATE_K * ICP_GATE_K * p->sigma_m * p->sigma_m;
+}
+
 /*
  * Final quality of the last pairs (moved to the final estimate): residual, degeneracy
  * and covariance, the latter two from the point-to-line information whatever the metric
  * (a point-to-point Hessian is isotropic in translation and cannot see a corridor).
  *
  * Degeneracy: the information matrix with the rotation column scaled by the RMS lever
- * arm, divided by the summed weight of its rows, has eigenvalues near 1/2 for a well
- * spread room and near (normal noise)^2 along a corridor's axis; below degen_min the
- * alignment is not trusted.
+ * arm, divided by the summed weight of its rows, has eigenvalues of 0.1-0.3 for a room
+ * and near (normal noise)^2 (~3e-4) along a corridor's axis; below degen_min the
+ * alignment is not trusted. A wrong minimum is caught before, by the RMS distance of the
+ * inliers to their lines (fit_m above max_fit_m).
  */
-static double gate_floor2(const struct icp_params *p)
-{
-	return 2.0 * ICP_GATE_K * ICP_GATE_K * p->sigma_m * p->sigma_m;
-}
-
 static int finish(const struct icp_params *p, struct icp_pair *pr, unsigned m, struct pose2 t,
 		  double gate2, struct icp_result *out)
 {
@@ -418,8 +422,11 @@ static int finish(const struct icp_params *p, struct icp_pair *pr, unsigned m, s
  * basin (a wrong pairing pulls along a whole line), and point-to-point converges slowly,
  * so these are the many steps, and they only need to bring the estimate into the basin.
  * Once a coarse step is below the thresholds, the metric's steps run on every point
- * until the step is below eps. (An intermediate level on every 2nd point was tried and
- * costs more: the switch to full resolution then needs as many steps as before.)
+ * until the step is below eps. Tried and rejected: an intermediate level on every 2nd
+ * point (the switch to full resolution then needs as many steps as before); point-to-line
+ * coarse steps (10-15 % faster on the synthetic benchmark, but wrong minima in the
+ * partial-map test and more failures on the real ACES log: 10.0 % against 8.2 % of the
+ * pairs off by over 10 cm).
  */
 #define ICP_COARSE_STRIDE    4u
 #define ICP_COARSE_XY_M      0.02 /* tuning */
