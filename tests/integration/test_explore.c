@@ -231,7 +231,7 @@ static void test_progress_lines(void **state)
 	char args[512];
 	snprintf(args, sizeof args,
 		 "explore --world '%s' --out '%s/p' --r_max_m 4 --strategy frontier "
-		 "--step_limit 2",
+		 "--step_limit 2 --start '7 1.5 90'",
 		 world, dir);
 	assert_int_equal(run(args), NBV_EXIT_OK);
 	slurp_in("err.txt");
@@ -239,6 +239,10 @@ static void test_progress_lines(void **state)
 	assert_non_null(strstr(buf, " pts, free "));
 	assert_non_null(strstr(buf, "cov "));
 	assert_non_null(strstr(buf, "step_limit after 2 steps"));
+	/* the mission started where --start said (the first record after "start") */
+	slurp_in("p/run.jsonl");
+	assert_non_null(strstr(buf, "\"step\":0,"));
+	assert_non_null(strstr(buf, "\"true_pose\":{\"x\":7.0000,\"y\":1.5000,"));
 }
 
 static void test_exit_codes(void **state)
@@ -267,6 +271,12 @@ static void test_exit_codes(void **state)
 	assert_int_equal(run(args), NBV_EXIT_USAGE);
 	slurp_in("err.txt");
 	assert_non_null(strstr(buf, "no world named 'no_such_world'"));
+	/* a start pose inside a wall (x = 5 is the partition) is a configuration error */
+	snprintf(args, sizeof args, "explore --world '%s' --start '5 1 0' --out '%s/x'", world,
+		 dir);
+	assert_int_equal(run(args), NBV_EXIT_USAGE);
+	slurp_in("err.txt");
+	assert_non_null(strstr(buf, "is the start pose inside a wall?"));
 	/* real devices that cannot be opened are a device failure */
 	snprintf(args, sizeof args, "explore --lms /dev/null --can vcan9 --out '%s/x'", dir);
 	assert_int_equal(run(args), NBV_EXIT_DEVICE);
