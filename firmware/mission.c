@@ -533,6 +533,8 @@ static void loop(void)
 
 		struct mapper_step_result *r = &M.res;
 		memset(r, 0, sizeof *r);
+		r->step = (uint32_t)k; /* the mapper sets the same; kept if a phase fails early */
+		r->selected = -1;
 		const struct scan *const sp[MAPPER_SCANS] = {&scans[0], &scans[1], &scans[2],
 							     &scans[3]};
 		int rc;
@@ -560,7 +562,7 @@ static void loop(void)
 		if (rc != NBV_OK)
 			r->selected = -1;
 		M.have_res = true;
-		M.sum->steps = r->step + 1;
+		M.sum->steps = (uint32_t)k + 1;
 		M.sum->map_points = mp.global.n;
 		M.sum->free_area_m2 = r->free_area_m2;
 		push(obs_pos, &M.n_obs, (struct vec2){r->pose.x, r->pose.y});
