@@ -150,6 +150,8 @@ const struct cfg_entry cfg_table[] = {
 	 "arrival tolerance of a rotation", NULL},
 	{"move_timeout_s", "motion", CFG_DOUBLE, OFF(move_timeout_s), "120", 1.0, 3600.0, "s",
 	 "a single rotation or move must finish within this (mission clock)", NULL},
+	{"stall_s", "motion", CFG_DOUBLE, OFF(stall_s), "2", 0, 60.0, "s",
+	 "commanded to move but not moving for this long: blocked, stop (0: off)", NULL},
 	{"odom_timeout_ms", "motion", CFG_INT, OFF(odom_timeout_ms), "200", 10, 10000, "ms",
 	 "deadline of each odometry sample; missing feedback stops the base", NULL},
 	{"scan_timeout_ms", "motion", CFG_INT, OFF(scan_timeout_ms), "2000", 10, 60000, "ms",

@@ -122,6 +122,7 @@ struct nbv_config {
 	double pos_tol_m;        /* arrival tolerance of a straight move */
 	double heading_tol_rad;  /* arrival tolerance of a rotation */
 	double move_timeout_s;   /* a single move must finish within this */
+	double stall_s;          /* commanded but not moving this long: blocked, 0: off */
 	long odom_timeout_ms;    /* odometry sample deadline per control cycle */
 	long scan_timeout_ms;    /* scan deadline */
 	long scan_discard;       /* scans dropped after coming to rest (stale buffers) */

@@ -166,6 +166,18 @@ static void device_failure(const char *what, int rc, const char *detail)
 		set_end("device_failure", rc, NBV_EXIT_DEVICE, msg);
 }
 
+/* Why a move failed, in words: the motion's reason, or the base's own message. */
+static const char *motion_detail(const struct motion_stats *st, const struct base *b)
+{
+	if (st->why == MOTION_BASE_ERROR)
+		return base_last_error(b);
+	if (st->why == MOTION_STALLED)
+		return "stalled: commanded to move but not moving (blocked?)";
+	if (st->why == MOTION_TIMEOUT)
+		return "the move did not finish within move_timeout_s";
+	return motion_why_name(st->why);
+}
+
 /* Restrict a scan to the mission's range cap (a driver reports its device range). */
 static void cap_scan(struct scan *s, double r_max_m)
 {
@@ -188,7 +200,7 @@ static int take_scans(void)
 		if (rc != NBV_OK) {
 			device_failure(i == 0 ? "stopping before the scans"
 					      : "turning between scans",
-				       rc, base_last_error(b));
+				       rc, motion_detail(&st, b));
 			return rc;
 		}
 		M.odom[i] = st.last.pose;
@@ -348,6 +360,7 @@ static int record_step(const struct mapper_step_result *r, const struct step_tim
 	if (moved) {
 		jw_obj(&w, "move");
 		jw_str(&w, "status", nbv_strerror(move_rc));
+		jw_str(&w, "why", motion_why_name(mv->why));
 		jw_num(&w, "path_m", mv->path_m);
 		jw_num(&w, "turned_rad", mv->turned_rad);
 		jw_num(&w, "duration_s", mv->t_end_s - mv->t_start_s);
@@ -599,7 +612,7 @@ static void loop(void)
 		}
 		if (move_rc != NBV_OK) {
 			device_failure("driving to the next position", move_rc,
-				       base_last_error(&M.dev->base));
+				       motion_detail(&mv, &M.dev->base));
 			return;
 		}
 		if (r->selected < 0) {
@@ -743,6 +756,7 @@ int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mi
 	M.lim.pos_tol_m = cfg->pos_tol_m;
 	M.lim.heading_tol_rad = cfg->heading_tol_rad;
 	M.lim.timeout_s = cfg->move_timeout_s;
+	M.lim.stall_s = cfg->stall_s;
 	M.lim.odom_timeout_ms = (uint32_t)cfg->odom_timeout_ms;
 	M.lim.stop_request = &stop_flag;
 

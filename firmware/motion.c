@@ -13,12 +13,26 @@ struct mctx {
 	const struct base *b;
 	const struct motion_limits *lim;
 	struct motion_stats *st;
-	struct base_odom od; /* last sample */
-	double heading_u;    /* unwrapped odometry heading (rad) */
-	double v_cmd, w_cmd; /* last command */
-	double dt_s;         /* last measured cycle period */
-	uint32_t cycle_cap;  /* iteration bound derived from the timeout */
+	struct base_odom od;  /* last sample */
+	double heading_u;     /* unwrapped odometry heading (rad) */
+	double v_cmd, w_cmd;  /* last command */
+	double dt_s;          /* last measured cycle period */
+	uint32_t cycle_cap;   /* iteration bound derived from the timeout */
+	double stall_since_s; /* base clock when the current stall began, < 0: none */
 };
+
+const char *motion_why_name(enum motion_why w)
+{
+	switch (w) {
+	case MOTION_DONE: return "done";
+	case MOTION_TIMEOUT: return "timeout";
+	case MOTION_STALLED: return "stalled";
+	case MOTION_STOP_REQUEST: return "stop_request";
+	case MOTION_BASE_ERROR: return "base_error";
+	case MOTION_BAD_ARGS: return "bad_args";
+	default: return "unknown";
+	}
+}
 
 void motion_limits_default(struct motion_limits *lim)
 {
@@ -30,6 +44,7 @@ void motion_limits_default(struct motion_limits *lim)
 	lim->pos_tol_m = 0.01;
 	lim->heading_tol_rad = 0.005;
 	lim->timeout_s = 120.0;
+	lim->stall_s = 2.0;
 	lim->odom_timeout_ms = 200;
 	lim->stop_request = NULL;
 }
@@ -38,7 +53,8 @@ static bool limits_ok(const struct motion_limits *l)
 {
 	return l && l->v_max_mps > 0 && l->omega_max_radps > 0 && l->acc_max_mps2 > 0 &&
 	       l->alpha_max_radps2 > 0 && l->pos_tol_m > 0 && l->heading_tol_rad > 0 &&
-	       l->timeout_s > 0 && l->odom_timeout_ms > 0 && isfinite(l->timeout_s);
+	       l->timeout_s > 0 && l->odom_timeout_ms > 0 && isfinite(l->timeout_s) &&
+	       l->stall_s >= 0 && isfinite(l->stall_s);
 }
 
 static double clampd(double v, double lo, double hi)
@@ -47,13 +63,36 @@ static double clampd(double v, double lo, double hi)
 }
 
 /* Quick stop (the safest reaction we have), remember why, return the reason. */
-static int abort_move(struct mctx *m, int why)
+static int abort_move(struct mctx *m, int rc, enum motion_why why)
 {
 	if (base_quick_stop(m->b) != NBV_OK)
 		(void)base_set_velocity(m->b, 0.0, 0.0); /* a base without quick stop */
 	m->v_cmd = m->w_cmd = 0.0;
-	m->st->stopped_by = why;
-	return why;
+	m->st->stopped_by = rc;
+	m->st->why = why;
+	return rc;
+}
+
+/*
+ * Blocked wheels: the command asks for motion, the odometry shows (almost) none. The
+ * command of the previous cycle is compared, so a ramp that has just started is not a
+ * stall; the condition must last stall_s.
+ */
+static bool stalled(struct mctx *m)
+{
+	const struct base_odom *od = &m->od;
+	bool asked = fabs(m->v_cmd) > MOTION_STALL_MPS || fabs(m->w_cmd) > MOTION_STALL_RADPS;
+	bool moving =
+		(fabs(m->v_cmd) > MOTION_STALL_MPS && fabs(od->v_mps) > 0.2 * fabs(m->v_cmd)) ||
+		(fabs(m->w_cmd) > MOTION_STALL_RADPS &&
+		 fabs(od->omega_radps) > 0.2 * fabs(m->w_cmd));
+	if (!asked || moving || m->lim->stall_s <= 0) {
+		m->stall_since_s = -1.0;
+		return false;
+	}
+	if (m->stall_since_s < 0)
+		m->stall_since_s = od->t_s;
+	return od->t_s - m->stall_since_s >= m->lim->stall_s;
 }
 
 /* Take one odometry sample and run the per-cycle safety checks. */
@@ -62,10 +101,10 @@ static int sample(struct mctx *m)
 	struct base_odom od;
 	int rc = base_read_odom(m->b, &od, m->lim->odom_timeout_ms);
 	if (rc != NBV_OK)
-		return abort_move(m, rc);
+		return abort_move(m, rc, MOTION_BASE_ERROR);
 	if (!isfinite(od.pose.x) || !isfinite(od.pose.y) || !isfinite(od.pose.theta) ||
 	    !isfinite(od.t_s))
-		return abort_move(m, NBV_EPROTO);
+		return abort_move(m, NBV_EPROTO, MOTION_BASE_ERROR);
 	struct motion_stats *st = m->st;
 	if (st->cycles == 0) {
 		st->t_start_s = od.t_s;
@@ -86,9 +125,11 @@ static int sample(struct mctx *m)
 	st->t_end_s = od.t_s;
 	st->cycles++;
 	if (m->lim->stop_request && *m->lim->stop_request)
-		return abort_move(m, NBV_ESAFETY);
+		return abort_move(m, NBV_ESAFETY, MOTION_STOP_REQUEST);
 	if (od.t_s - st->t_start_s > m->lim->timeout_s || st->cycles > m->cycle_cap)
-		return abort_move(m, NBV_ESAFETY);
+		return abort_move(m, NBV_ESAFETY, MOTION_TIMEOUT);
+	if (stalled(m))
+		return abort_move(m, NBV_ESAFETY, MOTION_STALLED);
 	return NBV_OK;
 }
 
@@ -103,7 +144,7 @@ static int command(struct mctx *m, double v_des, double w_des)
 	w = clampd(w, m->w_cmd - l->alpha_max_radps2 * dt, m->w_cmd + l->alpha_max_radps2 * dt);
 	int rc = base_set_velocity(m->b, v, w);
 	if (rc != NBV_OK)
-		return abort_move(m, rc);
+		return abort_move(m, rc, MOTION_BASE_ERROR);
 	m->v_cmd = v;
 	m->w_cmd = w;
 	return NBV_OK;
@@ -131,8 +172,11 @@ static int begin(struct mctx *m, const struct base *b, const struct motion_limit
 	m->b = b;
 	m->lim = lim;
 	m->st = st;
-	if (!b || !limits_ok(lim))
+	m->stall_since_s = -1.0;
+	if (!b || !limits_ok(lim)) {
+		st->why = MOTION_BAD_ARGS;
 		return NBV_EINVAL;
+	}
 	double cap = lim->timeout_s * MOTION_MAX_RATE_HZ + 16.0;
 	m->cycle_cap = cap > 4e9 ? 4000000000u : (uint32_t)cap;
 	return sample(m);
@@ -185,6 +229,7 @@ int motion_rotate_to(const struct base *b, const struct motion_limits *lim, doub
 		if (base_quick_stop(b) != NBV_OK)
 			(void)base_set_velocity(b, 0.0, 0.0);
 		st->stopped_by = rc;
+		st->why = MOTION_BASE_ERROR;
 		return rc;
 	}
 	return motion_rotate_by(b, lim, geom_angle_diff(heading_rad, od.pose.theta), st);
@@ -240,6 +285,7 @@ static void add_stats(struct motion_stats *sum, const struct motion_stats *part,
 	sum->turned_rad += part->turned_rad;
 	sum->last = part->last;
 	sum->stopped_by = part->stopped_by;
+	sum->why = part->why;
 }
 
 int motion_goto(const struct base *b, const struct motion_limits *lim, struct vec2 target,
@@ -267,6 +313,7 @@ int motion_follow(const struct base *b, const struct motion_limits *lim, const s
 			if (base_quick_stop(b) != NBV_OK)
 				(void)base_set_velocity(b, 0.0, 0.0);
 			st->stopped_by = rc;
+			st->why = MOTION_BASE_ERROR;
 			return rc;
 		}
 		double dx = pts[i].x - od.pose.x, dy = pts[i].y - od.pose.y;

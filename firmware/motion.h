@@ -33,18 +33,34 @@
 #define MOTION_K_LATERAL   4.0   /* tuning: lateral correction, (rad/s)/m: damping 0.7 at 0.5 m/s */
 #define MOTION_MAX_RATE_HZ 1000u /* fastest control cycle assumed for the cycle cap */
 #define MOTION_MAX_LEGS    256u  /* longest planned path accepted by motion_follow */
+#define MOTION_STALL_MPS   0.05  /* stall check: commanded above this (m/s) ... */
+#define MOTION_STALL_RADPS 0.1   /* ... or this (rad/s), measured below a fifth of it */
 
 struct motion_limits {
-	double v_max_mps;         /* forward speed limit (m/s) */
-	double omega_max_radps;   /* turn rate limit (rad/s) */
-	double acc_max_mps2;      /* forward acceleration limit (m/s^2) */
-	double alpha_max_radps2;  /* angular acceleration limit (rad/s^2) */
-	double pos_tol_m;         /* arrival tolerance of a straight move (m) */
-	double heading_tol_rad;   /* arrival tolerance of a rotation (rad) */
-	double timeout_s;         /* each move must end within this (base clock, s) */
-	uint32_t odom_timeout_ms; /* deadline of each odometry sample */
+	double v_max_mps;        /* forward speed limit (m/s) */
+	double omega_max_radps;  /* turn rate limit (rad/s) */
+	double acc_max_mps2;     /* forward acceleration limit (m/s^2) */
+	double alpha_max_radps2; /* angular acceleration limit (rad/s^2) */
+	double pos_tol_m;        /* arrival tolerance of a straight move (m) */
+	double heading_tol_rad;  /* arrival tolerance of a rotation (rad) */
+	double timeout_s;        /* each move must end within this (base clock, s) */
+	double stall_s; /* commanded to move but not moving for this long: blocked (s), 0: off */
+	uint32_t odom_timeout_ms;                  /* deadline of each odometry sample */
 	const volatile sig_atomic_t *stop_request; /* non-zero: abort (SIGINT); may be NULL */
 };
+
+/* Why a move ended, for messages and logs. Values are stable. */
+enum motion_why {
+	MOTION_DONE = 0,         /* arrived and at rest */
+	MOTION_TIMEOUT = 1,      /* timeout_s elapsed (NBV_ESAFETY) */
+	MOTION_STALLED = 2,      /* commanded but not moving for stall_s: blocked (NBV_ESAFETY) */
+	MOTION_STOP_REQUEST = 3, /* stop_request set (NBV_ESAFETY) */
+	MOTION_BASE_ERROR = 4,   /* the base or its odometry failed (its error) */
+	MOTION_BAD_ARGS = 5,     /* NBV_EINVAL before anything moved */
+};
+
+/* "done", "timeout", "stalled", "stop_request", "base_error", "bad_args". */
+const char *motion_why_name(enum motion_why w);
 
 /* What a move did; valid after success and after failure alike. */
 struct motion_stats {
@@ -55,6 +71,7 @@ struct motion_stats {
 	double turned_rad;     /* absolute rotation by odometry (rad) */
 	struct base_odom last; /* last odometry sample */
 	int stopped_by;        /* NBV_OK, or the error that made the move quick-stop */
+	enum motion_why why;   /* what ended it (MOTION_DONE on success) */
 };
 
 /* Limits from sane defaults (the configuration table's), for tests and tools. */

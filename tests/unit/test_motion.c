@@ -256,6 +256,7 @@ static void test_odometry_lost(void **state)
 	struct motion_stats st;
 	sh.fail_odom_at = 30; /* mid-acceleration */
 	assert_int_equal(motion_drive(&b, &lim, 2.0, &st), NBV_ETIMEDOUT);
+	assert_int_equal(st.why, MOTION_BASE_ERROR);
 	assert_int_equal(sh.quick_stops, 1);
 	assert_int_equal(st.stopped_by, NBV_ETIMEDOUT);
 	struct base_status bs;
@@ -272,17 +273,31 @@ static void test_drive_fault(void **state)
 	assert_int_equal(sh.quick_stops, 1);
 }
 
-static void test_blocked_times_out(void **state)
+static void test_blocked(void **state)
 {
 	(void)state;
 	struct motion_stats st;
-	/* the wall stub at x = 8 is 6 m ahead; ask for 8 m */
+	/* The wall stub at x = 8 is 6 m ahead (5.65 m to contact); ask for 8 m. The wheels
+	 * stop at the wall while the command still asks for 0.5 m/s: a stall, noticed after
+	 * stall_s (contact after about 12 s). */
 	lim.timeout_s = 25.0;
 	assert_int_equal(motion_drive(&b, &lim, 8.0, &st), NBV_ESAFETY);
+	assert_int_equal(st.why, MOTION_STALLED);
+	assert_string_equal(motion_why_name(st.why), "stalled");
 	assert_int_equal(sh.quick_stops, 1);
 	assert_true(sim_collisions(sim) > 0);
-	assert_true(st.t_end_s - st.t_start_s > 25.0 && st.t_end_s - st.t_start_s < 25.1);
+	double d = st.t_end_s - st.t_start_s;
+	assert_true(d > 12.0 + lim.stall_s - 0.5 && d < 12.0 + lim.stall_s + 1.5);
 	assert_true(sim_true_pose(sim).x < 8.0 - 0.29); /* never through the wall */
+	/* without the stall check the move timeout ends it, on the base's clock */
+	make_sim(true);
+	lim.timeout_s = 25.0;
+	lim.stall_s = 0;
+	assert_int_equal(motion_drive(&b, &lim, 8.0, &st), NBV_ESAFETY);
+	assert_int_equal(st.why, MOTION_TIMEOUT);
+	assert_int_equal(sh.quick_stops, 1);
+	d = st.t_end_s - st.t_start_s;
+	assert_true(d > 25.0 && d < 25.1);
 }
 
 static void test_stop_request(void **state)
@@ -292,6 +307,7 @@ static void test_stop_request(void **state)
 	static volatile sig_atomic_t stop_flag = 1;
 	lim.stop_request = &stop_flag;
 	assert_int_equal(motion_rotate_by(&b, &lim, 1.0, &st), NBV_ESAFETY);
+	assert_int_equal(st.why, MOTION_STOP_REQUEST);
 	assert_int_equal(sh.quick_stops, 1);
 	/* bad limits never move the base */
 	make_sim(true);
@@ -328,7 +344,7 @@ int main(void)
 		cmocka_unit_test_setup(test_goto_noisy_odometry, setup_noisy),
 		cmocka_unit_test_setup(test_odometry_lost, setup_noisy),
 		cmocka_unit_test_setup(test_drive_fault, setup_noisy),
-		cmocka_unit_test_setup(test_blocked_times_out, setup_exact),
+		cmocka_unit_test_setup(test_blocked, setup_exact),
 		cmocka_unit_test_setup(test_stop_request, setup_exact),
 		cmocka_unit_test_setup(test_halt, setup_exact),
 	};
