@@ -24,6 +24,10 @@ int cmd_explore(int argc, char **argv)
 		cfg_print_help(stdout);
 		return NBV_EXIT_OK;
 	}
+	if (cli.help_markdown) {
+		cfg_print_markdown(stdout);
+		return NBV_EXIT_OK;
+	}
 	if (rc != NBV_OK) {
 		fprintf(stderr, "nbvmap explore: %s\n", err);
 		return NBV_EXIT_USAGE;

@@ -703,6 +703,10 @@ int cfg_parse_args(struct nbv_config *c, struct cfg_cli *cli, int argc, char **a
 			cli->help = true;
 			return NBV_OK;
 		}
+		if (strcmp(a, "--help-markdown") == 0) {
+			cli->help_markdown = true;
+			return NBV_OK;
+		}
 		if (is_flag(a, "config")) {
 			if (a[8] == '=') {
 				config_path = a + 9;
@@ -1093,6 +1097,7 @@ void cfg_print_help(FILE *fp)
 		    "\n"
 		    "  --config FILE      read parameters from FILE (INI style, see README)\n"
 		    "  --print-config     print the effective configuration and exit\n"
+		    "  --help-markdown    these options as markdown tables (for the README)\n"
 		    "  -q                 same as --quiet\n"
 		    "  -h, --help         this text\n");
 	for (size_t s = 0; s < N_SECTIONS; s++) {
@@ -1125,6 +1130,53 @@ void cfg_print_help(FILE *fp)
 	}
 	fprintf(fp, "\nexit codes: 0 done, 2 usage/configuration, 3 device failure, 4 aborted "
 		    "for safety, 1 output or internal error\n");
+}
+
+void cfg_print_markdown(FILE *fp)
+{
+	static struct nbv_config defaults;
+	struct mapper_params prm;
+	bool have_prm = cfg_defaults(&defaults) == NBV_OK &&
+			cfg_mapper_params(&defaults, &prm, NULL, 0) == NBV_OK;
+	for (size_t s = 0; s < N_SECTIONS; s++) {
+		fprintf(fp,
+			"%s#### `[%s]`\n\n| option | default | range | unit | meaning |\n"
+			"|---|---|---|---|---|\n",
+			s ? "\n" : "", section_names[s]);
+		for (size_t i = 0; i < cfg_table_len; i++) {
+			const struct cfg_entry *e = &cfg_table[i];
+			if (strcmp(e->section, section_names[s]) != 0)
+				continue;
+			char range[160], eff[48], lo[32], hi[32];
+			if (e->type == CFG_DOUBLE || e->type == CFG_INT) {
+				fmt_double(e->min, lo, sizeof lo);
+				fmt_double(e->max, hi, sizeof hi);
+				snprintf(range, sizeof range, "%s .. %s", lo, hi);
+			} else if (e->type == CFG_ENUM) {
+				choices_text(e, range, sizeof range);
+			} else if (e->type == CFG_BOOL) {
+				snprintf(range, sizeof range, "true, false");
+			} else if (e->type == CFG_U64) {
+				snprintf(range, sizeof range, "0 .. 2^64-1");
+			} else {
+				snprintf(range, sizeof range, "text");
+			}
+			bool derived = have_prm && strcmp(e->def, "0") == 0 &&
+				       effective_text(&prm, e, eff, sizeof eff);
+			/* '|' would end a table cell: escape it */
+			char help[256];
+			size_t k = 0;
+			for (const char *p = e->help; *p && k + 3 < sizeof help; p++) {
+				if (*p == '|')
+					help[k++] = '\\';
+				help[k++] = *p;
+			}
+			help[k] = '\0';
+			fprintf(fp, "| `--%s` | `%s`%s%s%s | %s | %s | %s |\n", e->name,
+				e->def[0] ? e->def : "\"\"", derived ? " (= " : "",
+				derived ? eff : "", derived ? ")" : "", range, e->unit, help);
+		}
+	}
 }
 
 double cfg_d_fuse_m(const struct nbv_config *c)

@@ -179,8 +179,9 @@ extern const size_t cfg_table_len;
 
 /* Options that are not parameters (they steer the command itself). */
 struct cfg_cli {
-	bool help;         /* --help / -h: print the options and exit 0 */
-	bool print_config; /* --print-config: print the effective configuration and exit 0 */
+	bool help;          /* --help / -h: print the options and exit 0 */
+	bool print_config;  /* --print-config: print the effective configuration and exit 0 */
+	bool help_markdown; /* --help-markdown: the options as markdown tables, exit 0 */
 };
 
 /* The table row for name (dashes count as underscores), or NULL. */
@@ -233,6 +234,9 @@ int cfg_print(const struct nbv_config *c, FILE *fp);
 
 /* Write the options of `nbvmap explore`, generated from the table. */
 void cfg_print_help(FILE *fp);
+
+/* The same as markdown tables, one per section (for the README: --help-markdown). */
+void cfg_print_markdown(FILE *fp);
 
 /* Derived values (0 in the file means "derived from r_max_m"). */
 double cfg_d_fuse_m(const struct nbv_config *c);

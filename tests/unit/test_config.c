@@ -397,6 +397,24 @@ static void test_help_lists_every_option(void **state)
 	}
 	assert_non_null(strstr(buf, "exit codes: 0 done, 2 usage/configuration"));
 	free(buf);
+	/* the markdown tables: one row per option, five cells each ('|' in text escaped) */
+	fp = open_memstream(&buf, &len);
+	assert_non_null(fp);
+	cfg_print_markdown(fp);
+	fclose(fp);
+	size_t rows = 0;
+	char *save = NULL;
+	for (char *line = strtok_r(buf, "\n", &save); line; line = strtok_r(NULL, "\n", &save)) {
+		if (strncmp(line, "| `--", 5) != 0)
+			continue;
+		unsigned bars = 0;
+		for (const char *p = line; *p; p++)
+			bars += *p == '|' && (p == line || p[-1] != '\\');
+		assert_int_equal(bars, 6);
+		rows++;
+	}
+	assert_int_equal(rows, cfg_table_len);
+	free(buf);
 }
 
 int main(void)
