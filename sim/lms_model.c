@@ -60,6 +60,16 @@ int sim_lms_codes(const struct sim_world *w, struct pose2 pose, const struct sim
 	double start = -geom_deg2rad((double)p->fov_deg / 2.0), step = geom_deg2rad(p->res_deg);
 	double echo = fmax(p->echo_range_m, dev_max);
 	struct vec2 o = {pose.x, pose.y};
+	/*
+	 * Inside a closed region whose bounding box fits in the echo range, every beam hits
+	 * something within the echo range, so a beam that finds nothing up to just past the
+	 * device maximum (a margin for the noise) is "value > maximum" without walking on.
+	 */
+	double cast = echo;
+	bool enclosed = sim_world_cell_at(w, o) == SIM_CELL_FREE &&
+			hypot(w->hi.x - w->lo.x, w->hi.y - w->lo.y) <= echo;
+	if (enclosed)
+		cast = fmin(echo, dev_max + (noisy ? 6.0 * p->sigma_m : 0.0) + unit);
 	/* beam directions by rotation, re-anchored with cos/sin every 16 beams */
 	double cs = cos(step), sn = sin(step);
 	struct vec2 d = {1.0, 0.0};
@@ -72,12 +82,12 @@ int sim_lms_codes(const struct sim_world *w, struct pose2 pose, const struct sim
 			struct vec2 e = {d.x * cs - d.y * sn, d.x * sn + d.y * cs};
 			d = e;
 		}
-		double r = sim_world_raycast_dir(w, o, d, echo);
+		double r = sim_world_raycast_dir(w, o, d, cast);
 		if (true_m)
 			true_m[i] = r;
 		uint16_t c;
 		if (!isfinite(r)) {
-			c = SIM_LMS_CODE_NO_ECHO;
+			c = enclosed ? SIM_LMS_CODE_OVER_MAX : SIM_LMS_CODE_NO_ECHO;
 		} else {
 			double m = noisy ? r + p->sigma_m * rng_gauss(rng) : r;
 			double q = floor(m / unit + 0.5);

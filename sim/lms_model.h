@@ -68,9 +68,11 @@ int sim_lms_params_check(const struct sim_lms_params *p);
 /*
  * Simulate one scan from the sensor pose `pose` (world frame): writes sim_lms_beams(p)
  * codes into codes[] (right to left, as the LMS sends them) and, if true_m is not
- * NULL, the true range of each beam (INFINITY when nothing is hit within
- * echo_range_m). rng may be NULL only when noise_free and dropout_prob == 0. Returns
- * the number of beams or NBV_EINVAL.
+ * NULL, the true range of each beam: exact up to the device maximum (plus a noise
+ * margin); beyond it INFINITY when the beam is not followed further (the pose is in a
+ * closed region that fits in the echo range, so the code is 0x1FF7 anyway) or when
+ * nothing is hit within echo_range_m (code 0x1FFF). rng may be NULL only when
+ * noise_free and dropout_prob == 0. Returns the number of beams or NBV_EINVAL.
  */
 int sim_lms_codes(const struct sim_world *w, struct pose2 pose, const struct sim_lms_params *p,
 		  struct rng *rng, uint16_t codes[SCAN_MAX_BEAMS], double true_m[SCAN_MAX_BEAMS]);

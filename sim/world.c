@@ -1485,7 +1485,7 @@ double sim_world_raycast_dir(const struct sim_world *w, struct vec2 o, struct ve
 		}
 		size_t b = (size_t)j * w->bw + (size_t)i;
 		double cl = w->bclear[b];
-		if (cl > 0.75 * res) { /* a shorter jump costs more than the DDA step it saves */
+		if (cl > 1.5 * res) { /* shorter jumps cost more than the DDA steps they save */
 			tcur += cl;
 			if (tcur > t1)
 				break;

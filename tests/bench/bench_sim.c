@@ -1,7 +1,7 @@
 /*
  * Simulator speed: world loading, one simulated LMS scan (ray casting + noise +
- * quantization + decoding) at random free poses, and one base-model step. Prints
- * numbers; asserts nothing.
+ * quantization + decoding) at random free poses (best of 7 rounds of 1000 scans), a scan
+ * with its coverage footprint, and one base-model step. Prints numbers; asserts nothing.
  */
 #include <math.h>
 #include <stdio.h>
@@ -58,14 +58,17 @@ static void bench_world(const char *path)
 		p.fov_deg = fov[v];
 		p.res_deg = res[v];
 		struct scan s;
-		int reps = 4000;
-		double sink = 0.0;
-		t0 = now_s();
-		for (int k = 0; k < reps; k++) {
-			sim_lms_scan(w, poses[k % n], &p, &r, 0.0, &s);
-			sink += s.range_m[0];
+		int reps = 1000;
+		double sink = 0.0, us = INFINITY;
+		/* best of 7 rounds: the machine is shared, the minimum is the scan's own cost */
+		for (int round = 0; round < 7; round++) {
+			t0 = now_s();
+			for (int k = 0; k < reps; k++) {
+				sim_lms_scan(w, poses[(k + round * 37) % n], &p, &r, 0.0, &s);
+				sink += s.range_m[0];
+			}
+			us = fmin(us, 1e6 * (now_s() - t0) / reps);
 		}
-		double us = 1e6 * (now_s() - t0) / reps;
 		printf(", %u beams %6.1f us", sim_lms_beams(&p), us);
 		if (sink < 0.0)
 			printf("!");
