@@ -87,6 +87,13 @@ int sim_lms_codes(const struct sim_world *w, struct pose2 pose, const struct sim
 			true_m[i] = r;
 		uint16_t c;
 		if (!isfinite(r)) {
+			/*
+			 * A beam cut short in a closed region stands for one that hits beyond
+			 * the device maximum: it draws its noise as that beam would, so the
+			 * shortcut leaves the random sequence (and every later scan) unchanged.
+			 */
+			if (enclosed && noisy)
+				(void)rng_gauss(rng);
 			c = enclosed ? SIM_LMS_CODE_OVER_MAX : SIM_LMS_CODE_NO_ECHO;
 		} else {
 			double m = noisy ? r + p->sigma_m * rng_gauss(rng) : r;
