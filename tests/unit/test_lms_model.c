@@ -272,6 +272,45 @@ static void test_dropout_and_determinism(void **state)
 	sim_world_free(w);
 }
 
+/*
+ * In a closed world that fits the echo range a beam stops just past the device maximum;
+ * the codes and the random sequence must be those of walking every beam out.
+ */
+static void test_shortcut_equivalence(void **state)
+{
+	(void)state;
+	struct sim_world *w;
+	struct sim_diag d;
+	assert_int_equal(sim_world_load("sim/worlds/open_hall.world", &w, &d), NBV_OK);
+	double diag = hypot(w->hi.x - w->lo.x, w->hi.y - w->lo.y);
+	struct sim_lms_params walk, cut;
+	sim_lms_params_default(&walk);
+	walk.echo_range_m = diag - 0.01; /* does not fit: every beam is walked out */
+	cut = walk;
+	cut.echo_range_m = diag + 0.01; /* fits: beams stop at 8.183 m + margin */
+	struct rng r1, r2;
+	rng_seed(&r1, 5);
+	rng_seed(&r2, 5);
+	uint16_t a[SCAN_MAX_BEAMS], b[SCAN_MAX_BEAMS];
+	double ta[SCAN_MAX_BEAMS], tb[SCAN_MAX_BEAMS];
+	int over = 0;
+	for (int k = 0; k < 20; k++) {
+		struct pose2 pose = {12.0, 8.0, 0.3 * k};
+		assert_int_equal(sim_lms_codes(w, pose, &walk, &r1, a, ta), 181);
+		assert_int_equal(sim_lms_codes(w, pose, &cut, &r2, b, tb), 181);
+		assert_memory_equal(a, b, sizeof(a[0]) * 181);
+		for (int i = 0; i < 181; i++) {
+			over += a[i] == SIM_LMS_CODE_OVER_MAX;
+			if (isfinite(tb[i]))
+				assert_true(ta[i] == tb[i]);
+			else
+				assert_true(ta[i] > SIM_LMS_MAX_MM_M);
+		}
+	}
+	assert_true(over > 100); /* the hall's far walls are beyond 8.183 m from its middle */
+	sim_world_free(w);
+}
+
 /* The beam order is LMS order: right to left; beam (n-1)/2 looks along the heading. */
 static void test_beam_geometry(void **state)
 {
@@ -305,6 +344,7 @@ int main(void)
 		cmocka_unit_test(test_code_status),
 		cmocka_unit_test(test_dropout_and_determinism),
 		cmocka_unit_test(test_beam_geometry),
+		cmocka_unit_test(test_shortcut_equivalence),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
