@@ -251,6 +251,28 @@ static void test_svg(void **state)
 	assert_non_null(strstr(buf, "<polyline "));
 	free(buf);
 	sim_world_free(w);
+
+	/* a map: solid pixels as grey runs under the boundary segments */
+	assert_int_equal(sim_world_load("sim/worlds/explorebench_loop.yaml", &w, &d), NBV_OK);
+	f = tmpfile();
+	assert_non_null(f);
+	assert_int_equal(sim_world_svg(f, w, 10.0), NBV_OK);
+	len = ftell(f);
+	rewind(f);
+	buf = calloc(1, (size_t)len + 1);
+	assert_int_equal(fread(buf, 1, (size_t)len, f), (size_t)len);
+	fclose(f);
+	size_t rects = 0;
+	lines = 0;
+	for (const char *p = buf; (p = strstr(p, "<rect ")) != NULL; p++)
+		rects++;
+	for (const char *p = buf; (p = strstr(p, "<line ")) != NULL; p++)
+		lines++;
+	assert_true(rects > 250); /* the background, then >= 1 run per image row (250 rows) */
+	assert_int_equal(lines, w->n_seg + 3);
+	assert_non_null(strstr(buf, ">explorebench_loop</text>"));
+	free(buf);
+	sim_world_free(w);
 }
 
 /* nbvsim render with a map and a trajectory overlaid. */
