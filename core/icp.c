@@ -45,7 +45,7 @@ void icp_params_default(struct icp_params *p, double r_max_m, double sigma_m)
 	p->max_corr_theta_rad = geom_deg2rad(60.0);
 	p->degen_min = 0.005;
 	p->max_fit_m = 5.0 * sigma_m;
-	p->restarts = 4;
+	p->restarts = 0;
 	p->restart_theta_rad = geom_deg2rad(5.0);
 	p->normal_radius_m = r_max_m / 32.0;
 	p->jump_m = r_max_m / 20.0;

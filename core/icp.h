@@ -22,8 +22,9 @@
  * estimate returning within eps to one of the last 4 (a pairing cycle), else the
  * iteration cap (converged false, still valid if the checks below pass).
  *
- * A start that ends in a wrong minimum (ICP_POOR_FIT) or diverges is retried from the
- * guess turned by +-5 and +-10 degrees (restarts); the first valid result counts.
+ * Optionally (restarts > 0; default off) a start that ends in a wrong minimum
+ * (ICP_POOR_FIT) or diverges is retried from the guess turned by +-5 and +-10 degrees;
+ * the first valid result counts.
  *
  * Validity: at least min_pairs pairs; the estimate within max_corr of the guess and
  * finite (else ICP_DIVERGED); the RMS point-to-line distance of the inliers at most
@@ -121,7 +122,9 @@ struct icp_params {
 				    * depth jump, not one surface */
 	double max_fit_m;          /* fit_m above this is a wrong minimum (5 sigma) */
 	unsigned restarts;         /* after a wrong minimum or divergence, retry from the
-				    * guess turned by +-1, +-2 x restart_theta_rad (4) */
+				    * guess turned by +-1, +-2 x restart_theta_rad (0: off;
+				    * 4 helps the real logs a little but cost a mission test
+				    * its coverage: the mapper has its own guards) */
 	double restart_theta_rad;  /* heading step of the restarts (5 deg) */
 };
 
