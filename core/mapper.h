@@ -21,8 +21,8 @@
  * selected position closed-loop on odometry (mapper_world_to_odom).
  *
  * Memory: struct mapper holds the global and partial point maps, the raster and the
- * planner's workspace, about 10 MB at the default capacities: allocate it statically
- * or once at start-up. Nothing else is allocated; every loop is bounded.
+ * planner's workspace, about 11 MB (11.0 MB measured) at the default capacities: allocate it
+ * statically or once at start-up. Nothing else is allocated; every loop is bounded.
  */
 #ifndef NBV_MAPPER_H
 #define NBV_MAPPER_H

@@ -134,7 +134,7 @@ static int cmp_d(const void *a, const void *b)
 #define REPS 21
 
 static void bench_size(const char *label, unsigned target, bool dense, bool icp,
-		       enum mapper_motion_model motion, enum explore_strategy strat)
+		       enum mapper_motion_model motion, enum explore_strategy strat, uint32_t far_k)
 {
 	unsigned rooms;
 	double room_m = 5.0, spacing;
@@ -156,6 +156,7 @@ static void bench_size(const char *label, unsigned target, bool dense, bool icp,
 	p.icp_enable = icp;
 	p.motion = motion;
 	p.strategy = strat;
+	p.far_k = far_k;
 	/* the robot in the middle of a room near the centre */
 	struct pose2 start = pose_make(-half + (rooms / 2) * room_m + 2.5,
 				       -half + (rooms / 2) * room_m + 2.5, 0.0);
@@ -276,14 +277,18 @@ int main(int argc, char **argv)
 	for (int d = 0; d < 2; d++)
 		for (size_t i = 0; i < sizeof(sizes) / sizeof(sizes[0]); i++)
 			bench_size(d ? "dense" : "real", sizes[i], d == 1, true,
-				   MAPPER_MOTION_STRAIGHT, EXPLORE_STRAT_J);
+				   MAPPER_MOTION_STRAIGHT, EXPLORE_STRAT_J, 16);
 	printf("\nby strategy / motion model at 64k points (real density)\n");
 	timing_header();
 	for (int st = 0; st < EXPLORE_STRATEGIES; st++)
 		bench_size(explore_strategy_name((enum explore_strategy)st), 64000, false, true,
-			   MAPPER_MOTION_STRAIGHT, (enum explore_strategy)st);
-	bench_size("planned", 64000, false, true, MAPPER_MOTION_PLANNED, EXPLORE_STRAT_J);
-	bench_size("no-icp", 64000, false, false, MAPPER_MOTION_STRAIGHT, EXPLORE_STRAT_J);
+			   MAPPER_MOTION_STRAIGHT, (enum explore_strategy)st, 16);
+	bench_size("planned", 64000, false, true, MAPPER_MOTION_PLANNED, EXPLORE_STRAT_J, 16);
+	bench_size("no-icp", 64000, false, false, MAPPER_MOTION_STRAIGHT, EXPLORE_STRAT_J, 16);
+	/* the same position observed again and again: every rep finds its neighbourhood
+	 * explored and runs the far-frontier search; without it, the local scoring alone */
+	bench_size("no-far", 64000, false, true, MAPPER_MOTION_STRAIGHT, EXPLORE_STRAT_J, 0);
+	bench_size("no-far", 64000, true, true, MAPPER_MOTION_STRAIGHT, EXPLORE_STRAT_J, 0);
 	if (quick)
 		return 0;
 
