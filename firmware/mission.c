@@ -226,6 +226,7 @@ static void match_json(struct jsonw *w, const char *key, const struct mapper_mat
 	jw_int(w, "iterations", m->iterations);
 	jw_int(w, "pairs", m->pairs);
 	jw_num(w, "residual_m", m->residual_m);
+	jw_int(w, "icp_status", m->status);
 	pose_json(w, "guess", m->guess);
 	pose_json(w, "result", m->result);
 	jw_arr(w, "cov");
@@ -309,6 +310,8 @@ static int record_step(const struct mapper_step_result *r, const struct step_tim
 	match_json(&w, "global", &r->global);
 	jw_int(&w, "fused", r->fused);
 	jw_int(&w, "added", r->added);
+	jw_int(&w, "merged", r->merged);
+	jw_int(&w, "dropped", r->dropped);
 	jw_int(&w, "map_points", r->map_points);
 	jw_num(&w, "free_area_m2", r->free_area_m2);
 	if (M.dev->simulated) {
@@ -530,6 +533,8 @@ static void loop(void)
 
 		struct mapper_step_result *r = &M.res;
 		memset(r, 0, sizeof *r);
+		r->step = (uint32_t)k; /* the mapper sets the same; kept if a phase fails early */
+		r->selected = -1;
 		const struct scan *const sp[MAPPER_SCANS] = {&scans[0], &scans[1], &scans[2],
 							     &scans[3]};
 		int rc;
@@ -557,7 +562,7 @@ static void loop(void)
 		if (rc != NBV_OK)
 			r->selected = -1;
 		M.have_res = true;
-		M.sum->steps = r->step + 1;
+		M.sum->steps = (uint32_t)k + 1;
 		M.sum->map_points = mp.global.n;
 		M.sum->free_area_m2 = r->free_area_m2;
 		push(obs_pos, &M.n_obs, (struct vec2){r->pose.x, r->pose.y});
