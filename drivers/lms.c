@@ -536,7 +536,7 @@ int lms_bringup(struct lms_dev *d)
 		return rc;
 	d->saw_power_on = 0;
 	d->started = 1;
-	d->last_scan_ms = mono_ms();
+	d->stall_acc_ms = 0;
 	note(d, "lms: %s ready at %u Bd, %u deg / %.2f deg, %s, %s", d->type, d->baud,
 	     d->prm.fov_deg, d->prm.res_deg, d->prm.unit ? "mm" : "cm",
 	     d->prm.streaming ? "streaming" : "polled");
@@ -558,7 +558,6 @@ static int deliver(struct lms_dev *d, const struct lms_frame *f, struct scan *ou
 		return NBV_EPROTO;
 	}
 	d->stats.scans++;
-	d->last_scan_ms = mono_ms();
 	return NBV_OK;
 }
 
@@ -581,7 +580,7 @@ int lms_read_scan(struct lms_dev *d, struct scan *out, uint32_t timeout_ms)
 		if (rc != NBV_OK)
 			return rc;
 	}
-	if (d->prm.streaming && d->prm.stall_ms && mono_ms() - d->last_scan_ms > d->prm.stall_ms) {
+	if (d->prm.streaming && d->prm.stall_ms && d->stall_acc_ms > d->prm.stall_ms) {
 		int rc = recover_reset(d, "stream stalled (device reset or unplugged?)");
 		if (rc != NBV_OK)
 			return rc;
@@ -603,17 +602,21 @@ int lms_read_scan(struct lms_dev *d, struct scan *out, uint32_t timeout_ms)
 		}
 		return deliver(d, &d->rsp, out);
 	}
-	uint64_t deadline = mono_ms() + timeout_ms;
+	uint64_t t_in = mono_ms(), deadline = t_in + timeout_ms;
 	struct lms_event ev;
 	int err;
 	for (unsigned g = 0; g < 1000000u; g++) {
 		enum lms_event_kind k = next_event(d, &ev, deadline, &err);
-		if (err < 0)
-			return err;
-		if (k == LMS_EV_NONE)
+		if (err < 0 || k == LMS_EV_NONE) {
+			d->stall_acc_ms += mono_ms() - t_in;
+			if (err < 0)
+				return err;
 			return seterr(d, NBV_ETIMEDOUT, "lms: no scan within %u ms", timeout_ms);
+		}
 		if (k != LMS_EV_FRAME)
 			continue;
+		d->stall_acc_ms = 0; /* a good frame: the device is there, at this rate */
+		t_in = mono_ms();
 		if (ev.frame.cmd == LMS_RSP_POWER_ON) {
 			int rc = recover_reset(d, "unsolicited power-on telegram (device reset)");
 			if (rc != NBV_OK)

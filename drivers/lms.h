@@ -91,7 +91,9 @@ struct lms_dev {
 	struct lms_b0 b0;      /* decode workspace */
 	uint64_t line_ms;      /* silence clock for the parser (see lms.c) */
 	int saw_power_on;      /* 90h seen since the last bring-up */
-	uint64_t last_scan_ms; /* when the last scan (or bring-up) completed */
+	uint64_t stall_acc_ms; /* time spent reading the stream since the last good frame:
+				* only time inside lms_read_scan counts, so a caller that reads
+				* seldom (the mission, between rotations) is no stall */
 	struct lms_stats stats;
 	void (*log)(void *log_ctx, const char *line);
 	void *log_ctx;
@@ -141,9 +143,9 @@ int lms_stream(struct lms_dev *d, int on);
 /*
  * Next scan: in streaming mode the next good B0; in polled mode send 30 01 and wait.
  * A B0 that fails its CRC or decoding is never delivered. An unsolicited 90h (device
- * reset), or no scan for prm.stall_ms while streaming (a reset at another rate than
- * the host's: its 90h arrives garbled), triggers one new bring-up. Returns NBV_OK, NBV_ETIMEDOUT,
- * NBV_ECLOSED, or as lms_command().
+ * reset), or prm.stall_ms spent in reads without a good frame while streaming (a reset
+ * at another rate than the host's: its 90h arrives garbled), triggers one bring-up. Returns NBV_OK,
+ * NBV_ETIMEDOUT, NBV_ECLOSED, or as lms_command().
  */
 int lms_read_scan(struct lms_dev *d, struct scan *out, uint32_t timeout_ms);
 

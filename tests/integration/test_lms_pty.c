@@ -458,12 +458,20 @@ static void test_unsolicited_reset(void **state)
 	assert_int_equal(bringup(r), NBV_OK);
 	for (int i = 0; i < 5; i++)
 		assert_int_equal(lms_read_scan(&r->dev, &r->scan, 500), NBV_OK);
+	/* a caller that reads seldom (longer than stall_ms) is not a stall */
+	struct timespec pause = {0, 500000000L};
+	nanosleep(&pause, NULL);
+	assert_int_equal(lms_read_scan(&r->dev, &r->scan, 500), NBV_OK);
+	assert_int_equal(r->dev.stats.resets, 0);
 	lms_emu_inject_reset(&r->emu);
 	int ok = 0;
-	for (int i = 0; i < 30 && ok < 5; i++) {
+	/* scans still buffered in the pty come first; count those after the recovery */
+	for (int i = 0; i < 200 && ok < 5; i++) {
 		int rc = lms_read_scan(&r->dev, &r->scan, 200);
-		if (rc == NBV_OK)
+		if (rc == NBV_OK && r->dev.stats.resets > 0)
 			ok++;
+		else if (rc == NBV_OK)
+			continue;
 		else
 			assert_int_equal(rc, NBV_ETIMEDOUT);
 	}
