@@ -66,6 +66,7 @@ void lms_params_default(struct lms_params *p)
 	p->streaming = 1;
 	p->baud_settle_ms = 250;
 	p->stall_ms = 2000;
+	p->fresh = 1;
 	memcpy(p->password, "SICK_LMS", 9);
 	p->rates[0] = 9600;
 	p->rates[1] = 38400;
@@ -537,6 +538,7 @@ int lms_bringup(struct lms_dev *d)
 	d->saw_power_on = 0;
 	d->started = 1;
 	d->stall_acc_ms = 0;
+	d->last_read_ms = 0;
 	note(d, "lms: %s ready at %u Bd, %u deg / %.2f deg, %s, %s", d->type, d->baud,
 	     d->prm.fov_deg, d->prm.res_deg, d->prm.unit ? "mm" : "cm",
 	     d->prm.streaming ? "streaming" : "polled");
@@ -568,6 +570,17 @@ static int recover_reset(struct lms_dev *d, const char *why)
 	int rc = lms_bringup(d);
 	return rc == NBV_OK ? NBV_OK : rc;
 }
+
+static double scan_rate_hz(const struct lms_dev *d, double frame_bytes);
+
+static double frame_bytes(const struct lms_dev *d)
+{
+	double beams = (double)d->prm.fov_deg / d->prm.res_deg + 1.0;
+	return 6.0 + 1.0 + 2.0 + 2.0 * beams + (d->prm.indices ? 2.0 : 0.0) + 1.0;
+}
+
+/* Streaming read; t_in is when the caller asked. */
+static int read_stream(struct lms_dev *d, struct scan *out, uint32_t timeout_ms);
 
 int lms_read_scan(struct lms_dev *d, struct scan *out, uint32_t timeout_ms)
 {
@@ -602,7 +615,20 @@ int lms_read_scan(struct lms_dev *d, struct scan *out, uint32_t timeout_ms)
 		}
 		return deliver(d, &d->rsp, out);
 	}
+	int rc = read_stream(d, out, timeout_ms);
+	d->last_read_ms = mono_ms();
+	return rc;
+}
+
+static int read_stream(struct lms_dev *d, struct scan *out, uint32_t timeout_ms)
+{
 	uint64_t t_in = mono_ms(), deadline = t_in + timeout_ms;
+	if (d->prm.fresh && d->last_read_ms) {
+		double period_ms = 1000.0 / scan_rate_hz(d, frame_bytes(d));
+		double stale_ms = 2.0 * period_ms > 50.0 ? 2.0 * period_ms : 50.0;
+		if ((double)(t_in - d->last_read_ms) > stale_ms)
+			flush_input(d); /* a backlog of old scans: wait for a new one */
+	}
 	struct lms_event ev;
 	int err;
 	for (unsigned g = 0; g < 1000000u; g++) {
@@ -672,8 +698,7 @@ int lms_info(const struct lms_dev *d, struct scanner_info *out)
 	double r = mi.max_mm * out->unit_m;
 	out->r_max_m = d->prm.r_cap_m > 0.0 && d->prm.r_cap_m < r ? d->prm.r_cap_m : r;
 	out->baud = d->baud;
-	double frame = 6.0 + 1.0 + 2.0 + 2.0 * out->n_beams + (d->prm.indices ? 2.0 : 0.0) + 1.0;
-	out->scan_rate_hz = scan_rate_hz(d, frame);
+	out->scan_rate_hz = scan_rate_hz(d, frame_bytes(d));
 	return NBV_OK;
 }
 

@@ -55,6 +55,9 @@ struct lms_params {
 	double r_cap_m;              /* cap on delivered ranges, 0 = device maximum (0) */
 	uint32_t stall_ms;           /* streaming: no scan this long = device lost, bring up again
 				      * (2000: a 0.25 deg scan at 9600 Bd takes 850 ms) */
+	uint8_t fresh;               /* streaming: after a pause in reading (> 2 scan periods)
+				      * drop buffered bytes, so the scan is new, not a backlog
+				      * (STB keeps only the newest frame) (1) */
 	char password[9];            /* installation mode ("SICK_LMS") */
 	unsigned rates[LMS_N_RATES]; /* detection order (9600, 38400, 19200, 500000) */
 };
@@ -91,6 +94,7 @@ struct lms_dev {
 	struct lms_b0 b0;      /* decode workspace */
 	uint64_t line_ms;      /* silence clock for the parser (see lms.c) */
 	int saw_power_on;      /* 90h seen since the last bring-up */
+	uint64_t last_read_ms; /* when the last streaming read returned (0: none yet) */
 	uint64_t stall_acc_ms; /* time spent reading the stream since the last good frame:
 				* only time inside lms_read_scan counts, so a caller that reads
 				* seldom (the mission, between rotations) is no stall */

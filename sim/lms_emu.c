@@ -446,7 +446,6 @@ static void tx_pump(struct lms_emu *e, long host_baud, double t, double dt)
 	double cor = e->prm.faults.tx_corrupt, drop = e->prm.faults.tx_drop;
 	pthread_mutex_unlock(&e->mu);
 	uint8_t out[4096];
-	uint16_t qpos[4096]; /* queue bytes consumed once out[i] is written */
 	size_t k = 0, take = 0;
 	size_t avail = (size_t)e->tx_credit;
 	/* stop at a pending switch/reset point so it happens exactly after that byte */
@@ -468,7 +467,6 @@ static void tx_pump(struct lms_emu *e, long host_baud, double t, double dt)
 			if (cor > 0.0 && rng_uniform(&e->rng) < cor)
 				c ^= (uint8_t)(1u << rng_below(&e->rng, 8));
 		}
-		qpos[k] = (uint16_t)take;
 		out[k++] = c;
 	}
 	if (take == 0)
@@ -476,12 +474,17 @@ static void tx_pump(struct lms_emu *e, long host_baud, double t, double dt)
 	size_t w = 0;
 	if (k > 0) {
 		ssize_t r = write(e->fd, out, k);
-		if (r < 0)
-			return; /* EAGAIN: the host is not reading; retry next tick */
-		w = (size_t)r;
+		if (r < 0 && errno != EAGAIN)
+			return;
+		w = r > 0 ? (size_t)r : 0;
 	}
-	if (w < k) /* partial write: the queue advances to the last byte written */
-		take = w > 0 ? qpos[w - 1] : 0;
+	/*
+	 * The LMS has no flow control: what the host's buffer cannot take is lost, as on a
+	 * real UART whose receive buffer overflows (a host that reads seldom sees broken
+	 * frames, then fresh ones, never a backlog of old scans).
+	 */
+	if (w < k)
+		STAT_ADD(e, tx_overflow, k - w);
 	e->tx_head = (e->tx_head + take) % LMS_EMU_TXQ;
 	e->tx_n -= take;
 	e->tx_sent += take;

@@ -80,6 +80,7 @@ struct lms_emu_stats {
 	uint32_t resets;
 	uint64_t garbled_rx; /* bytes received while the host's rate differed */
 	uint64_t bytes_tx;
+	uint64_t tx_overflow; /* bytes lost because the host's buffer was full */
 };
 
 /* A B0 payload as sent (data after the B0 code, before STATUS). */

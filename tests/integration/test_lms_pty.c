@@ -458,11 +458,18 @@ static void test_unsolicited_reset(void **state)
 	assert_int_equal(bringup(r), NBV_OK);
 	for (int i = 0; i < 5; i++)
 		assert_int_equal(lms_read_scan(&r->dev, &r->scan, 500), NBV_OK);
-	/* a caller that reads seldom (longer than stall_ms) is not a stall */
+	/* a caller that reads seldom (longer than stall_ms) is not a stall, and gets a new
+	 * scan, not the oldest of a backlog */
 	struct timespec pause = {0, 500000000L};
 	nanosleep(&pause, NULL);
+	struct lms_emu_stats st;
+	lms_emu_get_stats(&r->emu, &st);
+	uint32_t newest = st.scans_sent; /* ~150 scans were made during the pause */
 	assert_int_equal(lms_read_scan(&r->dev, &r->scan, 500), NBV_OK);
 	assert_int_equal(r->dev.stats.resets, 0);
+	r->last_seq = newest > 10 ? newest - 10 : 0;
+	uint32_t seq = match_sent(r, &r->scan);
+	assert_true(seq + 1 >= newest);
 	lms_emu_inject_reset(&r->emu);
 	int ok = 0;
 	/* scans still buffered in the pty come first; count those after the recovery */
@@ -478,7 +485,6 @@ static void test_unsolicited_reset(void **state)
 	assert_int_equal(ok, 5);
 	assert_true(r->dev.stats.resets >= 1);
 	assert_non_null(strstr(r->log, "bringing the device up again"));
-	struct lms_emu_stats st;
 	lms_emu_get_stats(&r->emu, &st);
 	assert_int_equal(st.resets, 1);
 	assert_int_equal(r->dev.baud, 500000);
