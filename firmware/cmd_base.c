@@ -11,6 +11,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "core/nbv_err.h"
 #include "drivers/candump.h"
@@ -57,6 +58,7 @@ static void usage(FILE *fp)
 		"  --record FILE       write every frame sent and received (candump -l format)\n"
 		"  --candump FILE      replay: read this candump log (same as --can candump:FILE)\n"
 		"  --strict            replay: any malformed log line is an error\n"
+		"  --iface NAME        replay: only frames logged on NAME (candump -l any logs)\n"
 		"  --out FILE          replay: trajectory file 't x y theta' (default "
 		"odom_replay.txt)\n"
 		"  --print-every N     replay: print every N-th sample (default 10; 0 = summary "
@@ -77,6 +79,7 @@ struct base_opts {
 	const char *record;
 	const char *candump;
 	const char *out;
+	const char *iface;
 	bool strict;
 	long print_every;
 	double v, omega, duration_s;
@@ -152,6 +155,8 @@ static int parse(struct base_opts *o, int argc, char **argv)
 			o->candump = val;
 		else if (IS("--out"))
 			o->out = val;
+		else if (IS("--iface"))
+			o->iface = val;
 		else if (IS("--config")) {
 			if (apply_config_file(o, val))
 				return NBV_EPARSE;
@@ -209,6 +214,16 @@ static int parse(struct base_opts *o, int argc, char **argv)
 	return NBV_OK;
 }
 
+/* Wall-clock seconds for records: candump -l stamps frames with the real time too, so a
+ * record and a candump capture of the same bus line up. */
+static double wall_clock(void *user)
+{
+	(void)user;
+	struct timespec ts;
+	clock_gettime(CLOCK_REALTIME, &ts);
+	return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
+}
+
 /* An open transport, optionally wrapped by the recorder. */
 struct link_set {
 	struct canlink raw;
@@ -241,8 +256,7 @@ static int open_link(struct link_set *ls, const char *spec, const char *record)
 			canlink_free(&ls->raw);
 			return rc;
 		}
-		ls->use =
-			candump_tee_link(&ls->tee, ls->raw, &ls->w, canopen_clock_monotonic, NULL);
+		ls->use = candump_tee_link(&ls->tee, ls->raw, &ls->w, wall_clock, NULL);
 		ls->recording = true;
 	}
 	return NBV_OK;
@@ -398,6 +412,12 @@ static int cmd_replay(struct base_opts *o)
 	if (rc)
 		return nbv_exit_code(rc);
 	bool from_log = ls.raw.ops == &candump_reader_ops;
+	if (o->iface && (!from_log || candump_reader_only_iface(ls.raw.ctx, o->iface))) {
+		fprintf(stderr,
+			"nbvmap base replay: --iface needs --candump and a name < 16 chars\n");
+		close_link(&ls);
+		return NBV_EXIT_USAGE;
+	}
 	const char *out = o->out ? o->out : "odom_replay.txt";
 	FILE *fp = fopen(out, "w");
 	if (!fp) {

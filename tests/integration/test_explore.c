@@ -5,6 +5,7 @@
  */
 #include <dirent.h>
 #include <math.h>
+#include <pty.h>
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -138,7 +139,7 @@ static void test_full_run(void **state)
 	const char *truth = json_find_key(buf, n, "truth", &tl);
 	assert_non_null(truth);
 	/* the real mapper with ICP on the simulator: nearly all of it, and accurately (seed 1
-	 * gives 99 % and 15 mm; other seeds 99-100 % and up to 64 mm) */
+	 * gives 99.6 % and 14 mm in 12 steps; other seeds and versions 99-100 %, 6-64 mm) */
 	double cov = json_num(truth, tl, "coverage");
 	assert_true(cov > 0.9 && cov <= 1.0);
 	double rms = json_num(truth, tl, "map_err_rms_m");
@@ -173,9 +174,12 @@ static void test_full_run(void **state)
 			assert_non_null(json_find_key(line, ln, "global", &vl));
 			const char *cands = json_find_key(line, ln, "candidates", &vl);
 			assert_non_null(cands);
-			/* every candidate carries its terms */
-			assert_non_null(strstr(line, "\"EdH_nats\":"));
-			assert_non_null(strstr(line, "\"sigma_unc_m\":"));
+			/* every candidate carries its terms (a step that ends the mission by
+			 * the step limit has none) */
+			if (json_num(line, ln, "n_cands") > 0) {
+				assert_non_null(strstr(line, "\"EdH_nats\":"));
+				assert_non_null(strstr(line, "\"sigma_unc_m\":"));
+			}
 			chosen += strstr(line, "\"chosen\":true") != NULL;
 		}
 	}
@@ -288,6 +292,38 @@ static void test_exit_codes(void **state)
 	assert_int_equal(run(args), NBV_EXIT_ERROR);
 }
 
+/*
+ * The real drivers behind the seam: an LMS on a pty that never answers and a base on a
+ * CAN transport. The devices open (the LMS driver talks only at bring-up), then the
+ * mission fails at the scanner's bring-up with the driver's reason, and says so.
+ */
+static void test_real_devices(void **state)
+{
+	(void)state;
+	int master, slave;
+	char pty[128], args[1024], empty[160];
+	assert_int_equal(openpty(&master, &slave, pty, NULL, NULL), 0);
+	snprintf(args, sizeof args, "explore --lms %s --can bogus:x --out '%s/real'", pty, dir);
+	assert_int_equal(run(args), NBV_EXIT_USAGE);
+	slurp_in("err.txt");
+	assert_non_null(strstr(buf, "can = bogus:x: unknown CAN transport 'bogus'"));
+	snprintf(empty, sizeof empty, "%s/empty.log", dir);
+	FILE *fp = fopen(empty, "w");
+	assert_non_null(fp);
+	fclose(fp);
+	snprintf(args, sizeof args, "explore --lms %s --can candump:%s --out '%s/real'", pty, empty,
+		 dir);
+	assert_int_equal(run(args), NBV_EXIT_DEVICE);
+	slurp_in("err.txt");
+	assert_non_null(strstr(buf, "robot: LMS on "));
+	assert_non_null(strstr(buf, "starting the scanner: timed out: lms: no answer"));
+	size_t n = slurp_in("real/summary.json");
+	assert_true(json_check(buf, n));
+	assert_int_equal((int)json_num(buf, n, "exit_code"), NBV_EXIT_DEVICE);
+	close(slave);
+	close(master);
+}
+
 /* In-process: a mission on the simulator with the configuration of SMALL_OPTS. */
 static struct nbv_config cfg;
 static struct nbv_devices dev;
@@ -388,6 +424,7 @@ int main(void)
 		cmocka_unit_test(test_full_run),
 		cmocka_unit_test(test_progress_lines),
 		cmocka_unit_test(test_exit_codes),
+		cmocka_unit_test(test_real_devices),
 		cmocka_unit_test(test_scanner_failure),
 		cmocka_unit_test(test_odometry_failure),
 		cmocka_unit_test(test_move_timeout_is_safety),
