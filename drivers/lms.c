@@ -66,6 +66,7 @@ void lms_params_default(struct lms_params *p)
 	p->streaming = 1;
 	p->baud_settle_ms = 250;
 	p->stall_ms = 2000;
+	p->fresh = 1;
 	memcpy(p->password, "SICK_LMS", 9);
 	p->rates[0] = 9600;
 	p->rates[1] = 38400;
@@ -536,7 +537,8 @@ int lms_bringup(struct lms_dev *d)
 		return rc;
 	d->saw_power_on = 0;
 	d->started = 1;
-	d->last_scan_ms = mono_ms();
+	d->stall_acc_ms = 0;
+	d->last_read_ms = 0;
 	note(d, "lms: %s ready at %u Bd, %u deg / %.2f deg, %s, %s", d->type, d->baud,
 	     d->prm.fov_deg, d->prm.res_deg, d->prm.unit ? "mm" : "cm",
 	     d->prm.streaming ? "streaming" : "polled");
@@ -558,7 +560,6 @@ static int deliver(struct lms_dev *d, const struct lms_frame *f, struct scan *ou
 		return NBV_EPROTO;
 	}
 	d->stats.scans++;
-	d->last_scan_ms = mono_ms();
 	return NBV_OK;
 }
 
@@ -569,6 +570,17 @@ static int recover_reset(struct lms_dev *d, const char *why)
 	int rc = lms_bringup(d);
 	return rc == NBV_OK ? NBV_OK : rc;
 }
+
+static double scan_rate_hz(const struct lms_dev *d, double frame_bytes);
+
+static double frame_bytes(const struct lms_dev *d)
+{
+	double beams = (double)d->prm.fov_deg / d->prm.res_deg + 1.0;
+	return 6.0 + 1.0 + 2.0 + 2.0 * beams + (d->prm.indices ? 2.0 : 0.0) + 1.0;
+}
+
+/* Streaming read; t_in is when the caller asked. */
+static int read_stream(struct lms_dev *d, struct scan *out, uint32_t timeout_ms);
 
 int lms_read_scan(struct lms_dev *d, struct scan *out, uint32_t timeout_ms)
 {
@@ -581,7 +593,7 @@ int lms_read_scan(struct lms_dev *d, struct scan *out, uint32_t timeout_ms)
 		if (rc != NBV_OK)
 			return rc;
 	}
-	if (d->prm.streaming && d->prm.stall_ms && mono_ms() - d->last_scan_ms > d->prm.stall_ms) {
+	if (d->prm.streaming && d->prm.stall_ms && d->stall_acc_ms > d->prm.stall_ms) {
 		int rc = recover_reset(d, "stream stalled (device reset or unplugged?)");
 		if (rc != NBV_OK)
 			return rc;
@@ -603,17 +615,34 @@ int lms_read_scan(struct lms_dev *d, struct scan *out, uint32_t timeout_ms)
 		}
 		return deliver(d, &d->rsp, out);
 	}
-	uint64_t deadline = mono_ms() + timeout_ms;
+	int rc = read_stream(d, out, timeout_ms);
+	d->last_read_ms = mono_ms();
+	return rc;
+}
+
+static int read_stream(struct lms_dev *d, struct scan *out, uint32_t timeout_ms)
+{
+	uint64_t t_in = mono_ms(), deadline = t_in + timeout_ms;
+	if (d->prm.fresh && d->last_read_ms) {
+		double period_ms = 1000.0 / scan_rate_hz(d, frame_bytes(d));
+		double stale_ms = 2.0 * period_ms > 50.0 ? 2.0 * period_ms : 50.0;
+		if ((double)(t_in - d->last_read_ms) > stale_ms)
+			flush_input(d); /* a backlog of old scans: wait for a new one */
+	}
 	struct lms_event ev;
 	int err;
 	for (unsigned g = 0; g < 1000000u; g++) {
 		enum lms_event_kind k = next_event(d, &ev, deadline, &err);
-		if (err < 0)
-			return err;
-		if (k == LMS_EV_NONE)
+		if (err < 0 || k == LMS_EV_NONE) {
+			d->stall_acc_ms += mono_ms() - t_in;
+			if (err < 0)
+				return err;
 			return seterr(d, NBV_ETIMEDOUT, "lms: no scan within %u ms", timeout_ms);
+		}
 		if (k != LMS_EV_FRAME)
 			continue;
+		d->stall_acc_ms = 0; /* a good frame: the device is there, at this rate */
+		t_in = mono_ms();
 		if (ev.frame.cmd == LMS_RSP_POWER_ON) {
 			int rc = recover_reset(d, "unsolicited power-on telegram (device reset)");
 			if (rc != NBV_OK)
@@ -669,8 +698,7 @@ int lms_info(const struct lms_dev *d, struct scanner_info *out)
 	double r = mi.max_mm * out->unit_m;
 	out->r_max_m = d->prm.r_cap_m > 0.0 && d->prm.r_cap_m < r ? d->prm.r_cap_m : r;
 	out->baud = d->baud;
-	double frame = 6.0 + 1.0 + 2.0 + 2.0 * out->n_beams + (d->prm.indices ? 2.0 : 0.0) + 1.0;
-	out->scan_rate_hz = scan_rate_hz(d, frame);
+	out->scan_rate_hz = scan_rate_hz(d, frame_bytes(d));
 	return NBV_OK;
 }
 
