@@ -227,6 +227,21 @@ static bool plan_free(const struct reach_plan *pl, const struct pmap *map, const
 {
 	if (ras && raster_at(ras, c.x, c.y) != RASTER_FREE)
 		return false;
+	if (ras && p->free_halfwidth_m > 0.0) {
+		/* the same known-free corridor reach_segment() demands, around the cell centre,
+		 * so that a path the search finds can be pulled into legs that pass it */
+		int32_t cx, cy;
+		raster_cell_of(ras, c.x, c.y, &cx, &cy);
+		double rr = p->free_halfwidth_m * ras->inv_cell;
+		int32_t k = (int32_t)ceil(rr);
+		if (k > 16)
+			k = 16; /* bound: a 1.6 m half-width at 0.1 m cells */
+		for (int32_t dy = -k; dy <= k; dy++)
+			for (int32_t dx = -k; dx <= k; dx++)
+				if ((double)(dx * dx + dy * dy) <= rr * rr &&
+				    raster_get(ras, cx + dx, cy + dy) == RASTER_UNKNOWN)
+					return false;
+	}
 	double need = p->robot_radius_m + p->margin_m;
 	if (ras) {
 		double slack = 0.7072 * pl->cell_m + ras->cell_m;

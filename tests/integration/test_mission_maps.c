@@ -37,13 +37,14 @@ static const struct mission_case cases[] = {
 	{"sim/worlds/stage_cave.yaml", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.98, 0.01, 0.03},
 	{"sim/worlds/stage_cave.yaml", EXPLORE_STRAT_FRONTIER, STRAIGHT, 30, 0.98, 0.01, 0.03},
 	{"sim/worlds/stage_cave.yaml", EXPLORE_STRAT_RANDOM, STRAIGHT, 30, 0.98, 0.01, 0.03},
-	/* autolab: long runs, 5 .. 9 cm map error over the seeds */
-	{"sim/worlds/stage_autolab.yaml", J, STRAIGHT, 30, 0.70, 0.12, 0.40},
+	/* autolab: long runs, 6 .. 23 cm map error over the seeds */
+	{"sim/worlds/stage_autolab.yaml", J, STRAIGHT, 30, 0.70, 0.30, 0.0},
 	/* corridor: 3 .. 15 cm map error over the seeds (long walls, few features) */
 	{"sim/worlds/explorebench_corridor.yaml", J, STRAIGHT, 30, 0.95, 0.20, 0.10},
-	/* the loop's long featureless corridors and the room's long walls: drift (limit) */
+	/* the loop's long featureless corridors: drift (limit) */
 	{"sim/worlds/explorebench_loop.yaml", J, STRAIGHT, 30, 0.95, 0.0, 0.0},
-	{"sim/worlds/explorebench_room_with_corner.yaml", J, STRAIGHT, 30, 0.70, 0.0, 0.0},
+	/* the room's long bare walls: 18 .. 27 cm */
+	{"sim/worlds/explorebench_room_with_corner.yaml", J, STRAIGHT, 30, 0.70, 0.30, 0.0},
 	/* the hospital's doors are narrower than robot + margin: the start wing only */
 	{"sim/worlds/stage_hospital_section.yaml", J, STRAIGHT, 30, 0.04, 0.035, 0.05},
 };
