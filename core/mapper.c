@@ -627,7 +627,9 @@ static void plan_motion(const struct mapper *m, const struct explore_cand *c,
  */
 static uint32_t add_far_goals(struct mapper *m, struct vec2 p, uint32_t first)
 {
-	reach_plan_from(&m->plan, &m->global, &m->ras, &m->rprm, p, m->prm.plan_cell_m, 1e9);
+	/* goals up to three sensor ranges of path away: farther ones wait for a later step */
+	reach_plan_from(&m->plan, &m->global, &m->ras, &m->rprm, p, m->prm.plan_cell_m,
+			3.0 * m->prm.r_max_m);
 	/* frontiers inside the planner's window only: nothing else can be reached anyway */
 	int32_t x0, y0, x1, y1;
 	double half = 0.5 * (double)REACH_PLAN_DIM * m->plan.cell_m;
