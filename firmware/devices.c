@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include "core/nbv_err.h"
+#include "firmware/hwdev.h"
 #include "sim/metrics.h"
 #include "sim/sim.h"
 #include "sim/world.h"
@@ -110,25 +111,38 @@ int dev_resolve_world(const char *name, char *path, size_t path_len, char *err, 
 	return NBV_ENOENT;
 }
 
-/*
- * The seams for the real devices: the LMS 2xx driver (serial) and the CiA 402 base
- * driver (CAN) are opened here from the [lms] and [can] sections. They return
- * NBV_EUNSUP until those drivers are wired in.
- */
-static int open_lms(const struct nbv_config *c, struct scanner *out, char *err, size_t err_len)
+void dev_sim_config(const struct nbv_config *c, struct sim_config *out)
 {
-	(void)out;
-	errf(err, err_len, "lms = %s: the LMS 2xx driver is not wired into nbvmap explore yet",
-	     c->lms);
-	return NBV_EUNSUP;
-}
-
-static int open_can_base(const struct nbv_config *c, struct base *out, char *err, size_t err_len)
-{
-	(void)out;
-	errf(err, err_len, "can = %s: the CAN base driver is not wired into nbvmap explore yet",
-	     c->can);
-	return NBV_EUNSUP;
+	sim_config_default(out);
+	out->seed = c->seed;
+	out->lms.fov_deg = (unsigned)c->lms_fov_deg;
+	out->lms.res_deg = c->lms_res_deg;
+	out->lms.unit_cm = c->lms_unit == NBV_UNIT_CM;
+	out->lms.sigma_m = c->sim_sigma_m;
+	out->lms.noise_free = c->sim_sigma_m == 0.0;
+	out->lms.r_max_m = c->r_max_m;
+	out->lms.dropout_prob = c->sim_dropout;
+	out->base.dt_s = 1.0 / (double)c->sync_hz;
+	/* The simulated robot can do what the motion limits ask (its own clipping then
+	 * never hides a controller that exceeds them: the controller is tested for that). */
+	out->base.v_max_mps = c->v_max_mps;
+	out->base.omega_max_radps = c->omega_max_radps;
+	out->base.a_max_mps2 = c->acc_max_mps2;
+	out->base.alpha_max_radps2 = c->alpha_max_radps2;
+	out->base.wheel_radius_m = c->wheel_radius_m;
+	out->base.track_m = c->track_m;
+	out->base.robot_radius_m = c->robot_radius_m;
+	out->base.scale_dist = c->sim_odom_scale_dist;
+	out->base.scale_turn = c->sim_odom_scale_turn;
+	out->base.bias_turn_rad_per_m = c->sim_odom_bias_radpm;
+	out->base.sigma_dist_m_per_m = c->sim_odom_sigma_dist;
+	out->base.sigma_turn_rad_per_rad = c->sim_odom_sigma_turn_rad;
+	out->base.sigma_turn_rad_per_m = c->sim_odom_sigma_turn_m;
+	double x, y, h;
+	if (cfg_start_pose(c, &x, &y, &h)) {
+		out->use_start = true;
+		out->start = pose_make(x, y, h);
+	}
 }
 
 static int open_sim(const struct nbv_config *c, struct nbv_devices *d, char *err, size_t err_len)
@@ -146,36 +160,7 @@ static int open_sim(const struct nbv_config *c, struct nbv_devices *d, char *err
 		return rc == NBV_EIO ? NBV_EIO : rc;
 	}
 	struct sim_config sc;
-	sim_config_default(&sc);
-	sc.seed = c->seed;
-	sc.lms.fov_deg = (unsigned)c->lms_fov_deg;
-	sc.lms.res_deg = c->lms_res_deg;
-	sc.lms.unit_cm = c->lms_unit == NBV_UNIT_CM;
-	sc.lms.sigma_m = c->sim_sigma_m;
-	sc.lms.noise_free = c->sim_sigma_m == 0.0;
-	sc.lms.r_max_m = c->r_max_m;
-	sc.lms.dropout_prob = c->sim_dropout;
-	sc.base.dt_s = 1.0 / (double)c->sync_hz;
-	/* The simulated robot can do what the motion limits ask (its own clipping then
-	 * never hides a controller that exceeds them: the controller is tested for that). */
-	sc.base.v_max_mps = c->v_max_mps;
-	sc.base.omega_max_radps = c->omega_max_radps;
-	sc.base.a_max_mps2 = c->acc_max_mps2;
-	sc.base.alpha_max_radps2 = c->alpha_max_radps2;
-	sc.base.wheel_radius_m = c->wheel_radius_m;
-	sc.base.track_m = c->track_m;
-	sc.base.robot_radius_m = c->robot_radius_m;
-	sc.base.scale_dist = c->sim_odom_scale_dist;
-	sc.base.scale_turn = c->sim_odom_scale_turn;
-	sc.base.bias_turn_rad_per_m = c->sim_odom_bias_radpm;
-	sc.base.sigma_dist_m_per_m = c->sim_odom_sigma_dist;
-	sc.base.sigma_turn_rad_per_rad = c->sim_odom_sigma_turn_rad;
-	sc.base.sigma_turn_rad_per_m = c->sim_odom_sigma_turn_m;
-	double x, y, h;
-	if (cfg_start_pose(c, &x, &y, &h)) {
-		sc.use_start = true;
-		sc.start = pose_make(x, y, h);
-	}
+	dev_sim_config(c, &sc);
 	rc = sim_create(d->world, &sc, &d->sim);
 	if (rc != NBV_OK) {
 		errf(err, err_len, "simulator on %s: %s%s", d->world_path, nbv_strerror(rc),
@@ -197,9 +182,10 @@ int dev_open(const struct nbv_config *c, struct nbv_devices *d, char *err, size_
 	memset(d, 0, sizeof *d);
 	if (!c->lms[0] && !c->can[0])
 		return open_sim(c, d, err, err_len);
-	int rc = open_lms(c, &d->scanner, err, err_len);
+	/* The real devices (hwdev.h): the base guards against moving without the scanner. */
+	int rc = hwdev_lms_open(c, &d->lms, &d->scanner, err, err_len);
 	if (rc == NBV_OK)
-		rc = open_can_base(c, &d->base, err, err_len);
+		rc = hwdev_base_open(c, d->lms, &d->can, &d->base, err, err_len);
 	if (rc == NBV_OK)
 		snprintf(d->desc, sizeof d->desc, "robot: LMS on %.100s, base on %.100s", c->lms,
 			 c->can);
@@ -210,6 +196,9 @@ void dev_close(struct nbv_devices *d)
 {
 	if (!d)
 		return;
+	/* The base first: it stops the drives and no longer looks at the scanner. */
+	hwdev_base_close(d->can);
+	hwdev_lms_close(d->lms);
 	if (d->sim)
 		sim_destroy(d->sim);
 	if (d->world)

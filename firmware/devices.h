@@ -2,8 +2,10 @@
  * Where the mission's scanner and base come from: the seam between configuration and
  * devices. With lms and can empty (the default) both are the in-process simulator
  * (sim/sim.h) on a world; otherwise the real drivers are opened from the
- * configuration. The mission sees only struct scanner and struct base, plus ground
- * truth when the devices are simulated (dev_truth_*).
+ * configuration: the LMS 2xx on lms (a serial device or pty, [lms] settings) and the
+ * Robuter base on can (a CAN transport spec, [can] settings), see firmware/hwdev.h.
+ * Hardware runs have no ground truth (dev_truth_* say so). The mission sees only struct scanner and
+ * struct base, plus ground truth when the devices are simulated (dev_truth_*).
  *
  * World names: "office" resolves to the first of, in order,
  *   $NBV_DATA_DIR/worlds/office.{world,yaml}
@@ -28,7 +30,10 @@
 #define DEV_PATH_MAX 4096u
 
 struct sim;
+struct sim_config;
 struct sim_world;
+struct hwdev_lms;
+struct hwdev_base;
 
 struct nbv_devices {
 	struct scanner scanner;
@@ -36,6 +41,8 @@ struct nbv_devices {
 	bool simulated;          /* ground truth available */
 	struct sim *sim;         /* in-process simulator, NULL on hardware */
 	struct sim_world *world; /* its world */
+	struct hwdev_lms *lms;   /* the real scanner (firmware/hwdev.h), NULL when simulated */
+	struct hwdev_base *can;  /* the real base, NULL when simulated */
 	char world_path[DEV_PATH_MAX];
 	char desc[256]; /* one line for logs: "simulator, world office (path)" */
 };
@@ -64,6 +71,12 @@ int dev_resolve_world(const char *name, char *path, size_t path_len, char *err, 
  * part of this build), or the driver's error.
  */
 int dev_open(const struct nbv_config *c, struct nbv_devices *d, char *err, size_t err_len);
+
+/*
+ * The in-process simulator's configuration from c (world noise, odometry error, LMS
+ * variant, base limits = the motion limits); `nbvmap sim` uses it for the wire too.
+ */
+void dev_sim_config(const struct nbv_config *c, struct sim_config *out);
 
 /* Release everything dev_open() created. Safe on a closed or failed struct. */
 void dev_close(struct nbv_devices *d);

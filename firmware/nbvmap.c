@@ -8,6 +8,7 @@
 #include "firmware/cmd.h"
 #include "firmware/cmd_base.h"
 #include "firmware/cmd_lms.h"
+#include "firmware/cmd_sim.h"
 
 #ifndef NBV_VERSION
 #define NBV_VERSION "0.1"
@@ -24,6 +25,7 @@ static const struct nbv_cmd {
 	{"base", cmd_base, "CAN base: status, guarded test drive, replay a candump log"},
 	{"match", cmd_match, "scan-match a recorded CARMEN log against its reference poses"},
 	{"lms", cmd_lms, "SICK LMS 2xx: decode a hex capture; probe, info, stream a device"},
+	{"sim", cmd_sim, "serve a simulated LMS (pty) and CAN base (slcan pty) for a world"},
 	{"help", cmd_help, "list the subcommands, or `help CMD` for one"},
 };
 #define N_CMDS (sizeof cmds / sizeof cmds[0])

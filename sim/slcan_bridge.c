@@ -111,8 +111,18 @@ int slcan_bridge_poll(struct slcan_bridge *b, uint32_t timeout_ms)
 	for (unsigned i = 0; i < BRIDGE_BUS_PER_POLL; i++) {
 		if (canlink_recv(&b->bus, &f, 0) != NBV_OK)
 			break;
-		if (!b->open || f.err)
+		if (!b->open)
 			continue;
+		if (f.err) {
+			/* Report the adapter's bus state as a state line (slcan.h: "sX"), as
+			 * newer firmware does; other error classes are not forwarded. */
+			const char *st = (f.id & CANLINK_ERR_BUSOFF)      ? "sb\r"
+					 : (f.id & CANLINK_ERR_RESTARTED) ? "sa\r"
+									  : NULL;
+			if (st && write(b->fd, st, 3) != 3)
+				b->errors++;
+			continue;
+		}
 		char line[SLCAN_MTU];
 		int n = slcan_format_frame(&f, line, sizeof line);
 		if (n > 0 && write(b->fd, line, (size_t)n) == n)

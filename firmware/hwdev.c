@@ -1,0 +1,692 @@
+/* The mission's real devices: LMS reader thread, Robuter cycle thread, guards (hwdev.h). */
+#include "firmware/hwdev.h"
+
+#include <errno.h>
+#include <math.h>
+#include <pthread.h>
+#include <signal.h>
+#include <stdarg.h>
+#include <stdatomic.h>
+#include <stdbool.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "core/nbv_err.h"
+#include "drivers/canlink.h"
+#include "drivers/lms.h"
+#include "drivers/robuter.h"
+#include "drivers/serlink.h"
+#include "firmware/motion.h"
+
+#define HWDEV_READ_SLICE_MS 100u /* reader thread: one driver read (a stop is seen this fast) */
+#define HWDEV_ERR_LEN       (SERLINK_NOTE_LEN + 80u)
+
+static void errf(char *err, size_t len, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+static void errf(char *err, size_t len, const char *fmt, ...)
+{
+	if (!err || !len)
+		return;
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(err, len, fmt, ap);
+	va_end(ap);
+}
+
+static double mono_s(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static struct timespec abs_time(double t_s)
+{
+	struct timespec ts;
+	ts.tv_sec = (time_t)floor(t_s);
+	ts.tv_nsec = (long)((t_s - floor(t_s)) * 1e9);
+	if (ts.tv_nsec >= 1000000000L) {
+		ts.tv_sec++;
+		ts.tv_nsec -= 1000000000L;
+	}
+	return ts;
+}
+
+/* A condition variable on CLOCK_MONOTONIC (wall-clock steps must not stretch waits). */
+static int cond_init(pthread_cond_t *cv)
+{
+	pthread_condattr_t a;
+	if (pthread_condattr_init(&a))
+		return NBV_EIO;
+	int rc = pthread_condattr_setclock(&a, CLOCK_MONOTONIC) || pthread_cond_init(cv, &a);
+	pthread_condattr_destroy(&a);
+	return rc ? NBV_EIO : NBV_OK;
+}
+
+/* Helper threads leave SIGINT/SIGTERM to the main thread (the mission polls its flag). */
+static int spawn(pthread_t *th, void *(*fn)(void *), void *arg)
+{
+	sigset_t all, old;
+	sigemptyset(&all);
+	sigaddset(&all, SIGINT);
+	sigaddset(&all, SIGTERM);
+	pthread_sigmask(SIG_BLOCK, &all, &old);
+	int rc = pthread_create(th, NULL, fn, arg);
+	pthread_sigmask(SIG_SETMASK, &old, NULL);
+	return rc ? NBV_EIO : NBV_OK;
+}
+
+/* ==== scanner ========================================================================== */
+
+struct hwdev_lms {
+	struct serlink_port port;
+	bool port_open;
+	struct lms_dev dev;
+	struct lms_params prm;
+	struct scanner_info info; /* as configured at start */
+	pthread_t th;
+	atomic_bool th_started; /* read by the base's guard */
+	atomic_bool run;
+	struct scan tmp;    /* the reader thread's workspace */
+	pthread_mutex_t mu; /* guards everything below */
+	pthread_cond_t cv;
+	struct scan latest;
+	uint64_t seq;    /* scans delivered by the driver */
+	double latest_s; /* when the last one arrived (monotonic) */
+	int fatal;       /* the error that ended the reader, 0 while it runs */
+	uint32_t watch_ms;
+	char err[HWDEV_ERR_LEN];
+	char text[HWDEV_ERR_LEN]; /* last_error() copy for the mission thread */
+};
+
+static void lms_log(void *ctx, const char *line)
+{
+	(void)ctx;
+	fprintf(stderr, "nbvmap: %s\n", line);
+}
+
+static void *lms_reader(void *arg)
+{
+	struct hwdev_lms *l = arg;
+	while (l->run) {
+		int rc = lms_read_scan(&l->dev, &l->tmp, HWDEV_READ_SLICE_MS);
+		pthread_mutex_lock(&l->mu);
+		if (rc == NBV_OK) {
+			l->latest = l->tmp;
+			l->seq++;
+			l->latest_s = mono_s();
+			pthread_cond_broadcast(&l->cv);
+		} else if (rc == NBV_ETIMEDOUT || rc == NBV_EPROTO || rc == NBV_EFAULT ||
+			   rc == NBV_EUNSUP) {
+			/* Silence, a refused or garbled bring-up: the driver tries again on the
+			 * next read (stall recovery); the guard sees the scans' age meanwhile. */
+			snprintf(l->err, sizeof l->err, "%s", lms_last_error(&l->dev));
+		} else {
+			l->fatal = rc;
+			snprintf(l->err, sizeof l->err, "scanner lost: %s (%.560s)",
+				 nbv_strerror(rc), lms_last_error(&l->dev));
+			pthread_cond_broadcast(&l->cv);
+			pthread_mutex_unlock(&l->mu);
+			break;
+		}
+		pthread_mutex_unlock(&l->mu);
+	}
+	return NULL;
+}
+
+static void lms_stop_reader(struct hwdev_lms *l)
+{
+	if (!l->th_started)
+		return;
+	l->run = false;
+	pthread_join(l->th, NULL);
+	l->th_started = false;
+}
+
+static int lsc_start(void *ctx)
+{
+	struct hwdev_lms *l = ctx;
+	lms_stop_reader(l);
+	int rc = lms_bringup(&l->dev);
+	if (rc != NBV_OK) {
+		snprintf(l->err, sizeof l->err, "%s", lms_last_error(&l->dev));
+		return rc;
+	}
+	(void)lms_info(&l->dev, &l->info);
+	pthread_mutex_lock(&l->mu);
+	l->fatal = 0;
+	l->latest_s = mono_s();
+	l->err[0] = '\0';
+	pthread_mutex_unlock(&l->mu);
+	l->run = true;
+	rc = spawn(&l->th, lms_reader, l);
+	if (rc != NBV_OK) {
+		l->run = false;
+		snprintf(l->err, sizeof l->err, "lms: cannot start the reader thread");
+		return rc;
+	}
+	l->th_started = true;
+	return NBV_OK;
+}
+
+static int lsc_read(void *ctx, struct scan *out, uint32_t timeout_ms)
+{
+	struct hwdev_lms *l = ctx;
+	if (!out)
+		return NBV_EINVAL;
+	if (!l->th_started) {
+		snprintf(l->text, sizeof l->text, "lms: not started");
+		return NBV_ESTATE;
+	}
+	double deadline = mono_s() + timeout_ms * 1e-3;
+	struct timespec dl = abs_time(deadline);
+	pthread_mutex_lock(&l->mu);
+	uint64_t want = l->seq + 1; /* the first scan completed after this call */
+	int rc = NBV_OK;
+	while (l->seq < want && !l->fatal) {
+		int w = pthread_cond_timedwait(&l->cv, &l->mu, &dl);
+		if (w == ETIMEDOUT && l->seq < want && !l->fatal) {
+			rc = NBV_ETIMEDOUT;
+			break;
+		}
+	}
+	if (l->seq >= want) {
+		*out = l->latest;
+		rc = NBV_OK;
+	} else if (l->fatal) {
+		rc = l->fatal;
+		snprintf(l->text, sizeof l->text, "%s", l->err);
+	} else {
+		snprintf(l->text, sizeof l->text, "lms: no scan within %u ms%s%.500s", timeout_ms,
+			 l->err[0] ? ": " : "", l->err);
+	}
+	pthread_mutex_unlock(&l->mu);
+	return rc;
+}
+
+static int lsc_stop(void *ctx)
+{
+	struct hwdev_lms *l = ctx;
+	bool was = l->th_started;
+	lms_stop_reader(l);
+	if (!was || l->fatal)
+		return NBV_OK; /* nothing to tell a device that is gone */
+	return lms_shutdown(&l->dev);
+}
+
+static int lsc_info(void *ctx, struct scanner_info *out)
+{
+	struct hwdev_lms *l = ctx;
+	if (!out)
+		return NBV_EINVAL;
+	if (!l->info.n_beams)
+		return NBV_ESTATE;
+	*out = l->info;
+	return NBV_OK;
+}
+
+static const char *lsc_last_error(void *ctx)
+{
+	struct hwdev_lms *l = ctx;
+	if (!l->text[0]) {
+		pthread_mutex_lock(&l->mu);
+		snprintf(l->text, sizeof l->text, "%s", l->err);
+		pthread_mutex_unlock(&l->mu);
+	}
+	return l->text;
+}
+
+static const struct scanner_ops lms_ops = {
+	.start = lsc_start,
+	.read = lsc_read,
+	.stop = lsc_stop,
+	.info = lsc_info,
+	.last_error = lsc_last_error,
+};
+
+/* Scanner health for the guard: NBV_OK, or the failure with its reason in why. */
+static int lms_health(struct hwdev_lms *l, char *why, size_t why_len)
+{
+	int rc = NBV_OK;
+	pthread_mutex_lock(&l->mu);
+	double age_ms = 1e3 * (mono_s() - l->latest_s);
+	if (!l->th_started) {
+		rc = NBV_ESTATE;
+		errf(why, why_len, "scanner not started");
+	} else if (l->fatal) {
+		rc = l->fatal;
+		errf(why, why_len, "%s", l->err);
+	} else if (age_ms > l->watch_ms) {
+		rc = NBV_ETIMEDOUT;
+		errf(why, why_len, "no scan for %.0f ms (limit %u ms)%s%.400s", age_ms, l->watch_ms,
+		     l->err[0] ? ": " : "", l->err);
+	}
+	pthread_mutex_unlock(&l->mu);
+	return rc;
+}
+
+/* Scan period (ms) at the line rate and variant: the device's rotation or the line. */
+static double scan_period_ms(unsigned baud, unsigned fov_deg, double res_deg)
+{
+	double beams = fov_deg / res_deg + 1.0;
+	double frame_bytes = 2.0 * beams + 10.0;
+	double line_ms = frame_bytes * 10.0 * 1e3 / (double)baud;
+	double rot_ms = 13.32 * (res_deg == 1.0 ? 1.0 : res_deg == 0.5 ? 2.0 : 4.0);
+	return line_ms > rot_ms ? line_ms : rot_ms;
+}
+
+int hwdev_lms_open(const struct nbv_config *c, struct hwdev_lms **out, struct scanner *sc,
+		   char *err, size_t err_len)
+{
+	*out = NULL;
+	struct hwdev_lms *l = calloc(1, sizeof *l);
+	if (!l) {
+		errf(err, err_len, "lms: out of memory");
+		return NBV_EIO;
+	}
+	if (pthread_mutex_init(&l->mu, NULL) || cond_init(&l->cv)) {
+		free(l);
+		errf(err, err_len, "lms: pthread");
+		return NBV_EIO;
+	}
+	lms_params_default(&l->prm);
+	/* lms_baud 0: keep whatever rate the device is found at (detected first). */
+	l->prm.baud = c->lms_baud ? (unsigned)c->lms_baud : 9600u;
+	l->prm.fov_deg = (unsigned)c->lms_fov_deg;
+	l->prm.res_deg = c->lms_res_deg;
+	l->prm.unit = c->lms_unit == NBV_UNIT_CM ? LMS_UNIT_CM : LMS_UNIT_MM;
+	l->prm.streaming = 1;
+	/* A stream silent for 4 scan periods (or 150 ms) means trouble; the driver's own
+	 * stall recovery gets twice that (its default 2 s suits 9600 Bd, 0.25 deg). */
+	double per = scan_period_ms(c->lms_baud ? (unsigned)c->lms_baud : 9600u,
+				    (unsigned)c->lms_fov_deg, c->lms_res_deg);
+	double watch = fmax((double)HWDEV_SCAN_WATCH_MIN_MS, 4.0 * per);
+	l->watch_ms = (uint32_t)ceil(watch);
+	l->prm.stall_ms = (uint32_t)ceil(fmax(2.0 * watch, 500.0));
+	int rc = serlink_open(&l->port, c->lms, 9600, lms_log, NULL);
+	if (rc != NBV_OK) {
+		errf(err, err_len, "lms = %s: %s", c->lms, l->port.err);
+		hwdev_lms_close(l);
+		return rc;
+	}
+	l->port_open = true;
+	if (!c->lms_baud) {
+		struct lms_dev probe;
+		rc = lms_init(&probe, l->port.link, &l->prm, lms_log, NULL);
+		int rate = rc == NBV_OK ? lms_detect_baud(&probe) : rc;
+		if (rate <= 0) {
+			errf(err, err_len, "lms = %s: no answer at any rate: %s", c->lms,
+			     lms_last_error(&probe));
+			hwdev_lms_close(l);
+			return rate < 0 ? rate : NBV_ETIMEDOUT;
+		}
+		l->prm.baud = (unsigned)rate;
+	}
+	rc = lms_init(&l->dev, l->port.link, &l->prm, lms_log, NULL);
+	if (rc != NBV_OK) {
+		errf(err, err_len, "lms = %s: bad [lms] settings (baud %u, fov %u, res %g)", c->lms,
+		     l->prm.baud, l->prm.fov_deg, l->prm.res_deg);
+		hwdev_lms_close(l);
+		return rc;
+	}
+	*out = l;
+	*sc = (struct scanner){&lms_ops, l};
+	return NBV_OK;
+}
+
+void hwdev_lms_close(struct hwdev_lms *l)
+{
+	if (!l)
+		return;
+	lms_stop_reader(l);
+	if (l->port_open)
+		serlink_close(&l->port.link);
+	pthread_cond_destroy(&l->cv);
+	pthread_mutex_destroy(&l->mu);
+	free(l);
+}
+
+/* ==== base ============================================================================= */
+
+struct hwdev_base {
+	struct canlink link;
+	bool link_open;
+	struct robuter r;
+	struct hwdev_lms *guard;
+	double sync_period_s;
+	pthread_t th;
+	bool th_started;
+	atomic_bool run;
+	pthread_mutex_t rmu; /* serialises every call into the driver */
+	pthread_mutex_t mu;  /* guards the fields below */
+	pthread_cond_t cv;
+	struct base_odom od; /* last sample */
+	uint64_t seq;        /* samples published */
+	int pending;         /* first failure since the mission last read, 0 if none */
+	char pending_err[HWDEV_ERR_LEN];
+	double v_cmd, w_cmd; /* the mission's command */
+	double t_alive_s;    /* the mission's last read_odom / set_velocity (monotonic) */
+	bool enabled;        /* drives in operation as of the last cycle */
+	char text[HWDEV_ERR_LEN];
+};
+
+/* Keep the first failure for the mission's next read (mu held). */
+static void note_failure(struct hwdev_base *hb, int rc, const char *msg)
+{
+	if (hb->pending)
+		return;
+	hb->pending = rc;
+	snprintf(hb->pending_err, sizeof hb->pending_err, "%s", msg);
+}
+
+static void sleep_until(double t_s)
+{
+	struct timespec ts = abs_time(t_s);
+	while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR) {
+	}
+}
+
+static void *base_cycler(void *arg)
+{
+	struct hwdev_base *hb = arg;
+	struct base b = robuter_base(&hb->r);
+	uint32_t odom_ms = (uint32_t)ceil(1e3 * hb->sync_period_s * 10.0) + 100u;
+	while (hb->run) {
+		/* Wake just before the SYNC time: the command set meanwhile goes out with it. */
+		double wake = hb->r.next_sync_s - HWDEV_SYNC_LEAD_MS * 1e-3;
+		if (wake > mono_s())
+			sleep_until(wake);
+		pthread_mutex_lock(&hb->rmu);
+		pthread_mutex_lock(&hb->mu);
+		double v = hb->v_cmd, w = hb->w_cmd;
+		bool commanded = v != 0.0 || w != 0.0;
+		bool moving = fabs(hb->od.v_mps) >= MOTION_REST_MPS ||
+			      fabs(hb->od.omega_radps) >= MOTION_REST_RADPS;
+		double silent_ms = 1e3 * (mono_s() - hb->t_alive_s);
+		bool enabled = hb->enabled;
+		pthread_mutex_unlock(&hb->mu);
+		char why[HWDEV_ERR_LEN] = "";
+		int safety = NBV_OK;
+		if (commanded && silent_ms > HWDEV_CMD_TIMEOUT_MS) {
+			safety = NBV_ESAFETY;
+			snprintf(why, sizeof why,
+				 "no command from the mission for %.0f ms while moving: quick stop",
+				 silent_ms);
+		} else if (hb->guard && (commanded || moving)) {
+			char s[HWDEV_ERR_LEN - 80];
+			if (lms_health(hb->guard, s, sizeof s) != NBV_OK) {
+				safety = NBV_ESAFETY;
+				snprintf(why, sizeof why,
+					 "scanner failed while the base moves: %.500s; quick stop",
+					 s);
+			}
+		}
+		if (safety != NBV_OK) {
+			(void)base_quick_stop(&b);
+			v = w = 0.0;
+		}
+		if (enabled)
+			(void)base_set_velocity(&b, v, w);
+		struct base_odom od;
+		int rc = base_read_odom(&b, &od, odom_ms);
+		bool en = hb->r.enabled;
+		char drv_err[sizeof hb->r.err];
+		snprintf(drv_err, sizeof drv_err, "%s", hb->r.err);
+		pthread_mutex_unlock(&hb->rmu);
+
+		pthread_mutex_lock(&hb->mu);
+		if (safety != NBV_OK) {
+			hb->v_cmd = hb->w_cmd = 0.0;
+			note_failure(hb, safety, why);
+		}
+		if (rc == NBV_OK || rc == NBV_ESAFETY || rc == NBV_EFAULT)
+			hb->od = od; /* the driver fills the sample with its safety verdicts */
+		if (rc != NBV_OK)
+			note_failure(hb, rc, drv_err);
+		hb->enabled = en;
+		hb->seq++;
+		pthread_cond_broadcast(&hb->cv);
+		pthread_mutex_unlock(&hb->mu);
+		if (rc != NBV_OK && rc != NBV_ESAFETY && rc != NBV_EFAULT)
+			sleep_until(mono_s() + hb->sync_period_s); /* a dead link: do not spin */
+	}
+	return NULL;
+}
+
+static void base_stop_cycler(struct hwdev_base *hb)
+{
+	if (!hb->th_started)
+		return;
+	hb->run = false;
+	pthread_join(hb->th, NULL);
+	hb->th_started = false;
+}
+
+static int hb_enable(void *ctx)
+{
+	struct hwdev_base *hb = ctx;
+	struct base b = robuter_base(&hb->r);
+	pthread_mutex_lock(&hb->rmu);
+	int rc = base_enable(&b);
+	bool en = hb->r.enabled;
+	if (rc != NBV_OK)
+		snprintf(hb->text, sizeof hb->text, "%s", hb->r.err);
+	pthread_mutex_unlock(&hb->rmu);
+	pthread_mutex_lock(&hb->mu);
+	hb->enabled = en;
+	hb->v_cmd = hb->w_cmd = 0.0;
+	hb->pending = 0;
+	hb->t_alive_s = mono_s();
+	pthread_mutex_unlock(&hb->mu);
+	if (rc != NBV_OK || hb->th_started)
+		return rc;
+	hb->run = true;
+	if (spawn(&hb->th, base_cycler, hb) != NBV_OK) {
+		hb->run = false;
+		snprintf(hb->text, sizeof hb->text, "base: cannot start the cycle thread");
+		return NBV_EIO;
+	}
+	hb->th_started = true;
+	return NBV_OK;
+}
+
+static int hb_set_velocity(void *ctx, double v_mps, double omega_radps)
+{
+	struct hwdev_base *hb = ctx;
+	if (!isfinite(v_mps) || !isfinite(omega_radps))
+		return NBV_EINVAL;
+	int rc = NBV_OK;
+	pthread_mutex_lock(&hb->mu);
+	hb->t_alive_s = mono_s();
+	if (hb->pending && (v_mps != 0.0 || omega_radps != 0.0)) {
+		/* A failure the mission has not read yet: no new motion before it has. */
+		rc = hb->pending;
+		snprintf(hb->text, sizeof hb->text, "%s", hb->pending_err);
+		hb->pending = 0;
+	} else if (!hb->enabled && (v_mps != 0.0 || omega_radps != 0.0)) {
+		rc = NBV_ESTATE;
+		snprintf(hb->text, sizeof hb->text, "set_velocity: drives not enabled");
+	} else {
+		hb->v_cmd = v_mps;
+		hb->w_cmd = omega_radps;
+	}
+	pthread_mutex_unlock(&hb->mu);
+	return rc;
+}
+
+static int hb_read_odom(void *ctx, struct base_odom *out, uint32_t timeout_ms)
+{
+	struct hwdev_base *hb = ctx;
+	if (!out)
+		return NBV_EINVAL;
+	if (!hb->th_started) {
+		snprintf(hb->text, sizeof hb->text, "read_odom: base not enabled");
+		return NBV_ESTATE;
+	}
+	struct timespec dl = abs_time(mono_s() + timeout_ms * 1e-3);
+	pthread_mutex_lock(&hb->mu);
+	hb->t_alive_s = mono_s();
+	uint64_t want = hb->seq + 1;
+	int rc = NBV_OK;
+	while (hb->seq < want && !hb->pending) {
+		if (pthread_cond_timedwait(&hb->cv, &hb->mu, &dl) == ETIMEDOUT && hb->seq < want &&
+		    !hb->pending) {
+			rc = NBV_ETIMEDOUT;
+			break;
+		}
+	}
+	*out = hb->od;
+	if (hb->pending) {
+		rc = hb->pending;
+		snprintf(hb->text, sizeof hb->text, "%s", hb->pending_err);
+		hb->pending = 0;
+	} else if (rc == NBV_ETIMEDOUT) {
+		snprintf(hb->text, sizeof hb->text, "read_odom: no sample within %u ms",
+			 timeout_ms);
+	}
+	hb->t_alive_s = mono_s();
+	pthread_mutex_unlock(&hb->mu);
+	return rc;
+}
+
+static int hb_stop(void *ctx)
+{
+	struct hwdev_base *hb = ctx;
+	struct base b = robuter_base(&hb->r);
+	pthread_mutex_lock(&hb->mu);
+	hb->v_cmd = hb->w_cmd = 0.0;
+	pthread_mutex_unlock(&hb->mu);
+	pthread_mutex_lock(&hb->rmu);
+	int rc = base_stop(&b);
+	if (rc != NBV_OK)
+		snprintf(hb->text, sizeof hb->text, "%s", hb->r.err);
+	pthread_mutex_unlock(&hb->rmu);
+	return rc;
+}
+
+static int hb_quick_stop(void *ctx)
+{
+	struct hwdev_base *hb = ctx;
+	struct base b = robuter_base(&hb->r);
+	pthread_mutex_lock(&hb->mu);
+	hb->v_cmd = hb->w_cmd = 0.0;
+	pthread_mutex_unlock(&hb->mu);
+	pthread_mutex_lock(&hb->rmu);
+	int rc = base_quick_stop(&b);
+	if (rc != NBV_OK)
+		snprintf(hb->text, sizeof hb->text, "%s", hb->r.err);
+	pthread_mutex_lock(&hb->mu);
+	hb->enabled = hb->r.enabled;
+	pthread_mutex_unlock(&hb->mu);
+	pthread_mutex_unlock(&hb->rmu);
+	return rc;
+}
+
+static int hb_status(void *ctx, struct base_status *out)
+{
+	struct hwdev_base *hb = ctx;
+	struct base b = robuter_base(&hb->r);
+	pthread_mutex_lock(&hb->rmu);
+	int rc = base_status(&b, out);
+	pthread_mutex_unlock(&hb->rmu);
+	return rc;
+}
+
+static const char *hb_last_error(void *ctx)
+{
+	struct hwdev_base *hb = ctx;
+	return hb->text;
+}
+
+static const struct base_ops base_ops = {
+	.enable = hb_enable,
+	.set_velocity = hb_set_velocity,
+	.read_odom = hb_read_odom,
+	.stop = hb_stop,
+	.quick_stop = hb_quick_stop,
+	.status = hb_status,
+	.last_error = hb_last_error,
+};
+
+int hwdev_base_open(const struct nbv_config *c, struct hwdev_lms *guard, struct hwdev_base **out,
+		    struct base *b, char *err, size_t err_len)
+{
+	*out = NULL;
+	struct robuter_config rc;
+	robuter_default_config(&rc);
+	rc.node_left = (uint8_t)c->can_left_node;
+	rc.node_right = (uint8_t)c->can_right_node;
+	rc.wheel_radius_m = c->wheel_radius_m;
+	rc.track_m = c->track_m;
+	rc.sync_hz = (double)c->sync_hz;
+	/* The drives' ramps and wheel speed limit must not be tighter than the controller's
+	 * own (motion limits): the closed loop assumes the base follows its commands. */
+	double half = c->track_m / 2.0;
+	double wheel_acc = c->acc_max_mps2 + c->alpha_max_radps2 * half;
+	double wheel_v = c->v_max_mps + c->omega_max_radps * half;
+	rc.accel_mps2 = fmax(rc.accel_mps2, wheel_acc);
+	rc.decel_mps2 = fmax(rc.decel_mps2, wheel_acc);
+	rc.quick_stop_decel_mps2 = fmax(rc.quick_stop_decel_mps2, 2.0 * wheel_acc);
+	rc.max_wheel_mps = fmax(rc.max_wheel_mps, wheel_v);
+	char why[160];
+	if (robuter_check_config(&rc, why, sizeof why) != NBV_OK) {
+		errf(err, err_len, "can: bad [can] settings: %s", why);
+		return NBV_EINVAL;
+	}
+	struct hwdev_base *hb = calloc(1, sizeof *hb);
+	if (!hb) {
+		errf(err, err_len, "can: out of memory");
+		return NBV_EIO;
+	}
+	if (pthread_mutex_init(&hb->rmu, NULL) || pthread_mutex_init(&hb->mu, NULL) ||
+	    cond_init(&hb->cv)) {
+		free(hb);
+		errf(err, err_len, "can: pthread");
+		return NBV_EIO;
+	}
+	hb->guard = guard;
+	hb->sync_period_s = 1.0 / rc.sync_hz;
+	/* A bare interface name means SocketCAN (as `nbvmap base --config`). */
+	char spec[CFG_STR_MAX + 16];
+	if (strchr(c->can, ':'))
+		snprintf(spec, sizeof spec, "%s", c->can);
+	else
+		snprintf(spec, sizeof spec, "socketcan:%s", c->can);
+	char lerr[HWDEV_ERR_LEN];
+	int r = canlink_open_spec(&hb->link, spec, lerr, sizeof lerr);
+	if (r != NBV_OK) {
+		errf(err, err_len, "can = %s: %s", spec, lerr);
+		hwdev_base_close(hb);
+		return r;
+	}
+	hb->link_open = true;
+	r = robuter_init(&hb->r, hb->link, &rc, NULL, NULL);
+	if (r != NBV_OK) {
+		errf(err, err_len, "can = %s: %s", spec, hb->r.err);
+		hwdev_base_close(hb);
+		return r;
+	}
+	*out = hb;
+	*b = (struct base){&base_ops, hb};
+	return NBV_OK;
+}
+
+void hwdev_base_close(struct hwdev_base *hb)
+{
+	if (!hb)
+		return;
+	bool cycled = hb->th_started;
+	base_stop_cycler(hb);
+	if (cycled) {
+		/* Leave the drives disabled rather than let their heartbeat consumer time out. */
+		struct base b = robuter_base(&hb->r);
+		(void)base_quick_stop(&b);
+	}
+	if (hb->link_open)
+		canlink_free(&hb->link);
+	pthread_cond_destroy(&hb->cv);
+	pthread_mutex_destroy(&hb->mu);
+	pthread_mutex_destroy(&hb->rmu);
+	free(hb);
+}

@@ -1,0 +1,72 @@
+/*
+ * The mission's real devices (SPEC 3, 3.3): the LMS 2xx driver over a serial line and
+ * the Robuter base over CAN, each behind the device interface the mission uses, each
+ * with a thread of its own, and a guard that couples them.
+ *
+ * Scanner (hwdev_lms): the driver (drivers/lms.h) streams; a reader thread takes every
+ * scan off the line as it comes, so the line never backs up while the mission drives
+ * (a stream left unread would hand the mission a scan taken seconds earlier, and the
+ * driver would take the silence for a stall). read() returns the first scan completed
+ * after the call, i.e. taken where the robot stands now. The driver's own recovery
+ * (CRC resync after garbage, a new bring-up after a reset or a stall) runs in that
+ * thread; a hang-up or I/O error ends it, and read() then fails with that error.
+ *
+ * Base (hwdev_base): the Robuter driver (drivers/robuter.h) cycles in a thread at the
+ * SYNC rate (SYNC, RPDOs with the latest command, TPDOs, heartbeat), so the drives'
+ * heartbeat consumer never times out while the mission computes or waits for a scan.
+ * read_odom() waits for the next cycle's sample; set_velocity() stores the command the
+ * next cycle sends. A failure in a cycle the mission did not wait for is kept and
+ * returned by the next read_odom(): nothing fails silently.
+ *
+ * Safety (SPEC 3.3), checked by the cycle thread before every cycle:
+ *   - command watchdog: a non-zero command that the mission has not renewed (by
+ *     read_odom or set_velocity) for HWDEV_CMD_TIMEOUT_MS -> quick stop, NBV_ESAFETY;
+ *     so a hung mission cannot keep the robot moving because the thread keeps cycling;
+ *   - scanner guard: while the base moves or is commanded to, a scanner that failed
+ *     (reader thread ended) or delivered nothing for the watch time (max(150 ms, 4 scan
+ *     periods at the configured rate)) -> quick stop, NBV_ESAFETY: never drive blind;
+ *   - the driver's own checks (stale TPDOs, heartbeat loss, drive fault, bus-off) quick
+ *     stop inside the cycle (robuter.h) and their error is returned as above.
+ * Closing the base quick-stops the drives (they are left disabled, not timing out).
+ *
+ * Memory: everything is allocated by the open functions (start-up); nothing afterwards.
+ */
+#ifndef NBV_HWDEV_H
+#define NBV_HWDEV_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "drivers/base.h"
+#include "drivers/scanner.h"
+#include "firmware/config.h"
+
+#define HWDEV_CMD_TIMEOUT_MS    250u /* = the drives' heartbeat consumer time (robuter.h) */
+#define HWDEV_SCAN_WATCH_MIN_MS 150u /* scanner guard: at least this (> 10 scans at 75 Hz) */
+#define HWDEV_SYNC_LEAD_MS      2u   /* the cycle thread wakes this long before SYNC */
+
+struct hwdev_lms;
+struct hwdev_base;
+
+/*
+ * Open the LMS on c->lms with the [lms] settings (baud, fov, res, unit): the byte link
+ * (libserialport, termios fallback with a note on stderr) and the driver; the device is
+ * brought up by the scanner's start(). Returns NBV_OK with *out and the interface in
+ * *sc, or the link's error with the reason in err.
+ */
+int hwdev_lms_open(const struct nbv_config *c, struct hwdev_lms **out, struct scanner *sc,
+		   char *err, size_t err_len);
+void hwdev_lms_close(struct hwdev_lms *l);
+
+/*
+ * Open the base on c->can (socketcan:IF | slcan:DEV[@bitrate] | candump:FILE; a bare
+ * name is SocketCAN) with the [can] settings (node ids, wheel radius, track, SYNC rate)
+ * and drive ramps that never limit the [motion] limits. guard (may be NULL) is the
+ * scanner the base must not move without. Returns NBV_OK with *out and *b, or the
+ * error with the reason in err.
+ */
+int hwdev_base_open(const struct nbv_config *c, struct hwdev_lms *guard, struct hwdev_base **out,
+		    struct base *b, char *err, size_t err_len);
+void hwdev_base_close(struct hwdev_base *hb);
+
+#endif
