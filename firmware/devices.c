@@ -11,10 +11,7 @@
 #include <unistd.h>
 
 #include "core/nbv_err.h"
-#include "drivers/canlink.h"
-#include "drivers/lms.h"
-#include "drivers/robuter.h"
-#include "drivers/serlink.h"
+#include "firmware/hwdev.h"
 #include "sim/metrics.h"
 #include "sim/sim.h"
 #include "sim/world.h"
@@ -114,80 +111,38 @@ int dev_resolve_world(const char *name, char *path, size_t path_len, char *err, 
 	return NBV_ENOENT;
 }
 
-/*
- * The real devices (one set a process: their state is static, set up once at start-up).
- * The LMS is only opened here; its bring-up (baud detection, variant, units, streaming)
- * runs at scanner_start() in the mission, so a device that does not answer is reported
- * as the mission's device failure with the driver's reason.
- */
-static struct serlink_port lms_port;
-static struct lms_dev lms;
-static bool lms_open;
-static struct canlink can_link;
-static struct robuter robuter;
-static bool can_open;
-
-static int open_lms(const struct nbv_config *c, struct scanner *out, char *err, size_t err_len)
+void dev_sim_config(const struct nbv_config *c, struct sim_config *out)
 {
-	/* Any rate will do for the open: the driver detects the device's and switches. */
-	int rc = serlink_open(&lms_port, c->lms, 9600, NULL, NULL);
-	if (rc != NBV_OK) {
-		errf(err, err_len, "lms = %s: cannot open: %s", c->lms, lms_port.err);
-		return rc;
+	sim_config_default(out);
+	out->seed = c->seed;
+	out->lms.fov_deg = (unsigned)c->lms_fov_deg;
+	out->lms.res_deg = c->lms_res_deg;
+	out->lms.unit_cm = c->lms_unit == NBV_UNIT_CM;
+	out->lms.sigma_m = c->sim_sigma_m;
+	out->lms.noise_free = c->sim_sigma_m == 0.0;
+	out->lms.r_max_m = c->r_max_m;
+	out->lms.dropout_prob = c->sim_dropout;
+	out->base.dt_s = 1.0 / (double)c->sync_hz;
+	/* The simulated robot can do what the motion limits ask (its own clipping then
+	 * never hides a controller that exceeds them: the controller is tested for that). */
+	out->base.v_max_mps = c->v_max_mps;
+	out->base.omega_max_radps = c->omega_max_radps;
+	out->base.a_max_mps2 = c->acc_max_mps2;
+	out->base.alpha_max_radps2 = c->alpha_max_radps2;
+	out->base.wheel_radius_m = c->wheel_radius_m;
+	out->base.track_m = c->track_m;
+	out->base.robot_radius_m = c->robot_radius_m;
+	out->base.scale_dist = c->sim_odom_scale_dist;
+	out->base.scale_turn = c->sim_odom_scale_turn;
+	out->base.bias_turn_rad_per_m = c->sim_odom_bias_radpm;
+	out->base.sigma_dist_m_per_m = c->sim_odom_sigma_dist;
+	out->base.sigma_turn_rad_per_rad = c->sim_odom_sigma_turn_rad;
+	out->base.sigma_turn_rad_per_m = c->sim_odom_sigma_turn_m;
+	double x, y, h;
+	if (cfg_start_pose(c, &x, &y, &h)) {
+		out->use_start = true;
+		out->start = pose_make(x, y, h);
 	}
-	lms_open = true;
-	struct lms_params p;
-	lms_params_default(&p);
-	p.baud = (unsigned)c->lms_baud;
-	p.fov_deg = (unsigned)c->lms_fov_deg;
-	p.res_deg = c->lms_res_deg;
-	p.unit = c->lms_unit == NBV_UNIT_CM ? LMS_UNIT_CM : LMS_UNIT_MM;
-	p.r_cap_m = c->r_max_m;
-	p.streaming = 1;
-	rc = lms_init(&lms, lms_port.link, &p, NULL, NULL);
-	if (rc != NBV_OK) {
-		errf(err, err_len, "lms = %s: %s", c->lms, lms_last_error(&lms));
-		return rc;
-	}
-	*out = lms_scanner(&lms);
-	return NBV_OK;
-}
-
-static int open_can_base(const struct nbv_config *c, struct base *out, char *err, size_t err_len)
-{
-	/* "can0" is short for "socketcan:can0"; any other transport spec is passed on. */
-	char spec[CFG_STR_MAX + 16];
-	snprintf(spec, sizeof spec, "%s%s", strchr(c->can, ':') ? "" : "socketcan:", c->can);
-	char why[512];
-	int rc = canlink_open_spec(&can_link, spec, why, sizeof why);
-	if (rc != NBV_OK) {
-		errf(err, err_len, "can = %s: %s", c->can, why);
-		return rc;
-	}
-	can_open = true;
-	struct robuter_config rc_cfg;
-	robuter_default_config(&rc_cfg);
-	rc_cfg.node_left = (uint8_t)c->can_left_node;
-	rc_cfg.node_right = (uint8_t)c->can_right_node;
-	rc_cfg.controller_node = (uint8_t)c->can_controller_node;
-	rc_cfg.wheel_radius_m = c->wheel_radius_m;
-	rc_cfg.track_m = c->track_m;
-	rc_cfg.counts_per_rev = c->can_counts_per_rev;
-	rc_cfg.gear_ratio = c->can_gear_ratio;
-	rc_cfg.sign_left = (int)c->can_sign_left;
-	rc_cfg.sign_right = (int)c->can_sign_right;
-	rc_cfg.sync_hz = (double)c->sync_hz;
-	if (robuter_check_config(&rc_cfg, why, sizeof why) != NBV_OK) {
-		errf(err, err_len, "can = %s: %s", c->can, why);
-		return NBV_EINVAL;
-	}
-	rc = robuter_init(&robuter, can_link, &rc_cfg, NULL, NULL);
-	if (rc != NBV_OK) {
-		errf(err, err_len, "can = %s: %s", c->can, robuter.err);
-		return rc;
-	}
-	*out = robuter_base(&robuter);
-	return NBV_OK;
 }
 
 static int open_sim(const struct nbv_config *c, struct nbv_devices *d, char *err, size_t err_len)
@@ -205,36 +160,7 @@ static int open_sim(const struct nbv_config *c, struct nbv_devices *d, char *err
 		return rc == NBV_EIO ? NBV_EIO : rc;
 	}
 	struct sim_config sc;
-	sim_config_default(&sc);
-	sc.seed = c->seed;
-	sc.lms.fov_deg = (unsigned)c->lms_fov_deg;
-	sc.lms.res_deg = c->lms_res_deg;
-	sc.lms.unit_cm = c->lms_unit == NBV_UNIT_CM;
-	sc.lms.sigma_m = c->sim_sigma_m;
-	sc.lms.noise_free = c->sim_sigma_m == 0.0;
-	sc.lms.r_max_m = c->r_max_m;
-	sc.lms.dropout_prob = c->sim_dropout;
-	sc.base.dt_s = 1.0 / (double)c->sync_hz;
-	/* The simulated robot can do what the motion limits ask (its own clipping then
-	 * never hides a controller that exceeds them: the controller is tested for that). */
-	sc.base.v_max_mps = c->v_max_mps;
-	sc.base.omega_max_radps = c->omega_max_radps;
-	sc.base.a_max_mps2 = c->acc_max_mps2;
-	sc.base.alpha_max_radps2 = c->alpha_max_radps2;
-	sc.base.wheel_radius_m = c->wheel_radius_m;
-	sc.base.track_m = c->track_m;
-	sc.base.robot_radius_m = c->robot_radius_m;
-	sc.base.scale_dist = c->sim_odom_scale_dist;
-	sc.base.scale_turn = c->sim_odom_scale_turn;
-	sc.base.bias_turn_rad_per_m = c->sim_odom_bias_radpm;
-	sc.base.sigma_dist_m_per_m = c->sim_odom_sigma_dist;
-	sc.base.sigma_turn_rad_per_rad = c->sim_odom_sigma_turn_rad;
-	sc.base.sigma_turn_rad_per_m = c->sim_odom_sigma_turn_m;
-	double x, y, h;
-	if (cfg_start_pose(c, &x, &y, &h)) {
-		sc.use_start = true;
-		sc.start = pose_make(x, y, h);
-	}
+	dev_sim_config(c, &sc);
 	rc = sim_create(d->world, &sc, &d->sim);
 	if (rc != NBV_OK) {
 		errf(err, err_len, "simulator on %s: %s%s", d->world_path, nbv_strerror(rc),
@@ -256,9 +182,10 @@ int dev_open(const struct nbv_config *c, struct nbv_devices *d, char *err, size_
 	memset(d, 0, sizeof *d);
 	if (!c->lms[0] && !c->can[0])
 		return open_sim(c, d, err, err_len);
-	int rc = open_lms(c, &d->scanner, err, err_len);
+	/* The real devices (hwdev.h): the base guards against moving without the scanner. */
+	int rc = hwdev_lms_open(c, &d->lms, &d->scanner, err, err_len);
 	if (rc == NBV_OK)
-		rc = open_can_base(c, &d->base, err, err_len);
+		rc = hwdev_base_open(c, d->lms, &d->can, &d->base, err, err_len);
 	if (rc == NBV_OK)
 		snprintf(d->desc, sizeof d->desc, "robot: LMS on %.100s, base on %.100s", c->lms,
 			 c->can);
@@ -269,14 +196,9 @@ void dev_close(struct nbv_devices *d)
 {
 	if (!d)
 		return;
-	if (lms_open) {
-		serlink_close(&lms_port.link);
-		lms_open = false;
-	}
-	if (can_open) {
-		canlink_free(&can_link);
-		can_open = false;
-	}
+	/* The base first: it stops the drives and no longer looks at the scanner. */
+	hwdev_base_close(d->can);
+	hwdev_lms_close(d->lms);
 	if (d->sim)
 		sim_destroy(d->sim);
 	if (d->world)
