@@ -156,8 +156,8 @@ const struct cfg_entry cfg_table[] = {
 	 "deadline of each odometry sample; missing feedback stops the base", NULL},
 	{"scan_timeout_ms", "motion", CFG_INT, OFF(scan_timeout_ms), "2000", 10, 60000, "ms",
 	 "deadline of each scan", NULL},
-	{"scan_discard", "motion", CFG_INT, OFF(scan_discard), "1", 0, 10, "",
-	 "scans dropped after coming to rest (a streaming LMS may still send one taken moving)",
+	{"scan_discard", "motion", CFG_INT, OFF(scan_discard), "0", 0, 10, "",
+	 "extra scans dropped after coming to rest (the robot's scanner reads only fresh ones)",
 	 NULL},
 	/* [lms] */
 	{"lms", "lms", CFG_STRING, OFF(lms), "", 0, 0, "",
