@@ -413,7 +413,9 @@ static void *base_cycler(void *arg)
 			snprintf(why, sizeof why,
 				 "no command from the mission for %.0f ms while moving: quick stop",
 				 silent_ms);
-		} else if (hb->guard && (commanded || moving)) {
+		} else if (hb->guard && enabled && (commanded || moving)) {
+			/* Only while the drives are in operation: once quick-stopped the base
+			 * is safe, and a mission waiting for standstill must get its samples. */
 			char s[HWDEV_ERR_LEN - 80];
 			if (lms_health(hb->guard, s, sizeof s) != NBV_OK) {
 				safety = NBV_ESAFETY;

@@ -109,7 +109,12 @@ void wire_rig_explore_child(struct wire_rig *r, const char *name, const char *ex
 	if (pid == 0) {
 		if (!freopen(errpath, "w", stderr))
 			_exit(126);
-		execv(prog, r->argv);
+		/* argv[0] the program, then "explore" and its options */
+		char *av[sizeof r->argv / sizeof r->argv[0] + 1];
+		av[0] = prog;
+		for (int i = 0; i <= r->argc; i++)
+			av[i + 1] = r->argv[i];
+		execv(prog, av);
 		_exit(127);
 	}
 	r->pid = pid;
@@ -225,12 +230,73 @@ double wire_rig_emu_time(struct wire_rig *r)
 
 double wire_rig_stop_cycles(struct wire_rig *r, double t_fault_s)
 {
+	/* The controller may end before the wheels have ramped down (it cannot always
+	 * reach them: bus-off); wait, bounded by emulator time (100 cycles). */
 	struct sim_wire_drives d;
-	sim_wire_drives(r->sw, &d);
+	for (unsigned k = 0; k < 5000u; k++) {
+		sim_wire_drives(r->sw, &d);
+		if (d.standstill || d.t_s > t_fault_s + 100.0 / WIRE_SYNC_HZ)
+			break;
+		struct timespec ts = {0, (long)RIG_POLL_US * 1000L};
+		nanosleep(&ts, NULL);
+	}
 	assert_true(d.standstill);
 	assert_true(d.vel_cps[0] == 0.0 && d.vel_cps[1] == 0.0);
 	for (unsigned i = 0; i < 2; i++)
 		assert_true(d.st[i] != CIA402_OPERATION_ENABLED);
 	double since = d.standstill_since_s > t_fault_s ? d.standstill_since_s : t_fault_s;
 	return (since - t_fault_s) * WIRE_SYNC_HZ;
+}
+
+const char *wire_rig_check_outputs(struct wire_rig *r, const char *name, int code, const char *end)
+{
+	static char summary[65536];
+	char path[200], *text;
+	snprintf(path, sizeof path, "%s/%s/run.jsonl", r->dir, name);
+	size_t n = wire_rig_slurp(path, &text);
+	assert_true(n > 0 && text[n - 1] == '\n');
+	size_t lines = 0;
+	const char *last = text;
+	for (const char *p = text; p < text + n;) {
+		const char *nl = memchr(p, '\n', (size_t)(text + n - p));
+		assert_non_null(nl);
+		assert_true(json_check(p, (size_t)(nl - p)));
+		last = p;
+		lines++;
+		p = nl + 1;
+	}
+	assert_true(lines >= 2); /* start ... end */
+	assert_non_null(strstr(last, "\"type\":\"end\""));
+	snprintf(path, sizeof path, "%s/%s/summary.json", r->dir, name);
+	n = wire_rig_slurp(path, &text);
+	assert_true(n < sizeof summary);
+	memcpy(summary, text, n + 1);
+	if ((int)wire_rig_json_num(summary, n, "exit_code") != code)
+		print_error("summary: %s\n", summary);
+	assert_true(json_check(summary, n));
+	assert_int_equal((int)wire_rig_json_num(summary, n, "exit_code"), code);
+	if (end) {
+		char want[64];
+		snprintf(want, sizeof want, "\"end\":\"%s\"", end);
+		if (!strstr(summary, want))
+			print_error("summary: %s\n", summary);
+		assert_non_null(strstr(summary, want));
+	}
+	return summary;
+}
+
+/* Near cruise speed (WIRE_OPTS: 3 rad/s, 1 m/s), so that stopping takes a real ramp. */
+static bool moving_fast(struct wire_rig *r)
+{
+	struct sim_wire_truth t;
+	sim_wire_truth(r->sw, &t);
+	return fabs(t.v_mps) > 0.5 || fabs(t.omega_radps) > 2.0;
+}
+
+double wire_rig_when_moving(struct wire_rig *r)
+{
+	/* 10000 polls of 2 ms: the first rotation starts ~1 s after the controller. */
+	if (!wire_rig_wait(r, moving_fast, 10000))
+		fail_msg("the robot never moved (controller exit %d)", r->exit_code);
+	return wire_rig_emu_time(r);
 }

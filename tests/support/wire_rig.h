@@ -80,13 +80,24 @@ bool wire_rig_wait(struct wire_rig *r, bool (*cond)(struct wire_rig *r), unsigne
 void wire_rig_map_error(struct wire_rig *r, const char *name, struct sim_map_error *me);
 
 /*
- * The drives after the controller ended: asserts both stand still, not in operation
- * enabled, and returns the SYNC periods from t_fault_s (drive emulator time) until they
+ * The drives after the controller ended: waits (at most 100 cycles of emulator time
+ * after t_fault_s) until both stand still, asserts that and that neither is in
+ * operation enabled, and returns the SYNC periods from t_fault_s (drive emulator time) until they
  * came to a standstill.
  */
 double wire_rig_stop_cycles(struct wire_rig *r, double t_fault_s);
 /* Drive emulator time now. */
 double wire_rig_emu_time(struct wire_rig *r);
+
+/*
+ * The outputs of run DIR/name after the controller ended: summary.json valid JSON with
+ * exit_code == code and end == end (NULL: not checked), every run.jsonl line valid JSON
+ * and the last one the "end" record. Returns summary.json's text (static buffer).
+ */
+const char *wire_rig_check_outputs(struct wire_rig *r, const char *name, int code, const char *end);
+/* Poll until the robot moves near cruise speed (|v| > 0.5 m/s or |omega| > 2 rad/s;
+ * bounded), then return the drive emulator time. */
+double wire_rig_when_moving(struct wire_rig *r);
 
 /* Read a whole file into a static buffer; its length (asserts it exists). */
 size_t wire_rig_slurp(const char *path, char **text);
