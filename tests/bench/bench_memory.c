@@ -287,8 +287,8 @@ int main(void)
 
 	const char *bd = getenv("NBV_BUILD");
 	char cmd[600];
-	printf("\nprogram and core library on the host (text = code + constants; the mapper "
-	       "state is allocated by the program, not in .bss):\n");
+	printf("\nprogram and core library on the host (text = code + constants; bss = static "
+	       "state: the program's struct mapper (firmware/mission.c) and its other buffers):\n");
 	snprintf(cmd, sizeof(cmd), "size %s/nbvmap %s/nbvsim", bd && *bd ? bd : "build",
 		 bd && *bd ? bd : "build");
 	run_cmd(cmd);
