@@ -510,6 +510,12 @@ static int rb_read_odom(void *ctx, struct base_odom *out, uint32_t timeout_ms)
 				 timeout_ms);
 			return NBV_ETIMEDOUT;
 		}
+		/* Bus-off seen while waiting: say so, rather than fail the sends below on
+		 * an adapter that refuses them (slcan BEL). */
+		if (r->co.busoff) {
+			safety_fail(r, "CAN bus-off on the controller's interface");
+			return NBV_ESAFETY;
+		}
 		int rc = NBV_OK;
 		for (int i = 0; i < 2 && !rc; i++)
 			rc = send_rpdo(r, i);

@@ -393,8 +393,11 @@ static void *base_cycler(void *arg)
 	struct base b = robuter_base(&hb->r);
 	uint32_t odom_ms = (uint32_t)ceil(1e3 * hb->sync_period_s * 10.0) + 100u;
 	while (hb->run) {
-		/* Wake just before the SYNC time: the command set meanwhile goes out with it. */
+		/* Wake just before the SYNC time: the command set meanwhile goes out with it.
+		 * (enable and stop, in the mission's thread, move the SYNC time too.) */
+		pthread_mutex_lock(&hb->rmu);
 		double wake = hb->r.next_sync_s - HWDEV_SYNC_LEAD_MS * 1e-3;
+		pthread_mutex_unlock(&hb->rmu);
 		if (wake > mono_s())
 			sleep_until(wake);
 		pthread_mutex_lock(&hb->rmu);

@@ -72,6 +72,10 @@ static void host_line(struct slcan_bridge *b, const char *s, size_t n)
 		}
 		int rc = canlink_send(&b->bus, &f, 0);
 		if (rc && rc != NBV_EFULL) {
+			/* Refused because the controller is bus-off: say so before refusing,
+			 * as the state line would come first from an adapter that saw it. */
+			if (rc == NBV_ESTATE)
+				reply(b, "sb\r");
 			reply(b, "\a");
 			return;
 		}

@@ -6,7 +6,8 @@
  * CR; BEL for unknown commands and frames while closed), t/T/r/R (forwarded, answered
  * "z"/"Z" like an original Lawicel), and writes every frame received from the bus as
  * t/T/r/R lines while the channel is open. Its own bus state changes (an error frame on
- * its endpoint: bus-off, restarted) go to the host as state lines "sb" / "sa".
+ * its endpoint: bus-off, restarted) go to the host as state lines "sb" / "sa"; a frame
+ * refused because the bus is off gets "sb" before its BEL.
  */
 #ifndef NBV_SLCAN_BRIDGE_H
 #define NBV_SLCAN_BRIDGE_H
