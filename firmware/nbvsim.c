@@ -21,6 +21,7 @@
 #include "core/nbv_err.h"
 #include "core/rng.h"
 #include "core/scan.h"
+#include "drivers/carmen.h"
 #include "sim/lms_model.h"
 #include "sim/svg.h"
 #include "sim/textio.h"
@@ -130,9 +131,9 @@ static int cmd_scan(int argc, char **argv)
 		fprintf(stderr, "nbvsim scan: %s\n", nbv_strerror(rc));
 		return EXIT_USAGE;
 	}
-	static char line[SIM_FLASER_LINE_MAX];
-	int n = sim_flaser_format(line, sizeof(line), &s, sim_lms_device_max_m(&p), at, at, 0.0,
-				  "nbvsim");
+	static char line[CARMEN_LINE_MAX + 1];
+	int n = carmen_format_flaser(&s, at, at, 0.0, sim_lms_device_max_m(&p), "nbvsim", line,
+				     sizeof(line));
 	if (n < 0 || fputs(line, stdout) == EOF || fflush(stdout) != 0) {
 		fprintf(stderr, "nbvsim scan: write failed\n");
 		return EXIT_IO;

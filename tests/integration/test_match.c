@@ -64,7 +64,8 @@ static void test_errors_name_file_and_line(void **state)
 	write_file(path, "# comment\nODOM 0 0 0 0 0 0 1 h 1\nFLASER 2 1 1 0 0 0\n");
 	assert_int_equal(match_log(&run, path), NBV_EPARSE);
 	char want[128];
-	snprintf(want, sizeof(want), "%s:3: FLASER: 2 beams need 13 fields", path);
+	snprintf(want, sizeof(want), "%s:3: FLASER: odom_x missing (2 beams need 13 fields, got 7)",
+		 path);
 	assert_string_equal(run.err, want);
 	unlink(path);
 }

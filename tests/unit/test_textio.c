@@ -12,131 +12,11 @@
 #include "core/geom.h"
 #include "core/nbv_err.h"
 #include "core/scan.h"
+#include "drivers/carmen.h"
 #include "sim/lms_model.h"
 #include "sim/svg.h"
 #include "sim/textio.h"
 #include "sim/world.h"
-
-static void test_angles(void **state)
-{
-	(void)state;
-	static const struct {
-		unsigned n;
-		double span_deg;
-	} t[] = {{180, 179.0}, {360, 179.5}, {181, 180.0}, {361, 180.0},
-		 {101, 100.0}, {201, 100.0}, {401, 100.0}};
-	for (size_t k = 0; k < sizeof(t) / sizeof(t[0]); k++) {
-		double a, s;
-		assert_int_equal(sim_flaser_angles(t[k].n, &a, &s), NBV_OK);
-		assert_true(fabs(geom_rad2deg(s * (t[k].n - 1)) - t[k].span_deg) < 1e-9);
-		assert_true(fabs(a + 0.5 * s * (t[k].n - 1)) < 1e-12); /* centred */
-	}
-	double a, s;
-	assert_int_equal(sim_flaser_angles(0, &a, &s), NBV_EINVAL);
-	assert_int_equal(sim_flaser_angles(402, &a, &s), NBV_EINVAL);
-	/* the LMS layout matches scan_init_lms for the LMS counts */
-	struct scan sc;
-	scan_init_lms(&sc, 100, 0.25, 8.0);
-	sim_flaser_angles(401, &a, &s);
-	assert_true(fabs(a - sc.start_rad) < 1e-12 && fabs(s - sc.step_rad) < 1e-12);
-}
-
-static void test_round_trip(void **state)
-{
-	(void)state;
-	struct scan s;
-	scan_init_lms(&s, 180, 1.0, 8.0);
-	for (unsigned i = 0; i < s.n_beams; i++) {
-		s.range_m[i] = 0.5 + 0.037 * i;
-		s.status[i] = SCAN_BEAM_OK;
-	}
-	s.status[3] = SCAN_BEAM_NO_ECHO;
-	s.status[4] = SCAN_BEAM_DAZZLE;
-	s.range_m[180] = 8.1;
-	s.status[180] = SCAN_BEAM_OUT_OF_RANGE;
-	s.range_m[179] = 7.5;
-	static char line[SIM_FLASER_LINE_MAX];
-	struct pose2 laser = pose_make(1.25, -2.5, 0.75), odom = pose_make(1.2, -2.4, 0.7);
-	int n = sim_flaser_format(line, sizeof(line), &s, 8.183, laser, odom, 12.5, "host1");
-	assert_true(n > 0 && (size_t)n == strlen(line));
-	assert_true(strncmp(line, "FLASER 181 0.500 0.537 ", 23) == 0);
-	assert_non_null(strstr(line, " 8.183 8.183 "));
-	assert_true(line[n - 1] == '\n');
-	static struct sim_flaser f;
-	struct sim_diag d;
-	assert_int_equal(sim_flaser_parse(line, (size_t)n, 8.0, 8.183, &f, &d), NBV_OK);
-	assert_int_equal(f.scan.n_beams, 181);
-	for (unsigned i = 0; i < 181; i++) {
-		if (i == 3 || i == 4) {
-			assert_int_equal(f.scan.status[i], SCAN_BEAM_NO_ECHO);
-		} else if (i == 180) {
-			assert_int_equal(f.scan.status[i], SCAN_BEAM_OUT_OF_RANGE);
-		} else {
-			assert_int_equal(f.scan.status[i], SCAN_BEAM_OK);
-			assert_true(fabs(f.scan.range_m[i] - s.range_m[i]) < 0.0005 + 1e-12);
-		}
-	}
-	assert_true(fabs(f.laser.x - 1.25) < 1e-6 && fabs(f.odom.theta - 0.7) < 1e-6);
-	assert_true(f.logger_t_s == 12.5 && f.ipc_t_s == 12.5 && f.scan.t_s == 12.5);
-	assert_string_equal(f.host, "host1");
-	assert_true(fabs(f.scan.start_rad + GEOM_PI / 2.0) < 1e-12);
-	/* too small a buffer */
-	assert_int_equal(sim_flaser_format(line, 100, &s, 8.183, laser, odom, 0.0, "h"), NBV_EFULL);
-}
-
-static void test_parse_real_and_bad(void **state)
-{
-	(void)state;
-	static struct sim_flaser f;
-	struct sim_diag d;
-	/* the shape of a line from the CARMEN logs (180 beams, 81.83 = no return) */
-	char line[4096];
-	int pos = snprintf(line, sizeof(line), "FLASER 180");
-	for (int i = 0; i < 180; i++)
-		pos += snprintf(line + pos, sizeof(line) - (size_t)pos, " %s",
-				i == 7 ? "81.83" : "1.09");
-	snprintf(line + pos, sizeof(line) - (size_t)pos,
-		 " 0.0 0.0 0.0 0.0 0.0 0.0 0.204947 pippo 0.204947\n");
-	assert_int_equal(sim_flaser_parse(line, strlen(line), 50.0, 81.83, &f, &d), NBV_OK);
-	assert_int_equal(f.scan.n_beams, 180);
-	assert_int_equal(f.scan.status[7], SCAN_BEAM_NO_ECHO);
-	assert_true(scan_beam_valid(&f.scan, 8));
-	assert_true(fabs(f.scan.step_rad - geom_deg2rad(1.0)) < 1e-12);
-	assert_true(fabs(f.scan.start_rad + geom_deg2rad(89.5)) < 1e-12);
-
-	static const struct {
-		const char *line;
-		int rc;
-		const char *reason;
-	} bad[] = {
-		{"ODOM 0 0 0 0 0 0 1.0 pippo 1.0", NBV_EUNSUP, "not a FLASER line"},
-		{"", NBV_EUNSUP, "not a FLASER line"},
-		{"FLASER", NBV_EPARSE, "beam count"},
-		{"FLASER 0 1 2 3 4 5 6 7 h 8", NBV_EPARSE, "beam count"},
-		{"FLASER 2.5 1 1", NBV_EPARSE, "beam count"},
-		{"FLASER 500 1", NBV_EPARSE, "beam count"},
-		{"FLASER 3 1 2", NBV_EPARSE, "only 2 of the ranges"},
-		{"FLASER 3 1 x 2", NBV_EPARSE, "range 2 is not a number"},
-		{"FLASER 2 1 2 0 0 0 0 0", NBV_EPARSE, "pose/time field 6"},
-		{"FLASER 2 1 2 0 0 0 0 0 0 1.0", NBV_EPARSE, "host name missing"},
-		{"FLASER 2 1 2 0 0 0 0 0 0 1.0 h", NBV_EPARSE, "logger timestamp"},
-		{"FLASER 2 1 2 0 0 0 0 0 0 1.0 h 1.0 extra", NBV_EPARSE, "extra fields"},
-		{"FLASER 2 1 nan 0 0 0 0 0 0 1.0 h 1.0", NBV_EPARSE, "range 2 is not a number"},
-	};
-	for (size_t k = 0; k < sizeof(bad) / sizeof(bad[0]); k++) {
-		memset(&d, 0, sizeof(d));
-		int rc = sim_flaser_parse(bad[k].line, strlen(bad[k].line), 8.0, 8.183, &f, &d);
-		if (rc != bad[k].rc || !strstr(d.reason, bad[k].reason))
-			fprintf(stderr, "case %zu: %d '%s'\n", k, rc, d.reason);
-		assert_int_equal(rc, bad[k].rc);
-		assert_non_null(strstr(d.reason, bad[k].reason));
-	}
-	/* zero and negative ranges are errors, not ranges */
-	const char *z = "FLASER 2 0 -1 0 0 0 0 0 0 1.0 h 1.0";
-	assert_int_equal(sim_flaser_parse(z, strlen(z), 8.0, 8.183, &f, &d), NBV_OK);
-	assert_int_equal(f.scan.status[0], SCAN_BEAM_ERROR);
-	assert_int_equal(f.scan.status[1], SCAN_BEAM_ERROR);
-}
 
 static void test_points(void **state)
 {
@@ -174,13 +54,15 @@ static void test_nbvsim_scan(void **state)
 		 b ? b : "build");
 	FILE *p = popen(cmd, "r");
 	assert_non_null(p);
-	static char line[SIM_FLASER_LINE_MAX];
+	static char line[CARMEN_LINE_MAX + 1];
 	assert_non_null(fgets(line, sizeof(line), p));
 	assert_int_equal(pclose(p), 0);
-	static struct sim_flaser f;
+	static struct carmen_record rec;
+	static struct scan f;
+	assert_int_equal(carmen_parse_line(line, strlen(line), &rec), CARMEN_FLASER);
+	assert_int_equal(carmen_laser_to_scan(&rec.u.laser, SIM_LMS_MAX_MM_M, 8.0, &f), NBV_OK);
+	assert_int_equal(f.n_beams, 361);
 	struct sim_diag d;
-	assert_int_equal(sim_flaser_parse(line, strlen(line), 8.0, 8.183, &f, &d), NBV_OK);
-	assert_int_equal(f.scan.n_beams, 361);
 	struct sim_world *w;
 	assert_int_equal(sim_world_load("sim/worlds/office.world", &w, &d), NBV_OK);
 	struct sim_lms_params lp;
@@ -189,12 +71,16 @@ static void test_nbvsim_scan(void **state)
 	lp.noise_free = true;
 	static struct scan s;
 	struct pose2 at = pose_make(10, 5, geom_deg2rad(30));
-	assert_true(fabs(f.laser.theta - at.theta) < 1e-6);
+	assert_true(fabs(rec.u.laser.pose.theta - at.theta) < 1e-6);
+	assert_true(fabs(rec.u.laser.odom_pose.x - at.x) < 1e-6);
 	assert_int_equal(sim_lms_scan(w, at, &lp, NULL, 0.0, &s), NBV_OK);
+	/* the reader's fan is the simulator's: -90 degrees in 0.5 degree steps */
+	assert_true(fabs(f.start_rad - s.start_rad) < 1e-12 &&
+		    fabs(f.step_rad - s.step_rad) < 1e-12);
 	for (unsigned i = 0; i < 361; i++) {
-		assert_int_equal(f.scan.status[i], s.status[i]);
+		assert_int_equal(f.status[i], s.status[i]);
 		if (s.status[i] == SCAN_BEAM_OK)
-			assert_true(fabs(f.scan.range_m[i] - s.range_m[i]) < 1e-9);
+			assert_true(fabs(f.range_m[i] - s.range_m[i]) < 1e-9);
 	}
 	/* a seeded noisy scan is reproducible */
 	snprintf(cmd, sizeof(cmd),
@@ -202,7 +88,7 @@ static void test_nbvsim_scan(void **state)
 		 "%s/nbvsim scan --world sim/worlds/stage_cave.yaml --pose 8 8 0 --seed 4",
 		 b ? b : "build", b ? b : "build");
 	p = popen(cmd, "r");
-	static char l2[SIM_FLASER_LINE_MAX];
+	static char l2[CARMEN_LINE_MAX + 1];
 	assert_non_null(fgets(line, sizeof(line), p));
 	assert_non_null(fgets(l2, sizeof(l2), p));
 	assert_int_equal(pclose(p), 0);
@@ -332,9 +218,6 @@ static void test_nbvsim_render(void **state)
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
-		cmocka_unit_test(test_angles),
-		cmocka_unit_test(test_round_trip),
-		cmocka_unit_test(test_parse_real_and_bad),
 		cmocka_unit_test(test_points),
 		cmocka_unit_test(test_nbvsim_scan),
 		cmocka_unit_test(test_svg),
