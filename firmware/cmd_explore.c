@@ -6,6 +6,7 @@
 
 #include "core/explore.h"
 #include "core/nbv_err.h"
+#include "firmware/checkpoint.h"
 #include "firmware/cmd.h"
 #include "firmware/config.h"
 #include "firmware/devices.h"
@@ -31,6 +32,13 @@ int cmd_explore(int argc, char **argv)
 	if (rc != NBV_OK) {
 		fprintf(stderr, "nbvmap explore: %s\n", err);
 		return NBV_EXIT_USAGE;
+	}
+	if (cli.resume[0]) {
+		rc = ckpt_resume_config(cli.resume, &cfg, err, sizeof err);
+		if (rc != NBV_OK) {
+			fprintf(stderr, "nbvmap explore: cannot resume: %s\n", err);
+			return NBV_EXIT_USAGE;
+		}
 	}
 	if (cli.print_config)
 		return cfg_print(&cfg, stdout) == NBV_OK ? NBV_EXIT_OK : NBV_EXIT_ERROR;

@@ -739,6 +739,17 @@ int cfg_parse_args(struct nbv_config *c, struct cfg_cli *cli, int argc, char **a
 			cli->print_config = true;
 			continue;
 		}
+		if (is_flag(a, "resume")) { /* firmware/checkpoint.h: not a file key */
+			const char *dir = a[8] == '=' ? a + 9 : i + 1 < argc ? argv[++i] : "";
+			size_t dn = strlen(dir);
+			if (dn == 0 || dn >= sizeof cli->resume) {
+				errf(err, err_len, "option --resume: %s",
+				     dn ? "directory name too long" : "missing value");
+				return NBV_EPARSE;
+			}
+			memcpy(cli->resume, dir, dn + 1);
+			continue;
+		}
 		if (strcmp(a, "-q") == 0) {
 			c->quiet = true;
 			c->from[row_of(cfg_find("quiet"))] = CFG_FROM_FLAG;
@@ -1097,6 +1108,8 @@ void cfg_print_help(FILE *fp)
 		    "\n"
 		    "  --config FILE      read parameters from FILE (INI style, see README)\n"
 		    "  --print-config     print the effective configuration and exit\n"
+		    "  --resume DIR       continue the mission in DIR from its checkpoint (its\n"
+		    "                     configuration is reused; implies --out DIR)\n"
 		    "  --help-markdown    these options as markdown tables (for the README)\n"
 		    "  -q                 same as --quiet\n"
 		    "  -h, --help         this text\n");

@@ -158,6 +158,7 @@ struct nbv_config {
 	uint8_t from[CFG_MAX_KEYS];  /* enum cfg_origin */
 	uint32_t line[CFG_MAX_KEYS]; /* file line, 0 otherwise */
 	char file[CFG_STR_MAX];      /* the configuration file read, "" if none */
+	bool resume; /* continue from out/checkpoint (--resume DIR; firmware/checkpoint.h) */
 };
 
 /* One row of the parameter table. */
@@ -179,9 +180,10 @@ extern const size_t cfg_table_len;
 
 /* Options that are not parameters (they steer the command itself). */
 struct cfg_cli {
-	bool help;          /* --help / -h: print the options and exit 0 */
-	bool print_config;  /* --print-config: print the effective configuration and exit 0 */
-	bool help_markdown; /* --help-markdown: the options as markdown tables, exit 0 */
+	bool help;                /* --help / -h: print the options and exit 0 */
+	bool print_config;        /* --print-config: print the effective configuration and exit 0 */
+	bool help_markdown;       /* --help-markdown: the options as markdown tables, exit 0 */
+	char resume[CFG_STR_MAX]; /* --resume DIR: continue the mission in DIR, "" if not */
 };
 
 /* The table row for name (dashes count as underscores), or NULL. */

@@ -2,6 +2,7 @@
 #include "firmware/mission.h"
 
 #include <errno.h>
+#include <fcntl.h>
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -13,6 +14,7 @@
 #include "core/nbv_err.h"
 #include "core/reach.h"
 #include "firmware/atomic.h"
+#include "firmware/checkpoint.h"
 #include "firmware/cmd.h"
 #include "firmware/jsonw.h"
 #include "firmware/motion.h"
@@ -77,6 +79,11 @@ static struct vec2 obs_pos[MISSION_PATH_CAP];
 static struct vec2 wall_a[MISSION_WALLS_CAP], wall_b[MISSION_WALLS_CAP];
 static struct out_cand ocand[EXPLORE_MAX_CANDS];
 static struct out_scene scene;
+/* Checkpoints (firmware/checkpoint.h): the state view, its path, the coverage bits. */
+static struct ckpt_state ck;
+static char path_ckpt[ATOMIC_PATH_MAX];
+static uint8_t ck_seen[CKPT_SEEN_BYTES];
+static bool ck_warned, ck_resumed_ended;
 
 static double now_s(void)
 {
@@ -518,7 +525,8 @@ static int output_paths(const char *dir)
 	} files[] = {{M.path_txt, "map.txt"},
 		     {M.path_svg, "map.svg"},
 		     {M.path_jsonl, "run.jsonl"},
-		     {M.path_summary, "summary.json"}};
+		     {M.path_summary, "summary.json"},
+		     {path_ckpt, CKPT_NAME}};
 	for (size_t i = 0; i < sizeof files / sizeof files[0]; i++) {
 		int n = snprintf(files[i].dst, ATOMIC_PATH_MAX, "%s/%s", dir, files[i].name);
 		if (n < 0 || (size_t)n >= ATOMIC_PATH_MAX)
@@ -527,11 +535,115 @@ static int output_paths(const char *dir)
 	return NBV_OK;
 }
 
+/*
+ * After every step: the checkpoint (firmware/checkpoint.h). odom is the odometry pose
+ * now; ended says the mapper ended the mission at this step. A failure is reported once
+ * on stderr and the mission goes on (the checkpoint protects the mission; it must not
+ * end it).
+ */
+static void save_checkpoint(const struct mapper_step_result *r, struct pose2 odom, bool ended)
+{
+	ck.mp = &mp;
+	ck.est = est_path;
+	ck.tru = true_path;
+	ck.obs = obs_pos;
+	ck.path_cap = MISSION_PATH_CAP;
+	ck.n_est = (uint32_t)M.n_est;
+	ck.n_true = (uint32_t)M.n_true;
+	ck.n_obs = (uint32_t)M.n_obs;
+	ck.steps = M.sum->steps;
+	ck.distance_m = M.sum->distance_m;
+	ck.turned_rad = M.sum->turned_rad;
+	ck.t_first_s = M.t_first_s;
+	ck.t_last_s = M.t_last_s;
+	ck.have_t = M.have_t;
+	ck.have_truth = M.have_truth;
+	ck.truth_at_scan = M.truth_at_scan;
+	ck.odom_now = odom;
+	ck.log_size = runlog.size;
+	ck.log_lines = runlog.lines;
+	ck.ended = ended;
+	ck.status = r->status;
+	ck.exit_code = NBV_EXIT_OK;
+	copy_text(ck.end, sizeof ck.end, ended ? explore_end_name(r->end) : "");
+	snprintf(ck.message, sizeof ck.message, "mission complete: %s", ck.end);
+	int rc = ckpt_save(path_ckpt, &af, &ck, M.dev->sim, NULL);
+	if (rc != NBV_OK && !ck_warned) {
+		ck_warned = true;
+		fprintf(stderr, "nbvmap explore: warning: cannot write %s: %s (%s)\n", path_ckpt,
+			nbv_strerror(rc), af.sys_errno ? strerror(af.sys_errno) : "");
+	}
+}
+
+/*
+ * --resume: the mapper (just initialised), the bookkeeping, the simulator and run.jsonl
+ * from the checkpoint. odom is the odometry pose now. NBV_OK or an error with the
+ * summary set.
+ */
+static int resume_mission(struct pose2 odom)
+{
+	static char msg[ATOMIC_PATH_MAX + 512];
+	ck.mp = &mp;
+	ck.est = est_path;
+	ck.tru = true_path;
+	ck.obs = obs_pos;
+	ck.path_cap = MISSION_PATH_CAP;
+	ck.seen = ck_seen;
+	int rc = ckpt_load(path_ckpt, &ck, msg, sizeof msg);
+	if (rc == NBV_OK && M.dev->sim && (rc = ckpt_apply_sim(&ck, M.dev->sim)) != NBV_OK)
+		snprintf(msg, sizeof msg, "%.4000s: not a checkpoint of this simulated world",
+			 path_ckpt);
+	if (rc == NBV_OK &&
+	    (rc = ckpt_reopen_log(&runlog, M.path_jsonl, ck.log_size, ck.log_lines)) != NBV_OK)
+		snprintf(msg, sizeof msg, "%.4000s: cannot continue: %s", M.path_jsonl,
+			 runlog.sys_errno ? strerror(runlog.sys_errno)
+					  : "shorter than the checkpoint says");
+	if (rc != NBV_OK) {
+		set_end("error", rc, NBV_EXIT_USAGE, msg);
+		return rc;
+	}
+	ckpt_rebase_odom(&ck, M.dev->sim ? sim_odom_pose(M.dev->sim) : odom);
+	M.sum->steps = ck.steps;
+	M.sum->distance_m = ck.distance_m;
+	M.sum->turned_rad = ck.turned_rad;
+	M.sum->map_points = mp.global.n;
+	M.sum->free_area_m2 = (double)mp.ras.n_free * mp.ras.cell_m * mp.ras.cell_m;
+	M.t_first_s = ck.t_first_s;
+	M.t_last_s = ck.t_last_s;
+	M.have_t = ck.have_t;
+	M.have_truth = ck.have_truth;
+	M.truth_at_scan = ck.truth_at_scan;
+	M.n_est = ck.n_est;
+	M.n_true = ck.n_true;
+	M.n_obs = ck.n_obs;
+	memset(&M.res, 0, sizeof M.res);
+	M.res.step = ck.steps > 0 ? ck.steps - 1 : 0;
+	M.res.pose = mp.pose;
+	M.res.selected = -1;
+	M.res.map_points = mp.global.n;
+	M.res.free_area_m2 = M.sum->free_area_m2;
+	M.have_res = ck.steps > 0;
+	ck_resumed_ended = ck.ended;
+	if (ck.ended)
+		set_end(ck.end, ck.status, ck.exit_code, ck.message);
+	struct jsonw w;
+	jw_init(&w, rec, sizeof rec - 1);
+	jw_obj(&w, NULL);
+	jw_str(&w, "type", "resume");
+	jw_int(&w, "steps", ck.steps);
+	jw_str(&w, "devices", M.dev->desc);
+	jw_end(&w);
+	rc = append_record(&w);
+	if (rc != NBV_OK)
+		set_end("error", rc, NBV_EXIT_ERROR, "cannot append to run.jsonl");
+	return rc;
+}
+
 /* The loop proper; returns when the mission ends for any reason (summary set). */
 static void loop(void)
 {
 	const struct nbv_config *c = M.cfg;
-	for (long k = 0; k < c->step_limit; k++) {
+	for (long k = (long)mp.step; k < c->step_limit; k++) { /* mp.step > 0 on --resume */
 		if (stop_flag) {
 			set_end("interrupted", NBV_ESAFETY, NBV_EXIT_SAFETY,
 				"interrupted by a signal: base stopped");
@@ -610,6 +722,8 @@ static void loop(void)
 			set_end("error", rc, NBV_EXIT_ERROR, msg);
 			return;
 		}
+		save_checkpoint(r, moved ? mv.last.pose : M.odom[MAPPER_SCANS - 1],
+				r->selected < 0 && r->end != EXPLORE_END_ERROR);
 		if (move_rc != NBV_OK) {
 			device_failure("driving to the next position", move_rc,
 				       motion_detail(&mv, &M.dev->base));
@@ -746,6 +860,8 @@ int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mi
 	M.sum = out;
 	M.wall0_s = now_s();
 	runlog.fd = -1;
+	ck_warned = false;
+	ck_resumed_ended = false;
 	set_end("error", NBV_EINVAL, NBV_EXIT_ERROR, "not started");
 
 	motion_limits_default(&M.lim);
@@ -767,7 +883,8 @@ int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mi
 		set_end("error", NBV_EIO, NBV_EXIT_ERROR, msg);
 		return out->exit_code;
 	}
-	int rc = linelog_create(&runlog, &af, M.path_jsonl);
+	/* --resume: run.jsonl is reopened from the checkpoint below, not replaced. */
+	int rc = cfg->resume ? NBV_OK : linelog_create(&runlog, &af, M.path_jsonl);
 	if (rc != NBV_OK) {
 		snprintf(msg, sizeof msg, "cannot create %s: %s", M.path_jsonl,
 			 strerror(runlog.sys_errno));
@@ -793,7 +910,11 @@ int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mi
 		finish();
 		return out->exit_code;
 	}
-	if ((rc = record_start()) != NBV_OK) {
+	ck.config_len = 0;
+	long cl = ckpt_config_text(cfg, ck.config, sizeof ck.config);
+	if (cl >= 0)
+		ck.config_len = (uint32_t)cl;
+	if ((rc = cfg->resume ? NBV_OK : record_start()) != NBV_OK) {
 		set_end("error", rc, NBV_EXIT_ERROR, "cannot write run.jsonl");
 		finish();
 		return out->exit_code;
@@ -809,6 +930,7 @@ int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mi
 		return out->exit_code;
 	}
 	struct pose2 start = st.last.pose;
+	struct pose2 start_odom = st.last.pose;
 	if (dev_truth_pose(dev, &start))
 		M.have_truth = true;
 	rc = mapper_init(&mp, &prm, start);
@@ -822,7 +944,15 @@ int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mi
 		finish();
 		return out->exit_code;
 	}
-	loop();
+	if (cfg->resume && resume_mission(start_odom) != NBV_OK) {
+		/* Leave every output as it was: nothing of this run is worth writing. */
+		(void)base_stop(&dev->base);
+		(void)scanner_stop(&dev->scanner);
+		(void)linelog_close(&runlog);
+		return out->exit_code;
+	}
+	if (!ck_resumed_ended)
+		loop();
 	finish();
 	return out->exit_code;
 }

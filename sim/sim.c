@@ -82,6 +82,41 @@ void sim_destroy(struct sim *s)
 	free(s);
 }
 
+/* ---- checkpoint support ------------------------------------------------------------- */
+
+void sim_get_scan_state(const struct sim *s, struct sim_scan_state *out)
+{
+	out->rng = s->scan_rng;
+	out->scans = s->scans;
+}
+
+void sim_set_scan_state(struct sim *s, const struct sim_scan_state *st)
+{
+	s->scan_rng = st->rng;
+	s->scans = st->scans;
+}
+
+size_t sim_coverage_cells(const struct sim *s)
+{
+	if (!s->have_cov)
+		return 0;
+	return (size_t)s->w->grid.w * (size_t)s->w->grid.h;
+}
+
+int sim_set_coverage_seen(struct sim *s, const uint8_t *seen, size_t n)
+{
+	if (!s->have_cov || !seen || n != sim_coverage_cells(s))
+		return NBV_EINVAL;
+	size_t n_seen = 0;
+	for (size_t i = 0; i < n; i++) {
+		s->cov.seen[i] = seen[i] ? 1u : 0u;
+		if (s->cov.seen[i] && s->cov.reach[i])
+			n_seen++;
+	}
+	s->cov.n_seen = n_seen;
+	return NBV_OK;
+}
+
 /* ---- accessors ----------------------------------------------------------------------- */
 
 const struct sim_world *sim_world_of(const struct sim *s)

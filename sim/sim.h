@@ -27,6 +27,7 @@
 #define NBV_SIM_SIM_H
 
 #include <stdbool.h>
+#include <stddef.h>
 #include <stdint.h>
 
 #include "core/geom.h"
@@ -81,6 +82,25 @@ const struct sim_coverage *sim_coverage(const struct sim *s);
 double sim_coverage_fraction(const struct sim *s);
 /* The base model itself (the CiA 402 emulator commands wheels and reads travel). */
 struct sim_base_model *sim_base_model(struct sim *s);
+
+/*
+ * Checkpoints (firmware/checkpoint.h): the scanner's private state, so a resumed
+ * mission continues the same noise stream. The base model is reached through
+ * sim_base_model(), the coverage through sim_coverage() / sim_set_coverage_seen().
+ */
+struct sim_scan_state {
+	struct rng rng; /* range-noise / dropout stream */
+	unsigned scans; /* scans taken */
+};
+void sim_get_scan_state(const struct sim *s, struct sim_scan_state *out);
+void sim_set_scan_state(struct sim *s, const struct sim_scan_state *st);
+/* Cells of the coverage raster (world grid w * h), 0 when coverage is not tracked. */
+size_t sim_coverage_cells(const struct sim *s);
+/*
+ * Replace the coverage's seen cells by seen[0..n) (nonzero = seen) and recount.
+ * NBV_OK, or NBV_EINVAL when n is not sim_coverage_cells() or coverage is off.
+ */
+int sim_set_coverage_seen(struct sim *s, const uint8_t *seen, size_t n);
 
 /* Advance one cycle, as read_odom does. */
 void sim_step(struct sim *s);
