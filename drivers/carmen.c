@@ -300,7 +300,8 @@ int carmen_format_flaser(const struct scan *s, struct pose2 laser, struct pose2 
 		bool has =
 			(s->status[i] == SCAN_BEAM_OK || s->status[i] == SCAN_BEAM_OUT_OF_RANGE) &&
 			isfinite(r) && r > 0.0;
-		if (put(buf, cap, &k, " %.3f", has ? r : max_range_m))
+		double w = has ? r : s->status[i] == SCAN_BEAM_ERROR ? 0.0 : max_range_m;
+		if (put(buf, cap, &k, " %.3f", w))
 			return NBV_EFULL;
 	}
 	if (put(buf, cap, &k, " %.6f %.6f %.6f %.6f %.6f %.6f %.6f %s %.6f\n", laser.x, laser.y,

@@ -26,7 +26,8 @@
  *
  * Beams without a range (no echo and the other LMS special values) are written as the
  * device maximum (max_range_m, e.g. 8.183 or 81.83, as CARMEN's logger does) and read
- * back as SCAN_BEAM_NO_ECHO when >= max_range_m.
+ * back as SCAN_BEAM_NO_ECHO when >= max_range_m. Ranges <= 0 read as SCAN_BEAM_ERROR
+ * and errors are written as 0, so a failed measurement never turns into free space.
  */
 #ifndef NBV_CARMEN_H
 #define NBV_CARMEN_H
@@ -106,8 +107,10 @@ int carmen_laser_to_scan(const struct carmen_laser *l, double max_range_m, doubl
  * Format a scan as one FLASER line, with the trailing newline, into buf (cap bytes):
  * laser pose and odometry pose in their fields, t_s as both timestamps, host as the
  * hostname (NULL or "" -> "nbv"). Beams with status OK or OUT_OF_RANGE and a finite
- * range > 0 are written with their range (mm resolution), all others as max_range_m, so
- * carmen_laser_to_scan() with the same max_range_m reads them as no echo. Returns the
+ * range > 0 are written with their range (mm resolution); SCAN_BEAM_ERROR beams as 0, so
+ * they read back as errors; all others (no echo, the other LMS special values) as
+ * max_range_m, so carmen_laser_to_scan() with the same max_range_m reads them as no
+ * echo. A range below 0.5 mm is written as 0 and reads back as an error. Returns the
  * length written (> 0), NBV_EFULL if the line does not fit cap or CARMEN_LINE_MAX, or
  * NBV_EINVAL (no beams, more than SCAN_MAX_BEAMS, a pose, t_s or max_range_m not finite
  * or max_range_m <= 0, a blank in host, NULL pointers).

@@ -67,8 +67,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 	for (unsigned i = 0; i < s.n_beams; i++) {
 		double r = s.range_m[i];
 		if (!has_range(s.status[i])) {
-			/* every beam without a range is written as the no-echo value */
-			if (s2.status[i] != SCAN_BEAM_NO_ECHO)
+			/* errors stay errors, no echo stays no echo */
+			if (s2.status[i] != s.status[i])
 				__builtin_trap();
 			continue;
 		}

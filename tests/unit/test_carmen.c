@@ -285,12 +285,14 @@ static void test_format_lms_scan(void **state)
 	s.range_m[180] = 8.1;
 	s.status[180] = SCAN_BEAM_OUT_OF_RANGE;
 	s.range_m[179] = 7.5;
+	s.status[5] = SCAN_BEAM_ERROR;
+	s.range_m[6] = 0.0004; /* rounds to 0 mm: an error, never free space */
 	static char line[CARMEN_LINE_MAX + 1];
 	struct pose2 laser = pose_make(1.25, -2.5, 0.75), odom = pose_make(1.2, -2.4, 0.7);
 	int n = carmen_format_flaser(&s, laser, odom, 12.5, 8.183, "host1", line, sizeof(line));
 	assert_true(n > 0 && (size_t)n == strlen(line));
 	assert_true(strncmp(line, "FLASER 181 0.500 0.537 ", 23) == 0);
-	assert_non_null(strstr(line, " 8.183 8.183 "));
+	assert_non_null(strstr(line, " 8.183 8.183 0.000 0.000 "));
 	assert_true(line[n - 1] == '\n');
 	assert_int_equal(carmen_parse_line(line, (size_t)n, &rec), CARMEN_FLASER);
 	assert_int_equal(carmen_laser_to_scan(&rec.u.laser, 8.183, 8.0, &f), NBV_OK);
@@ -298,6 +300,8 @@ static void test_format_lms_scan(void **state)
 	for (unsigned i = 0; i < 181; i++) {
 		if (i == 3 || i == 4) {
 			assert_int_equal(f.status[i], SCAN_BEAM_NO_ECHO);
+		} else if (i == 5 || i == 6) {
+			assert_int_equal(f.status[i], SCAN_BEAM_ERROR);
 		} else if (i == 180) {
 			assert_int_equal(f.status[i], SCAN_BEAM_OUT_OF_RANGE);
 			assert_true(fabs(f.range_m[i] - 8.1) < 1e-12);
