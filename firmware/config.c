@@ -180,6 +180,8 @@ const struct cfg_entry cfg_table[] = {
 	 "distance between the drive wheels", NULL},
 	{"sync_hz", "can", CFG_INT, OFF(sync_hz), "50", 1, 1000, "Hz",
 	 "SYNC rate = control cycle (the simulator steps at this rate too)", NULL},
+	{"can_stale_cycles", "can", CFG_INT, OFF(can_stale_cycles), "5", 1, 1000, "",
+	 "control cycles without drive feedback (TPDOs) before the base is quick-stopped", NULL},
 	/* [sim] */
 	{"sim_sigma_m", "sim", CFG_DOUBLE, OFF(sim_sigma_m), "0.01", 0, 0.5, "m",
 	 "simulated LMS range noise (1 sigma), 0: noise-free", NULL},

@@ -138,6 +138,7 @@ struct nbv_config {
 	double wheel_radius_m; /* drive wheel radius */
 	double track_m;        /* wheel separation */
 	long sync_hz;          /* SYNC / control cycle rate */
+	long can_stale_cycles; /* cycles without drive feedback before a quick stop */
 	/* [sim] */
 	double sim_sigma_m;             /* simulated range noise (0: noise-free) */
 	double sim_dropout;             /* probability of a weak-return beam */

@@ -625,6 +625,7 @@ int hwdev_base_open(const struct nbv_config *c, struct hwdev_lms *guard, struct 
 	rc.wheel_radius_m = c->wheel_radius_m;
 	rc.track_m = c->track_m;
 	rc.sync_hz = (double)c->sync_hz;
+	rc.stale_cycles = (unsigned)c->can_stale_cycles;
 	/* The drives' ramps and wheel speed limit must not be tighter than the controller's
 	 * own (motion limits): the closed loop assumes the base follows its commands. */
 	double half = c->track_m / 2.0;

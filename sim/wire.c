@@ -399,3 +399,28 @@ int sim_wire_adapter_busoff(struct sim_wire *sw, bool busoff)
 		return NBV_EINVAL;
 	return canbus_set_busoff(&sw->bus, (unsigned)sw->ep_bridge, busoff);
 }
+
+const char *sim_wire_stats_text(struct sim_wire *sw, char *buf, size_t len)
+{
+	struct lms_emu_stats ls;
+	lms_emu_get_stats(&sw->lms, &ls);
+	struct canlink_status bs, es;
+	memset(&bs, 0, sizeof bs);
+	memset(&es, 0, sizeof es);
+	cia402_emu_lock(&sw->emu);
+	const struct cia402_emu_drive *a = &sw->emu.d[0], *b = &sw->emu.d[1];
+	(void)canlink_status(&sw->emu.link, &es);
+	snprintf(buf, len,
+		 "drives: t %.3f s, frames in %u out %u tx_err %u, emu rx_dropped %u; "
+		 "L sync %u tpdo %u rpdo %u emcy %u; R sync %u tpdo %u rpdo %u emcy %u; "
+		 "adapter: to bus %u to host %u errors %u; "
+		 "lms: scans %u skipped %u resets %u naks %u",
+		 sw->emu.t_s, sw->emu.frames_in, sw->emu.frames_out, sw->emu.tx_errors,
+		 es.rx_dropped, a->sync_seen, a->tpdo_sent, a->rpdo_seen, a->emcy_sent,
+		 b->sync_seen, b->tpdo_sent, b->rpdo_seen, b->emcy_sent, sw->br.frames_to_bus,
+		 sw->br.frames_to_host, sw->br.errors, ls.scans_sent, ls.scans_skipped, ls.resets,
+		 ls.naks_sent);
+	cia402_emu_unlock(&sw->emu);
+	(void)bs;
+	return buf;
+}

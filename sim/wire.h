@@ -137,6 +137,9 @@ struct lms_emu *sim_wire_lms_emu(struct sim_wire *sw);
 void sim_wire_lock(struct sim_wire *sw);
 void sim_wire_unlock(struct sim_wire *sw);
 
+/* Counters of the emulators and the adapter as one line (diagnostics). Returns buf. */
+const char *sim_wire_stats_text(struct sim_wire *sw, char *buf, size_t len);
+
 /*
  * Unplug the scanner: stop the LMS emulator and close both sides of its pty, so the host
  * sees a hang-up. Idempotent.

@@ -9,10 +9,13 @@
  * motion limits of WIRE_OPTS). Nothing asserts a time.
  *
  * Tolerances (the two runs differ in noise draws, control timing and the candidate
- * chosen; measured at seed 1, see the report): coverage of the wire run at least the
- * in-process run's minus 0.10 (the wire run sometimes picks a candidate that sees more:
- * 0.996 against 0.868), map error RMS at most 15 mm and at most the in-process run's
- * plus 8 mm, no collision.
+ * chosen). Measured: in-process at seed 1 coverage 0.868, RMS 6.0 mm (seeds 1-8:
+ * coverage 0.868-0.997, RMS 5.5-10.7 mm: the second position flips between two
+ * candidates); on the wire over 18 runs, 3 at a time on 2 cores for 9 of them:
+ * coverage 0.867-0.870 or 0.996, RMS 5.4-16.2 mm. Asserted: coverage of the wire run at
+ * least the in-process run's minus 0.10 (one-sided: the wire run may pick the candidate
+ * that sees more), map error RMS at most 20 mm and at most the in-process run's plus
+ * 12 mm, no collision.
  */
 #include <math.h>
 #include <setjmp.h>
@@ -32,8 +35,8 @@
 #include "tests/support/wire_rig.h"
 
 #define COVERAGE_TOL 0.10
-#define RMS_MAX_M    0.015
-#define RMS_EXTRA_M  0.008
+#define RMS_MAX_M    0.020
+#define RMS_EXTRA_M  0.012
 
 static struct wire_rig R;
 
@@ -71,8 +74,10 @@ static void test_wire_mission_matches_in_process(void **state)
 	char path[160], *text;
 	snprintf(path, sizeof path, "%s/wire/summary.json", R.dir);
 	size_t n = wire_rig_slurp(path, &text);
-	if (code != NBV_EXIT_OK)
-		print_error("summary: %s\n", text);
+	if (code != NBV_EXIT_OK) {
+		char st[512];
+		print_error("summary: %s\n%s\n", text, sim_wire_stats_text(R.sw, st, sizeof st));
+	}
 	assert_int_equal(code, NBV_EXIT_OK);
 	assert_true(json_check(text, n));
 	assert_int_equal((int)wire_rig_json_num(text, n, "steps"), 2);
@@ -103,7 +108,7 @@ static void test_wire_mission_matches_in_process(void **state)
 	/* The robot moved on the drives' command, and ended where it stopped: at rest, the
 	 * drives disabled by the controller on exit. */
 	assert_true(hypot(t.pose.x - R.start.x, t.pose.y - R.start.y) > 0.5);
-	(void)wire_rig_stop_cycles(&R, 0.0);
+	(void)wire_rig_stop_cycles(&R, wire_rig_emu_time(&R));
 	/* Every scan the mission used was a whole, checked B0 (CRC); none failed decoding
 	 * on the emulator's side either. */
 	struct lms_emu_stats es;

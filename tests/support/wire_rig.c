@@ -235,7 +235,9 @@ double wire_rig_stop_cycles(struct wire_rig *r, double t_fault_s)
 	struct sim_wire_drives d;
 	for (unsigned k = 0; k < 5000u; k++) {
 		sim_wire_drives(r->sw, &d);
-		if (d.standstill || d.t_s > t_fault_s + 100.0 / WIRE_SYNC_HZ)
+		bool disabled =
+			d.st[0] != CIA402_OPERATION_ENABLED && d.st[1] != CIA402_OPERATION_ENABLED;
+		if ((d.standstill && disabled) || d.t_s > t_fault_s + 100.0 / WIRE_SYNC_HZ)
 			break;
 		struct timespec ts = {0, (long)RIG_POLL_US * 1000L};
 		nanosleep(&ts, NULL);
@@ -271,8 +273,11 @@ const char *wire_rig_check_outputs(struct wire_rig *r, const char *name, int cod
 	n = wire_rig_slurp(path, &text);
 	assert_true(n < sizeof summary);
 	memcpy(summary, text, n + 1);
-	if ((int)wire_rig_json_num(summary, n, "exit_code") != code)
-		print_error("summary: %s\n", summary);
+	if ((int)wire_rig_json_num(summary, n, "exit_code") != code) {
+		char st[512];
+		print_error("summary: %s\n%s\n", summary,
+			    sim_wire_stats_text(r->sw, st, sizeof st));
+	}
 	assert_true(json_check(summary, n));
 	assert_int_equal((int)wire_rig_json_num(summary, n, "exit_code"), code);
 	if (end) {
