@@ -193,6 +193,8 @@ const struct cfg_entry cfg_table[] = {
 	 "+1 or -1: direction of the left encoder counts when driving forward", NULL},
 	{"can_sign_right", "can", CFG_INT, OFF(can_sign_right), "-1", -1, 1, "",
 	 "+1 or -1: the same for the right wheel (mirrored motor: -1)", NULL},
+	{"can_stale_cycles", "can", CFG_INT, OFF(can_stale_cycles), "5", 1, 1000, "",
+	 "control cycles without drive feedback (TPDOs) before the base is quick-stopped", NULL},
 	/* [sim] */
 	{"sim_sigma_m", "sim", CFG_DOUBLE, OFF(sim_sigma_m), "0.01", 0, 0.5, "m",
 	 "simulated LMS range noise (1 sigma), 0: noise-free", NULL},

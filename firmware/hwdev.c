@@ -630,6 +630,7 @@ int hwdev_base_open(const struct nbv_config *c, struct hwdev_lms *guard, struct 
 	rc.gear_ratio = c->can_gear_ratio;
 	rc.sign_left = (int)c->can_sign_left;
 	rc.sign_right = (int)c->can_sign_right;
+	rc.stale_cycles = (unsigned)c->can_stale_cycles;
 	/* The drives' ramps and wheel speed limit must not be tighter than the controller's
 	 * own (motion limits): the closed loop assumes the base follows its commands. */
 	double half = c->track_m / 2.0;
