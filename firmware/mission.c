@@ -454,7 +454,7 @@ static void build_scene(void)
 	size_t k = 0;
 	snprintf(scene.legend[k++], OUT_LEGEND_CHARS,
 		 "nbvmap: %.60s; strategy %s, %s candidates, %s",
-		 M.dev->simulated ? M.dev->world_path : M.dev->desc,
+		 M.dev->simulated ? M.cfg->world : M.dev->desc, /* as given: no host paths */
 		 explore_strategy_name((enum explore_strategy)c->strategy),
 		 explore_generator_name((enum explore_generator)c->generator),
 		 mapper_motion_name((enum mapper_motion_model)c->motion));
