@@ -76,9 +76,9 @@ void mapper_params_default(struct mapper_params *p)
 	p->gain_min_nats = 10.0;
 	p->gb_area_min_m2 = 1.0;
 	p->view_rays = 180;
-	p->n_model = EXPLORE_N_COUNT;
+	p->n_model = EXPLORE_N_RASTER;
 	p->chain_gap_m = 0.3;
-	p->robot_radius_m = 0.35;
+	p->robot_radius_m = 0.30;
 	p->margin_m = 0.10;
 	p->free_halfwidth_m = 0.20;
 	p->motion = MAPPER_MOTION_STRAIGHT;

@@ -121,12 +121,12 @@ struct mapper_params {
 	double gain_min_nats;  /* "gain_min": j ends below this best E[dH] (nats), 10 */
 	double gb_area_min_m2; /* "gb_area_min": gb ends below this A_u (m^2), 1 */
 	uint32_t view_rays;    /* "view_rays": rays of a candidate's raster view, 180 */
-	enum explore_nmodel n_model; /* "n_model": count (paper) | raster, count
+	enum explore_nmodel n_model; /* "n_model": count (paper) | raster, raster
 					(raster explores much further: README) */
 	double chain_gap_m; /* "chain_gap": neighbours farther apart break a point chain when
 			       measuring a (m), default 0.3 (tuning: ~ 2 beam gaps at r_max) */
 	/* robot and motion (SPEC 2.8) */
-	double robot_radius_m;   /* "robot_radius": robot disc (m), 0.35 */
+	double robot_radius_m;   /* "robot_radius": robot disc (m), 0.30 (the simulated base's) */
 	double margin_m;         /* "margin": safety margin around the disc (m), 0.10 */
 	double free_halfwidth_m; /* "free_halfwidth": corridor that must be known free (m), 0.20 */
 	enum mapper_motion_model motion; /* "motion": straight | planned, straight */

@@ -26,6 +26,7 @@ static const char *const motion_names[] = {"straight", "planned", NULL};
 static const char *const nmodel_names[] = {"count", "raster", NULL};
 static const char *const unit_names[] = {"mm", "cm", NULL};
 static const char *const metric_names[] = {"point_to_point", "point_to_line", NULL};
+static const char *const blocked_names[] = {"continue", "abort", NULL};
 
 /*
  * Ranges are sanity bounds, not tuning advice: they reject typing errors (a sigma of
@@ -86,11 +87,11 @@ const struct cfg_entry cfg_table[] = {
 	 "gb: stop when the best unexplored visible area is below this", NULL},
 	{"view_rays", "mission", CFG_INT, OFF(view_rays), "180", 8, 4096, "",
 	 "rays of a candidate's raster view (gb, frontier, n_model raster)", NULL},
-	{"n_model", "mission", CFG_ENUM, OFF(n_model), "count", 0, 0, "",
+	{"n_model", "mission", CFG_ENUM, OFF(n_model), "raster", 0, 0, "",
 	 "N(q) estimate: count (paper, N_k - |A|) or raster (virtual beams)", nmodel_names},
 	{"chain_gap_m", "mission", CFG_DOUBLE, OFF(chain_gap_m), "0.3", 0.01, 10.0, "m",
 	 "neighbours farther apart break a point chain when measuring a", NULL},
-	{"robot_radius_m", "mission", CFG_DOUBLE, OFF(robot_radius_m), "0.35", 0.05, 4.99, "m",
+	{"robot_radius_m", "mission", CFG_DOUBLE, OFF(robot_radius_m), "0.3", 0.05, 4.99, "m",
 	 "radius of the robot disc", NULL},
 	{"margin_m", "mission", CFG_DOUBLE, OFF(margin_m), "0.1", 0, 4.99, "m",
 	 "safety margin kept around the robot disc", NULL},
@@ -152,6 +153,10 @@ const struct cfg_entry cfg_table[] = {
 	 "a single rotation or move must finish within this (mission clock)", NULL},
 	{"stall_s", "motion", CFG_DOUBLE, OFF(stall_s), "2", 0, 60.0, "s",
 	 "commanded to move but not moving for this long: blocked, stop (0: off)", NULL},
+	{"blocked", "motion", CFG_ENUM, OFF(blocked), "continue", 0, 0, "",
+	 "a move blocked (stall, move timeout): quick stop, then continue (re-enable, scan "
+	 "where it stands, replan) or abort (exit 4)",
+	 blocked_names},
 	{"odom_timeout_ms", "motion", CFG_INT, OFF(odom_timeout_ms), "200", 10, 10000, "ms",
 	 "deadline of each odometry sample; missing feedback stops the base", NULL},
 	{"scan_timeout_ms", "motion", CFG_INT, OFF(scan_timeout_ms), "2000", 10, 60000, "ms",

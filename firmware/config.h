@@ -54,6 +54,8 @@ enum cfg_type {
 
 /* Enumerations use the core's values (core/explore.h, core/mapper.h) and names. */
 enum nbv_range_unit { NBV_UNIT_MM, NBV_UNIT_CM };
+/* What a move blocked at an obstacle (stall or move timeout) does to the mission. */
+enum nbv_on_blocked { NBV_BLOCKED_CONTINUE, NBV_BLOCKED_ABORT };
 
 /* Where a value came from, for error messages of the cross-field checks. */
 enum cfg_origin { CFG_FROM_DEFAULT, CFG_FROM_FILE, CFG_FROM_FLAG };
@@ -123,6 +125,7 @@ struct nbv_config {
 	double heading_tol_rad;  /* arrival tolerance of a rotation */
 	double move_timeout_s;   /* a single move must finish within this */
 	double stall_s;          /* commanded but not moving this long: blocked, 0: off */
+	int blocked;             /* enum nbv_on_blocked */
 	long odom_timeout_ms;    /* odometry sample deadline per control cycle */
 	long scan_timeout_ms;    /* scan deadline */
 	long scan_discard;       /* scans dropped after coming to rest (stale buffers) */

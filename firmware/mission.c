@@ -64,6 +64,7 @@ struct mission {
 	bool have_res;
 	bool mapper_ready; /* mapper_init succeeded: mp holds this run's maps */
 	size_t n_est, n_true, n_obs, n_walls;
+	uint32_t blocked_run; /* consecutive blocked moves (blocked = continue) */
 };
 
 static struct mission M;
@@ -292,7 +293,7 @@ static int append_record(struct jsonw *w)
 
 /* The step's record: poses, alignments, every candidate, the plan, the move, timings. */
 static int record_step(const struct mapper_step_result *r, const struct step_times *tm, int move_rc,
-		       const struct motion_stats *mv, bool moved)
+		       const struct motion_stats *mv, bool moved, const char *on_block)
 {
 	struct jsonw w;
 	jw_init(&w, rec, sizeof rec - 1);
@@ -361,6 +362,8 @@ static int record_step(const struct mapper_step_result *r, const struct step_tim
 		jw_obj(&w, "move");
 		jw_str(&w, "status", nbv_strerror(move_rc));
 		jw_str(&w, "why", motion_why_name(mv->why));
+		if (on_block)
+			jw_str(&w, "blocked", on_block);
 		jw_num(&w, "path_m", mv->path_m);
 		jw_num(&w, "turned_rad", mv->turned_rad);
 		jw_num(&w, "duration_s", mv->t_end_s - mv->t_start_s);
@@ -527,6 +530,47 @@ static int output_paths(const char *dir)
 	return NBV_OK;
 }
 
+/* A move that a stall or the move timeout ended (the base is quick-stopped). */
+static bool move_blocked(int move_rc, const struct motion_stats *mv)
+{
+	return move_rc == NBV_ESAFETY && (mv->why == MOTION_STALLED || mv->why == MOTION_TIMEOUT);
+}
+
+/*
+ * blocked = continue: the move has quick-stopped the base (motion.c). Wait until it is
+ * at rest, check that no drive reports a fault, and bring the drives back to operation,
+ * so that the next step scans where the robot stands and the mapper replans from there.
+ * NBV_OK, or the error (summary set; the base is stopped).
+ */
+static int recover_blocked(void)
+{
+	const struct base *b = &M.dev->base;
+	struct motion_stats st;
+	int rc = motion_wait_rest(b, &M.lim, MISSION_REST_WAIT_S, &st);
+	note_odom(&st);
+	if (rc != NBV_OK) {
+		(void)base_quick_stop(b);
+		device_failure("coming to rest after a blocked move",
+			       rc == NBV_ETIMEDOUT ? NBV_ESAFETY : rc,
+			       rc == NBV_ETIMEDOUT ? "still moving after the quick stop"
+						   : base_last_error(b));
+		return rc;
+	}
+	struct base_status bs;
+	if (base_status(b, &bs) == NBV_OK && bs.fault) {
+		(void)base_quick_stop(b);
+		device_failure("after a blocked move", NBV_EFAULT, bs.text);
+		return NBV_EFAULT;
+	}
+	rc = base_enable(b);
+	if (rc != NBV_OK) {
+		(void)base_quick_stop(b);
+		device_failure("re-enabling the base after a blocked move", rc, base_last_error(b));
+		return rc;
+	}
+	return NBV_OK;
+}
+
 /* The loop proper; returns when the mission ends for any reason (summary set). */
 static void loop(void)
 {
@@ -601,7 +645,13 @@ static void loop(void)
 			if (dev_truth_pose(M.dev, &tp))
 				push(true_path, &M.n_true, (struct vec2){tp.x, tp.y});
 		}
-		rc = record_step(r, &tm, move_rc, &mv, moved);
+		/* A blocked move continues the mission (blocked = continue) unless too many
+		 * came in a row; any other move failure ends it. */
+		bool blocked = moved && move_blocked(move_rc, &mv);
+		bool go_on = blocked && c->blocked == NBV_BLOCKED_CONTINUE &&
+			     M.blocked_run < MISSION_BLOCKED_RUN_MAX;
+		rc = record_step(r, &tm, move_rc, &mv, moved,
+				 blocked ? (go_on ? "continue" : "abort") : NULL);
 		if (rc != NBV_OK) {
 			(void)base_quick_stop(&M.dev->base);
 			char msg[256];
@@ -610,10 +660,24 @@ static void loop(void)
 			set_end("error", rc, NBV_EXIT_ERROR, msg);
 			return;
 		}
-		if (move_rc != NBV_OK) {
-			device_failure("driving to the next position", move_rc,
-				       motion_detail(&mv, &M.dev->base));
+		if (move_rc != NBV_OK && !go_on) {
+			device_failure(blocked && c->blocked == NBV_BLOCKED_CONTINUE
+					       ? "driving to the next position (blocked too often)"
+					       : "driving to the next position",
+				       move_rc, motion_detail(&mv, &M.dev->base));
 			return;
+		}
+		if (go_on) {
+			if (recover_blocked() != NBV_OK)
+				return;
+			M.blocked_run++;
+			M.sum->blocked_moves++;
+			if (!c->quiet)
+				fprintf(stderr,
+					"step %u: move blocked (%s), continuing from here\n",
+					r->step + 1, motion_why_name(mv.why));
+		} else if (moved) {
+			M.blocked_run = 0;
 		}
 		if (r->selected < 0) {
 			const char *end = explore_end_name(r->end);
@@ -659,6 +723,7 @@ static int write_summary(void)
 	jw_num(&w, "wall_s", s->wall_s);
 	jw_int(&w, "map_points", s->map_points);
 	jw_num(&w, "free_area_m2", s->free_area_m2);
+	jw_int(&w, "blocked_moves", s->blocked_moves);
 	jw_str(&w, "devices", M.dev->desc);
 	if (s->truth) {
 		jw_obj(&w, "truth");
@@ -722,6 +787,7 @@ static void finish(void)
 	jw_int(&w, "exit_code", s->exit_code);
 	jw_int(&w, "steps", s->steps);
 	jw_num(&w, "distance_m", s->distance_m);
+	jw_int(&w, "blocked_moves", s->blocked_moves);
 	jw_end(&w);
 	int rc1 = runlog.fd >= 0 ? append_record(&w) : NBV_OK;
 	int rc2 = M.mapper_ready ? write_snapshot(s->steps) : NBV_OK;

@@ -34,6 +34,9 @@
 #define MISSION_WALLS_CAP   65536u  /* true wall segments drawn in map.svg */
 #define MISSION_RECORD_MAX  262144u /* bytes of one run.jsonl line (64 candidates ~ 40 KB) */
 #define MISSION_REST_WAIT_S 5.0     /* after the final stop: wait this long for standstill (s) */
+/* blocked = continue: this many blocked moves in a row end the mission anyway (exit 4):
+ * the mapper keeps choosing a goal the robot cannot reach, so it is not learning. */
+#define MISSION_BLOCKED_RUN_MAX 3u
 
 /* How the mission went; filled in whatever the outcome. */
 struct mission_summary {
@@ -51,8 +54,9 @@ struct mission_summary {
 	char message[256];   /* the reason in words (for stderr) */
 	bool truth;          /* the fields below are known (simulated run) */
 	struct dev_truth_metrics tm;
-	double pose_err_m;   /* final |estimated - true| position */
-	double pose_err_rad; /* final heading error */
+	double pose_err_m;      /* final |estimated - true| position */
+	double pose_err_rad;    /* final heading error */
+	uint32_t blocked_moves; /* moves stopped at an obstacle that the mission continued after */
 };
 
 /* The flag SIGINT/SIGTERM handlers set; the mission polls it every control cycle. */

@@ -391,6 +391,39 @@ static void test_odometry_failure(void **state)
 	dev_close(&dev);
 }
 
+/*
+ * blocked = continue (the default): a move that times out is quick-stopped, reported in
+ * run.jsonl, the base re-enabled and the mission goes on from where the robot stands;
+ * MISSION_BLOCKED_RUN_MAX such moves in a row end it as a safety stop (exit 4).
+ */
+static void test_move_timeout_continues(void **state)
+{
+	(void)state;
+	open_small("blocked");
+	cfg.v_max_mps = 0.05;
+	cfg.move_timeout_s = 10.0;
+	assert_int_equal(cfg.blocked, NBV_BLOCKED_CONTINUE);
+	assert_int_equal(mission_run(&cfg, &dev, &sum), NBV_EXIT_SAFETY);
+	assert_string_equal(sum.end, "safety_stop");
+	assert_non_null(strstr(sum.message, "blocked too often"));
+	assert_int_equal(sum.blocked_moves, MISSION_BLOCKED_RUN_MAX);
+	assert_int_equal(sum.steps, MISSION_BLOCKED_RUN_MAX + 1u);
+	check_stopped();
+	dev_close(&dev);
+	size_t n = slurp_in("blocked/summary.json");
+	assert_true(json_check(buf, n));
+	assert_int_equal((int)json_num(buf, n, "blocked_moves"), (int)MISSION_BLOCKED_RUN_MAX);
+	n = slurp_in("blocked/run.jsonl");
+	/* every blocked move is in the log with what the mission did about it (the start
+	 * record's config has "blocked":"continue" too: count the moves' only) */
+	size_t k = 0;
+	const char *mark = "\"why\":\"timeout\",\"blocked\":\"continue\"";
+	for (const char *q = buf; (q = strstr(q, mark)) != NULL; q++)
+		k++;
+	assert_int_equal(k, MISSION_BLOCKED_RUN_MAX);
+	assert_non_null(strstr(buf, "\"why\":\"timeout\",\"blocked\":\"abort\""));
+}
+
 static void test_move_timeout_is_safety(void **state)
 {
 	(void)state;
@@ -398,6 +431,7 @@ static void test_move_timeout_is_safety(void **state)
 	/* turning in place works, but a 2 m move at 5 cm/s cannot finish in 10 s */
 	cfg.v_max_mps = 0.05;
 	cfg.move_timeout_s = 10.0;
+	cfg.blocked = NBV_BLOCKED_ABORT;
 	assert_int_equal(mission_run(&cfg, &dev, &sum), NBV_EXIT_SAFETY);
 	assert_string_equal(sum.end, "safety_stop");
 	assert_int_equal(sum.steps, 1);
@@ -438,6 +472,7 @@ int main(void)
 		cmocka_unit_test(test_scanner_failure),
 		cmocka_unit_test(test_odometry_failure),
 		cmocka_unit_test(test_move_timeout_is_safety),
+		cmocka_unit_test(test_move_timeout_continues),
 		cmocka_unit_test(test_interrupted),
 	};
 	return cmocka_run_group_tests(tests, setup, teardown);

@@ -433,10 +433,12 @@ static void test_step_limit_and_turn(void **state)
 	assert_int_equal(res.end, EXPLORE_END_STEP_LIMIT);
 	assert_int_equal(res.selected, -1);
 	assert_true(res.map_points > 0); /* the last observation is still merged */
-	/* a wall 0.3 m from the robot: it cannot turn */
+	/* a wall 0.25 m from the robot, inside its disc (default radius 0.30 m): it cannot
+	 * turn */
 	p.step_limit = 10;
-	assert_int_equal(mapper_init(&mp, &p, pose_make(-2.7, 0, 0)), NBV_OK);
-	observe(pose_make(-2.7, 0, 0), pose_identity(), odom);
+	assert_true(p.robot_radius_m > 0.25);
+	assert_int_equal(mapper_init(&mp, &p, pose_make(-2.75, 0, 0)), NBV_OK);
+	observe(pose_make(-2.75, 0, 0), pose_identity(), odom);
 	assert_int_equal(mapper_step(&mp, scan_ptrs, odom, &res), NBV_OK);
 	assert_int_equal(res.end, EXPLORE_END_CANNOT_TURN);
 	assert_string_equal(explore_end_name(res.end), "cannot_turn");
