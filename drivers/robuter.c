@@ -309,6 +309,9 @@ static int rb_enable(void *ctx)
 		r->cw[i] = CIA402_CW_ENABLE_OP;
 		r->target[i] = 0;
 		r->missed[i] = 0;
+		/* The state cia402_enable() read (SDO): operation enabled. Until the first
+		 * TPDO1 arrives, the checks of an incomplete cycle see this, not a zero. */
+		r->statusword[i] = 0x0027u;
 		struct canopen_node *n = canopen_node(&r->co, r->node[i]);
 		n->emcy_active = false;
 		r->seq_ref[i][0] = n->tpdo[0].seq;

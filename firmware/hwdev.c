@@ -402,6 +402,8 @@ static void *base_cycler(void *arg)
 			sleep_until(wake);
 		pthread_mutex_lock(&hb->rmu);
 		pthread_mutex_lock(&hb->mu);
+		/* The driver does not fill the sample on every failure: keep the last one. */
+		struct base_odom od = hb->od;
 		double v = hb->v_cmd, w = hb->w_cmd;
 		bool commanded = v != 0.0 || w != 0.0;
 		bool moving = fabs(hb->od.v_mps) >= MOTION_REST_MPS ||
@@ -433,7 +435,6 @@ static void *base_cycler(void *arg)
 		}
 		if (enabled)
 			(void)base_set_velocity(&b, v, w);
-		struct base_odom od;
 		int rc = base_read_odom(&b, &od, odom_ms);
 		bool en = hb->r.enabled;
 		char drv_err[sizeof hb->r.err];
@@ -445,8 +446,7 @@ static void *base_cycler(void *arg)
 			hb->v_cmd = hb->w_cmd = 0.0;
 			note_failure(hb, safety, why);
 		}
-		if (rc == NBV_OK || rc == NBV_ESAFETY || rc == NBV_EFAULT)
-			hb->od = od; /* the driver fills the sample with its safety verdicts */
+		hb->od = od;
 		if (rc != NBV_OK)
 			note_failure(hb, rc, drv_err);
 		hb->enabled = en;
