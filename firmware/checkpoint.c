@@ -548,7 +548,7 @@ static void r_mapper(struct rd *r, struct mapper *m)
 	uint32_t cf = 0, co = 0;
 	int32_t x0 = (int32_t)RASTER_DIM, y0 = (int32_t)RASTER_DIM, x1 = -1, y1 = -1;
 	for (uint32_t i = 0; i < RASTER_CELLS; i++) {
-		unsigned v = (bits[i / 4u] >> (2u * (i % 4u))) & 3u;
+		unsigned v = ((unsigned)bits[i / 4u] >> (2u * (i % 4u))) & 3u;
 		if (v == 0)
 			continue;
 		if (v == 3) {
@@ -781,7 +781,8 @@ int ckpt_apply_sim(const struct ckpt_state *st, struct sim *sim)
 		/* unpack in chunks through a bounded buffer (no allocation) */
 		static uint8_t unpacked[CKPT_COV_CELLS_MAX];
 		for (size_t i = 0; i < cells; i++)
-			unpacked[i] = (uint8_t)((st->seen[i / 8u] >> (i % 8u)) & 1u);
+			unpacked[i] =
+				(uint8_t)(((unsigned)st->seen[i / 8u] >> (unsigned)(i % 8u)) & 1u);
 		return sim_set_coverage_seen(sim, unpacked, cells);
 	}
 	return NBV_OK;
