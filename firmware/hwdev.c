@@ -393,8 +393,11 @@ static void *base_cycler(void *arg)
 	struct base b = robuter_base(&hb->r);
 	uint32_t odom_ms = (uint32_t)ceil(1e3 * hb->sync_period_s * 10.0) + 100u;
 	while (hb->run) {
-		/* Wake just before the SYNC time: the command set meanwhile goes out with it. */
+		/* Wake just before the SYNC time: the command set meanwhile goes out with it.
+		 * (enable and stop, in the mission's thread, move the SYNC time too.) */
+		pthread_mutex_lock(&hb->rmu);
 		double wake = hb->r.next_sync_s - HWDEV_SYNC_LEAD_MS * 1e-3;
+		pthread_mutex_unlock(&hb->rmu);
 		if (wake > mono_s())
 			sleep_until(wake);
 		pthread_mutex_lock(&hb->rmu);
@@ -627,6 +630,7 @@ int hwdev_base_open(const struct nbv_config *c, struct hwdev_lms *guard, struct 
 	rc.gear_ratio = c->can_gear_ratio;
 	rc.sign_left = (int)c->can_sign_left;
 	rc.sign_right = (int)c->can_sign_right;
+	rc.stale_cycles = (unsigned)c->can_stale_cycles;
 	/* The drives' ramps and wheel speed limit must not be tighter than the controller's
 	 * own (motion limits): the closed loop assumes the base follows its commands. */
 	double half = c->track_m / 2.0;
