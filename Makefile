@@ -47,7 +47,7 @@ LDLIBS  += $(SERIAL_LIBS) -lz -lutil -lpthread -lm
 
 .DELETE_ON_ERROR:
 .SECONDARY:
-.PHONY: all test bench cross run fuzz hdr-check fmt fmt-check deps deps-check clean check-core \
+.PHONY: all test bench cross valgrind run fuzz hdr-check fmt fmt-check deps deps-check clean check-core \
 	install
 
 PROGS := $(basename $(notdir $(wildcard firmware/nbvmap.c firmware/nbvsim.c)))
@@ -123,6 +123,18 @@ check-core: $(call obj,$(CORE_SRCS))
 
 test: check-core $(TEST_BINS) $(PROG_BINS)
 	$(Q)sh tests/run.sh $(BUILD) $(TEST_BINS)
+
+# Integration tests under valgrind memcheck. The real-time link tests (LMS on a pty at
+# line rate, slcan, the wire rig's fault tests) are left out: valgrind's 20-50x slowdown
+# changes the timing they test, and ASan+UBSan already covers their memory.
+VALGRIND ?= valgrind
+VALGRIND_SKIP := test_lms_pty test_lms_cli test_robuter_slcan test_wire_cli \
+	test_wire_faults_can test_wire_faults_lms test_wire_mission
+VALGRIND_BINS := $(filter-out $(addprefix $(BUILD)/tests/integration/,$(VALGRIND_SKIP)), \
+	$(patsubst tests/%.c,$(BUILD)/tests/%,$(INTEG_SRCS)))
+valgrind: $(VALGRIND_BINS) $(PROG_BINS)
+	$(Q)NBV_TEST_WRAPPER="$(VALGRIND) -q --error-exitcode=9 --leak-check=full \
+		--errors-for-leak-kinds=definite" sh tests/run.sh $(BUILD) $(VALGRIND_BINS)
 
 bench: $(BENCH_BINS) $(PROG_BINS)
 	$(Q)for b in $(BENCH_BINS); do echo "== $$b"; NBV_BUILD=$(BUILD) $$b || exit 1; done

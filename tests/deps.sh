@@ -3,11 +3,13 @@
 # (and prints the exact apt-get command otherwise); `install` always installs.
 # The build needs BUILD_PKGS; `make fuzz` and the clang CI build need FUZZ_PKGS.
 BUILD_PKGS="make gcc libc6-dev pkg-config libserialport-dev libcmocka-dev zlib1g-dev"
+# make valgrind (CI)
+CHECK_PKGS="valgrind"
 FUZZ_PKGS="clang libclang-rt-14-dev"
 # Optional: tests/vcan/replay.sh uses can-utils' canplayer (it skips without it).
 VCAN_PKGS="can-utils iproute2"
 PKGS="$BUILD_PKGS"
-[ "${NBV_DEPS_FUZZ:-0}" = 1 ] && PKGS="$PKGS $FUZZ_PKGS"
+[ "${NBV_DEPS_FUZZ:-0}" = 1 ] && PKGS="$PKGS $FUZZ_PKGS $CHECK_PKGS"
 [ "${NBV_DEPS_VCAN:-0}" = 1 ] && PKGS="$PKGS $VCAN_PKGS"
 
 missing=""
