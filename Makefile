@@ -3,6 +3,7 @@
 #   make [all]        libraries and programs (build/nbvmap, build/nbvsim)
 #   make test         every cmocka test (unit + integration), after the core purity check
 #   make bench        benchmarks (tests/bench), prints numbers, asserts nothing
+#   make valgrind     memcheck on integration tests (VALGRIND_TESTS)
 #   make run          a SIL mission on the default bundled world
 #   make fuzz         every libFuzzer target for FUZZ_SECONDS (needs clang)
 #   make hdr-check    every header compiles on its own
@@ -48,7 +49,7 @@ LDLIBS  += $(SERIAL_LIBS) -lz -lutil -lpthread -lm
 .DELETE_ON_ERROR:
 .SECONDARY:
 .PHONY: all test bench cross run fuzz hdr-check fmt fmt-check deps deps-check clean check-core \
-	install
+	install valgrind
 
 PROGS := $(basename $(notdir $(wildcard firmware/nbvmap.c firmware/nbvsim.c)))
 PROG_SRCS := $(PROGS:%=firmware/%.c)
@@ -123,6 +124,13 @@ check-core: $(call obj,$(CORE_SRCS))
 
 test: check-core $(TEST_BINS) $(PROG_BINS)
 	$(Q)sh tests/run.sh $(BUILD) $(TEST_BINS)
+
+# Memcheck on integration tests (VALGRIND_TESTS; the wire mission by default: it runs in
+# real time, so valgrind's slowdown costs little; see the wire tests' notes for others).
+VALGRIND_TESTS ?= $(BUILD)/tests/integration/test_wire_mission
+valgrind: $(VALGRIND_TESTS) $(PROG_BINS)
+	$(Q)for t in $(VALGRIND_TESTS); do echo "== valgrind $$t"; \
+		NBV_BUILD=$(BUILD) valgrind -q --error-exitcode=1 $$t || exit 1; done
 
 bench: $(BENCH_BINS) $(PROG_BINS)
 	$(Q)for b in $(BENCH_BINS); do echo "== $$b"; NBV_BUILD=$(BUILD) $$b || exit 1; done

@@ -391,7 +391,9 @@ static void *base_cycler(void *arg)
 {
 	struct hwdev_base *hb = arg;
 	struct base b = robuter_base(&hb->r);
-	uint32_t odom_ms = (uint32_t)ceil(1e3 * hb->sync_period_s * 10.0) + 100u;
+	/* Long enough for the driver's own verdict on missing feedback (stale cycles). */
+	double cycles = (double)hb->r.cfg.stale_cycles + 5.0;
+	uint32_t odom_ms = (uint32_t)ceil(1e3 * hb->sync_period_s * cycles) + 100u;
 	while (hb->run) {
 		/* Wake just before the SYNC time: the command set meanwhile goes out with it.
 		 * (enable and stop, in the mission's thread, move the SYNC time too.) */

@@ -27,6 +27,8 @@ struct sim_wire {
 	double acc_dt_s;     /* emulator time not yet integrated by the model */
 	struct rng move_rng; /* noise of the scans ray-cast while moving */
 	unsigned scans_at_rest, scans_moving;
+	double max_step_s;    /* longest drive emulator step seen (a starved thread) */
+	double max_step_at_s; /* drive emulator time at its end */
 	/* drive emulator side (under the emulator's mutex) */
 	bool standstill;
 	double standstill_since_s;
@@ -98,6 +100,10 @@ static void on_drive_step(void *user, const struct cia402_emu *e_const, double d
 	double vl = e->d[0].vel_cps / sw->cpm[0], vr = e->d[1].vel_cps / sw->cpm[1];
 	pthread_mutex_lock(&sw->mu);
 	struct sim_base_model *m = sim_base_model(sw->sim);
+	if (dt_s > sw->max_step_s) {
+		sw->max_step_s = dt_s;
+		sw->max_step_at_s = e->t_s;
+	}
 	sw->acc_dt_s += dt_s;
 	unsigned k = 0;
 	while (sw->acc_dt_s >= SIM_WIRE_MODEL_DT_S && k < SIM_WIRE_MAX_CATCHUP) {
@@ -414,12 +420,12 @@ const char *sim_wire_stats_text(struct sim_wire *sw, char *buf, size_t len)
 		 "drives: t %.3f s, frames in %u out %u tx_err %u, emu rx_dropped %u; "
 		 "L sync %u tpdo %u rpdo %u emcy %u; R sync %u tpdo %u rpdo %u emcy %u; "
 		 "adapter: to bus %u to host %u errors %u; "
-		 "lms: scans %u skipped %u resets %u naks %u",
+		 "lms: scans %u skipped %u resets %u naks %u; longest drive step %.1f ms at %.3f s",
 		 sw->emu.t_s, sw->emu.frames_in, sw->emu.frames_out, sw->emu.tx_errors,
 		 es.rx_dropped, a->sync_seen, a->tpdo_sent, a->rpdo_seen, a->emcy_sent,
 		 b->sync_seen, b->tpdo_sent, b->rpdo_seen, b->emcy_sent, sw->br.frames_to_bus,
 		 sw->br.frames_to_host, sw->br.errors, ls.scans_sent, ls.scans_skipped, ls.resets,
-		 ls.naks_sent);
+		 ls.naks_sent, 1e3 * sw->max_step_s, sw->max_step_at_s);
 	cia402_emu_unlock(&sw->emu);
 	(void)bs;
 	return buf;

@@ -8,7 +8,8 @@
  * (drive emulator time in SYNC periods of 20 ms):
  *   EMCY           15  (detected at the next cycle; the faulted drive ramps down in
  *                       its fault reaction, the other is quick-stopped; ramp ~6)
- *   lost TPDOs     20  (can_stale_cycles 10 in WIRE_OPTS, then quick stop and ramp)
+ *   lost TPDOs     35  (can_stale_cycles 25 in WIRE_OPTS, then quick stop and ramp;
+ *                       the default 5 gives 15, see test_robuter_emu)
  *   heartbeat      25  (controller consumer time 300 ms = 15 cycles, then the ramp)
  *   bus-off        25  (the controller cannot send: the drives stop themselves on their
  *                       heartbeat consumer time, 250 ms = 12.5 cycles, then the ramp)
@@ -84,7 +85,7 @@ static void test_lost_tpdos(void **state)
 {
 	(void)state;
 	double cyc = fault_run("tpdo", inject_tpdo_loss, NBV_EXIT_SAFETY, "stale feedback");
-	assert_true(cyc <= 20.0);
+	assert_true(cyc <= 35.0);
 	wire_rig_stop(&R);
 }
 

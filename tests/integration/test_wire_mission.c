@@ -99,6 +99,8 @@ static void test_wire_mission_matches_in_process(void **state)
 		      "rest / %u moving\n",
 		      cov_in, 1e3 * rms_in, t.coverage, 1e3 * me.rms_m, 1e3 * me.mean_m,
 		      1e3 * me.max_m, me.n, dist, t.scans_at_rest, t.scans_moving);
+	char st[512];
+	print_message("%s\n", sim_wire_stats_text(R.sw, st, sizeof st));
 	assert_int_equal(t.collisions, 0);
 	/* One-sided: the wire run may choose another (better) candidate than the
 	 * in-process run (noise draws, control timing), never cover much less. */

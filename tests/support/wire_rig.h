@@ -26,16 +26,17 @@
 /*
  * A short mission with fast motion: two observation positions, 1 m/s, 3 rad/s, high
  * accelerations, looser arrival tolerances than the defaults (a real-time run spends
- * most of its time in the proportional tails), the LMS at 500 kBd, and 10 cycles of
- * missing drive feedback before a safety stop instead of 5 (the emulators are threads
- * on a shared, possibly loaded machine: 100 ms of scheduling delay happened there),
- * with the mission's odometry deadline above those 10 cycles (200 ms) so that the
- * driver's verdict, not the deadline, reports missing feedback.
+ * most of its time in the proportional tails), the LMS at 500 kBd, and 25 cycles of
+ * missing drive feedback before a safety stop instead of 5: the drive emulator is a
+ * thread on a shared machine, and stalls of 150 ms (and once > 200 ms) of that thread
+ * were measured on an idle 2-core VM (sim_wire_stats_text: "longest drive step"); the
+ * mission's odometry deadline is above those 25 cycles (500 ms) so that the driver's
+ * verdict, not the deadline, reports missing feedback.
  */
 #define WIRE_OPTS                                                                                  \
 	"--r_max_m 4 --step_limit 2 --v_max_mps 1.0 --omega_max_radps 3 --acc_max_mps2 2 "         \
 	"--alpha_max_radps2 6 --heading_tol_rad 0.02 --pos_tol_m 0.02 --lms_baud 500000 "          \
-	"--can_stale_cycles 10 --odom_timeout_ms 400 --seed 1 --quiet"
+	"--can_stale_cycles 25 --odom_timeout_ms 800 --seed 1 --quiet"
 
 #define WIRE_SYNC_HZ 50.0 /* the controller's cycle (the [can] sync_hz default) */
 
