@@ -3,6 +3,7 @@
 #   make [all]        libraries and programs (build/nbvmap, build/nbvsim)
 #   make test         every cmocka test (unit + integration), after the core purity check
 #   make bench        benchmarks (tests/bench), prints numbers, asserts nothing
+#   make valgrind     memcheck on integration tests (VALGRIND_TESTS)
 #   make run          a SIL mission on the default bundled world
 #   make fuzz         every libFuzzer target for FUZZ_SECONDS (needs clang)
 #   make hdr-check    every header compiles on its own
