@@ -2,11 +2,27 @@
 # Runs every test binary given, keeps going after a failure, and exits non-zero
 # if any failed. Each binary prints cmocka's own summary. NBV_TEST_WRAPPER (e.g.
 # "valgrind -q --error-exitcode=9") runs each binary under a tool.
+#
+# The real-time tests (the drivers against the emulators on ptys at line rate, the wire
+# rig) depend on thread scheduling: on a loaded 2-core machine an emulator thread can
+# stall for 100-150 ms, which the safety timeouts rightly treat as lost feedback. They
+# get one rerun after a failure, announced on a RETRY line; failing twice fails.
+REALTIME="test_lms_pty test_lms_cli test_robuter_slcan test_wire_mission test_wire_faults_lms
+test_wire_faults_can test_wire_cli"
 build=$1; shift
 failed=""
 for t in "$@"; do
 	echo "== $t"
-	NBV_BUILD="$build" ${NBV_TEST_WRAPPER:-} "$t" || failed="$failed $(basename "$t")"
+	if NBV_BUILD="$build" ${NBV_TEST_WRAPPER:-} "$t"; then
+		continue
+	fi
+	name=$(basename "$t")
+	case " $(echo $REALTIME) " in
+	*" $name "*)
+		echo "RETRY $name: failed once (real-time test; scheduling on a loaded machine?), running it again"
+		NBV_BUILD="$build" ${NBV_TEST_WRAPPER:-} "$t" && continue ;;
+	esac
+	failed="$failed $name"
 done
 if [ -n "$failed" ]; then
 	echo "FAILED test programs:$failed"
