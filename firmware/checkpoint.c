@@ -125,8 +125,8 @@ static uint64_t payload_len(const struct ckpt_state *st, const struct sim *sim, 
 {
 	const uint64_t pose = 24, rng = 41;
 	uint64_t n = 4u + st->config_len;
-	n += 4 + 4 * 8 + 2 + 2 * pose + 16 + 1 + 8 + 4 + strnlen(st->end, sizeof st->end - 1) + 4 +
-	     strnlen(st->message, sizeof st->message - 1);
+	n += 4 + 4 * 8 + 2 + 2 * pose + 16 + 8 + 1 + 8 + 4 + strnlen(st->end, sizeof st->end - 1) +
+	     4 + strnlen(st->message, sizeof st->message - 1);
 	n += 4 + 3 * pose + 16 + 4 + 8 + rng;
 	n += 8 + 4 + (uint64_t)st->mp->global.n * 28u;
 	n += 24 + 8 + 16 + RASTER_BYTES;
@@ -187,6 +187,8 @@ int ckpt_save(const char *path, struct atomic_file *af, const struct ckpt_state 
 	w_pose(&w, st->odom_now);
 	w_u64(&w, st->log_size);
 	w_u64(&w, st->log_lines);
+	w_u32(&w, st->blocked_run);
+	w_u32(&w, st->blocked_moves);
 	w_u8(&w, st->ended);
 	w_u32(&w, (uint32_t)st->status);
 	w_u32(&w, (uint32_t)st->exit_code);
@@ -464,12 +466,15 @@ static void r_mission(struct rd *r, struct ckpt_state *st)
 	st->odom_now = r_pose(r, "mission");
 	st->log_size = r_u64(r, "mission");
 	st->log_lines = r_u64(r, "mission");
+	st->blocked_run = r_u32(r, "mission");
+	st->blocked_moves = r_u32(r, "mission");
 	st->ended = r_bool(r, "mission");
 	st->status = (int32_t)r_u32(r, "mission");
 	st->exit_code = (int32_t)r_u32(r, "mission");
 	r_str(r, st->end, sizeof st->end, "end reason");
 	r_str(r, st->message, sizeof st->message, "end message");
-	if (!r->bad && (st->distance_m < 0 || st->turned_rad < 0 || st->log_lines > st->log_size))
+	if (!r->bad && (st->distance_m < 0 || st->turned_rad < 0 || st->log_lines > st->log_size ||
+			st->blocked_run > st->blocked_moves || st->blocked_moves > st->steps))
 		fail(r, "mission bookkeeping out of range");
 	if (!r->bad && (st->exit_code < 0 || st->exit_code > 4))
 		fail(r, "bad exit code %d", (int)st->exit_code);

@@ -39,6 +39,7 @@
  *     config   u32 n, n bytes of text (n <= CKPT_CONFIG_MAX - 1)
  *     mission  u32 steps, f64 distance_m turned_rad t_first_s t_last_s, u8 have_t,
  *              u8 have_truth, pose truth_at_scan, pose odom_now, u64 log_size log_lines,
+ *              u32 blocked_run blocked_moves,
  *              u8 ended, i32 status exit_code, str end (< 32), str message (< 256)
  *     mapper   u32 step, pose obs_pose pose odom_last, f64 v_theta_rad v_xy_m, u32 n_k,
  *              f64 a_m, rng (u64 s[4], f64 spare, u8 has_spare)
@@ -118,6 +119,8 @@ struct ckpt_state {
 	struct pose2 truth_at_scan;    /* true pose at the last scan */
 	struct pose2 odom_now;         /* odometry pose when the checkpoint was taken */
 	uint64_t log_size, log_lines;  /* run.jsonl when the checkpoint was taken */
+	uint32_t blocked_run;          /* consecutive blocked moves continued after */
+	uint32_t blocked_moves;        /* blocked moves continued after, in all */
 	bool ended;                    /* the mission had ended (a mission rule) */
 	int32_t status, exit_code;     /* its summary status and exit code */
 	char end[32], message[256];    /* its end reason and message */

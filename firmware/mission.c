@@ -85,6 +85,7 @@ static struct ckpt_state ck;
 static char path_ckpt[ATOMIC_PATH_MAX];
 static uint8_t ck_seen[CKPT_SEEN_BYTES];
 static bool ck_warned, ck_resumed_ended;
+static struct pose2 ck_odom; /* the latest odometry pose (note_odom) */
 
 static double now_s(void)
 {
@@ -148,6 +149,7 @@ static void note_odom(const struct motion_stats *st)
 		M.have_t = true;
 	}
 	M.t_last_s = st->t_end_s;
+	ck_odom = st->last.pose; /* the latest odometry, for the checkpoint */
 	M.sum->distance_m += st->path_m;
 	M.sum->turned_rad += st->turned_rad;
 }
@@ -539,12 +541,11 @@ static int output_paths(const char *dir)
 }
 
 /*
- * After every step: the checkpoint (firmware/checkpoint.h). odom is the odometry pose
- * now; ended says the mapper ended the mission at this step. A failure is reported once
- * on stderr and the mission goes on (the checkpoint protects the mission; it must not
- * end it).
+ * After every step: the checkpoint (firmware/checkpoint.h). ended says the mapper ended the mission
+ * at this step. A failure is reported once on stderr and the mission goes on (the checkpoint
+ * protects the mission; it must not end it).
  */
-static void save_checkpoint(const struct mapper_step_result *r, struct pose2 odom, bool ended)
+static void save_checkpoint(const struct mapper_step_result *r, bool ended)
 {
 	ck.mp = &mp;
 	ck.est = est_path;
@@ -562,7 +563,10 @@ static void save_checkpoint(const struct mapper_step_result *r, struct pose2 odo
 	ck.have_t = M.have_t;
 	ck.have_truth = M.have_truth;
 	ck.truth_at_scan = M.truth_at_scan;
-	ck.odom_now = odom;
+	/* simulated: exactly the odometry the saved simulator state will report */
+	ck.odom_now = M.dev->sim ? sim_odom_pose(M.dev->sim) : ck_odom;
+	ck.blocked_run = M.blocked_run;
+	ck.blocked_moves = M.sum->blocked_moves;
 	ck.log_size = runlog.size;
 	ck.log_lines = runlog.lines;
 	ck.ended = ended;
@@ -626,6 +630,8 @@ static int resume_mission(struct pose2 odom)
 	M.res.map_points = mp.global.n;
 	M.res.free_area_m2 = M.sum->free_area_m2;
 	M.have_res = ck.steps > 0;
+	M.blocked_run = ck.blocked_run;
+	M.sum->blocked_moves = ck.blocked_moves;
 	ck_resumed_ended = ck.ended;
 	if (ck.ended)
 		set_end(ck.end, ck.status, ck.exit_code, ck.message);
@@ -772,9 +778,9 @@ static void loop(void)
 			set_end("error", rc, NBV_EXIT_ERROR, msg);
 			return;
 		}
-		save_checkpoint(r, moved ? mv.last.pose : M.odom[MAPPER_SCANS - 1],
-				r->selected < 0 && r->end != EXPLORE_END_ERROR);
+		bool ended = r->selected < 0 && r->end != EXPLORE_END_ERROR;
 		if (move_rc != NBV_OK && !go_on) {
+			save_checkpoint(r, ended);
 			device_failure(blocked && c->blocked == NBV_BLOCKED_CONTINUE
 					       ? "driving to the next position (blocked too often)"
 					       : "driving to the next position",
@@ -793,6 +799,7 @@ static void loop(void)
 		} else if (moved) {
 			M.blocked_run = 0;
 		}
+		save_checkpoint(r, ended);
 		if (r->selected < 0) {
 			const char *end = explore_end_name(r->end);
 			if (r->end == EXPLORE_END_ERROR) {

@@ -180,6 +180,8 @@ static void test_roundtrip(void **state)
 	sa.odom_now = sim_odom_pose(d1.sim);
 	sa.log_size = 12345;
 	sa.log_lines = 3;
+	sa.blocked_run = 1;
+	sa.blocked_moves = 1;
 	sa.ended = true;
 	sa.status = NBV_OK;
 	sa.exit_code = NBV_EXIT_OK;
@@ -212,6 +214,7 @@ static void test_roundtrip(void **state)
 	assert_memory_equal(&sb.truth_at_scan, &sa.truth_at_scan, sizeof sa.truth_at_scan);
 	assert_memory_equal(&sb.odom_now, &sa.odom_now, sizeof sa.odom_now);
 	assert_true(sb.log_size == 12345 && sb.log_lines == 3);
+	assert_true(sb.blocked_run == 1 && sb.blocked_moves == 1);
 	assert_int_equal(sb.status, sa.status);
 	assert_int_equal(sb.exit_code, sa.exit_code);
 	assert_string_equal(sb.end, sa.end);
