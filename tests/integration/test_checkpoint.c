@@ -316,8 +316,9 @@ static void test_corrupt(void **state)
 		assert_int_equal(ckpt_parse(img, len, &sb, err, sizeof err), NBV_EPARSE);
 		assert_true(err[0] != '\0');
 	}
-	/* a flipped byte anywhere: the CRC (or the header check) catches it */
-	for (size_t at = 0; at < n; at += at < 4096 ? 1u : 4099u) {
+	/* a flipped byte anywhere (sampled: each parse CRCs the whole 260 KiB): the CRC or
+	 * the header check catches it */
+	for (size_t at = 0; at < n; at += at < 64 ? 1u : at < 4096 ? 37u : 4099u) {
 		img[at] ^= 0x20;
 		err[0] = '\0';
 		assert_int_equal(ckpt_parse(img, n, &sb, err, sizeof err), NBV_EPARSE);
