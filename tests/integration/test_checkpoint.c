@@ -180,6 +180,8 @@ static void test_roundtrip(void **state)
 	sa.odom_now = sim_odom_pose(d1.sim);
 	sa.log_size = 12345;
 	sa.log_lines = 3;
+	sa.blocked_run = 1;
+	sa.blocked_moves = 1;
 	sa.ended = true;
 	sa.status = NBV_OK;
 	sa.exit_code = NBV_EXIT_OK;
@@ -212,6 +214,7 @@ static void test_roundtrip(void **state)
 	assert_memory_equal(&sb.truth_at_scan, &sa.truth_at_scan, sizeof sa.truth_at_scan);
 	assert_memory_equal(&sb.odom_now, &sa.odom_now, sizeof sa.odom_now);
 	assert_true(sb.log_size == 12345 && sb.log_lines == 3);
+	assert_true(sb.blocked_run == 1 && sb.blocked_moves == 1);
 	assert_int_equal(sb.status, sa.status);
 	assert_int_equal(sb.exit_code, sa.exit_code);
 	assert_string_equal(sb.end, sa.end);
@@ -313,8 +316,9 @@ static void test_corrupt(void **state)
 		assert_int_equal(ckpt_parse(img, len, &sb, err, sizeof err), NBV_EPARSE);
 		assert_true(err[0] != '\0');
 	}
-	/* a flipped byte anywhere: the CRC (or the header check) catches it */
-	for (size_t at = 0; at < n; at += at < 4096 ? 1u : 4099u) {
+	/* a flipped byte anywhere (sampled: each parse CRCs the whole 260 KiB): the CRC or
+	 * the header check catches it */
+	for (size_t at = 0; at < n; at += at < 64 ? 1u : at < 4096 ? 37u : 4099u) {
 		img[at] ^= 0x20;
 		err[0] = '\0';
 		assert_int_equal(ckpt_parse(img, n, &sb, err, sizeof err), NBV_EPARSE);
