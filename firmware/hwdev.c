@@ -557,37 +557,37 @@ static int hb_read_odom(void *ctx, struct base_odom *out, uint32_t timeout_ms)
 	return rc;
 }
 
-static int hb_stop(void *ctx)
+/*
+ * Zero the commanded speed, then run a stop operation of the driver under its lock.
+ * A quick stop takes the drives out of operation, so it also refreshes `enabled`.
+ */
+static int hb_halt(struct hwdev_base *hb, int (*op)(const struct base *), bool refresh_enabled)
 {
-	struct hwdev_base *hb = ctx;
 	struct base b = robuter_base(&hb->r);
 	pthread_mutex_lock(&hb->mu);
 	hb->v_cmd = hb->w_cmd = 0.0;
 	pthread_mutex_unlock(&hb->mu);
 	pthread_mutex_lock(&hb->rmu);
-	int rc = base_stop(&b);
+	int rc = op(&b);
 	if (rc != NBV_OK)
 		snprintf(hb->text, sizeof hb->text, "%s", hb->r.err);
+	if (refresh_enabled) {
+		pthread_mutex_lock(&hb->mu);
+		hb->enabled = hb->r.enabled;
+		pthread_mutex_unlock(&hb->mu);
+	}
 	pthread_mutex_unlock(&hb->rmu);
 	return rc;
 }
 
+static int hb_stop(void *ctx)
+{
+	return hb_halt(ctx, base_stop, false);
+}
+
 static int hb_quick_stop(void *ctx)
 {
-	struct hwdev_base *hb = ctx;
-	struct base b = robuter_base(&hb->r);
-	pthread_mutex_lock(&hb->mu);
-	hb->v_cmd = hb->w_cmd = 0.0;
-	pthread_mutex_unlock(&hb->mu);
-	pthread_mutex_lock(&hb->rmu);
-	int rc = base_quick_stop(&b);
-	if (rc != NBV_OK)
-		snprintf(hb->text, sizeof hb->text, "%s", hb->r.err);
-	pthread_mutex_lock(&hb->mu);
-	hb->enabled = hb->r.enabled;
-	pthread_mutex_unlock(&hb->mu);
-	pthread_mutex_unlock(&hb->rmu);
-	return rc;
+	return hb_halt(ctx, base_quick_stop, true);
 }
 
 static int hb_status(void *ctx, struct base_status *out)
