@@ -4,6 +4,7 @@
 #   make test         every cmocka test (unit + integration), after the core purity check
 #   make bench        benchmarks (tests/bench), prints numbers, asserts nothing
 #   make valgrind     memcheck on integration tests (VALGRIND_TESTS)
+#   make test-vcan    kernel SocketCAN checks in a qemu VM (tests/vcan/vm.sh)
 #   make run          a SIL mission on the default bundled world
 #   make fuzz         every libFuzzer target for FUZZ_SECONDS (needs clang)
 #   make hdr-check    every header compiles on its own
@@ -48,7 +49,8 @@ LDLIBS  += $(SERIAL_LIBS) -lz -lutil -lpthread -lm
 
 .DELETE_ON_ERROR:
 .SECONDARY:
-.PHONY: all test bench cross valgrind run fuzz hdr-check fmt fmt-check deps deps-check clean check-core \
+
+.PHONY: all test test-vcan bench cross valgrind run fuzz hdr-check fmt fmt-check deps deps-check clean check-core \
 	install
 
 PROGS := $(basename $(notdir $(wildcard firmware/nbvmap.c firmware/nbvsim.c)))
@@ -136,6 +138,12 @@ VALGRIND_BINS := $(filter-out $(addprefix $(BUILD)/tests/integration/,$(VALGRIND
 valgrind: $(VALGRIND_BINS) $(PROG_BINS)
 	$(Q)NBV_TEST_WRAPPER="$(VALGRIND) -q --error-exitcode=9 --leak-check=full \
 		--errors-for-leak-kinds=definite" sh tests/run.sh $(BUILD) $(VALGRIND_BINS)
+
+# Real kernel SocketCAN: Debian's kernel under qemu with vcan, can-utils as the peer. The
+# script's 77 (it printed "SKIP vcan-vm: why": qemu cannot run on this host) is not an error.
+VCAN_BINS := $(PROG_BINS) $(BUILD)/tests/integration/test_vcan $(BUILD)/tests/vcan/map_error
+test-vcan: $(VCAN_BINS)
+	$(Q)sh tests/vcan/vm.sh $(BUILD) || { rc=$$?; [ $$rc = 77 ]; }
 
 bench: $(BENCH_BINS) $(PROG_BINS)
 	$(Q)for b in $(BENCH_BINS); do echo "== $$b"; NBV_BUILD=$(BUILD) $$b || exit 1; done

@@ -37,6 +37,7 @@ static const char *errno_name(int e)
 	case EINVAL: return "EINVAL";
 	case ECONNRESET: return "ECONNRESET";
 	case EPIPE: return "EPIPE";
+	case EAGAIN: return "EAGAIN";
 	default: return "errno";
 	}
 }
@@ -179,29 +180,37 @@ static int sc_send(void *ctx, const struct canlink_frame *f, uint32_t timeout_ms
 	cf.len = f->dlc;
 	if (!f->rtr)
 		memcpy(cf.data, f->data, f->dlc);
-	/* ENOBUFS = TX queue full: wait for POLLOUT up to timeout_ms, then give up. */
-	for (int attempt = 0; attempt < 2; attempt++) {
-		ssize_t k = write(s->fd, &cf, sizeof cf);
+	/*
+	 * Never block in the kernel (MSG_DONTWAIT): EAGAIN = the socket's send buffer is full,
+	 * POLLOUT says when it has room; ENOBUFS = the interface's TX queue is full, which
+	 * POLLOUT does not report (the socket is writable), so retry every millisecond. Both
+	 * for at most timeout_ms, then NBV_ETIMEDOUT (verified on a plugged vcan queue).
+	 */
+	for (uint32_t waited_ms = 0;; waited_ms++) {
+		ssize_t k = send(s->fd, &cf, sizeof cf, MSG_DONTWAIT);
 		if (k == (ssize_t)sizeof cf) {
 			s->st.tx_frames++;
 			return NBV_OK;
 		}
 		int e = k < 0 ? errno : EIO;
-		if ((e == ENOBUFS || e == EAGAIN) && attempt == 0) {
-			struct pollfd p = {.fd = s->fd, .events = POLLOUT};
-			int pr = poll(&p, 1, (int)timeout_ms);
-			if (pr > 0)
-				continue;
+		if (e != ENOBUFS && e != EAGAIN) {
 			s->st.tx_errors++;
-			snprintf(s->err, sizeof s->err, "socketcan: %s TX queue full (ENOBUFS)",
-				 s->ifname);
+			return fail(s, e, "write");
+		}
+		if (waited_ms >= timeout_ms) {
+			s->st.tx_errors++;
+			s->st.last_errno = e;
+			snprintf(s->err, sizeof s->err,
+				 "socketcan: %s TX queue full (%s) for %u ms", s->ifname,
+				 errno_name(e), timeout_ms);
 			return NBV_ETIMEDOUT;
 		}
-		s->st.tx_errors++;
-		return fail(s, e, "write");
+		struct pollfd p = {.fd = s->fd, .events = POLLOUT};
+		if (e == ENOBUFS)
+			(void)poll(NULL, 0, 1);
+		else
+			(void)poll(&p, 1, 1);
 	}
-	s->st.tx_errors++;
-	return NBV_ETIMEDOUT;
 }
 
 static void note_error_frame(struct canlink_socketcan *s, const struct can_frame *cf)

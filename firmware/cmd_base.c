@@ -24,7 +24,8 @@
 #define BASE_DRIVE_MAX_MPS   0.5
 #define BASE_DRIVE_MAX_RADPS 1.0
 #define BASE_DRIVE_MAX_S     30.0
-#define BASE_REPLAY_IDLE_MS  1000u /* live replay ends after this long without a cycle */
+#define BASE_REPLAY_IDLE_MS  1000u  /* live replay ends after this long without a cycle */
+#define BASE_REPLAY_START_MS 30000u /* ... and waits this long for the first (canplayer) */
 
 static volatile sig_atomic_t stop_requested;
 
@@ -450,7 +451,7 @@ static int cmd_replay(struct base_opts *o)
 	for (;;) {
 		if (stop_requested)
 			break;
-		rc = base_read_odom(&b, &od, idle);
+		rc = base_read_odom(&b, &od, n || from_log ? idle : BASE_REPLAY_START_MS);
 		if (rc)
 			break;
 		if (n == 0)

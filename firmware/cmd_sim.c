@@ -36,6 +36,7 @@ static void usage(FILE *fp)
 	fprintf(fp,
 		"usage: nbvmap sim [--world NAME|FILE] [explore options] [--duration S]\n"
 		"                  [--lms-speedup X] [--lms-baud B] [--no-power-on]\n"
+		"                  [--can-serve SPEC]\n"
 		"\n"
 		"Serves a simulated LMS 2xx on a pty and two CiA 402 drives behind an slcan\n"
 		"adapter on a second pty, moving in the world. Prints the device paths:\n"
@@ -47,6 +48,8 @@ static void usage(FILE *fp)
 		"  --lms-speedup X   compress the LMS emulator's clocks (tests; 1 = real time)\n"
 		"  --lms-baud B      the scanner's line rate at start (9600, as after power-on)\n"
 		"  --no-power-on     no power-on telegram at start\n"
+		"  --can-serve SPEC  put the drives on this CAN transport instead of the slcan\n"
+		"                    pty (socketcan:vcan0); prints \"can SPEC\" for explore\n"
 		"  explore options   world, start, seed, r_max_m, sim_* (noise, odometry error),\n"
 		"                    can_left_node, can_right_node, wheel_radius_m, track_m,\n"
 		"                    --config FILE: see `nbvmap explore --help`\n");
@@ -76,6 +79,7 @@ int cmd_sim(int argc, char **argv)
 	static char *rest[SIM_ARGS_MAX + 1];
 	double duration_s = 0.0, speedup = 1.0, baud = 9600;
 	int power_on = 1, nrest = 0;
+	const char *can_serve = NULL;
 	if (argc > SIM_ARGS_MAX) {
 		fprintf(stderr, "nbvmap sim: too many arguments\n");
 		return NBV_EXIT_USAGE;
@@ -92,6 +96,12 @@ int cmd_sim(int argc, char **argv)
 			return NBV_EXIT_OK;
 		} else if (strcmp(a, "--no-power-on") == 0) {
 			power_on = 0;
+		} else if (strcmp(a, "--can-serve") == 0) {
+			if (i + 1 >= argc || !argv[i + 1][0]) {
+				fprintf(stderr, "nbvmap sim: --can-serve needs a CAN spec\n");
+				return NBV_EXIT_USAGE;
+			}
+			can_serve = argv[++i];
 		} else if (dst) {
 			if (i + 1 >= argc || number(argv[i + 1], dst) != NBV_OK) {
 				fprintf(stderr, "nbvmap sim: %s needs a number\n", a);
@@ -147,6 +157,7 @@ int cmd_sim(int argc, char **argv)
 	wp.node_right = (uint8_t)cfg.can_right_node;
 	wp.wheel_radius_m = cfg.wheel_radius_m;
 	wp.track_m = cfg.track_m;
+	wp.can_spec = can_serve;
 
 	struct sigaction sa;
 	memset(&sa, 0, sizeof sa);
@@ -166,9 +177,14 @@ int cmd_sim(int argc, char **argv)
 	if (rc != NBV_OK) {
 		fprintf(stderr, "nbvmap sim: %s\n", err);
 		sim_world_free(w);
-		return rc == NBV_EINVAL ? NBV_EXIT_USAGE : NBV_EXIT_ERROR;
+		return rc == NBV_EINVAL ? NBV_EXIT_USAGE
+		       : can_serve      ? nbv_exit_code(rc)
+					: NBV_EXIT_ERROR;
 	}
-	printf("lms %s\ncan slcan:%s\n", sim_wire_lms_path(sw), sim_wire_can_path(sw));
+	if (can_serve)
+		printf("lms %s\ncan %s\n", sim_wire_lms_path(sw), can_serve);
+	else
+		printf("lms %s\ncan slcan:%s\n", sim_wire_lms_path(sw), sim_wire_can_path(sw));
 	fflush(stdout);
 	fprintf(stderr, "nbvmap sim: world %s (%s), start %.2f %.2f %.0f deg\n", w->name, path,
 		sim_wire_sim(sw) ? sim_true_pose(sim_wire_sim(sw)).x : 0.0,

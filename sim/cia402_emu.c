@@ -2,6 +2,7 @@
 #include "sim/cia402_emu.h"
 
 #include <math.h>
+#include <poll.h>
 #include <string.h>
 #include <time.h>
 
@@ -763,8 +764,11 @@ static void *emu_thread(void *arg)
 			last = now;
 		}
 		pthread_mutex_unlock(&e->mu);
-		if (rc == NBV_ECLOSED)
-			break;
+		/* A bus that went away (a kernel interface set down: ENETDOWN) may come back;
+		 * a drive keeps its timers running meanwhile (its heartbeat consumer stops it),
+		 * so the thread goes on, at its step period. */
+		if (rc != NBV_OK && rc != NBV_ETIMEDOUT)
+			(void)poll(NULL, 0, (int)e->th_period_ms);
 	}
 	return NULL;
 }

@@ -44,6 +44,7 @@ struct sim_wire {
 	bool emu_ok, emu_running;
 	struct slcan_bridge br;
 	bool br_running;
+	struct canlink ext; /* the drives' own transport (can_spec), else unused */
 	char lms_path[SIM_WIRE_PATH_LEN], can_path[SIM_WIRE_PATH_LEN];
 };
 
@@ -174,6 +175,76 @@ static const struct scanner_ops src_ops = {.read = src_read};
 
 /* ---- life cycle ------------------------------------------------------------------------- */
 
+/* The two drives on link, their emulator thread running. NBV_OK or NBV_EIO. */
+static int start_drives(struct sim_wire *sw, const struct sim_wire_params *p, struct canlink link,
+			char *err, size_t err_len)
+{
+	struct cia402_emu_config ec[2] = {cia402_emu_default_config(p->node_left),
+					  cia402_emu_default_config(p->node_right)};
+	ec[0].vel_unit_cps = ec[1].vel_unit_cps = p->vel_unit_cps;
+	if (cia402_emu_init(&sw->emu, link, ec, 2)) {
+		errf(err, err_len, "sim_wire: drive emulator");
+		return NBV_EIO;
+	}
+	sw->emu_ok = true;
+	sw->emu.on_step = on_drive_step;
+	sw->emu.on_step_user = sw;
+	if (cia402_emu_thread_start(&sw->emu, p->can_period_ms) != NBV_OK) {
+		errf(err, err_len, "sim_wire: drive emulator thread");
+		return NBV_EIO;
+	}
+	sw->emu_running = true;
+	return NBV_OK;
+}
+
+/* The drives on an in-process bus behind the slcan adapter on a pty. */
+static int start_adapter(struct sim_wire *sw, const struct sim_wire_params *p, char *err,
+			 size_t err_len)
+{
+	if (canbus_init(&sw->bus) != NBV_OK) {
+		errf(err, err_len, "sim_wire: CAN bus");
+		return NBV_EIO;
+	}
+	sw->bus_ok = true;
+	struct canlink ep_br, ep_emu;
+	sw->ep_bridge = canbus_attach(&sw->bus, &ep_br);
+	sw->ep_emu = canbus_attach(&sw->bus, &ep_emu);
+	if (sw->ep_bridge < 0 || sw->ep_emu < 0) {
+		errf(err, err_len, "sim_wire: CAN bus endpoints");
+		return NBV_EIO;
+	}
+	if (serlink_pty_open(&sw->can_pty) != NBV_OK) {
+		errf(err, err_len, "sim_wire: cannot create the CAN adapter's pty");
+		return NBV_EIO;
+	}
+	sw->can_pty_open = true;
+	if (slcan_bridge_init(&sw->br, sw->can_pty.master_fd, ep_br) != NBV_OK) {
+		errf(err, err_len, "sim_wire: slcan bridge");
+		return NBV_EIO;
+	}
+	if (start_drives(sw, p, ep_emu, err, err_len) != NBV_OK)
+		return NBV_EIO;
+	if (slcan_bridge_start(&sw->br) != NBV_OK) {
+		errf(err, err_len, "sim_wire: slcan bridge thread");
+		return NBV_EIO;
+	}
+	sw->br_running = true;
+	return NBV_OK;
+}
+
+/* The drives directly on the transport p->can_spec (a kernel CAN interface). */
+static int start_ext_drives(struct sim_wire *sw, const struct sim_wire_params *p, char *err,
+			    size_t err_len)
+{
+	char why[200];
+	int rc = canlink_open_spec(&sw->ext, p->can_spec, why, sizeof why);
+	if (rc != NBV_OK) {
+		errf(err, err_len, "sim_wire: drives on %s: %s", p->can_spec, why);
+		return rc;
+	}
+	return start_drives(sw, p, sw->ext, err, err_len);
+}
+
 int sim_wire_start(const struct sim_world *w, const struct sim_wire_params *p,
 		   struct sim_wire **out, char *err, size_t err_len)
 {
@@ -225,43 +296,13 @@ int sim_wire_start(const struct sim_world *w, const struct sim_wire_params *p,
 
 	/* The base: bus, drives, adapter on a pty. */
 	rc = NBV_EIO;
-	if (canbus_init(&sw->bus) != NBV_OK) {
-		errf(err, err_len, "sim_wire: CAN bus");
+	if (p->can_spec)
+		rc = start_ext_drives(sw, p, err, err_len);
+	else
+		rc = start_adapter(sw, p, err, err_len);
+	if (rc != NBV_OK)
 		goto fail;
-	}
-	sw->bus_ok = true;
-	struct canlink ep_br, ep_emu;
-	sw->ep_bridge = canbus_attach(&sw->bus, &ep_br);
-	sw->ep_emu = canbus_attach(&sw->bus, &ep_emu);
-	struct cia402_emu_config ec[2] = {cia402_emu_default_config(p->node_left),
-					  cia402_emu_default_config(p->node_right)};
-	ec[0].vel_unit_cps = ec[1].vel_unit_cps = p->vel_unit_cps;
-	if (sw->ep_bridge < 0 || sw->ep_emu < 0 || cia402_emu_init(&sw->emu, ep_emu, ec, 2)) {
-		errf(err, err_len, "sim_wire: drive emulator");
-		goto fail;
-	}
-	sw->emu_ok = true;
-	sw->emu.on_step = on_drive_step;
-	sw->emu.on_step_user = sw;
-	if (serlink_pty_open(&sw->can_pty) != NBV_OK) {
-		errf(err, err_len, "sim_wire: cannot create the CAN adapter's pty");
-		goto fail;
-	}
-	sw->can_pty_open = true;
-	if (slcan_bridge_init(&sw->br, sw->can_pty.master_fd, ep_br) != NBV_OK) {
-		errf(err, err_len, "sim_wire: slcan bridge");
-		goto fail;
-	}
-	if (cia402_emu_thread_start(&sw->emu, p->can_period_ms) != NBV_OK) {
-		errf(err, err_len, "sim_wire: drive emulator thread");
-		goto fail;
-	}
-	sw->emu_running = true;
-	if (slcan_bridge_start(&sw->br) != NBV_OK) {
-		errf(err, err_len, "sim_wire: slcan bridge thread");
-		goto fail;
-	}
-	sw->br_running = true;
+	rc = NBV_EIO;
 
 	/* The scanner. */
 	if (serlink_pty_open(&sw->lms_pty) != NBV_OK) {
@@ -321,6 +362,7 @@ void sim_wire_stop(struct sim_wire *sw)
 		pthread_mutex_destroy(&sw->emu.mu);
 	if (sw->bus_ok)
 		canbus_destroy(&sw->bus);
+	canlink_free(&sw->ext);
 	if (sw->sim)
 		sim_destroy(sw->sim);
 	if (sw->mu_ok)

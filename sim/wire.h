@@ -73,6 +73,10 @@ struct sim_wire_params {
 	int sign_left, sign_right;
 	double vel_unit_cps;
 	uint32_t can_period_ms; /* drive emulator step (1) */
+	/* NULL: the drives behind the slcan adapter on a pty (above). Else the drives on
+	 * this CAN transport instead (canlink_open_spec, e.g. "socketcan:vcan0"): the host
+	 * opens the same bus; no adapter, no pty (sim_wire_can_path() is ""). */
+	const char *can_spec;
 };
 
 /* The defaults documented above (sim_config_default for the simulation). */

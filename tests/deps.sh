@@ -6,8 +6,8 @@ BUILD_PKGS="make gcc libc6-dev pkg-config libserialport-dev libcmocka-dev zlib1g
 # make valgrind (CI)
 CHECK_PKGS="valgrind"
 FUZZ_PKGS="clang libclang-rt-14-dev"
-# Optional: tests/vcan/replay.sh uses can-utils' canplayer (it skips without it).
-VCAN_PKGS="can-utils iproute2"
+# make test-vcan (tests/vcan/vm.sh): qemu boots Debian's kernel with busybox, can-utils, tc.
+VCAN_PKGS="can-utils iproute2 qemu-system-x86 busybox-static cpio xz-utils"
 PKGS="$BUILD_PKGS"
 [ "${NBV_DEPS_FUZZ:-0}" = 1 ] && PKGS="$PKGS $FUZZ_PKGS $CHECK_PKGS"
 [ "${NBV_DEPS_VCAN:-0}" = 1 ] && PKGS="$PKGS $VCAN_PKGS"
