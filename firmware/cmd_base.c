@@ -120,6 +120,10 @@ static int apply_config_file(struct base_opts *o, const char *path)
 	o->rc.wheel_radius_m = c.wheel_radius_m;
 	o->rc.track_m = c.track_m;
 	o->rc.sync_hz = (double)c.sync_hz;
+	o->rc.stale_cycles = (unsigned)c.can_stale_cycles;
+	o->rc.sdo_timeout_ms = (uint32_t)c.can_sdo_timeout_ms;
+	o->rc.controller_consumer_ms = (uint32_t)c.can_hb_timeout_ms;
+	o->rc.drive_consumer_ms = (uint32_t)c.can_drive_hb_timeout_ms;
 	return NBV_OK;
 }
 

@@ -200,6 +200,12 @@ const struct cfg_entry cfg_table[] = {
 	 "+1 or -1: the same for the right wheel (mirrored motor: -1)", NULL},
 	{"can_stale_cycles", "can", CFG_INT, OFF(can_stale_cycles), "5", 1, 1000, "",
 	 "control cycles without drive feedback (TPDOs) before the base is quick-stopped", NULL},
+	{"can_sdo_timeout_ms", "can", CFG_INT, OFF(can_sdo_timeout_ms), "100", 10, 10000, "ms",
+	 "wait for a drive's SDO answer (bring-up: PDO mapping, modes, limits)", NULL},
+	{"can_hb_timeout_ms", "can", CFG_INT, OFF(can_hb_timeout_ms), "300", 50, 10000, "ms",
+	 "a drive silent this long (heartbeat lost) quick-stops the base", NULL},
+	{"can_drive_hb_timeout_ms", "can", CFG_INT, OFF(can_drive_hb_timeout_ms), "250", 50, 10000,
+	 "ms", "the drives quick-stop when the controller is silent this long (0x1016)", NULL},
 	/* [sim] */
 	{"sim_sigma_m", "sim", CFG_DOUBLE, OFF(sim_sigma_m), "0.01", 0, 0.5, "m",
 	 "simulated LMS range noise (1 sigma), 0: noise-free", NULL},

@@ -147,7 +147,10 @@ struct nbv_config {
 	double can_gear_ratio;     /* motor revolutions per wheel revolution */
 	long can_sign_left;        /* +1 or -1: counts direction for forward motion */
 	long can_sign_right;
-	long can_stale_cycles; /* cycles without drive feedback before a quick stop */
+	long can_stale_cycles;        /* cycles without drive feedback before a quick stop */
+	long can_sdo_timeout_ms;      /* per SDO transfer (bring-up) */
+	long can_hb_timeout_ms;       /* controller's consumer time on the drives' heartbeat */
+	long can_drive_hb_timeout_ms; /* drives' consumer time on the controller's heartbeat */
 	/* [sim] */
 	double sim_sigma_m;             /* simulated range noise (0: noise-free) */
 	double sim_dropout;             /* probability of a weak-return beam */

@@ -94,12 +94,12 @@ static void test_frames_and_filters(void **state)
 	uint8_t d[8] = {1, 2, 3, 4, 5, 6, 7, 8};
 	struct canlink_frame f = canlink_frame_make(0x181, d, 8), g;
 	assert_int_equal(canlink_send(&a, &f, 100), NBV_OK);
-	assert_int_equal(canlink_recv(&b, &g, 500), NBV_OK);
+	assert_int_equal(canlink_recv(&b, &g, 5000), NBV_OK);
 	assert_true(canlink_frame_equal(&f, &g));
 	struct canlink_frame e = canlink_frame_make(0x1ABCDEF0, d, 3);
 	e.rtr = true;
 	assert_int_equal(canlink_send(&a, &e, 100), NBV_OK);
-	assert_int_equal(canlink_recv(&b, &g, 500), NBV_OK);
+	assert_int_equal(canlink_recv(&b, &g, 5000), NBV_OK);
 	assert_true(g.ext && g.rtr && g.id == 0x1ABCDEF0 && g.dlc == 3);
 	/* Only 0x18x passes the filter. */
 	struct canlink_socketcan_filter flt = {.id = 0x180, .mask = 0x7F0, .ext = false};
@@ -107,7 +107,7 @@ static void test_frames_and_filters(void **state)
 	struct canlink_frame x = canlink_frame_make(0x281, d, 1);
 	assert_int_equal(canlink_send(&a, &x, 100), NBV_OK);
 	assert_int_equal(canlink_send(&a, &f, 100), NBV_OK);
-	assert_int_equal(canlink_recv(&b, &g, 500), NBV_OK);
+	assert_int_equal(canlink_recv(&b, &g, 5000), NBV_OK);
 	assert_int_equal(g.id, 0x181);
 	assert_int_equal(canlink_recv(&b, &g, 50), NBV_ETIMEDOUT);
 	canlink_close(&a);
@@ -248,10 +248,10 @@ static void test_interface_filtering(void **state)
 	assert_int_equal(canlink_send(&a, &f0, 100), NBV_OK);
 	assert_int_equal(canlink_send(&b, &f1, 100), NBV_OK);
 	/* Each receiver sees its own interface's frame only. */
-	assert_int_equal(canlink_recv(&ra, &g, 1000), NBV_OK);
+	assert_int_equal(canlink_recv(&ra, &g, 5000), NBV_OK);
 	assert_true(canlink_frame_equal(&g, &f0));
 	assert_int_equal(canlink_recv(&ra, &g, 100), NBV_ETIMEDOUT);
-	assert_int_equal(canlink_recv(&rb, &g, 1000), NBV_OK);
+	assert_int_equal(canlink_recv(&rb, &g, 5000), NBV_OK);
 	assert_true(canlink_frame_equal(&g, &f1));
 	assert_int_equal(canlink_recv(&rb, &g, 100), NBV_ETIMEDOUT);
 	/* A sender does not receive its own frames (no CAN_RAW_RECV_OWN_MSGS). */
@@ -280,7 +280,7 @@ static void test_error_frames_and_bus_state(void **state)
 	/* Controller error passive: delivered as an error frame, state passive. */
 	d[1] = CAN_ERR_CRTL_RX_PASSIVE;
 	raw_inject(IFACE, CAN_ERR_FLAG | CAN_ERR_CRTL, d, CAN_ERR_DLC);
-	assert_int_equal(canlink_recv(&l, &g, 1000), NBV_OK);
+	assert_int_equal(canlink_recv(&l, &g, 5000), NBV_OK);
 	assert_true(g.err);
 	assert_int_equal(g.id, CANLINK_ERR_CRTL);
 	assert_int_equal(g.data[1], CANLINK_ERR_CRTL_RX_PASSIVE);
@@ -290,7 +290,7 @@ static void test_error_frames_and_bus_state(void **state)
 	/* Bus-off: sends are refused with the reason until the controller restarts. */
 	memset(d, 0, sizeof d);
 	raw_inject(IFACE, CAN_ERR_FLAG | CAN_ERR_BUSOFF, d, CAN_ERR_DLC);
-	assert_int_equal(canlink_recv(&l, &g, 1000), NBV_OK);
+	assert_int_equal(canlink_recv(&l, &g, 5000), NBV_OK);
 	assert_true(g.err && g.id == CANLINK_ERR_BUSOFF);
 	canlink_status(&l, &st);
 	assert_int_equal(st.state, CANLINK_STATE_BUSOFF);
@@ -298,7 +298,7 @@ static void test_error_frames_and_bus_state(void **state)
 	assert_int_equal(canlink_send(&l, &f, 100), NBV_ESTATE);
 	assert_non_null(strstr(canlink_last_error(&l), "bus-off"));
 	raw_inject(IFACE, CAN_ERR_FLAG | CAN_ERR_RESTARTED, d, CAN_ERR_DLC);
-	assert_int_equal(canlink_recv(&l, &g, 1000), NBV_OK);
+	assert_int_equal(canlink_recv(&l, &g, 5000), NBV_OK);
 	canlink_status(&l, &st);
 	assert_int_equal(st.state, CANLINK_STATE_ACTIVE);
 	assert_int_equal(st.err_frames, 3);
@@ -354,8 +354,17 @@ static void rig_start(const char *ifname)
 					  cia402_emu_default_config(2)};
 	assert_int_equal(cia402_emu_init(&G.emu, emu, ec, 2), NBV_OK);
 	assert_int_equal(cia402_emu_thread_start(&G.emu, 1), NBV_OK);
+	/* The behaviours, not the timing, are under test here: on an emulated CPU shared
+	 * with a busy host, a process may not run for a few hundred ms, so the CANopen
+	 * timeouts get ten times their defaults (the defaults are tested on simulated clocks
+	 * in test_robuter_emu). */
 	struct robuter_config c;
 	robuter_default_config(&c);
+	c.sdo_timeout_ms *= 10u;
+	c.enable_timeout_ms *= 10u;
+	c.drive_consumer_ms *= 10u;
+	c.controller_consumer_ms *= 10u;
+	c.stale_cycles *= 10u;
 	assert_int_equal(robuter_init(&G.r, ctrl, &c, NULL, NULL), NBV_OK);
 	G.b = robuter_base(&G.r);
 	int rc = base_enable(&G.b);
@@ -365,7 +374,7 @@ static void rig_start(const char *ifname)
 	assert_int_equal(base_set_velocity(&G.b, 0.3, 0.2), NBV_OK);
 	struct base_odom o;
 	for (unsigned k = 0; k < 25; k++) {
-		rc = base_read_odom(&G.b, &o, 500);
+		rc = base_read_odom(&G.b, &o, 5000);
 		if (rc)
 			print_error("read_odom: %s\n", base_last_error(&G.b));
 		assert_int_equal(rc, NBV_OK);
@@ -408,13 +417,13 @@ static void test_robuter_busoff_is_safety_stop(void **state)
 	struct base_odom o;
 	int rc = NBV_OK;
 	for (unsigned k = 0; k < 50 && rc == NBV_OK; k++)
-		rc = base_read_odom(&G.b, &o, 500);
+		rc = base_read_odom(&G.b, &o, 5000);
 	print_message("bus-off: %s\n", base_last_error(&G.b));
 	assert_int_equal(rc, NBV_ESAFETY);
 	assert_int_equal(nbv_exit_code(rc), NBV_EXIT_SAFETY);
 	assert_non_null(strstr(base_last_error(&G.b), "bus-off"));
 	/* Nothing reaches the drives any more: their heartbeat consumer stops them. */
-	assert_true(drives_stopped(3000));
+	assert_true(drives_stopped(20000));
 	rig_stop();
 }
 
@@ -428,7 +437,7 @@ static void test_robuter_interface_down(void **state)
 	struct base_odom o;
 	int rc = NBV_OK;
 	for (unsigned k = 0; k < 50 && rc == NBV_OK; k++)
-		rc = base_read_odom(&G.b, &o, 500);
+		rc = base_read_odom(&G.b, &o, 5000);
 	char msg[256];
 	snprintf(msg, sizeof msg, "%s", base_last_error(&G.b));
 	print_message("interface down: %s\n", msg);
@@ -436,7 +445,7 @@ static void test_robuter_interface_down(void **state)
 	assert_int_equal(nbv_exit_code(rc), NBV_EXIT_DEVICE);
 	assert_true(strstr(msg, "ENETDOWN") != NULL);
 	/* The drives, cut off from the controller, stop on their heartbeat consumer. */
-	assert_true(drives_stopped(3000));
+	assert_true(drives_stopped(20000));
 	/* The driver does not carry on as if nothing happened once the bus is back: motion
 	 * needs a new enable. */
 	rc = base_set_velocity(&G.b, 0.3, 0.0);

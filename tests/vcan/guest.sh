@@ -30,6 +30,10 @@ mount -t devtmpfs dev /dev
 mkdir -p /dev/pts && mount -t devpts -o ptmxmode=666 devpts /dev/pts
 [ -e /dev/ptmx ] || ln -s pts/ptmx /dev/ptmx
 mount -t tmpfs tmp /tmp
+# nbv_only=LIST on the kernel command line (NBV_VCAN_ONLY of vm.sh): run only those checks.
+only=$(sed -n 's/.*nbv_only=\([^ ]*\).*/\1/p' /proc/cmdline)
+want() { case ",${only:-all}," in *,all,* | *,"$1",*) return 0 ;; esac; skipped=$((skipped + 1)); return 1; }
+skipped=0
 echo "vcan: kernel $(uname -r), booted in $(up) s, $(grep -c ^processor /proc/cpuinfo) CPUs"
 
 setup() {
@@ -52,6 +56,7 @@ else
 fi
 
 # ---- 1. the SocketCAN backend and the Robuter driver on kernel CAN (cmocka) ------------
+if want socketcan; then
 t=$(up)
 NBV_VCAN_FULL_IFACE=vcan2 NBV_VCAN_IFACE2=vcan1 timeout 300 test_vcan >/tmp/t1.out 2>&1
 rc=$?
@@ -67,7 +72,10 @@ else
 	show /tmp/t1.out 40
 fi
 
+fi
+
 # ---- 2. canplayer replays the recorded log onto vcan0; nbvmap listens on SocketCAN ------
+if want replay; then
 t=$(up)
 log=tests/data/robuter_drive.log
 nbvmap base replay --candump "$log" --out /tmp/off.odom --print-every 0 >/tmp/off.txt 2>&1
@@ -94,7 +102,16 @@ else
 	diff /tmp/off.xyt /tmp/live.xyt | head -n 6 | sed 's/^/    /'
 fi
 
+fi
+
 # ---- 3. the Robuter driver against the CiA 402 emulator (another process) on vcan0 ------
+# The CANopen timeouts at ten times their defaults: under TCG on a busy host a process may
+# not run for a few hundred ms (measured: SDO answers later than 100 ms, heartbeat gaps
+# over 300 ms with 8 busy processes per host core); the behaviours are under test here,
+# the defaults' timing on simulated clocks in test_robuter_emu.
+SLACK="--can_sdo_timeout_ms 1000 --can_hb_timeout_ms 3000 --can_drive_hb_timeout_ms 2500"
+printf '[can]\ncan_sdo_timeout_ms = 1000\ncan_hb_timeout_ms = 3000\ncan_drive_hb_timeout_ms = 2500\ncan_stale_cycles = 50\n' >/tmp/slack.conf
+if want drive; then
 t=$(up)
 mkdir -p /tmp/cd && rm -f /tmp/cd/*
 nbvmap sim --world tests/data/wire_room.world --can-serve socketcan:vcan0 --duration 120 \
@@ -103,8 +120,8 @@ sim=$!
 (cd /tmp/cd && exec candump -l vcan0) &
 dump=$!
 sleep 2
-timeout 120 nbvmap base drive --can socketcan:vcan0 --v 0.3 --omega 0.4 --duration 3 \
-	--record /tmp/drv.log >/tmp/drive.txt 2>&1
+timeout 120 nbvmap base drive --config /tmp/slack.conf --can socketcan:vcan0 --v 0.3 \
+	--omega 0.4 --duration 3 --record /tmp/drv.log >/tmp/drive.txt 2>&1
 rc_drive=$?
 sleep 1
 kill -INT $dump
@@ -160,15 +177,19 @@ else
 	cat /tmp/drive.txt /tmp/sim3.err | sed 's/^/    /' | tail -n 30
 fi
 
+fi
+
 # ---- 4. the whole wire-level mission, base on socketcan:vcan0 vs slcan -------------------
 WORLD=tests/data/wire_room.world
 # tests/support/wire_rig.h WIRE_OPTS (a short mission with fast motion), but the LMS at
 # 19200 Bd instead of 500000: about 5 scans/s instead of 75, so that the scan watchdog
 # (4 scan periods: 780 ms instead of 150 ms) tolerates an emulated CPU on a busy host
-# (at 38400 Bd, 390 ms, a run stopped on a 410 ms gap with 5 processes per core).
+# (at 38400 Bd, 390 ms, a run stopped on a 410 ms gap with 5 processes per core); the
+# CAN timeouts with the slack of check 3 (stale feedback 50 cycles, odometry 1.5 s).
 OPTS="--r_max_m 4 --step_limit 2 --v_max_mps 1.0 --omega_max_radps 3 --acc_max_mps2 2
 	--alpha_max_radps2 6 --heading_tol_rad 0.02 --pos_tol_m 0.02 --lms_baud 19200
-	--can_stale_cycles 25 --odom_timeout_ms 800 --seed 1 --quiet"
+	--can_stale_cycles 50 --odom_timeout_ms 1500 --seed 1 --quiet $SLACK
+	$(sed -n 's/.*nbv_opts=\([^ ]*\).*/\1/p' /proc/cmdline | tr , ' ')"
 mission() { # name [--can-serve SPEC]: nbvmap sim + nbvmap explore; writes /tmp/m/NAME.*
 	name=$1
 	shift
@@ -195,6 +216,7 @@ mission() { # name [--can-serve SPEC]: nbvmap sim + nbvmap explore; writes /tmp/
 		/tmp/m/$name.simerr >/tmp/m/$name.cov
 }
 jnum() { sed -n "s/.*\"$2\": *\([-0-9.e]*\).*/\1/p" "$1" | head -n 1; }
+if want mission; then
 mkdir -p /tmp/m
 t=$(up)
 mission slcan
@@ -241,5 +263,8 @@ else
 	done
 fi
 
+fi
+
+[ "$skipped" = 0 ] || ko partial "$skipped checks not run (nbv_only=$only)"
 echo "vcan: $pass passed, $fail failed"
 [ "$fail" = 0 ]

@@ -13,7 +13,9 @@
 # into the cache, NBV_VCAN_CACHE (default ${XDG_CACHE_HOME:-~/.cache}/nbvmap/vcan); only
 # the kernel image and the six modules are kept. Exit codes: 0 all checks passed, 1 a
 # check failed or the VM did not finish within NBV_VCAN_TIMEOUT seconds (default 900),
-# 2 usage, 77 skipped: this host cannot run qemu-system-x86_64 at all.
+# 2 usage, 77 skipped: this host cannot run qemu-system-x86_64 at all. For development,
+# NBV_VCAN_ONLY=socketcan,replay,drive,mission runs only those checks (then it fails: a
+# partial run is not a pass).
 set -eu
 build=${1:-build}
 cache=${NBV_VCAN_CACHE:-${XDG_CACHE_HOME:-$HOME/.cache}/nbvmap/vcan}
@@ -114,7 +116,7 @@ say "booting (TCG, limit $limit s); serial console in $log"
 set +e
 timeout -k 10 "$limit" "$qemu" -nographic -no-reboot -m 1024 -smp 2 -accel tcg,thread=multi \
 	-kernel "$kdir/vmlinuz" -initrd "$work/initrd.gz" \
-	-append "console=ttyS0 quiet panic=-1 oops=panic" </dev/null 2>&1 |
+	-append "console=ttyS0 quiet panic=-1 oops=panic nbv_only=${NBV_VCAN_ONLY:-all} nbv_opts=${NBV_VCAN_OPTS:-}" </dev/null 2>&1 |
 	tr -d '\r' | tee "$log" | grep -E '^(vcan|PASS|FAIL|SKIP|\[  (PASSED|FAILED|SKIPPED) )'
 set -e
 t3=$(date +%s)
