@@ -148,10 +148,13 @@ check3() {
 		>/tmp/cdrep.txt 2>&1 || { cat /tmp/cdrep.txt; return 1; }
 	nbvmap base replay --candump /tmp/drv.log --out /tmp/drv.odom --print-every 0 \
 		>/tmp/drvrep.txt 2>&1 || { cat /tmp/drvrep.txt; return 1; }
-	# The driver's recording replays to the trajectory the driver saw (its final pose,
-	# printed to 3 decimals), and the bus as candump saw it to the same trajectory: the
-	# driver's samples first, then at most 2 more (TPDOs that came after the driver had
-	# closed its record), at rest.
+	# The bus as candump saw it replays to the same trajectory as the driver's own record:
+	# the driver's samples first, then at most 2 more (TPDOs that came after the driver
+	# had closed its record), at rest. Both end where the driver said it ended: heading
+	# to print precision (it depends only on the last wheel positions), x y within 5 mm:
+	# a replay completes a sample at every pair of TPDO1s, while a live driver that was
+	# not scheduled for a while integrates the wheel steps it finds queued together
+	# (measured: identical to 3 decimals on an idle VM, 2.3 mm off under load).
 	grep -v '^#' /tmp/cd.odom | cut -d' ' -f2- >/tmp/cd.xyt
 	grep -v '^#' /tmp/drv.odom | cut -d' ' -f2- >/tmp/drv.xyt
 	n_drv=$(grep -c . /tmp/drv.xyt)
@@ -159,9 +162,10 @@ check3() {
 	head -n "$n_drv" /tmp/cd.xyt | cmp -s - /tmp/drv.xyt && [ "$n_cd" -le $((n_drv + 2)) ] ||
 		{ echo "replays differ ($n_cd vs $n_drv samples)"; diff /tmp/cd.xyt /tmp/drv.xyt | head; return 1; }
 	awk '/^final pose/ { x = $4; y = $6; th = $8 } END { print x, y, th }' /tmp/drive.txt >/tmp/fin.drv
-	near() { # two "x y theta" files agree within 0.0006 (3-decimal printing)
+	near() { # two "x y theta" lines agree: 5 mm, 0.0006 rad (3-decimal printing)
 		awk 'NR == FNR { for (i = 1; i <= 3; i++) a[i] = $i; next }
-		     { for (i = 1; i <= 3; i++) { d = a[i] - $i; if (d < 0) d = -d; if (d > 0.0006) bad = 1 } }
+		     { for (i = 1; i <= 3; i++) { d = a[i] - $i; if (d < 0) d = -d
+			if (d > (i < 3 ? 0.005 : 0.0006)) bad = 1 } }
 		     END { exit bad }' "$1" "$2"
 	}
 	tail -n 1 /tmp/drv.xyt >/tmp/fin.rep
@@ -212,8 +216,8 @@ mission() { # name [--can-serve SPEC]: nbvmap sim + nbvmap explore; writes /tmp/
 	wait $spid
 	map_error $WORLD /tmp/m/$name/map.txt >/tmp/m/$name.err 2>&1
 	# "stopped (...): true pose ..., coverage 86.8 % ..." from the simulator
-	sed -n 's/.*coverage \([0-9.]*\) %.*collisions.*/\1/p; s/.*, \([0-9]*\) collisions.*/C \1/p' \
-		/tmp/m/$name.simerr >/tmp/m/$name.cov
+	sed -n 's/.*stopped.*coverage \([0-9.]*\) %.*/\1/p' /tmp/m/$name.simerr >/tmp/m/$name.cov
+	sed -n 's/.*stopped.*, \([0-9]*\) collisions.*/\1/p' /tmp/m/$name.simerr >/tmp/m/$name.col
 }
 jnum() { sed -n "s/.*\"$2\": *\([-0-9.e]*\).*/\1/p" "$1" | head -n 1; }
 if want mission; then
@@ -239,12 +243,12 @@ check4() {
 	    -v rs="$(awk '$1 == "rms_m" { print $2 }' /tmp/m/slcan.err)" \
 	    -v rv="$(awk '$1 == "rms_m" { print $2 }' /tmp/m/vcan.err)" \
 	    -v cs="$(head -n 1 /tmp/m/slcan.cov)" -v cv="$(head -n 1 /tmp/m/vcan.cov)" \
-	    -v ks="$(sed -n 's/^C //p' /tmp/m/slcan.cov)" -v kv="$(sed -n 's/^C //p' /tmp/m/vcan.cov)" '
+	    -v ks="$(cat /tmp/m/slcan.col)" -v kv="$(cat /tmp/m/vcan.col)" '
 	BEGIN {
 		printf "map points %d (slcan %d), map error rms %.1f mm (slcan %.1f), coverage %.1f %% (slcan %.1f), collisions %d %d\n",
 			pv, ps, 1e3 * rv, 1e3 * rs, cv, cs, kv, ks
 		bad = 0
-		if (ps <= 0 || pv <= 0 || cs == "" || cv == "") bad = 1
+		if (ps <= 0 || pv <= 0 || cs == "" || cv == "" || ks == "" || kv == "") bad = 1
 		if (rv > 0.020 || rs > 0.020) bad = 1                  # RMS_MAX_M of test_wire_mission
 		d = rv - rs; if (d < 0) d = -d; if (d > 0.012) bad = 1 # RMS_EXTRA_M
 		d = pv - ps; if (d < 0) d = -d; if (d > 0.35 * ps) bad = 1

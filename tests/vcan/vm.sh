@@ -117,7 +117,7 @@ set +e
 timeout -k 10 "$limit" "$qemu" -nographic -no-reboot -m 1024 -smp 2 -accel tcg,thread=multi \
 	-kernel "$kdir/vmlinuz" -initrd "$work/initrd.gz" \
 	-append "console=ttyS0 quiet panic=-1 oops=panic nbv_only=${NBV_VCAN_ONLY:-all} nbv_opts=${NBV_VCAN_OPTS:-}" </dev/null 2>&1 |
-	tr -d '\r' | tee "$log" | grep -E '^(vcan|PASS|FAIL|SKIP|\[  (PASSED|FAILED|SKIPPED) )'
+	sed -u 's/\r$//' | tee "$log" | grep --line-buffered -E '^(vcan|PASS|FAIL|SKIP|\[  (PASSED|FAILED|SKIPPED) )'
 set -e
 t3=$(date +%s)
 rc=$(sed -n 's/^NBV_VCAN_RESULT rc=\([0-9]*\).*/\1/p' "$log" | tail -n 1)
