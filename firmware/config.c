@@ -107,6 +107,8 @@ const struct cfg_entry cfg_table[] = {
 	 "rewrite map.txt and map.svg every n steps, 0: at the end only", NULL},
 	{"quiet", "mission", CFG_BOOL, OFF(quiet), "false", 0, 0, "",
 	 "no progress line per step on stderr", NULL},
+	{"outputs", "mission", CFG_BOOL, OFF(outputs), "true", 0, 0, "",
+	 "write the files in out (false: run the same mission, write nothing; benchmarks)", NULL},
 	{"fuse_passes", "mission", CFG_INT, OFF(fuse_passes), "8", 1, 64, "",
 	 "bound on the clustering passes of the fusion per step", NULL},
 	/* [icp] */

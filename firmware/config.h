@@ -101,6 +101,7 @@ struct nbv_config {
 	uint64_t seed;           /* PRNG seed (rim candidates, random strategy, simulator) */
 	long snapshot_every;     /* write map.txt/map.svg every n steps, 0: at the end only */
 	bool quiet;              /* no progress lines */
+	bool outputs;            /* write the files in out (false: none, the summary struct only) */
 	long fuse_passes;        /* bound on clustering passes per step */
 	/* [icp] (0 for a length: derived from r_max_m / sigma_m as icp_params_default) */
 	int icp_metric;                /* enum icp_metric */

@@ -225,6 +225,7 @@ int dev_truth_metrics(const struct nbv_devices *d, const struct pmap *map,
 	out->coverage = sim_coverage_fraction(d->sim);
 	out->reachable_area_m2 = cov ? sim_cov_area_m2(cov) : 0.0;
 	out->collisions = sim_collisions(d->sim);
+	out->distance_m = sim_base_model(d->sim)->dist_m;
 	out->scans = sim_scans_taken(d->sim);
 	if (!map)
 		return NBV_OK;

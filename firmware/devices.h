@@ -56,6 +56,7 @@ struct dev_truth_metrics {
 	double map_err_max_m;
 	double completeness; /* fraction of true wall length within 5 cm of a point */
 	uint32_t collisions; /* base steps refused because of a collision */
+	double distance_m;   /* true distance travelled */
 	unsigned scans;      /* scans taken */
 };
 

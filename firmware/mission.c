@@ -22,6 +22,8 @@
 
 static volatile sig_atomic_t stop_flag;
 
+const double mission_cov_marks[MISSION_COV_MARKS] = {0.90, 0.95};
+
 volatile sig_atomic_t *mission_stop_flag(void)
 {
 	return &stop_flag;
@@ -293,6 +295,8 @@ static void cand_json(struct jsonw *w, const struct explore_cand *c, int i, bool
 
 static int append_record(struct jsonw *w)
 {
+	if (!M.cfg->outputs)
+		return NBV_OK;
 	long n = jw_finish(w);
 	if (n < 0 || (size_t)n + 2 > sizeof rec)
 		return n < 0 ? (int)n : NBV_EFULL;
@@ -304,6 +308,8 @@ static int append_record(struct jsonw *w)
 static int record_step(const struct mapper_step_result *r, const struct step_times *tm, int move_rc,
 		       const struct motion_stats *mv, bool moved, const char *on_block)
 {
+	if (!M.cfg->outputs)
+		return NBV_OK;
 	struct jsonw w;
 	jw_init(&w, rec, sizeof rec - 1);
 	jw_obj(&w, NULL);
@@ -492,6 +498,8 @@ static void build_scene(void)
 
 static int write_snapshot(uint32_t step)
 {
+	if (!M.cfg->outputs)
+		return NBV_OK;
 	int rc = out_map_txt(&af, M.path_txt, &mp.global, M.cfg, step);
 	if (rc != NBV_OK)
 		return rc;
@@ -547,6 +555,8 @@ static int output_paths(const char *dir)
  */
 static void save_checkpoint(const struct mapper_step_result *r, bool ended)
 {
+	if (!M.cfg->outputs)
+		return;
 	ck.mp = &mp;
 	ck.est = est_path;
 	ck.tru = true_path;
@@ -648,6 +658,27 @@ static int resume_mission(struct pose2 odom)
 	return rc;
 }
 
+/* After a step's scans and mapper phases: the ground-truth record of the summary. */
+static void note_step_truth(const struct mapper_step_result *r)
+{
+	struct mission_summary *s = M.sum;
+	if (r->global.ran && !r->global.ok)
+		s->icp_fallbacks++;
+	struct dev_truth_metrics t;
+	if (!M.dev->simulated || dev_truth_metrics(M.dev, NULL, &t) != NBV_OK)
+		return;
+	if (s->n_trace < MISSION_TRACE_CAP)
+		s->trace[s->n_trace++] = (struct mission_trace_pt){t.distance_m, t.coverage};
+	for (unsigned i = 0; i < MISSION_COV_MARKS; i++)
+		if (s->dist_to_cov_m[i] < 0.0 && t.coverage >= mission_cov_marks[i])
+			s->dist_to_cov_m[i] = t.distance_m;
+	if (M.have_truth) {
+		double e = hypot(r->pose.x - M.truth_at_scan.x, r->pose.y - M.truth_at_scan.y);
+		if (e > s->max_pose_err_m)
+			s->max_pose_err_m = e;
+	}
+}
+
 /* A move that a stall or the move timeout ended (the base is quick-stopped). */
 static bool move_blocked(int move_rc, const struct motion_stats *mv)
 {
@@ -740,6 +771,7 @@ static void loop(void)
 		M.sum->steps = (uint32_t)k + 1;
 		M.sum->map_points = mp.global.n;
 		M.sum->free_area_m2 = r->free_area_m2;
+		note_step_truth(r);
 		push(obs_pos, &M.n_obs, (struct vec2){r->pose.x, r->pose.y});
 		push(est_path, &M.n_est, (struct vec2){r->pose.x, r->pose.y});
 		progress(r);
@@ -829,6 +861,8 @@ static void loop(void)
 
 static int write_summary(void)
 {
+	if (!M.cfg->outputs)
+		return NBV_OK;
 	static char buf[65536];
 	const struct mission_summary *s = M.sum;
 	struct jsonw w;
@@ -845,10 +879,21 @@ static int write_summary(void)
 	jw_int(&w, "map_points", s->map_points);
 	jw_num(&w, "free_area_m2", s->free_area_m2);
 	jw_int(&w, "blocked_moves", s->blocked_moves);
+	jw_int(&w, "icp_fallbacks", s->icp_fallbacks);
 	jw_str(&w, "devices", M.dev->desc);
 	if (s->truth) {
 		jw_obj(&w, "truth");
 		jw_num(&w, "coverage", s->tm.coverage);
+		jw_num(&w, "distance_m", s->true_distance_m);
+		for (unsigned i = 0; i < MISSION_COV_MARKS; i++) {
+			char key[32];
+			snprintf(key, sizeof key, "dist_to_%02.0f_m", 100.0 * mission_cov_marks[i]);
+			if (s->dist_to_cov_m[i] >= 0.0)
+				jw_num(&w, key, s->dist_to_cov_m[i]);
+			else
+				jw_null(&w, key);
+		}
+		jw_num(&w, "max_pose_err_m", s->max_pose_err_m);
 		jw_num(&w, "reachable_area_m2", s->tm.reachable_area_m2);
 		jw_num(&w, "map_err_mean_m", s->tm.map_err_mean_m);
 		jw_num(&w, "map_err_rms_m", s->tm.map_err_rms_m);
@@ -890,6 +935,7 @@ static void finish(void)
 	if (M.mapper_ready && M.dev->simulated &&
 	    dev_truth_metrics(M.dev, &mp.global, &s->tm) == NBV_OK) {
 		s->truth = true;
+		s->true_distance_m = s->tm.distance_m;
 		struct pose2 t;
 		if (dev_truth_pose(M.dev, &t) && M.have_res) {
 			/* mp.pose is the estimate at the last scan; the robot has not moved
@@ -927,6 +973,8 @@ static void finish(void)
 int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mission_summary *out)
 {
 	memset(out, 0, sizeof *out);
+	for (unsigned i = 0; i < MISSION_COV_MARKS; i++)
+		out->dist_to_cov_m[i] = -1.0;
 	memset(&M, 0, sizeof M);
 	M.cfg = cfg;
 	M.dev = dev;
@@ -950,14 +998,19 @@ int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mi
 	M.lim.stop_request = &stop_flag;
 
 	char msg[ATOMIC_PATH_MAX + 64];
-	if (output_paths(cfg->out) != NBV_OK || make_dirs(cfg->out) != NBV_OK) {
+	if (cfg->resume && !cfg->outputs) {
+		set_end("error", NBV_EINVAL, NBV_EXIT_USAGE,
+			"--resume needs the outputs (outputs = true)");
+		return out->exit_code;
+	}
+	if (cfg->outputs && (output_paths(cfg->out) != NBV_OK || make_dirs(cfg->out) != NBV_OK)) {
 		snprintf(msg, sizeof msg, "cannot create the output directory %s: %s", cfg->out,
 			 strerror(errno));
 		set_end("error", NBV_EIO, NBV_EXIT_ERROR, msg);
 		return out->exit_code;
 	}
 	/* --resume: run.jsonl is reopened from the checkpoint below, not replaced. */
-	int rc = cfg->resume ? NBV_OK : linelog_create(&runlog, &af, M.path_jsonl);
+	int rc = cfg->resume || !cfg->outputs ? NBV_OK : linelog_create(&runlog, &af, M.path_jsonl);
 	if (rc != NBV_OK) {
 		snprintf(msg, sizeof msg, "cannot create %s: %s", M.path_jsonl,
 			 strerror(runlog.sys_errno));
@@ -1028,4 +1081,29 @@ int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mi
 		loop();
 	finish();
 	return out->exit_code;
+}
+
+int mission_run_config(const struct nbv_config *cfg, struct mission_summary *out)
+{
+	static struct nbv_devices dev;
+	char err[256];
+	int rc = dev_open(cfg, &dev, err, sizeof err);
+	if (rc != NBV_OK) {
+		memset(out, 0, sizeof *out);
+		bool real = cfg->lms[0] || cfg->can[0];
+		out->status = rc;
+		out->exit_code = real ? NBV_EXIT_DEVICE : NBV_EXIT_USAGE;
+		copy_text(out->end, sizeof out->end, "error");
+		copy_text(out->message, sizeof out->message, err);
+		dev_close(&dev);
+		return out->exit_code;
+	}
+	int code = mission_run(cfg, &dev, out);
+	dev_close(&dev);
+	return code;
+}
+
+struct mapper *mission_mapper(void)
+{
+	return &mp;
 }

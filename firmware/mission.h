@@ -5,7 +5,9 @@
  * drive to the selected candidate; until the mapper says the mission ends, the step
  * limit is reached, or something fails.
  *
- * Outputs (in cfg->out, created if missing; formats in README and outputs.h):
+ * Outputs (in cfg->out, created if missing; formats in README and outputs.h; none when
+ * cfg->outputs is false, the same mission otherwise: the benchmarks and the mission tests
+ * run it that way and read struct mission_summary):
  *   run.jsonl     one JSON object a step, appended as one write() + fsync() per line
  *                 (firmware/atomic.h), so the file always ends with a whole record;
  *   map.txt       the global map (rewritten atomically every snapshot_every steps and
@@ -38,6 +40,17 @@
  * the mapper keeps choosing a goal the robot cannot reach, so it is not learning. */
 #define MISSION_BLOCKED_RUN_MAX 3u
 
+#define MISSION_TRACE_CAP 1024u /* steps whose (distance, coverage) the summary keeps */
+#define MISSION_COV_MARKS 2u    /* coverage marks whose first crossing is recorded */
+/* The marks: 90 % and 95 % of the reachable free area (simulated runs). */
+extern const double mission_cov_marks[MISSION_COV_MARKS];
+
+/* Coverage after a step's scans against the true distance travelled (simulated runs). */
+struct mission_trace_pt {
+	double distance_m; /* true distance travelled before the scans */
+	double coverage;   /* ground-truth coverage after them */
+};
+
 /* How the mission went; filled in whatever the outcome. */
 struct mission_summary {
 	uint32_t steps;      /* observation positions merged into the map */
@@ -57,6 +70,14 @@ struct mission_summary {
 	double pose_err_m;      /* final |estimated - true| position */
 	double pose_err_rad;    /* final heading error */
 	uint32_t blocked_moves; /* moves stopped at an obstacle that the mission continued after */
+	uint32_t icp_fallbacks; /* global alignments that failed (the odometry pose was kept) */
+	/* simulated runs: */
+	double true_distance_m;                  /* true path length */
+	double dist_to_cov_m[MISSION_COV_MARKS]; /* true distance when coverage first reached
+						    mission_cov_marks[i], -1: never */
+	double max_pose_err_m;                   /* largest position error at any step */
+	uint32_t n_trace;                        /* trace[0..n_trace): the first steps */
+	struct mission_trace_pt trace[MISSION_TRACE_CAP];
 };
 
 /* The flag SIGINT/SIGTERM handlers set; the mission polls it every control cycle. */
@@ -72,5 +93,17 @@ void mission_install_signals(void);
  * NBV_EXIT_ERROR (outputs could not be written).
  */
 int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mission_summary *out);
+
+/*
+ * dev_open(cfg), mission_run, dev_close: the whole of `nbvmap explore` minus its messages,
+ * for the benchmarks and tests (with cfg->outputs false they run the same mission and
+ * read *out). Returns the exit code; a device that does not open gives NBV_EXIT_USAGE
+ * (simulator configuration) or NBV_EXIT_DEVICE with the reason in out->message.
+ */
+int mission_run_config(const struct nbv_config *cfg, struct mission_summary *out);
+
+/* The mapper of the mission that ran last (its map and pose stay until the next one). */
+struct mapper;
+struct mapper *mission_mapper(void);
 
 #endif

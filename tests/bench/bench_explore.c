@@ -1,25 +1,32 @@
 /*
- * Exploration benchmark (make bench): whole missions (sim/mission.h: the real mapper on
- * the in-process simulator) on every bundled world, sim/worlds/NAME.world and the map_server
- * maps sim/worlds/NAME.yaml, for each strategy (j, gb, frontier, random) and both candidate
- * generators (circle, rim), over several seeds. Per world x strategy x generator it prints
- * the mean and sample standard deviation over the seeds of: observation steps, distance
- * travelled, final ground-truth coverage of the reachable free area, distance travelled
- * when coverage first reached 90 % (over the seeds that reached it, with their count),
- * map RMS error, completeness at 5 cm and the final position error. Then a summary per
- * strategy and generator over all worlds.
+ * Exploration benchmark (make bench): whole missions of THE mission loop, the one
+ * `nbvmap explore` runs (firmware/mission.h, mission_run_config with outputs = false), on
+ * every bundled world, sim/worlds/NAME.world and the map_server maps sim/worlds/NAME.yaml,
+ * for each strategy (j, gb, frontier, random), range cap (r_max 8 m and 4 m) and seed.
+ * Every run is `nbvmap explore --world W --strategy S --r_max_m R --seed K --outputs false`
+ * (all other parameters at their defaults): its summary.json has the same numbers.
  *
- * Settings: mapper defaults (straight motion, step limit 200, gain thresholds) except
- * robot_radius 0.30 m, the simulated base's disc, and the raster N model, as the mission
- * tests (tests/support/mission_check.c) and bench_mapper use; seed s drives the
- * simulator's noise and the mapper's PRNG (rim candidates, random strategy).
+ * Per world x r_max x strategy it prints the median and the interquartile range over the
+ * seeds of: distance travelled to 90 % and 95 % ground-truth coverage of the reachable free
+ * area (a run that never reached the mark counts as infinitely far, so a median of "-"
+ * means half the seeds did not get there), final coverage, distance, steps, map rms error;
+ * and the totals of blocked moves, contact cycles (base cycles the simulator refused
+ * because the disc touched a wall) and ICP fallbacks. Then per world x r_max, J against
+ * each other strategy, paired by seed: wins/losses on d90 and d95 and the two-sided exact
+ * Wilcoxon signed-rank p-value (unreached = infinitely far, ranked last). Then the issue-13
+ * targets: worlds where J's median d90 <= 0.8 x frontier's and <= gb's, and blocked moves
+ * and contacts over the whole bench.
  *
- * It also writes one SVG per world, coverage against distance travelled (seed 1, circle
- * generator, one line per strategy), into $NBV_PLOT_DIR (default $NBV_BUILD/plots, i.e.
- * build/plots under make bench).
+ * The seed drives the simulator's noise and the mapper's PRNG (rim candidates, random).
+ * It also writes one SVG per world, coverage against true distance (seed 1, r_max 8, one
+ * line per strategy), into $NBV_PLOT_DIR (default $NBV_BUILD/plots, build/plots under make
+ * bench).
  *
- * Environment: NBV_BENCH_SEEDS (default 3, 1..50), NBV_BENCH_NMODEL (raster | count),
- * NBV_PLOT_DIR. Progress goes to stderr. Run from the repository root (make bench does).
+ * Environment: NBV_BENCH_SEEDS (default 10, 1..50), NBV_BENCH_RMAX (default "8,4"),
+ * NBV_BENCH_WORLDS (comma-separated substrings of the world names, default all),
+ * NBV_BENCH_SET (extra "key=value,key=value" parameters for every run, e.g.
+ * "generator=rim"), NBV_PLOT_DIR. Progress goes to stderr. Run from the repository root
+ * (make bench does).
  */
 #include <errno.h>
 #include <glob.h>
@@ -33,37 +40,39 @@
 #include <time.h>
 
 #include "core/explore.h"
-#include "core/mapper.h"
 #include "core/nbv_err.h"
-#include "sim/mission.h"
+#include "firmware/cmd.h"
+#include "firmware/config.h"
+#include "firmware/mission.h"
 #include "sim/plot.h"
-#include "sim/sim.h"
-#include "sim/world.h"
 
 #define MAX_WORLDS 32u
 #define MAX_SEEDS  50u
-#define GENS       2
-#define PM         "\xc2\xb1" /* plus-minus sign, UTF-8 */
+#define MAX_RMAX   4u
+#define NS         EXPLORE_STRATEGIES
+#define MARKS      MISSION_COV_MARKS
 
-static struct mapper mp;
+static const char *const strat_color[NS] = {"#1f77b4", "#ff7f0e", "#2ca02c", "#7f7f7f"};
 
-static const char *const strat_color[EXPLORE_STRATEGIES] = {"#1f77b4", "#ff7f0e", "#2ca02c",
-							    "#7f7f7f"};
-
-/* One run's numbers. */
+/* One run's numbers (from its struct mission_summary). */
 struct run {
-	double steps, dist_m, cov, d90_m, rms_m, compl, pose_m;
-	int status;
+	double d[MARKS]; /* true distance to the coverage marks, INFINITY: never */
+	double cov, dist_m, steps, rms_m;
+	unsigned blocked, contacts, fallbacks;
+	int code;
+	char end[32];
 };
 
-/* A staircase trace of coverage against distance: coverage changes only at the scans. */
+static struct run runs[MAX_WORLDS][MAX_RMAX][NS][MAX_SEEDS];
+static struct mission_summary sum;
+static struct nbv_config cfg;
+
+/* Coverage against distance of seed 1 at the first r_max, per strategy, for the plot. */
 struct trace {
-	double x[2 * SIM_MISSION_MAX_STEPS + 2], y[2 * SIM_MISSION_MAX_STEPS + 2];
+	double x[2 * MISSION_TRACE_CAP + 2], y[2 * MISSION_TRACE_CAP + 2];
 	size_t n;
-	double last_cov;
 };
-
-static struct trace traces[EXPLORE_STRATEGIES];
+static struct trace traces[NS];
 
 static double now_s(void)
 {
@@ -72,101 +81,200 @@ static double now_s(void)
 	return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
 }
 
-static void on_step(void *ctx, const struct sim_mission_step *st)
+static int set(const char *name, const char *value)
 {
-	struct trace *t = ctx;
-	if (t->n + 2 > sizeof(t->x) / sizeof(t->x[0]))
-		return;
-	/* driven at the old coverage, then the four scans raise it */
-	t->x[t->n] = st->distance_m;
-	t->y[t->n++] = t->last_cov;
-	t->x[t->n] = st->distance_m;
-	t->y[t->n++] = st->coverage;
-	t->last_cov = st->coverage;
-}
-
-static int one_run(const struct sim_world *w, enum explore_strategy st, enum explore_generator g,
-		   enum explore_nmodel nm, uint64_t seed, struct trace *tr, struct run *out)
-{
-	struct sim_config sc;
-	sim_config_default(&sc);
-	sc.seed = seed;
-	struct sim *s = NULL;
-	int rc = sim_create(w, &sc, &s);
+	char err[CFG_ERR_MAX];
+	int rc = cfg_set(&cfg, name, value, "bench_explore", CFG_FROM_FILE, 0, err, sizeof err);
 	if (rc != NBV_OK)
-		return rc;
-	struct mapper_params p;
-	mapper_params_default(&p);
-	p.robot_radius_m = 0.30;
-	p.n_model = nm;
-	p.strategy = st;
-	p.generator = g;
-	p.seed = seed;
-	struct sim_mission_params mprm;
-	sim_mission_params_default(&mprm);
-	struct sim_mission_result r;
-	if (tr) {
-		tr->n = 0;
-		tr->last_cov = 0.0;
-	}
-	rc = sim_mission_run(s, &mp, &p, &mprm, &r, tr ? on_step : NULL, tr);
-	sim_destroy(s);
-	*out = (struct run){(double)r.steps, r.distance_m,   r.coverage,   r.dist_to_mark_m,
-			    r.map_err.rms_m, r.completeness, r.pose_err_m, rc};
+		fprintf(stderr, "bench_explore: %s\n", err);
 	return rc;
 }
 
-struct stat2 {
-	double mean, sd;
-	unsigned n;
-};
-
-static struct stat2 stats(const struct run *r, unsigned n, size_t off, bool skip_neg)
+/* NBV_BENCH_SET: "k=v,k=v" on top of the defaults. */
+static int set_extra(const char *spec)
 {
-	struct stat2 s = {0, 0, 0};
-	double sum = 0, sum2 = 0;
-	for (unsigned i = 0; i < n; i++) {
-		double v;
-		memcpy(&v, (const char *)&r[i] + off, sizeof(v));
-		if (skip_neg && v < 0.0)
-			continue;
-		sum += v;
-		s.n++;
+	char buf[1024];
+	snprintf(buf, sizeof buf, "%s", spec ? spec : "");
+	for (char *save = NULL, *tok = strtok_r(buf, ",", &save); tok;
+	     tok = strtok_r(NULL, ",", &save)) {
+		char *eq = strchr(tok, '=');
+		if (!eq) {
+			fprintf(stderr, "bench_explore: NBV_BENCH_SET: '%s' is not key=value\n",
+				tok);
+			return NBV_EINVAL;
+		}
+		*eq = '\0';
+		if (set(tok, eq + 1) != NBV_OK)
+			return NBV_EINVAL;
 	}
-	if (!s.n)
-		return s;
-	s.mean = sum / s.n;
-	for (unsigned i = 0; i < n; i++) {
-		double v;
-		memcpy(&v, (const char *)&r[i] + off, sizeof(v));
-		if (skip_neg && v < 0.0)
-			continue;
-		sum2 += (v - s.mean) * (v - s.mean);
-	}
-	s.sd = s.n > 1 ? sqrt(sum2 / (s.n - 1)) : 0.0;
-	return s;
+	return NBV_OK;
 }
 
-/* "mean±sd", or the value alone when one run counted (no spread to show). */
-static const char *fmt_ms(char *buf, size_t len, struct stat2 s, double scale, int prec)
+static void trace_from(struct trace *t, const struct mission_summary *s)
 {
-	if (s.n == 1)
-		snprintf(buf, len, "%.*f", prec, s.mean * scale);
+	t->n = 0;
+	double last = 0.0;
+	for (uint32_t i = 0; i < s->n_trace && t->n + 2 <= sizeof t->x / sizeof t->x[0]; i++) {
+		/* driven at the old coverage, then the four scans raise it */
+		t->x[t->n] = s->trace[i].distance_m;
+		t->y[t->n++] = last;
+		t->x[t->n] = s->trace[i].distance_m;
+		t->y[t->n++] = s->trace[i].coverage;
+		last = s->trace[i].coverage;
+	}
+}
+
+static int one_run(const char *world, const char *extra, double r_max, int strat, unsigned seed,
+		   struct trace *tr, struct run *out)
+{
+	char v[32];
+	if (cfg_defaults(&cfg) != NBV_OK || set("world", world) != NBV_OK ||
+	    set("strategy", explore_strategy_name((enum explore_strategy)strat)) != NBV_OK ||
+	    set("quiet", "true") != NBV_OK || set("outputs", "false") != NBV_OK)
+		return NBV_EINVAL;
+	snprintf(v, sizeof v, "%g", r_max);
+	if (set("r_max_m", v) != NBV_OK)
+		return NBV_EINVAL;
+	snprintf(v, sizeof v, "%u", seed);
+	if (set("seed", v) != NBV_OK || set_extra(extra) != NBV_OK)
+		return NBV_EINVAL;
+	int code = mission_run_config(&cfg, &sum);
+	memset(out, 0, sizeof *out);
+	for (unsigned i = 0; i < MARKS; i++)
+		out->d[i] = sum.dist_to_cov_m[i] >= 0.0 ? sum.dist_to_cov_m[i] : INFINITY;
+	out->cov = sum.tm.coverage;
+	out->dist_m = sum.true_distance_m;
+	out->steps = sum.steps;
+	out->rms_m = sum.tm.map_err_rms_m;
+	out->blocked = sum.blocked_moves;
+	out->contacts = sum.tm.collisions;
+	out->fallbacks = sum.icp_fallbacks;
+	out->code = code;
+	snprintf(out->end, sizeof out->end, "%s", sum.end);
+	if (tr)
+		trace_from(tr, &sum);
+	if (strcmp(sum.end, "error") == 0 && sum.steps == 0) {
+		fprintf(stderr, "bench_explore: %s: %s\n", world, sum.message);
+		return NBV_EINVAL;
+	}
+	return NBV_OK;
+}
+
+/* ---- statistics ------------------------------------------------------------------------- */
+
+static int cmp_dbl(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return x < y ? -1 : x > y ? 1 : 0;
+}
+
+/* Quantile q of v[0..n) (sorted copy, linear interpolation; infinities stay infinite). */
+static double quantile(const double *v, unsigned n, double q)
+{
+	double s[MAX_SEEDS];
+	memcpy(s, v, n * sizeof s[0]);
+	qsort(s, n, sizeof s[0], cmp_dbl);
+	double pos = q * (double)(n - 1);
+	unsigned i = (unsigned)pos;
+	if (i + 1 >= n)
+		return s[n - 1];
+	double f = pos - (double)i;
+	if (f == 0.0)
+		return s[i];
+	if (isinf(s[i]) || isinf(s[i + 1]))
+		return INFINITY;
+	return s[i] + f * (s[i + 1] - s[i]);
+}
+
+/* "median [q1, q3]" with "-" for infinity. */
+static const char *fmt_miqr(char *buf, size_t len, const double *v, unsigned n, double scale,
+			    int prec)
+{
+	double m = quantile(v, n, 0.5), a = quantile(v, n, 0.25), b = quantile(v, n, 0.75);
+	char s[3][16];
+	double x[3] = {m, a, b};
+	for (int i = 0; i < 3; i++) {
+		if (isinf(x[i]))
+			snprintf(s[i], sizeof s[i], "-");
+		else
+			snprintf(s[i], sizeof s[i], "%.*f", prec, x[i] * scale);
+	}
+	if (n == 1)
+		snprintf(buf, len, "%s", s[0]);
 	else
-		snprintf(buf, len, "%.*f" PM "%.*f", prec, s.mean * scale, prec, s.sd * scale);
+		snprintf(buf, len, "%s [%s, %s]", s[0], s[1], s[2]);
 	return buf;
 }
 
-/* Per strategy and generator, accumulated over worlds for the summary. */
-struct summary {
-	double cov_sum, dist_sum, d90_sum;
-	unsigned worlds, runs, runs90, best_cov, best_d90;
-};
+/*
+ * Two-sided exact Wilcoxon signed-rank test of the paired differences x[i] - y[i]
+ * (infinities allowed: inf - finite = +inf, ranked largest; inf - inf and exact ties are
+ * dropped). Ties in |d| get mid-ranks; the exact null distribution is counted over the
+ * doubled ranks. Returns the p-value (1 when no pair is left); wins / losses: pairs with
+ * x < y / x > y.
+ */
+static double wilcoxon(const double *x, const double *y, unsigned n, unsigned *wins,
+		       unsigned *losses)
+{
+	double ad[MAX_SEEDS];
+	int sg[MAX_SEEDS];
+	unsigned m = 0;
+	*wins = *losses = 0;
+	for (unsigned i = 0; i < n; i++) {
+		if (isinf(x[i]) && isinf(y[i]))
+			continue;
+		double d = isinf(x[i]) ? INFINITY : isinf(y[i]) ? -INFINITY : x[i] - y[i];
+		if (d == 0.0)
+			continue;
+		ad[m] = fabs(d);
+		sg[m] = d < 0 ? -1 : 1;
+		if (d < 0)
+			(*wins)++;
+		else
+			(*losses)++;
+		m++;
+	}
+	if (m == 0)
+		return 1.0;
+	/* doubled mid-ranks */
+	unsigned r2[MAX_SEEDS];
+	for (unsigned i = 0; i < m; i++) {
+		unsigned less = 0, eq = 0;
+		for (unsigned j = 0; j < m; j++) {
+			if (ad[j] < ad[i])
+				less++;
+			else if (ad[j] == ad[i])
+				eq++;
+		}
+		r2[i] = 2u * less + eq + 1u; /* 2 x (less + (eq + 1) / 2) */
+	}
+	unsigned wplus = 0, total = 0;
+	for (unsigned i = 0; i < m; i++) {
+		total += r2[i];
+		if (sg[i] > 0)
+			wplus += r2[i];
+	}
+	/* count of sign assignments per doubled rank sum */
+	static double cnt[2 * MAX_SEEDS * (MAX_SEEDS + 1) + 2];
+	memset(cnt, 0, (total + 1) * sizeof cnt[0]);
+	cnt[0] = 1.0;
+	unsigned reach = 0;
+	for (unsigned i = 0; i < m; i++) {
+		for (unsigned k = reach + 1; k-- > 0;)
+			if (cnt[k] != 0.0)
+				cnt[k + r2[i]] += cnt[k];
+		reach += r2[i];
+	}
+	double all = pow(2.0, (double)m);
+	unsigned w = wplus < total - wplus ? wplus : total - wplus;
+	double tail = 0.0;
+	for (unsigned k = 0; k <= w; k++)
+		tail += cnt[k];
+	double p = 2.0 * tail / all;
+	return p > 1.0 ? 1.0 : p;
+}
 
-static struct summary summ[EXPLORE_STRATEGIES][GENS];
-/* per world: mean d90 of each strategy and generator, and whether every seed reached 0.9 */
-static double w_d90[MAX_WORLDS][EXPLORE_STRATEGIES][GENS];
-static bool w_all90[MAX_WORLDS][EXPLORE_STRATEGIES][GENS];
+/* ---- output ----------------------------------------------------------------------------- */
 
 static const char *base_name(const char *path, char *buf, size_t len)
 {
@@ -179,7 +287,7 @@ static const char *base_name(const char *path, char *buf, size_t len)
 	return buf;
 }
 
-static void write_plot(const char *dir, const char *name)
+static void write_plot(const char *dir, const char *name, double r_max)
 {
 	char path[512];
 	snprintf(path, sizeof(path), "%s/coverage_%s.svg", dir, name);
@@ -188,40 +296,72 @@ static void write_plot(const char *dir, const char *name)
 		fprintf(stderr, "bench_explore: cannot write %s: %s\n", path, strerror(errno));
 		return;
 	}
-	struct sim_plot_series s[EXPLORE_STRATEGIES];
-	for (int k = 0; k < EXPLORE_STRATEGIES; k++)
+	struct sim_plot_series s[NS];
+	for (int k = 0; k < NS; k++)
 		s[k] = (struct sim_plot_series){traces[k].x, traces[k].y, traces[k].n,
 						explore_strategy_name((enum explore_strategy)k),
 						strat_color[k]};
 	char title[160];
-	snprintf(title, sizeof(title), "%s: coverage vs distance (seed 1, circle candidates)",
-		 name);
+	snprintf(title, sizeof(title), "%s: coverage vs distance (seed 1, r_max %g m)", name,
+		 r_max);
 	struct sim_plot p;
-	sim_plot_init(&p, title, "distance travelled (m)", "ground-truth coverage");
+	sim_plot_init(&p, title, "true distance travelled (m)", "ground-truth coverage");
 	p.y_min = 0.0;
 	p.y_max = 1.0;
 	p.ref_y[0] = 0.9;
-	p.n_refs = 1;
-	int rc = sim_plot_svg(f, &p, s, EXPLORE_STRATEGIES);
+	p.ref_y[1] = 0.95;
+	p.n_refs = 2;
+	int rc = sim_plot_svg(f, &p, s, NS);
 	if (fclose(f) != 0 || rc != NBV_OK)
 		fprintf(stderr, "bench_explore: writing %s failed\n", path);
-	else
-		fprintf(stderr, "bench_explore: wrote %s\n", path);
 }
 
 static unsigned env_seeds(void)
 {
 	const char *e = getenv("NBV_BENCH_SEEDS");
 	if (!e || !*e)
-		return 3;
+		return 10;
 	char *end;
 	long v = strtol(e, &end, 10);
 	if (*end || v < 1 || v > (long)MAX_SEEDS) {
-		fprintf(stderr, "bench_explore: NBV_BENCH_SEEDS=%s out of 1..%u, using 3\n", e,
+		fprintf(stderr, "bench_explore: NBV_BENCH_SEEDS=%s out of 1..%u, using 10\n", e,
 			MAX_SEEDS);
-		return 3;
+		return 10;
 	}
 	return (unsigned)v;
+}
+
+static unsigned env_rmax(double *r)
+{
+	const char *e = getenv("NBV_BENCH_RMAX");
+	if (!e || !*e)
+		e = "8,4";
+	unsigned n = 0;
+	char buf[128];
+	snprintf(buf, sizeof buf, "%s", e);
+	for (char *save = NULL, *tok = strtok_r(buf, ",", &save); tok && n < MAX_RMAX;
+	     tok = strtok_r(NULL, ",", &save)) {
+		double v = strtod(tok, NULL);
+		if (v > 0.0)
+			r[n++] = v;
+	}
+	if (!n)
+		r[n++] = 8.0;
+	return n;
+}
+
+static bool world_selected(const char *name)
+{
+	const char *e = getenv("NBV_BENCH_WORLDS");
+	if (!e || !*e)
+		return true;
+	char buf[512];
+	snprintf(buf, sizeof buf, "%s", e);
+	for (char *save = NULL, *tok = strtok_r(buf, ",", &save); tok;
+	     tok = strtok_r(NULL, ",", &save))
+		if (strstr(name, tok))
+			return true;
+	return false;
 }
 
 static int cmp_str(const void *a, const void *b)
@@ -229,15 +369,18 @@ static int cmp_str(const void *a, const void *b)
 	return strcmp(*(const char *const *)a, *(const char *const *)b);
 }
 
+static void col(const struct run *r, unsigned n, size_t off, double *out)
+{
+	for (unsigned i = 0; i < n; i++)
+		memcpy(&out[i], (const char *)&r[i] + off, sizeof out[i]);
+}
+
 int main(void)
 {
 	unsigned n_seeds = env_seeds();
-	enum explore_nmodel nm = EXPLORE_N_RASTER;
-	const char *nme = getenv("NBV_BENCH_NMODEL");
-	if (nme && *nme && explore_nmodel_parse(nme, &nm) != NBV_OK) {
-		fprintf(stderr, "bench_explore: NBV_BENCH_NMODEL=%s unknown\n", nme);
-		return 2;
-	}
+	double rmax[MAX_RMAX];
+	unsigned n_rmax = env_rmax(rmax);
+	const char *extra = getenv("NBV_BENCH_SET");
 	char plot_dir[400];
 	const char *pd = getenv("NBV_PLOT_DIR"), *bd = getenv("NBV_BUILD");
 	if (pd && *pd)
@@ -252,154 +395,181 @@ int main(void)
 	memset(&g2, 0, sizeof(g2));
 	glob("sim/worlds/*.world", 0, NULL, &g1);
 	glob("sim/worlds/*.yaml", 0, NULL, &g2);
-	const char *worlds[MAX_WORLDS];
-	size_t nw = 0;
-	for (size_t i = 0; i < g1.gl_pathc && nw < MAX_WORLDS; i++)
-		worlds[nw++] = g1.gl_pathv[i];
-	size_t n_text = nw;
-	for (size_t i = 0; i < g2.gl_pathc && nw < MAX_WORLDS; i++)
-		worlds[nw++] = g2.gl_pathv[i];
-	qsort(worlds, n_text, sizeof(worlds[0]), cmp_str);
-	qsort(worlds + n_text, nw - n_text, sizeof(worlds[0]), cmp_str);
+	const char *all[MAX_WORLDS], *worlds[MAX_WORLDS];
+	size_t na = 0, nw = 0;
+	for (size_t i = 0; i < g1.gl_pathc && na < MAX_WORLDS; i++)
+		all[na++] = g1.gl_pathv[i];
+	size_t n_text = na;
+	for (size_t i = 0; i < g2.gl_pathc && na < MAX_WORLDS; i++)
+		all[na++] = g2.gl_pathv[i];
+	qsort(all, n_text, sizeof(all[0]), cmp_str);
+	qsort(all + n_text, na - n_text, sizeof(all[0]), cmp_str);
+	for (size_t i = 0; i < na; i++)
+		if (world_selected(all[i]))
+			worlds[nw++] = all[i];
 	if (!nw) {
 		printf("bench_explore: no worlds under sim/worlds (run from the repository "
 		       "root)\n");
 		return 1;
 	}
 
-	printf("exploration quality: %zu worlds x %d strategies x %d generators x %u seeds "
-	       "(mean" PM "sd over seeds; robot 0.30 m, %s N, straight motion, step limit 200)\n"
-	       "steps = observation positions, dist = true distance travelled, cover = final "
-	       "ground-truth coverage of the reachable free area, d90 = distance travelled when "
-	       "coverage first reached 0.9 (mean over the k of n seeds that reached it), rms = map "
-	       "error, compl = completeness at 5 cm, pose = final position error\n\n",
-	       nw, EXPLORE_STRATEGIES, GENS, n_seeds, explore_nmodel_name(nm));
-	printf("| world | strategy | gen | steps | dist (m) | cover | d90 (m) | k/n | rms (mm) | "
-	       "compl | pose (m) |\n");
-	printf("|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+	printf("exploration: %zu worlds x %d strategies x %u r_max x %u seeds through the "
+	       "mission of `nbvmap explore` (defaults%s%s; outputs off)\n"
+	       "median [IQR] over the seeds; d90 / d95 = true distance travelled when the "
+	       "ground-truth coverage of the reachable free area first reached 90 / 95 %% "
+	       "(\"-\": not reached, counted as infinitely far; k/n = seeds that reached it); "
+	       "blk = blocked moves, contact = base cycles stopped by a wall contact, fb = ICP "
+	       "fallbacks (totals over the seeds)\n\n",
+	       nw, NS, n_rmax, n_seeds, extra && *extra ? ", " : "", extra ? extra : "");
+	printf("| world | r_max | strategy | d90 (m) | k/n | d95 (m) | k/n | cover | dist (m) | "
+	       "steps | rms (mm) | blk | contact | fb | ends |\n");
+	printf("|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n");
 	double t_start = now_s();
 	unsigned errors = 0, runs_total = 0;
+	unsigned long blk_total = 0, contact_total = 0, missions_blk = 0, missions_contact = 0;
 	for (size_t wi = 0; wi < nw; wi++) {
-		struct sim_world *w = NULL;
-		struct sim_diag d;
 		char name[96];
 		base_name(worlds[wi], name, sizeof(name));
-		if (sim_world_load(worlds[wi], &w, &d) != NBV_OK) {
-			char msg[400];
-			printf("| %s | (cannot load: %s) |\n", name,
-			       sim_diag_format(&d, msg, sizeof(msg)));
-			continue;
-		}
 		double t_w = now_s();
-		struct stat2 cov_m[EXPLORE_STRATEGIES][GENS], d90_m[EXPLORE_STRATEGIES][GENS];
-		for (int gi = 0; gi < GENS; gi++) {
-			for (int st = 0; st < EXPLORE_STRATEGIES; st++) {
-				struct run r[MAX_SEEDS];
+		for (unsigned ri = 0; ri < n_rmax; ri++) {
+			for (int st = 0; st < NS; st++) {
+				struct run *r = runs[wi][ri][st];
 				for (unsigned k = 0; k < n_seeds; k++) {
-					struct trace *tr = (k == 0 && gi == EXPLORE_GEN_CIRCLE)
-								   ? &traces[st]
-								   : NULL;
-					if (one_run(w, (enum explore_strategy)st,
-						    (enum explore_generator)gi, nm, k + 1u, tr,
+					struct trace *tr = k == 0 && ri == 0 ? &traces[st] : NULL;
+					if (one_run(worlds[wi], extra, rmax[ri], st, k + 1u, tr,
 						    &r[k]) != NBV_OK)
 						errors++;
 					runs_total++;
+					blk_total += r[k].blocked;
+					contact_total += r[k].contacts;
+					missions_blk += r[k].blocked ? 1u : 0u;
+					missions_contact += r[k].contacts ? 1u : 0u;
 				}
-				struct stat2 steps =
-					stats(r, n_seeds, offsetof(struct run, steps), false);
-				struct stat2 dist =
-					stats(r, n_seeds, offsetof(struct run, dist_m), false);
-				struct stat2 cov =
-					stats(r, n_seeds, offsetof(struct run, cov), false);
-				struct stat2 d90 =
-					stats(r, n_seeds, offsetof(struct run, d90_m), true);
-				struct stat2 rms =
-					stats(r, n_seeds, offsetof(struct run, rms_m), false);
-				struct stat2 cpl =
-					stats(r, n_seeds, offsetof(struct run, compl ), false);
-				struct stat2 pose =
-					stats(r, n_seeds, offsetof(struct run, pose_m), false);
-				cov_m[st][gi] = cov;
-				d90_m[st][gi] = d90;
-				char b[7][48];
-				printf("| %s | %s | %s | %s | %s | %s | %s | %u/%u | %s | %s | %s "
-				       "|\n",
-				       name, explore_strategy_name((enum explore_strategy)st),
-				       explore_generator_name((enum explore_generator)gi),
-				       fmt_ms(b[0], 48, steps, 1, 1), fmt_ms(b[1], 48, dist, 1, 1),
-				       fmt_ms(b[2], 48, cov, 1, 3),
-				       d90.n ? fmt_ms(b[3], 48, d90, 1, 1) : "-", d90.n, n_seeds,
-				       fmt_ms(b[4], 48, rms, 1e3, 1), fmt_ms(b[5], 48, cpl, 1, 3),
-				       fmt_ms(b[6], 48, pose, 1, 3));
-				struct summary *sm = &summ[st][gi];
-				sm->cov_sum += cov.mean;
-				sm->dist_sum += dist.mean;
-				sm->worlds++;
-				sm->runs += n_seeds;
-				sm->runs90 += d90.n;
-				w_d90[wi][st][gi] = d90.mean;
-				w_all90[wi][st][gi] = d90.n == n_seeds;
+				double v[MAX_SEEDS];
+				char b[6][64];
+				unsigned k90 = 0, k95 = 0, blk = 0, con = 0, fb = 0;
+				for (unsigned k = 0; k < n_seeds; k++) {
+					k90 += isinf(r[k].d[0]) ? 0u : 1u;
+					k95 += isinf(r[k].d[1]) ? 0u : 1u;
+					blk += r[k].blocked;
+					con += r[k].contacts;
+					fb += r[k].fallbacks;
+				}
+				/* the end reasons, counted */
+				char ends[160] = "";
+				for (unsigned k = 0; k < n_seeds; k++) {
+					bool seen = false;
+					for (unsigned j = 0; j < k; j++)
+						seen = seen || strcmp(r[j].end, r[k].end) == 0;
+					if (seen)
+						continue;
+					unsigned c = 0;
+					for (unsigned j = k; j < n_seeds; j++)
+						c += strcmp(r[j].end, r[k].end) == 0 ? 1u : 0u;
+					size_t l = strlen(ends);
+					snprintf(ends + l, sizeof ends - l, "%s%s %u",
+						 l ? ", " : "", r[k].end, c);
+				}
+				col(r, n_seeds, offsetof(struct run, d[0]), v);
+				fmt_miqr(b[0], 64, v, n_seeds, 1, 1);
+				col(r, n_seeds, offsetof(struct run, d[1]), v);
+				fmt_miqr(b[1], 64, v, n_seeds, 1, 1);
+				col(r, n_seeds, offsetof(struct run, cov), v);
+				fmt_miqr(b[2], 64, v, n_seeds, 1, 3);
+				col(r, n_seeds, offsetof(struct run, dist_m), v);
+				fmt_miqr(b[3], 64, v, n_seeds, 1, 1);
+				col(r, n_seeds, offsetof(struct run, steps), v);
+				fmt_miqr(b[4], 64, v, n_seeds, 1, 0);
+				col(r, n_seeds, offsetof(struct run, rms_m), v);
+				fmt_miqr(b[5], 64, v, n_seeds, 1e3, 0);
+				printf("| %s | %g | %s | %s | %u/%u | %s | %u/%u | %s | %s | %s | "
+				       "%s | "
+				       "%u | %u | %u | %s |\n",
+				       name, rmax[ri],
+				       explore_strategy_name((enum explore_strategy)st), b[0], k90,
+				       n_seeds, b[1], k95, n_seeds, b[2], b[3], b[4], b[5], blk,
+				       con, fb, ends);
 			}
-			/* winners of this world and generator: highest coverage (ties within
-			 * 0.005 all win), shortest d90 among strategies that always reached it */
-			double best_c = 0, best_d = INFINITY;
-			for (int st = 0; st < EXPLORE_STRATEGIES; st++) {
-				best_c = fmax(best_c, cov_m[st][gi].mean);
-				if (d90_m[st][gi].n == n_seeds)
-					best_d = fmin(best_d, d90_m[st][gi].mean);
-			}
-			for (int st = 0; st < EXPLORE_STRATEGIES; st++) {
-				if (cov_m[st][gi].mean >= best_c - 0.005)
-					summ[st][gi].best_cov++;
-				if (d90_m[st][gi].n == n_seeds &&
-				    d90_m[st][gi].mean <= best_d + 1e-9)
-					summ[st][gi].best_d90++;
-			}
+			if (ri == 0)
+				write_plot(plot_dir, name, rmax[ri]);
 		}
-		write_plot(plot_dir, name);
 		fprintf(stderr, "bench_explore: %zu/%zu %s: %.1f s (total %.1f s)\n", wi + 1, nw,
 			name, now_s() - t_w, now_s() - t_start);
-		sim_world_free(w);
 	}
-	/* d90 is compared on a common subset: the worlds where, for the generator, every
-	 * strategy reached 0.9 on every seed */
-	unsigned common[GENS] = {0, 0};
-	for (int gi = 0; gi < GENS; gi++)
-		for (size_t wi = 0; wi < nw; wi++) {
-			bool all = true;
-			for (int st = 0; st < EXPLORE_STRATEGIES; st++)
-				all = all && w_all90[wi][st][gi];
-			if (!all)
-				continue;
-			common[gi]++;
-			for (int st = 0; st < EXPLORE_STRATEGIES; st++)
-				summ[st][gi].d90_sum += w_d90[wi][st][gi];
+
+	/* J against each baseline, paired by seed */
+	printf("\nJ against the baselines, paired by seed: wins-losses of J (shorter distance "
+	       "to the mark; a mark reached against one not reached counts) and the two-sided "
+	       "exact Wilcoxon signed-rank p; ratio = J's median d90 / the baseline's (\"only "
+	       "J\": the baseline's median seed did not reach 90 %%)\n\n");
+	printf("| world | r_max | vs | d90 W-L | p | d95 W-L | p | d90 ratio |\n");
+	printf("|---|---:|---|---:|---:|---:|---:|---:|\n");
+	unsigned target_worlds[MAX_RMAX] = {0};
+	unsigned pooled_w[NS][MARKS] = {{0}}, pooled_l[NS][MARKS] = {{0}};
+	for (size_t wi = 0; wi < nw; wi++) {
+		char name[96];
+		base_name(worlds[wi], name, sizeof(name));
+		for (unsigned ri = 0; ri < n_rmax; ri++) {
+			double dj[MARKS][MAX_SEEDS], med_j, med[NS];
+			for (unsigned k = 0; k < n_seeds; k++)
+				for (unsigned m = 0; m < MARKS; m++)
+					dj[m][k] = runs[wi][ri][EXPLORE_STRAT_J][k].d[m];
+			med_j = quantile(dj[0], n_seeds, 0.5);
+			for (int st = 0; st < NS; st++) {
+				double v[MAX_SEEDS];
+				for (unsigned k = 0; k < n_seeds; k++)
+					v[k] = runs[wi][ri][st][k].d[0];
+				med[st] = quantile(v, n_seeds, 0.5);
+			}
+			for (int st = 0; st < NS; st++) {
+				if (st == EXPLORE_STRAT_J)
+					continue;
+				double p[MARKS];
+				unsigned w[MARKS], l[MARKS];
+				for (unsigned m = 0; m < MARKS; m++) {
+					double v[MAX_SEEDS];
+					for (unsigned k = 0; k < n_seeds; k++)
+						v[k] = runs[wi][ri][st][k].d[m];
+					p[m] = wilcoxon(dj[m], v, n_seeds, &w[m], &l[m]);
+					pooled_w[st][m] += w[m];
+					pooled_l[st][m] += l[m];
+				}
+				char ratio[32];
+				if (isinf(med_j) || isinf(med[st]))
+					snprintf(ratio, sizeof ratio, "%s",
+						 isinf(med_j) && isinf(med[st]) ? "-"
+						 : isinf(med_j) ? "only the baseline"
+								: "only J");
+				else
+					snprintf(ratio, sizeof ratio, "%.2f", med_j / med[st]);
+				printf("| %s | %g | %s | %u-%u | %.3f | %u-%u | %.3f | %s |\n",
+				       name, rmax[ri],
+				       explore_strategy_name((enum explore_strategy)st), w[0], l[0],
+				       p[0], w[1], l[1], p[1], ratio);
+			}
+			bool ok = !isinf(med_j) && med_j <= 0.8 * med[EXPLORE_STRAT_FRONTIER] &&
+				  med_j <= med[EXPLORE_STRAT_GB];
+			target_worlds[ri] += ok ? 1u : 0u;
 		}
-	printf("\nsummary over the %zu worlds (per strategy and generator): mean of the per-world "
-	       "mean coverage and distance; runs that reached 0.9; mean d90 over the worlds where "
-	       "all four strategies reached 0.9 on every seed (circle: %u worlds, rim: %u); worlds "
-	       "where the strategy had the best mean coverage (ties within 0.005 all count) / the "
-	       "shortest mean d90 among the strategies that always reached 0.9\n\n",
-	       nw, common[0], common[1]);
-	printf("| strategy | gen | mean cover | mean dist (m) | runs to 0.9 | mean d90 (m), common "
-	       "worlds | best cover | best d90 |\n");
-	printf("|---|---|---:|---:|---:|---:|---:|---:|\n");
-	for (int gi = 0; gi < GENS; gi++)
-		for (int st = 0; st < EXPLORE_STRATEGIES; st++) {
-			const struct summary *sm = &summ[st][gi];
-			if (!sm->worlds)
-				continue;
-			printf("| %s | %s | %.3f | %.1f | %u/%u | %.1f | %u | %u |\n",
-			       explore_strategy_name((enum explore_strategy)st),
-			       explore_generator_name((enum explore_generator)gi),
-			       sm->cov_sum / sm->worlds, sm->dist_sum / sm->worlds, sm->runs90,
-			       sm->runs, common[gi] ? sm->d90_sum / common[gi] : -1.0, sm->best_cov,
-			       sm->best_d90);
-		}
-	printf("\n%u missions in %.1f s wall (%u ended with a device/mapper error); plots: "
+	}
+	printf("\npooled over all worlds, r_max and seeds (wins-losses of J):");
+	for (int st = 0; st < NS; st++)
+		if (st != EXPLORE_STRAT_J)
+			printf(" vs %s d90 %u-%u d95 %u-%u;",
+			       explore_strategy_name((enum explore_strategy)st), pooled_w[st][0],
+			       pooled_l[st][0], pooled_w[st][1], pooled_l[st][1]);
+	printf("\n\ntargets (issue 13):\n");
+	for (unsigned ri = 0; ri < n_rmax; ri++)
+		printf("- r_max %g: J's median d90 <= 0.8 x frontier's and <= gb's on %u of %zu "
+		       "worlds\n",
+		       rmax[ri], target_worlds[ri], nw);
+	printf("- blocked moves: %lu in %lu of %u missions; contact cycles: %lu in %lu "
+	       "missions\n",
+	       blk_total, missions_blk, runs_total, contact_total, missions_contact);
+	printf("\n%u missions in %.1f s wall (%u could not start); plots: "
 	       "%s/coverage_<world>.svg\n",
 	       runs_total, now_s() - t_start, errors, plot_dir);
 	globfree(&g1);
 	globfree(&g2);
-	return 0;
+	return errors ? 1 : 0;
 }

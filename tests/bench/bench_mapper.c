@@ -3,13 +3,11 @@
  * global ICP, fusion + raster, scoring) at global map sizes 1k .. 64k points, on a
  * synthetic building of square rooms with doors (ray-cast scans, 1 cm noise).
  *
- * Then whole missions on every bundled world (sim/mission.h) per strategy: steps,
- * distance, coverage, distance to 90 % coverage, map error, final pose error. Run from
- * the repository root (make bench does); "--quick" prints the timing tables only.
- *
- * Then whole missions on every bundled world (sim/mission.h) per strategy: steps,
- * distance, coverage, distance to 90 % coverage, map error, final pose error. Run from
- * the repository root (make bench does); "--quick" prints the timing tables only.
+ * Then whole missions on every bundled world per strategy, through the mission loop of
+ * `nbvmap explore` (firmware/mission.h, outputs off; seed 1, step limit 60): steps,
+ * distance, coverage, distance to 90 % coverage, map error, final pose error, wall time
+ * (bench_explore has the seeds and the statistics). Run from the repository root (make
+ * bench does); "--quick" prints the timing tables only.
  *
  * Two densities: "real" keeps the point spacing a fused map has (about d_fuse, 8 cm)
  * so a bigger map is a bigger building; "dense" keeps the building (40 m x 40 m) and
@@ -27,8 +25,8 @@
 #include "core/nbv_err.h"
 #include "core/rng.h"
 #include "core/scan.h"
-#include "sim/mission.h"
-#include "sim/sim.h"
+#include "firmware/config.h"
+#include "firmware/mission.h"
 
 #define MAX_SEGS 4096
 
@@ -212,44 +210,38 @@ static const char *const worlds[] = {
 	"sim/worlds/explorebench_room_with_corner.yaml",
 };
 
-/* One mission; settings as tests/support/mission_check.c (robot 0.30 m). */
+/* One mission: `nbvmap explore --world W --strategy S --motion M --n_model N --step_limit 60
+ * --outputs false`, every other parameter at its default. */
 static void explore_row(const char *world, enum explore_strategy strat,
 			enum mapper_motion_model motion, enum explore_nmodel nm)
 {
-	struct sim_world *w = NULL;
-	struct sim_diag d;
-	if (sim_world_load(world, &w, &d) != NBV_OK) {
-		printf("%-30s (cannot load: run from the repository root)\n", world);
+	static struct nbv_config c;
+	static struct mission_summary r;
+	char err[CFG_ERR_MAX];
+	const char *kv[][2] = {{"world", world},
+			       {"strategy", explore_strategy_name(strat)},
+			       {"motion", mapper_motion_name(motion)},
+			       {"n_model", explore_nmodel_name(nm)},
+			       {"step_limit", "60"},
+			       {"quiet", "true"},
+			       {"outputs", "false"}};
+	int rc = cfg_defaults(&c);
+	for (size_t i = 0; rc == NBV_OK && i < sizeof kv / sizeof kv[0]; i++)
+		rc = cfg_set(&c, kv[i][0], kv[i][1], "bench_mapper", CFG_FROM_FILE, 0, err,
+			     sizeof err);
+	if (rc != NBV_OK) {
+		printf("%-30s (%s)\n", world, err);
 		return;
 	}
-	struct sim_config sc;
-	sim_config_default(&sc);
-	struct sim *s = NULL;
-	if (sim_create(w, &sc, &s) != NBV_OK) {
-		sim_world_free(w);
-		return;
-	}
-	struct mapper_params p;
-	mapper_params_default(&p);
-	p.robot_radius_m = 0.30;
-	p.n_model = nm;
-	p.strategy = strat;
-	p.motion = motion;
-	p.step_limit = 60;
-	struct sim_mission_params mprm;
-	sim_mission_params_default(&mprm);
-	struct sim_mission_result r;
 	double t0 = now_s();
-	int rc = sim_mission_run(s, &mp, &p, &mprm, &r, NULL, NULL);
+	int code = mission_run_config(&c, &r);
 	double wall = now_s() - t0;
 	const char *base = strrchr(world, '/');
 	printf("%-30s %-8s %-8s %-6s %-12s %5u %8.1f %6.3f %8.1f %8.4f %7.3f %7.3f %4u %6.2f%s\n",
 	       base ? base + 1 : world, explore_strategy_name(strat), mapper_motion_name(motion),
-	       explore_nmodel_name(nm), explore_end_name(r.end), r.steps, r.distance_m, r.coverage,
-	       r.dist_to_mark_m, r.map_err.rms_m, r.completeness, r.pose_err_m, r.blocked_moves,
-	       wall, rc == NBV_OK ? "" : " (error)");
-	sim_destroy(s);
-	sim_world_free(w);
+	       explore_nmodel_name(nm), r.end, r.steps, r.true_distance_m, r.tm.coverage,
+	       r.dist_to_cov_m[0], r.tm.map_err_rms_m, r.tm.completeness, r.pose_err_m,
+	       r.blocked_moves, wall, code == 0 ? "" : " (error)");
 }
 
 static void explore_header(void)

@@ -11,9 +11,10 @@
  *    buffer (including the thread start and glibc's TLS/descriptor, which glibc places at
  *    the top of a caller-given stack); an empty call gives the baseline.
  *    Measured: icp_match_scans (scan to scan), icp_align (a scan against the global map),
- *    each mapper phase, one whole mapper_step, and a whole sim_mission_run. The map is
- *    warmed first by a mission on the office world (j, circle candidates, seed 1), and
- *    the four scans of the measured step are taken there by turning the simulated base.
+ *    each mapper phase, one whole mapper_step, and a whole mission (mission_run_config:
+ *    the loop of `nbvmap explore`, outputs off). The map is warmed first by that mission
+ *    on the office world (defaults: j, circle candidates, seed 1), and the four scans of
+ *    the measured step are taken where it ended by turning the simulated base.
  *
  * Numbers are for this build (the Makefile's OPT, default -O2 -g, x86-64); sanitizers or
  * -O0 give deeper stacks. Run from the repository root (make bench does).
@@ -34,7 +35,10 @@
 #include "core/raster.h"
 #include "core/reach.h"
 #include "core/scan.h"
-#include "sim/mission.h"
+#include "firmware/cmd.h"
+#include "firmware/config.h"
+#include "firmware/devices.h"
+#include "firmware/mission.h"
 #include "sim/sim.h"
 #include "sim/world.h"
 
@@ -42,7 +46,10 @@
 #define PAINT       0xA5u
 
 static _Alignas(4096) unsigned char stack_buf[STACK_BYTES];
-static struct mapper mp;
+static struct mapper *mpp; /* the mission's (mission_mapper()) */
+static struct nbv_config mcfg;
+static struct nbv_devices mdev;
+static struct mission_summary msum;
 static struct icp_scan_workspace sws;
 static struct scan scans[MAPPER_SCANS], extra;
 static struct vec2 pts[SCAN_MAX_BEAMS];
@@ -99,8 +106,7 @@ struct ctx {
 	struct pose2 odom[MAPPER_SCANS];
 	struct mapper_step_result res;
 	int rc;
-	const struct sim_world *w;
-	struct sim_mission_result mres;
+	int code;
 };
 
 static void job_empty(void *a)
@@ -112,7 +118,7 @@ static void job_match_scans(void *a)
 {
 	struct ctx *c = a;
 	struct icp_result r;
-	c->rc = icp_match_scans(&scans[0], &extra, pose_make(0, 0, 0), &mp.prm.icp, &sws, &r);
+	c->rc = icp_match_scans(&scans[0], &extra, pose_make(0, 0, 0), &mpp->prm.icp, &sws, &r);
 }
 
 static void job_align(void *a)
@@ -120,8 +126,8 @@ static void job_align(void *a)
 	struct ctx *c = a;
 	struct icp_result r;
 	size_t n = scan_to_points(&extra, NULL, pts, SCAN_MAX_BEAMS, NULL);
-	/* the robot stands where the warm-up mission's last scan was taken: mp.pose */
-	c->rc = icp_align(&mp.global, pts, n, mp.pose, &mp.prm.icp, &mp.icpws, &r);
+	/* the robot stands where the warm-up mission's last scan was taken: mpp->pose */
+	c->rc = icp_align(&mpp->global, pts, n, mpp->pose, &mpp->prm.icp, &mpp->icpws, &r);
 }
 
 static const struct scan *const sp[MAPPER_SCANS] = {&scans[0], &scans[1], &scans[2], &scans[3]};
@@ -129,51 +135,34 @@ static const struct scan *const sp[MAPPER_SCANS] = {&scans[0], &scans[1], &scans
 static void job_partial(void *a)
 {
 	struct ctx *c = a;
-	c->rc = mapper_build_partial(&mp, sp, c->odom, &c->res);
+	c->rc = mapper_build_partial(mpp, sp, c->odom, &c->res);
 }
 static void job_localize(void *a)
 {
 	struct ctx *c = a;
-	c->rc = mapper_localize(&mp, &c->res);
+	c->rc = mapper_localize(mpp, &c->res);
 }
 static void job_fuse(void *a)
 {
 	struct ctx *c = a;
-	c->rc = mapper_fuse(&mp, &c->res);
+	c->rc = mapper_fuse(mpp, &c->res);
 }
 static void job_score(void *a)
 {
 	struct ctx *c = a;
-	c->rc = mapper_score(&mp, &c->res);
+	c->rc = mapper_score(mpp, &c->res);
 }
 static void job_step(void *a)
 {
 	struct ctx *c = a;
-	c->rc = mapper_step(&mp, sp, c->odom, &c->res);
-}
-
-static void mission_params(struct mapper_params *p)
-{
-	mapper_params_default(p);
-	p->robot_radius_m = 0.30; /* the simulated base's disc, as bench_explore */
-	p->n_model = EXPLORE_N_RASTER;
+	c->rc = mapper_step(mpp, sp, c->odom, &c->res);
 }
 
 static void job_mission(void *a)
 {
 	struct ctx *c = a;
-	struct sim_config sc;
-	sim_config_default(&sc);
-	struct sim *s = NULL;
-	c->rc = sim_create(c->w, &sc, &s);
-	if (c->rc != NBV_OK)
-		return;
-	struct mapper_params p;
-	mission_params(&p);
-	struct sim_mission_params mprm;
-	sim_mission_params_default(&mprm);
-	c->rc = sim_mission_run(s, &mp, &p, &mprm, &c->mres, NULL, NULL);
-	sim_destroy(s);
+	c->code = mission_run_config(&mcfg, &msum);
+	c->rc = c->code == NBV_EXIT_OK ? NBV_OK : NBV_EIO;
 }
 
 /* ---- taking the four scans of a step at the robot's final pose ------------------------ */
@@ -295,30 +284,42 @@ int main(void)
 	snprintf(cmd, sizeof(cmd), "size -t %s/libcore.a | tail -n 1", bd && *bd ? bd : "build");
 	run_cmd(cmd);
 
-	/* warm-up: a whole mission on the office world */
+	/* warm-up: a whole mission on the office world, the devices kept open after it */
 	struct ctx c;
 	memset(&c, 0, sizeof(c));
-	struct sim_world *w = NULL;
-	struct sim_diag dg;
-	if (sim_world_load("sim/worlds/office.world", &w, &dg) != NBV_OK) {
-		printf("\nstack: cannot load sim/worlds/office.world (run from the repository "
-		       "root)\n");
+	char err[CFG_ERR_MAX];
+	int rc = cfg_defaults(&mcfg);
+	if (rc == NBV_OK)
+		rc = cfg_set(&mcfg, "world", "sim/worlds/office.world", "bench_memory",
+			     CFG_FROM_FILE, 0, err, sizeof err);
+	if (rc == NBV_OK)
+		rc = cfg_set(&mcfg, "outputs", "false", "bench_memory", CFG_FROM_FILE, 0, err,
+			     sizeof err);
+	if (rc == NBV_OK)
+		rc = cfg_set(&mcfg, "quiet", "true", "bench_memory", CFG_FROM_FILE, 0, err,
+			     sizeof err);
+	if (rc == NBV_OK)
+		rc = dev_open(&mcfg, &mdev, err, sizeof err);
+	if (rc != NBV_OK) {
+		printf("\nstack: cannot set up the office mission (run from the repository root): "
+		       "%s\n",
+		       err);
 		return 1;
 	}
-	c.w = w;
-	struct sim_config sc;
-	sim_config_default(&sc);
-	if (sim_create(w, &sc, &c.s) != NBV_OK)
-		return 1;
-	struct mapper_params p;
-	mission_params(&p);
-	struct sim_mission_params mprm;
-	sim_mission_params_default(&mprm);
-	struct sim_mission_result mr;
-	int rc = sim_mission_run(c.s, &mp, &p, &mprm, &mr, NULL, NULL);
+	int code = mission_run(&mcfg, &mdev, &msum);
+	mpp = mission_mapper();
+	c.s = mdev.sim;
 	printf("\nstack high-water marks (bytes; host build). Warm-up: office mission (j, "
 	       "circle, seed 1): %s, %u steps, %u map points, raster free area %.1f m^2\n",
-	       nbv_strerror(rc), mr.steps, mp.global.n, raster_free_area_m2(&mp.ras));
+	       msum.end, msum.steps, mpp->global.n, raster_free_area_m2(&mpp->ras));
+	(void)code;
+	/* the mission left the base stopped and disabled: enable it to turn for the scans */
+	struct base b = sim_base(c.s);
+	struct scanner scn = sim_scanner(c.s);
+	if (base_enable(&b) != NBV_OK || scanner_start(&scn) != NBV_OK) {
+		printf("cannot restart the simulated devices\n");
+		return 1;
+	}
 	rc = take_four(&c);
 	if (rc != NBV_OK) {
 		printf("cannot take the scans of the measured step: %s\n", nbv_strerror(rc));
@@ -335,7 +336,7 @@ int main(void)
 	row("icp_align (one scan against the global map)", d, b0, c.rc);
 	d = measure(job_step, &c);
 	row("mapper_step (one whole step)", d, b0, c.rc);
-	uint32_t pts_step = mp.global.n;
+	uint32_t pts_step = mpp->global.n;
 	d = measure(job_partial, &c);
 	row("mapper_build_partial", d, b0, c.rc);
 	d = measure(job_localize, &c);
@@ -345,11 +346,11 @@ int main(void)
 	d = measure(job_score, &c);
 	row("mapper_score", d, b0, c.rc);
 	d = measure(job_mission, &c);
-	row("sim_mission_run (office, j, seed 1: mapper + simulator)", d, b0, c.rc);
+	dev_close(&mdev);
+	d = measure(job_mission, &c);
+	row("mission_run_config (office, j, seed 1: mission + mapper + simulator)", d, b0, c.rc);
 	printf("\n(mapper_step ran on a map of %u points; the mission on the thread: %u steps, "
 	       "%u points)\n",
-	       pts_step, c.mres.steps, c.mres.map_points);
-	sim_destroy(c.s);
-	sim_world_free(w);
+	       pts_step, msum.steps, msum.map_points);
 	return 0;
 }

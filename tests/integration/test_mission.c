@@ -1,9 +1,8 @@
 /*
  * Whole missions: the real mapper (core/mapper.h) on the in-process simulator through
- * the driver interfaces (sim/mission.h), one per bundled text world and the baseline
- * strategies on one of them (test_mission_maps.c: the map_server worlds), checked
- * against the
- * ground truth. The bounds are what the missions reach at the fixed seed, with a margin
+ * the mission loop of `nbvmap explore` (firmware/mission.h), one per bundled text world and the
+ * baseline strategies on one of them (test_mission_maps.c: the map_server worlds), checked against
+ * the ground truth. The bounds are what the missions reach at the fixed seed, with a margin
  * (measured with tests/bench/bench_mapper.c, which prints the same numbers); worlds where
  * localization is known to fail are checked for what does hold (termination, coverage),
  * and their map error is printed, not hidden (README: known limits).
@@ -22,39 +21,126 @@
 
 #include <cmocka.h>
 
+#include <stdlib.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include "core/mapper.h"
+#include "firmware/cmd.h"
+#include "tests/support/json_check.h"
 #include "tests/support/mission_check.h"
 
 /*
- * The test runs seed 1; every bound holds for seeds 1, 2 and 3 (measured: README), so it
- * states what the mapper reaches, not one lucky trajectory. 0 = not asserted (known
- * limit, printed).
+ * The test runs seed 1 (the bounds are seed 1's numbers with a margin); the comments give
+ * coverage and map rms over seeds 1, 2, 3 as `nbvmap explore --world W --strategy S
+ * --motion M --step_limit N --seed K` prints them (the same loop). 0 = not asserted
+ * (known limit, printed).
  */
 #define J        EXPLORE_STRAT_J
 #define STRAIGHT MAPPER_MOTION_STRAIGHT
 #define PLANNED  MAPPER_MOTION_PLANNED
 static const struct mission_case cases[] = {
-	/* office: 0.95 / 0.97 / 0.48 over the seeds (the third ends in a room it cannot
-	 * leave by straight moves and pullable paths) */
+	/* office: 0.81 / 0.93 / 0.97, rms 10 / 156 / 23 mm (seed 1 ends cannot_turn after
+	 * blocked moves: issue 13) */
 	{"sim/worlds/office.world", J, STRAIGHT, 40, 0.45, 0.05, 0.10},
-	/* maze: 0.99 / 0.09 / 0.71: the straight model's dead ends; map and pose asserted */
+	/* maze: 0.999 / 1.00 / 0.99, rms 16 / 65 / 14 mm */
 	{"sim/worlds/maze.world", J, STRAIGHT, 30, 0.05, 0.025, 0.05},
+	/* 0.999 / 0.99 / 0.999, rms 10 / 20 / 13 mm */
 	{"sim/worlds/cluttered_hall.world", J, PLANNED, 30, 0.90, 0.025, 0.06},
+	/* 0.999 / 0.996 / 0.99, rms 19 / 14 / 8 mm */
 	{"sim/worlds/cluttered_hall.world", J, STRAIGHT, 30, 0.95, 0.03, 0.05},
-	/* open hall: only pillars within range in its middle; localization drifts (limit) */
+	/* open hall: only pillars within range in its middle; localization drifts (limit):
+	 * rms 0.6 / 0.2 / 1.1 m */
 	{"sim/worlds/open_hall.world", J, STRAIGHT, 30, 0.95, 0.0, 0.0},
-	/* the baselines behind the same interface */
-	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.95, 0.02, 0.05},
+	/* the baselines behind the same interface: gb 0.999 / 0.975 / 0.999, rms 20 / 15 / 64
+	 * mm; frontier 1.00 / 0.999 / 0.995, rms 20 / 16 / 6 mm; random (step limit 60) */
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.95, 0.03, 0.05},
 	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_FRONTIER, STRAIGHT, 30, 0.95, 0.025,
 	 0.05},
-	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_RANDOM, STRAIGHT, 30, 0.65, 0.03, 0.05},
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_RANDOM, STRAIGHT, 60, 0.65, 0.03, 0.05},
 };
+
+static char jbuf[1 << 16];
+
+/* The number at key in the JSON object text s[0..n) (a nested object: "truth.coverage"). */
+static double jnum(const char *s, size_t n, const char *key)
+{
+	char k[64];
+	snprintf(k, sizeof k, "%s", key);
+	char *dot = strchr(k, '.');
+	size_t vl;
+	if (dot) {
+		*dot = '\0';
+		const char *o = json_find_key(s, n, k, &vl);
+		if (!o)
+			fail_msg("summary.json: no %s", k);
+		return jnum(o, vl, dot + 1);
+	}
+	const char *v = json_find_key(s, n, k, &vl);
+	if (!v)
+		fail_msg("summary.json: no %s", key);
+	return strncmp(v, "null", 4) == 0 ? -1.0 : strtod(v, NULL);
+}
+
+/*
+ * One code path: the program users run (`nbvmap explore`, with its outputs) and the
+ * in-process mission the tests and `make bench` run (outputs off) give the same summary
+ * for a world and seed, to the printed precision.
+ */
+static void test_same_loop_as_explore(void **state)
+{
+	(void)state;
+	char dir[] = "/tmp/nbv_test_mission_XXXXXX";
+	assert_non_null(mkdtemp(dir));
+	const char *b = getenv("NBV_BUILD");
+	char cmd[512];
+	snprintf(cmd, sizeof cmd,
+		 "'%s/nbvmap' explore --world sim/worlds/cluttered_hall.world --strategy gb "
+		 "--seed 2 --step_limit 30 --quiet --out '%s/run' 2>/dev/null",
+		 b && b[0] ? b : "build", dir);
+	int st = system(cmd);
+	assert_true(WIFEXITED(st));
+	assert_int_equal(WEXITSTATUS(st), 0);
+	char path[128];
+	snprintf(path, sizeof path, "%s/run/summary.json", dir);
+	FILE *f = fopen(path, "rb");
+	assert_non_null(f);
+	size_t n = fread(jbuf, 1, sizeof jbuf - 1, f);
+	fclose(f);
+	jbuf[n] = '\0';
+	assert_true(json_check(jbuf, n));
+
+	const struct mission_case e = {"sim/worlds/cluttered_hall.world",
+				       EXPLORE_STRAT_GB,
+				       MAPPER_MOTION_STRAIGHT,
+				       30,
+				       0,
+				       0,
+				       0};
+	static struct nbv_config c;
+	static struct mission_summary s;
+	mission_case_config(&e, 2, NULL, &c);
+	assert_int_equal(mission_case_run_config(&c, &s), NBV_EXIT_OK);
+	assert_int_equal((long)jnum(jbuf, n, "steps"), (long)s.steps);
+	assert_int_equal((long)jnum(jbuf, n, "map_points"), (long)s.map_points);
+	assert_int_equal((long)jnum(jbuf, n, "blocked_moves"), (long)s.blocked_moves);
+	assert_true(fabs(jnum(jbuf, n, "distance_m") - s.distance_m) < 1e-6);
+	assert_true(fabs(jnum(jbuf, n, "truth.coverage") - s.tm.coverage) < 1e-9);
+	assert_true(fabs(jnum(jbuf, n, "truth.distance_m") - s.true_distance_m) < 1e-6);
+	assert_true(fabs(jnum(jbuf, n, "truth.dist_to_90_m") - s.dist_to_cov_m[0]) < 1e-6);
+	assert_true(fabs(jnum(jbuf, n, "truth.map_err_rms_m") - s.tm.map_err_rms_m) < 1e-9);
+	assert_int_equal((long)jnum(jbuf, n, "truth.collisions"), (long)s.tm.collisions);
+	snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+	assert_int_equal(system(cmd), 0);
+}
 
 int main(void)
 {
 	enum { N = sizeof(cases) / sizeof(cases[0]) };
 	static char names[N][96];
-	struct CMUnitTest tests[N];
+	struct CMUnitTest tests[N + 1];
 	mission_case_tests(cases, N, tests, names);
+	tests[N] = (struct CMUnitTest){"same_loop_as_explore", test_same_loop_as_explore, NULL,
+				       NULL, NULL};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }

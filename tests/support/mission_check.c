@@ -11,58 +11,72 @@
 #include <cmocka.h>
 
 #include "core/nbv_err.h"
-#include "sim/sim.h"
+#include "firmware/cmd.h"
+#include "firmware/devices.h"
 
-/* ~12 MB: one for all the missions of a test binary */
-static struct mapper mp;
-
-void mission_case_run(const struct mission_case *e, struct sim_mission_result *r)
+static void set(struct nbv_config *c, const char *name, const char *value)
 {
-	struct sim_world *w = NULL;
-	struct sim_diag d;
-	assert_int_equal(sim_world_load(e->world, &w, &d), NBV_OK);
-	struct sim_config sc;
-	sim_config_default(&sc);
-	struct sim *s = NULL;
-	assert_int_equal(sim_create(w, &sc, &s), NBV_OK);
-	struct mapper_params p;
-	mapper_params_default(&p);
-	p.robot_radius_m = 0.30;
-	p.n_model = EXPLORE_N_RASTER;
-	p.motion = e->motion;
-	p.strategy = e->strategy;
-	p.step_limit = e->step_limit;
-	struct sim_mission_params mprm;
-	sim_mission_params_default(&mprm);
-	assert_int_equal(sim_mission_run(s, &mp, &p, &mprm, r, NULL, NULL), NBV_OK);
+	char err[CFG_ERR_MAX];
+	if (cfg_set(c, name, value, "mission_check", CFG_FROM_FILE, 0, err, sizeof err) != NBV_OK)
+		fail_msg("%s", err);
+}
+
+void mission_case_config(const struct mission_case *e, uint64_t seed, const char *out,
+			 struct nbv_config *c)
+{
+	assert_int_equal(cfg_defaults(c), NBV_OK);
+	char v[32];
+	set(c, "world", e->world);
+	set(c, "strategy", explore_strategy_name(e->strategy));
+	set(c, "motion", mapper_motion_name(e->motion));
+	snprintf(v, sizeof v, "%u", e->step_limit);
+	set(c, "step_limit", v);
+	snprintf(v, sizeof v, "%llu", (unsigned long long)seed);
+	set(c, "seed", v);
+	set(c, "quiet", "true");
+	set(c, "outputs", out ? "true" : "false");
+	if (out)
+		set(c, "out", out);
+}
+
+int mission_case_run_config(const struct nbv_config *c, struct mission_summary *s)
+{
+	int code = mission_run_config(c, s);
+	if (strcmp(s->end, "error") == 0 && s->steps == 0)
+		fail_msg("%s", s->message);
+	return code;
+}
+
+void mission_case_run(const struct mission_case *e, struct mission_summary *s)
+{
+	static struct nbv_config c;
+	mission_case_config(e, 1, NULL, &c);
+	(void)mission_case_run_config(&c, s);
 	print_message("%-44s %-8s %-8s end %-12s steps %2u dist %6.1f m cov %.3f (90%% at %5.1f m) "
 		      "rms %.4f m max %.3f m pose err %.3f m blocked %u\n",
 		      e->world, explore_strategy_name(e->strategy), mapper_motion_name(e->motion),
-		      explore_end_name(r->end), r->steps, r->distance_m, r->coverage,
-		      r->dist_to_mark_m, r->map_err.rms_m, r->map_err.max_m, r->pose_err_m,
-		      r->blocked_moves);
-	sim_destroy(s);
-	sim_world_free(w);
+		      s->end, s->steps, s->true_distance_m, s->tm.coverage, s->dist_to_cov_m[0],
+		      s->tm.map_err_rms_m, s->tm.map_err_max_m, s->pose_err_m, s->blocked_moves);
 }
 
 void mission_case_check(const void *arg)
 {
 	const struct mission_case *e = arg;
-	struct sim_mission_result r;
-	mission_case_run(e, &r);
-	assert_int_equal(r.status, NBV_OK);
-	/* it terminates by one of the mapper's end conditions, not an error */
-	assert_true(r.end != EXPLORE_END_NONE && r.end != EXPLORE_END_ERROR &&
-		    r.end != EXPLORE_END_MAP_FULL);
-	assert_true(r.steps >= 2 && r.steps <= e->step_limit);
-	assert_true(r.coverage >= e->min_coverage);
+	static struct mission_summary s;
+	mission_case_run(e, &s);
+	assert_int_equal(s.exit_code, NBV_EXIT_OK);
+	assert_true(s.truth);
+	/* it terminates by one of the mapper's end conditions, not the step limit */
+	assert_true(strcmp(s.end, "step_limit") != 0 && strcmp(s.end, "map_full") != 0);
+	assert_true(s.steps >= 2 && s.steps <= e->step_limit);
+	assert_true(s.tm.coverage >= e->min_coverage);
 	/* the mapper's own estimate of known free space is in the right range */
-	assert_true(r.est_free_area_m2 > 0.0);
+	assert_true(s.free_area_m2 > 0.0);
 	if (e->max_rms_m > 0.0)
-		assert_true(r.map_err.rms_m <= e->max_rms_m);
+		assert_true(s.tm.map_err_rms_m <= e->max_rms_m);
 	if (e->max_pose_m > 0.0)
-		assert_true(r.pose_err_m <= e->max_pose_m);
-	assert_true(r.map_points > 100);
+		assert_true(s.pose_err_m <= e->max_pose_m);
+	assert_true(s.map_points > 100);
 }
 
 static void test_case(void **state)
