@@ -149,17 +149,21 @@ check3() {
 	nbvmap base replay --candump /tmp/drv.log --out /tmp/drv.odom --print-every 0 \
 		>/tmp/drvrep.txt 2>&1 || { cat /tmp/drvrep.txt; return 1; }
 	# The bus as candump saw it replays to the same trajectory as the driver's own record:
-	# the driver's samples first, then at most 2 more (TPDOs that came after the driver
-	# had closed its record), at rest. Both end where the driver said it ended: heading
-	# to print precision (it depends only on the last wheel positions), x y within 5 mm:
-	# a replay completes a sample at every pair of TPDO1s, while a live driver that was
-	# not scheduled for a while integrates the wheel steps it finds queued together
-	# (measured: identical to 3 decimals on an idle VM, 2.3 mm off under load).
+	# the driver's samples first, then at most 25 more (0.5 s of TPDOs that came after
+	# the driver had closed its record), all at the driver's last pose (at rest). Both
+	# end where the driver said it ended: heading to print precision (it depends only on
+	# the last wheel positions), x y within 5 mm: a replay completes a sample at every
+	# pair of TPDO1s, while a live driver that was not scheduled for a while integrates
+	# the wheel steps it finds queued together (measured: identical to 3 decimals at a
+	# host load of 7, 2.3 mm apart at a load of 12).
 	grep -v '^#' /tmp/cd.odom | cut -d' ' -f2- >/tmp/cd.xyt
 	grep -v '^#' /tmp/drv.odom | cut -d' ' -f2- >/tmp/drv.xyt
 	n_drv=$(grep -c . /tmp/drv.xyt)
 	n_cd=$(grep -c . /tmp/cd.xyt)
-	head -n "$n_drv" /tmp/cd.xyt | cmp -s - /tmp/drv.xyt && [ "$n_cd" -le $((n_drv + 2)) ] ||
+	last=$(tail -n 1 /tmp/drv.xyt)
+	n_rest=$(tail -n +$((n_drv + 1)) /tmp/cd.xyt | grep -vxF "$last" | wc -l)
+	head -n "$n_drv" /tmp/cd.xyt | cmp -s - /tmp/drv.xyt && [ "$n_rest" = 0 ] &&
+		[ "$n_cd" -le $((n_drv + 25)) ] ||
 		{ echo "replays differ ($n_cd vs $n_drv samples)"; diff /tmp/cd.xyt /tmp/drv.xyt | head; return 1; }
 	awk '/^final pose/ { x = $4; y = $6; th = $8 } END { print x, y, th }' /tmp/drive.txt >/tmp/fin.drv
 	near() { # two "x y theta" lines agree: 5 mm, 0.0006 rad (3-decimal printing)
@@ -188,8 +192,9 @@ WORLD=tests/data/wire_room.world
 # tests/support/wire_rig.h WIRE_OPTS (a short mission with fast motion), but the LMS at
 # 19200 Bd instead of 500000: about 5 scans/s instead of 75, so that the scan watchdog
 # (4 scan periods: 780 ms instead of 150 ms) tolerates an emulated CPU on a busy host
-# (at 38400 Bd, 390 ms, a run stopped on a 410 ms gap with 5 processes per core); the
-# CAN timeouts with the slack of check 3 (stale feedback 50 cycles, odometry 1.5 s).
+# (measured with 6-10 runnable processes per host core: scan gaps of 155-204 ms at
+# 500000 Bd, 410 ms at 38400 Bd); the CAN timeouts with the slack of check 3 (stale
+# feedback 50 cycles, odometry 1.5 s).
 OPTS="--r_max_m 4 --step_limit 2 --v_max_mps 1.0 --omega_max_radps 3 --acc_max_mps2 2
 	--alpha_max_radps2 6 --heading_tol_rad 0.02 --pos_tol_m 0.02 --lms_baud 19200
 	--can_stale_cycles 50 --odom_timeout_ms 1500 --seed 1 --quiet $SLACK
@@ -202,7 +207,7 @@ mission() { # name [--can-serve SPEC]: nbvmap sim + nbvmap explore; writes /tmp/
 		>/tmp/m/$name.sim 2>/tmp/m/$name.simerr &
 	spid=$!
 	exec 3>/tmp/m/$name.fifo # the simulator runs until this closes
-	for i in $(seq 100); do
+	for i in $(seq 300); do
 		[ "$(grep -c '^lms \|^can ' /tmp/m/$name.sim)" = 2 ] && break
 		sleep 0.1
 	done
