@@ -27,6 +27,7 @@ static void match_usage(FILE *fp)
 		    "  --d-max M         initial correspondence distance (default 0.8)\n"
 		    "  --iter N          ICP iteration cap (default 50)\n"
 		    "  --limit N         match only the first N pairs\n"
+		    "  --reps N          time each match as the fastest of N runs (default 1)\n"
 		    "  --quiet           print only the summary line\n");
 }
 
@@ -94,6 +95,10 @@ int cmd_match(int argc, char **argv)
 			if (!num_arg(a, v, 0, 1e9, &d))
 				return NBV_EXIT_USAGE;
 			run.p.limit = (unsigned)d;
+		} else if (strcmp(a, "--reps") == 0) {
+			if (!num_arg(a, v, 1, 1000, &d))
+				return NBV_EXIT_USAGE;
+			run.p.reps = (unsigned)d;
 		} else {
 			fprintf(stderr, "nbvmap match: unknown option '%s'\n", a);
 			match_usage(stderr);

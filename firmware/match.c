@@ -44,9 +44,14 @@ static void match_one(struct match_run *run, struct pose2 guess, struct pose2 re
 {
 	struct match_pair *mp = &run->pair[run->n_pairs];
 	struct icp_result res;
-	double t0 = now_us();
-	icp_match_scans(&run->prev, &run->cur, guess, &run->p.icp, &run->ws, &res);
-	mp->time_us = now_us() - t0;
+	/* the same match reps times, the fastest counts (the others lost the processor) */
+	mp->time_us = INFINITY;
+	for (unsigned r = 0; r < (run->p.reps > 0 ? run->p.reps : 1u); r++) {
+		double t0 = now_us();
+		icp_match_scans(&run->prev, &run->cur, guess, &run->p.icp, &run->ws, &res);
+		double dt = now_us() - t0;
+		mp->time_us = dt < mp->time_us ? dt : mp->time_us;
+	}
 	mp->odom = guess;
 	mp->ref = ref;
 	mp->valid = res.valid;

@@ -27,6 +27,7 @@ struct match_params {
 	double max_range_m; /* ranges at or above are "no echo" (logger's max value) */
 	double r_max_m;     /* ranges above are not used */
 	unsigned limit;     /* stop after this many pairs (0: all) */
+	unsigned reps;      /* time each match as the fastest of reps runs (0, 1: one run) */
 };
 
 /* One matched pair of consecutive scans: all poses are of scan k in scan k-1's frame. */
