@@ -3,6 +3,8 @@
 #   make [all]        libraries and programs (build/nbvmap, build/nbvsim)
 #   make test         every cmocka test (unit + integration), after the core purity check
 #   make bench        benchmarks (tests/bench), prints numbers, asserts nothing
+#   make perf-check   callgrind instruction counts of fixed workloads against the baselines
+#   make perf-baseline  re-record those baselines (tests/perf/perf_baseline.txt)
 #   make valgrind     memcheck on integration tests (VALGRIND_TESTS)
 #   make run          a SIL mission on the default bundled world
 #   make fuzz         every libFuzzer target for FUZZ_SECONDS (needs clang)
@@ -49,7 +51,7 @@ LDLIBS  += $(SERIAL_LIBS) -lz -lutil -lpthread -lm
 .DELETE_ON_ERROR:
 .SECONDARY:
 .PHONY: all test bench cross valgrind run fuzz hdr-check fmt fmt-check deps deps-check clean check-core \
-	install
+	install perf-check perf-baseline
 
 PROGS := $(basename $(notdir $(wildcard firmware/nbvmap.c firmware/nbvsim.c)))
 PROG_SRCS := $(PROGS:%=firmware/%.c)
@@ -141,6 +143,21 @@ bench: $(BENCH_BINS) $(PROG_BINS)
 	$(Q)for b in $(BENCH_BINS); do echo "== $$b"; NBV_BUILD=$(BUILD) $$b || exit 1; done
 	$(Q)if command -v $(CROSS_CC) >/dev/null; then $(MAKE) --no-print-directory cross; \
 		else echo "cross: $(CROSS_CC) not installed, Cortex-M4F build skipped"; fi
+
+# ---- instruction-count guard (issue 18) ----------------------------------------------
+# Fixed workloads (tests/perf/perf_work.c) under callgrind; a count more than PERF_TOL %
+# above tests/perf/perf_baseline.txt fails. Counts depend on the compiler: the baselines
+# are for the default build (gcc, OPT -O2 -g); re-record with make perf-baseline.
+PERF_TOL ?= 3
+PERF_WORK := $(BUILD)/perf/perf_work
+$(PERF_WORK): $(BUILD)/tests/perf/perf_work.o $(LIBS)
+	@mkdir -p $(@D)
+	@$(if $(Q),echo "  LD      $@")
+	$(Q)$(CC) $(LDFLAGS) -o $@ $< $(LIBS) $(LDLIBS)
+perf-check: $(PERF_WORK)
+	$(Q)PERF_TOL=$(PERF_TOL) sh tests/perf/perf_check.sh check $(PERF_WORK)
+perf-baseline: $(PERF_WORK)
+	$(Q)sh tests/perf/perf_check.sh record $(PERF_WORK)
 
 run: all
 	$(Q)./$(BUILD)/nbvmap explore --out out && \
