@@ -1,52 +1,106 @@
 /*
- * Scan matching on the real CARMEN logs in tests/data/carmen (issue 9): consecutive
- * scans from the raw-odometry guess, relative pose error against the corrected poses,
- * time per match. Prints the CSM PL-ICP reference numbers beside ours.
+ * Scan matching on real CARMEN logs (issues 9 and 18): consecutive scans from the
+ * raw-odometry guess, relative pose error against the corrected poses, time per match,
+ * beside CSM PL-ICP's figures for the same pairs.
+ *
+ * Logs: tests/data/carmen (intel, aces, orebro: committed) and, when present, the larger
+ * set in $NBV_DATASETS (default ../shared/datasets relative to the repository root: csail
+ * with 361 beams, acapulco); an absent log is skipped with a note. Run from the
+ * repository root (make bench does).
+ *
+ * CSM figures: ../shared/datasets/README.md, CSM PL-ICP with its default options and
+ * max_correspondence_dist 0.8 m, the same raw-odometry guess, only the matcher call
+ * timed, measured side by side with nbvmap on a 2-core machine of the class the project
+ * builds on (intel 262 us, aces 1437 us median per match). The other logs have no CSM
+ * figure there. Our time: the median over the pairs of one timed run per match, as CSM's
+ * (noisy on a shared machine), and the median of the fastest of REPS runs per match
+ * (repeatable, but the repeats run with warm caches and a trained branch predictor).
+ * Prints a table; asserts nothing.
  */
 #include <stdio.h>
+#include <stdlib.h>
+#include <unistd.h>
 
 #include "core/nbv_err.h"
 #include "firmware/match.h"
 
+#define REPS 5
+
 static struct match_run run;
 
-struct ref {
-	const char *log;
-	const char *csm; /* CSM PL-ICP reference (tests/data/carmen/README.md) */
+struct log_ref {
+	const char *name;
+	const char *dir; /* "data": tests/data/carmen, "shared": $NBV_DATASETS */
+	double csm_us;   /* CSM median time per match (0: no figure) */
+	double csm_med_m, csm_p95_m, csm_over;
 };
+
+static const struct log_ref logs[] = {
+	{"intel", "data", 262.0, 0.0227, 0.0751, 0.024},
+	{"aces", "data", 1437.0, 0.0311, 0.1684, 0.093},
+	{"orebro", "data", 0.0, 0, 0, 0}, /* no raw odometry in the log */
+	{"csail", "shared", 0.0, 0, 0, 0},
+	{"acapulco", "shared", 0.0, 0, 0, 0},
+};
+
+static int run_log(const char *path, unsigned reps, struct match_stats *st)
+{
+	match_params_default(&run.p);
+	run.p.reps = reps;
+	if (match_log(&run, path) != NBV_OK) {
+		printf("%s: %s\n", path, run.err);
+		return 0;
+	}
+	match_stats(&run, st);
+	return 1;
+}
 
 int main(void)
 {
-	static const struct ref logs[] = {
-		{"intel", "0.45 ms  0.0235 m 0.33 deg  1.7 %"},
-		{"aces", "1.40 ms  0.0307 m 0.24 deg  6.8 %"},
-		{"orebro", "(no raw odometry in log)"},
-	};
-	printf("scan matching on real logs (consecutive scans, odometry guess)\n");
-	printf("%-7s %-6s %6s %10s %10s %9s %9s %7s %8s   %s\n", "log", "metric", "pairs", "med m",
-	       "med deg", "p95 m", "p95 deg", ">0.1m", "us/match", "CSM PL-ICP");
-	for (unsigned k = 0; k < sizeof(logs) / sizeof(logs[0]); k++) {
-		for (int metric = 1; metric >= 0; metric--) {
-			char path[128];
+	const char *shared = getenv("NBV_DATASETS");
+	if (!shared || !*shared)
+		shared = "../shared/datasets";
+	printf("scan matching on real logs (consecutive scans, raw-odometry guess, point-to-line)\n"
+	       "error: relative pose error against the corrected poses, median / p95 / share "
+	       "over 0.1 m; time: median us per match, one run (best of %d); x CSM: CSM time / "
+	       "ours (one run each)\n",
+	       REPS);
+	printf("%-9s %5s  %-26s %-26s %16s %8s %7s\n", "log", "pairs", "nbvmap error",
+	       "CSM PL-ICP error", "nbvmap us", "CSM us", "x CSM");
+	for (size_t k = 0; k < sizeof(logs) / sizeof(logs[0]); k++) {
+		const struct log_ref *l = &logs[k];
+		char path[512];
+		if (l->dir[0] == 'd')
 			snprintf(path, sizeof(path), "tests/data/carmen/%s-corrected.log.gz",
-				 logs[k].log);
-			match_params_default(&run.p);
-			run.p.icp.metric = metric ? ICP_POINT_TO_LINE : ICP_POINT_TO_POINT;
-			if (match_log(&run, path) != NBV_OK) {
-				printf("%s: %s\n", logs[k].log, run.err);
-				return 1;
-			}
-			struct match_stats st;
-			match_stats(&run, &st);
-			printf("%-7s %-6s %6u %10.4f %10.3f %9.4f %9.3f %6.1f%% %8.1f   %s\n",
-			       logs[k].log, metric ? "pl" : "pp", st.n_pairs, st.icp_med_m,
-			       st.icp_med_deg, st.icp_p95_m, st.icp_p95_deg, 100 * st.icp_over_10cm,
-			       st.time_med_us, metric ? logs[k].csm : "");
-			if (metric)
-				printf("%-7s %-6s %6u %10.4f %10.3f %9.4f %9.3f %6.1f%%\n", "",
-				       "odom", st.n_pairs, st.odo_med_m, st.odo_med_deg,
-				       st.odo_p95_m, st.odo_p95_deg, 100 * st.odo_over_10cm);
+				 l->name);
+		else
+			snprintf(path, sizeof(path), "%s/%s-corrected.log.gz", shared, l->name);
+		if (access(path, R_OK) != 0) {
+			printf("%-9s (skipped: %s not present; NBV_DATASETS=DIR to point at the "
+			       "data sets)\n",
+			       l->name, path);
+			continue;
 		}
+		struct match_stats one, best;
+		if (!run_log(path, 1, &one) || !run_log(path, REPS, &best))
+			return 1;
+		char ours[64], csm[64], ratio[16], csm_t[16];
+		snprintf(ours, sizeof(ours), "%.4f / %.4f m / %4.1f %%", one.icp_med_m,
+			 one.icp_p95_m, 100.0 * one.icp_over_10cm);
+		if (l->csm_us > 0.0) {
+			snprintf(csm, sizeof(csm), "%.4f / %.4f m / %4.1f %%", l->csm_med_m,
+				 l->csm_p95_m, 100.0 * l->csm_over);
+			snprintf(csm_t, sizeof(csm_t), "%.0f", l->csm_us);
+			snprintf(ratio, sizeof(ratio), "%.1f", l->csm_us / one.time_med_us);
+		} else {
+			snprintf(csm, sizeof(csm), "(no CSM figure)");
+			snprintf(csm_t, sizeof(csm_t), "-");
+			snprintf(ratio, sizeof(ratio), "-");
+		}
+		printf("%-9s %5u  %-26s %-26s %7.1f (%6.1f) %8s %7s\n", l->name, one.n_pairs, ours,
+		       csm, one.time_med_us, best.time_med_us, csm_t, ratio);
+		printf("%-9s %5s  odometry %.4f / %.4f m / %4.1f %%\n", "", "", one.odo_med_m,
+		       one.odo_p95_m, 100.0 * one.odo_over_10cm);
 	}
 	return 0;
 }
