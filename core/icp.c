@@ -870,20 +870,11 @@ static unsigned scan_bracket(const struct icp_scan_workspace *ws, double px, dou
  * bearing, so each direction stops at the first ray whose bound exceeds the best.
  */
 static int scan_nearest(const struct icp_scan_workspace *ws, double px, double py, unsigned up,
-			int warm, double *best)
+			double *best)
 {
 	double pn2 = px * px + py * py;
 	int bi = -1;
 	double bd = *best;
-	if (warm >= 0) {
-		/* the previous iteration's partner: an upper bound that stops both walks
-		 * early (the estimate moved little), and the answer if nothing is nearer */
-		double ex = ws->rx[warm] - px, ey = ws->ry[warm] - py, d2 = ex * ex + ey * ey;
-		if (d2 <= bd) {
-			bd = d2;
-			bi = warm;
-		}
-	}
 	for (unsigned k = up; k < ws->n_ref; k++) {
 		double a = ws->ux[k] * px + ws->uy[k] * py;
 		double cr = ws->ux[k] * py - ws->uy[k] * px;
@@ -925,8 +916,7 @@ static unsigned scan_find(void *vctx, struct pose2 t, double dmax, bool normals,
 		double py = si * ws->dx[i] + co * ws->dy[i] + t.y;
 		double d2 = d2max;
 		br = scan_bracket(ws, px, py, br);
-		int k = scan_nearest(ws, px, py, br, ws->dlast[i], &d2);
-		ws->dlast[i] = (int16_t)k;
+		int k = scan_nearest(ws, px, py, br, &d2);
 		if (k < 0)
 			continue;
 		struct icp_pair *pr = &pairs[m++];
@@ -967,8 +957,6 @@ int icp_match_scans(const struct scan *ref, const struct scan *data, struct pose
 	if (ws->n_ref == 0 || ws->n_data == 0)
 		return fail(out, NBV_EDEGEN, ICP_EMPTY);
 	scan_normals(ws, p, ref->step_rad);
-	for (unsigned i = 0; i < ws->n_data; i++)
-		ws->dlast[i] = -1;
 	struct scan_ctx c = {ws, p};
 	return icp_solve(p, guess, scan_find, NULL, &c, ws->pairs, out);
 }

@@ -210,7 +210,6 @@ struct icp_scan_workspace {
 	double ps[5][SCAN_MAX_BEAMS + 1];              /* prefix sums x y xx xy yy */
 	double dx[SCAN_MAX_BEAMS], dy[SCAN_MAX_BEAMS]; /* data points, data frame */
 	uint16_t dbeam[SCAN_MAX_BEAMS];                /* beam of each data point */
-	int16_t dlast[SCAN_MAX_BEAMS];                 /* its partner in the last find (-1) */
 	unsigned n_ref, n_data;
 	struct icp_dir_table dirs[2]; /* beam directions of the last two geometries seen */
 	unsigned dir_last;            /* entry filled last */
