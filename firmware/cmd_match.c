@@ -26,6 +26,8 @@ static void match_usage(FILE *fp)
 		    "  --max-range M     ranges >= M are 'no echo' (default 80)\n"
 		    "  --d-max M         initial correspondence distance (default 0.8)\n"
 		    "  --iter N          ICP iteration cap (default 50)\n"
+		    "  --max-fit M       reject matches whose RMS line distance exceeds M metres\n"
+		    "                    (default 0.05; noisy logs such as Acapulco need ~0.15)\n"
 		    "  --limit N         match only the first N pairs\n"
 		    "  --reps N          time each match as the fastest of N runs (default 1)\n"
 		    "  --quiet           print only the summary line\n");
@@ -86,6 +88,9 @@ int cmd_match(int argc, char **argv)
 				return NBV_EXIT_USAGE;
 		} else if (strcmp(a, "--d-max") == 0) {
 			if (!num_arg(a, v, 0.01, 100, &run.p.icp.d_max_m))
+				return NBV_EXIT_USAGE;
+		} else if (strcmp(a, "--max-fit") == 0) {
+			if (!num_arg(a, v, 0.001, 10, &run.p.icp.max_fit_m))
 				return NBV_EXIT_USAGE;
 		} else if (strcmp(a, "--iter") == 0) {
 			if (!num_arg(a, v, 1, 1000, &d))
