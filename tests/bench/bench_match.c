@@ -12,10 +12,14 @@
  * max_correspondence_dist 0.8 m, the same raw-odometry guess, only the matcher call
  * timed, measured side by side with nbvmap on a 2-core machine of the class the project
  * builds on (intel 262 us, aces 1437 us median per match). The other logs have no CSM
- * figure there. Our time: the median over the pairs of one timed run per match, as CSM's
- * (noisy on a shared machine), and the median of the fastest of REPS runs per match
- * (repeatable, but the repeats run with warm caches and a trained branch predictor).
- * Prints a table; asserts nothing.
+ * figure there; theirs (marked *) were measured the same way during issue 18 (CSM
+ * dff2557 built beside the project, not part of it), on the same machine class but under
+ * heavier load (intel took 343 us in that run, against 262): their ratio flatters us by
+ * up to 1.3x. Acapulco's ranges are noisy enough that the default fit limit (5 cm) turns
+ * most of its correct matches invalid; it gets a second row with --max-fit 0.15. Our time: the
+ * median over the pairs of one timed run per match, as CSM's (noisy on a shared machine), and the
+ * median of the fastest of REPS runs per match (repeatable, but the repeats run with warm caches
+ * and a trained branch predictor). Prints a table; asserts nothing.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -33,20 +37,24 @@ struct log_ref {
 	const char *dir; /* "data": tests/data/carmen, "shared": $NBV_DATASETS */
 	double csm_us;   /* CSM median time per match (0: no figure) */
 	double csm_med_m, csm_p95_m, csm_over;
+	int session;      /* CSM figure from the issue 18 session, not the README */
+	double alt_fit_m; /* > 0: a second row with this ICP fit limit */
 };
 
 static const struct log_ref logs[] = {
-	{"intel", "data", 262.0, 0.0227, 0.0751, 0.024},
-	{"aces", "data", 1437.0, 0.0311, 0.1684, 0.093},
-	{"orebro", "data", 0.0, 0, 0, 0}, /* no raw odometry in the log */
-	{"csail", "shared", 0.0, 0, 0, 0},
-	{"acapulco", "shared", 0.0, 0, 0, 0},
+	{"intel", "data", 262.0, 0.0227, 0.0751, 0.024, 0, 0},
+	{"aces", "data", 1437.0, 0.0311, 0.1684, 0.093, 0, 0},
+	{"orebro", "data", 2340.0, 0.0390, 2.3373, 0.343, 1, 0}, /* no raw odometry in the log */
+	{"csail", "shared", 15261.0, 0.0297, 0.7367, 0.193, 1, 0},
+	{"acapulco", "shared", 5548.0, 0.0424, 0.1248, 0.107, 1, 0.15},
 };
 
-static int run_log(const char *path, unsigned reps, struct match_stats *st)
+static int run_log(const char *path, unsigned reps, double fit_m, struct match_stats *st)
 {
 	match_params_default(&run.p);
 	run.p.reps = reps;
+	if (fit_m > 0.0)
+		run.p.icp.max_fit_m = fit_m;
 	if (match_log(&run, path) != NBV_OK) {
 		printf("%s: %s\n", path, run.err);
 		return 0;
@@ -81,26 +89,28 @@ int main(void)
 			       l->name, path);
 			continue;
 		}
-		struct match_stats one, best;
-		if (!run_log(path, 1, &one) || !run_log(path, REPS, &best))
-			return 1;
-		char ours[64], csm[64], ratio[16], csm_t[16];
-		snprintf(ours, sizeof(ours), "%.4f / %.4f m / %4.1f %%", one.icp_med_m,
-			 one.icp_p95_m, 100.0 * one.icp_over_10cm);
-		if (l->csm_us > 0.0) {
+		for (int row = 0; row < (l->alt_fit_m > 0.0 ? 2 : 1); row++) {
+			double fit = row ? l->alt_fit_m : 0.0;
+			struct match_stats one, best;
+			if (!run_log(path, 1, fit, &one) || !run_log(path, REPS, fit, &best))
+				return 1;
+			char name[32], ours[64], csm[64], ratio[16], csm_t[16];
+			if (row)
+				snprintf(name, sizeof(name), "fit %.2f", fit);
+			else
+				snprintf(name, sizeof(name), "%s", l->name);
+			snprintf(ours, sizeof(ours), "%.4f / %.4f m / %4.1f %%", one.icp_med_m,
+				 one.icp_p95_m, 100.0 * one.icp_over_10cm);
 			snprintf(csm, sizeof(csm), "%.4f / %.4f m / %4.1f %%", l->csm_med_m,
 				 l->csm_p95_m, 100.0 * l->csm_over);
-			snprintf(csm_t, sizeof(csm_t), "%.0f", l->csm_us);
+			snprintf(csm_t, sizeof(csm_t), "%.0f%s", l->csm_us, l->session ? "*" : "");
 			snprintf(ratio, sizeof(ratio), "%.1f", l->csm_us / one.time_med_us);
-		} else {
-			snprintf(csm, sizeof(csm), "(no CSM figure)");
-			snprintf(csm_t, sizeof(csm_t), "-");
-			snprintf(ratio, sizeof(ratio), "-");
+			printf("%-9s %5u  %-26s %-26s %7.1f (%6.1f) %8s %7s\n", name, one.n_pairs,
+			       ours, csm, one.time_med_us, best.time_med_us, csm_t, ratio);
+			if (!row)
+				printf("%-9s %5s  odometry %.4f / %.4f m / %4.1f %%\n", "", "",
+				       one.odo_med_m, one.odo_p95_m, 100.0 * one.odo_over_10cm);
 		}
-		printf("%-9s %5u  %-26s %-26s %7.1f (%6.1f) %8s %7s\n", l->name, one.n_pairs, ours,
-		       csm, one.time_med_us, best.time_med_us, csm_t, ratio);
-		printf("%-9s %5s  odometry %.4f / %.4f m / %4.1f %%\n", "", "", one.odo_med_m,
-		       one.odo_p95_m, 100.0 * one.odo_over_10cm);
 	}
 	return 0;
 }
