@@ -44,6 +44,41 @@ static void test_aces_beats_odometry(void **state)
 	assert_true(fabs(end.x - run.traj[run.n_pairs].x) < 1e-9);
 }
 
+static struct match_pair first[50];
+
+/* Timing repeats (--reps) rerun the same match: the results must not change, the time is
+ * the fastest run's. A tighter fit limit (--max-fit) can only turn matches invalid. */
+static void test_reps_and_fit_limit(void **state)
+{
+	(void)state;
+	match_params_default(&run.p);
+	run.p.limit = 50;
+	assert_int_equal(match_log(&run, "tests/data/carmen/aces-corrected.log.gz"), NBV_OK);
+	assert_int_equal(run.n_pairs, 50);
+	memcpy(first, run.pair, sizeof(first));
+	unsigned valid1 = 0;
+	for (unsigned i = 0; i < 50; i++)
+		valid1 += first[i].valid ? 1u : 0u;
+	run.p.reps = 3;
+	assert_int_equal(match_log(&run, "tests/data/carmen/aces-corrected.log.gz"), NBV_OK);
+	for (unsigned i = 0; i < 50; i++) {
+		assert_int_equal(run.pair[i].valid, first[i].valid);
+		assert_true(run.pair[i].icp.x == first[i].icp.x);
+		assert_true(run.pair[i].icp.theta == first[i].icp.theta);
+		assert_int_equal(run.pair[i].iterations, first[i].iterations);
+		assert_true(run.pair[i].time_us > 0.0 && isfinite(run.pair[i].time_us));
+	}
+	run.p.reps = 1;
+	run.p.icp.max_fit_m = 0.005; /* half a centimetre: below the log's real residuals */
+	assert_int_equal(match_log(&run, "tests/data/carmen/aces-corrected.log.gz"), NBV_OK);
+	unsigned valid2 = 0;
+	for (unsigned i = 0; i < 50; i++) {
+		valid2 += run.pair[i].valid ? 1u : 0u;
+		assert_true(!run.pair[i].valid || first[i].valid);
+	}
+	assert_true(valid2 < valid1);
+}
+
 static void write_file(const char *path, const char *text)
 {
 	FILE *f = fopen(path, "w");
@@ -111,6 +146,7 @@ int main(void)
 {
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_aces_beats_odometry),
+		cmocka_unit_test(test_reps_and_fit_limit),
 		cmocka_unit_test(test_errors_name_file_and_line),
 		cmocka_unit_test(test_plain_log_and_laser_offset),
 	};
