@@ -66,6 +66,7 @@ void lms_params_default(struct lms_params *p)
 	p->streaming = 1;
 	p->baud_settle_ms = 250;
 	p->stall_ms = 2000;
+	p->interbyte_ms = LMS_INTERBYTE_HOST_MS;
 	p->fresh = 1;
 	memcpy(p->password, "SICK_LMS", 9);
 	p->rates[0] = 9600;
@@ -77,7 +78,8 @@ void lms_params_default(struct lms_params *p)
 static int params_ok(const struct lms_params *p)
 {
 	struct lms_mode_info mi;
-	if (lms_baud_mode(p->baud) < 0 || p->unit > LMS_UNIT_MM || p->address > 0x7F)
+	if (lms_baud_mode(p->baud) < 0 || p->unit > LMS_UNIT_MM || p->address > 0x7F ||
+	    p->interbyte_ms < 1u || p->interbyte_ms > LMS_INTERBYTE_MAX_MS)
 		return 0;
 	if (lms_mode_info(p->meas_mode, &mi) != NBV_OK || !mi.ranges)
 		return 0;
@@ -102,6 +104,7 @@ int lms_init(struct lms_dev *d, struct serlink link, const struct lms_params *p,
 	d->log = log;
 	d->log_ctx = log_ctx;
 	lms_parser_init(&d->parser, LMS_PARSE_RESPONSES, p->address);
+	lms_parser_set_gap(&d->parser, p->interbyte_ms);
 	d->baud = 0;
 	return NBV_OK;
 }
@@ -155,12 +158,16 @@ static int pump(struct lms_dev *d, uint32_t wait_ms)
 	size_t used = (size_t)d->parser.n - (size_t)d->parser.pending;
 	size_t room = LMS_PARSER_BUF - used;
 	size_t cap = room < sizeof(buf) ? room : sizeof(buf);
-	uint32_t w = wait_ms < LMS_INTERBYTE_MS ? wait_ms : LMS_INTERBYTE_MS;
+	uint32_t gap = d->parser.gap_ms;
+	uint32_t w = wait_ms < gap ? wait_ms : gap;
 	uint64_t t0 = mono_ms();
 	int rc = serlink_read(&d->link, buf, cap, w);
 	uint64_t el = mono_ms() - t0;
-	d->line_ms += el;
 	if (rc == NBV_ETIMEDOUT) {
+		/* Only a wait that ended with nothing to read is silence on the line: a read
+		 * that returns bytes late (the host was descheduled) says nothing of when they
+		 * arrived, so it must not cut the telegram they belong to. */
+		d->line_ms += el;
 		lms_parser_tick(&d->parser, d->line_ms);
 		return 0;
 	}

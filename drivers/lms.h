@@ -53,6 +53,8 @@ struct lms_params {
 	uint32_t power_on_wait_ms;   /* listen this long for 90h first (0: do not wait) */
 	uint32_t baud_settle_ms;     /* pause after a rate switch (250, STB's "Sick likes") */
 	double r_cap_m;              /* cap on delivered ranges, 0 = device maximum (0) */
+	uint32_t interbyte_ms;       /* silence that cuts a partial telegram (40: USB-serial
+				      * adapters deliver in 16 ms bursts; lms_proto.h) */
 	uint32_t stall_ms;           /* streaming: no scan this long = device lost, bring up again
 				      * (2000: a 0.25 deg scan at 9600 Bd takes 850 ms) */
 	uint8_t fresh;               /* streaming: after a pause in reading (> 2 scan periods)

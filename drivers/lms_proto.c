@@ -79,6 +79,16 @@ void lms_parser_init(struct lms_parser *p, enum lms_parse_dir dir, uint8_t addre
 	p->dir = dir;
 	p->address = (uint8_t)(address & 0x7Fu);
 	p->len_max = LMS_LEN_MAX;
+	p->gap_ms = LMS_INTERBYTE_MS;
+}
+
+void lms_parser_set_gap(struct lms_parser *p, uint32_t gap_ms)
+{
+	if (!p)
+		return;
+	p->gap_ms = gap_ms < 1u                     ? 1u
+		    : gap_ms > LMS_INTERBYTE_MAX_MS ? LMS_INTERBYTE_MAX_MS
+						    : gap_ms;
 }
 
 void lms_parser_reset(struct lms_parser *p)
@@ -101,8 +111,7 @@ static void consume(struct lms_parser *p, uint16_t k)
 
 static void apply_silence(struct lms_parser *p, uint64_t now_ms)
 {
-	if (p->have_time && p->n > 0 && now_ms >= p->last_ms &&
-	    now_ms - p->last_ms >= LMS_INTERBYTE_MS)
+	if (p->have_time && p->n > 0 && now_ms >= p->last_ms && now_ms - p->last_ms >= p->gap_ms)
 		p->stale = p->n;
 }
 

@@ -47,15 +47,23 @@
 
 /* LEN is CMD .. STATUS. Largest B0: 1 + 2 + 2 * 401 + 2 (indices) + 1 = 808; the
  * reference's parser bound is 812 (largest standard response). */
-#define LMS_LEN_MAX        812u
-#define LMS_FRAME_OVH      6u                            /* STX ADDR LEN(2) CRC(2) */
-#define LMS_FRAME_MAX      (LMS_LEN_MAX + LMS_FRAME_OVH) /* 818 bytes */
-#define LMS_PARSER_BUF     1024u                         /* >= LMS_FRAME_MAX, per reference 2.2 */
-#define LMS_INTERBYTE_MS   14u                           /* max silence inside an LMS telegram */
-#define LMS_CONFIG_LEN     34u                           /* 74/F4, 77 block, 2006 firmware */
-#define LMS_CONFIG_LEN_OLD 32u                           /* older firmware/docs */
-#define LMS_STATUS_LEN     152u                          /* B1 payload (LEN 0x9A) */
-#define LMS_TYPE_MAX       40u                           /* BA / 90 device string */
+#define LMS_LEN_MAX      812u
+#define LMS_FRAME_OVH    6u                            /* STX ADDR LEN(2) CRC(2) */
+#define LMS_FRAME_MAX    (LMS_LEN_MAX + LMS_FRAME_OVH) /* 818 bytes */
+#define LMS_PARSER_BUF   1024u                         /* >= LMS_FRAME_MAX, per reference 2.2 */
+#define LMS_INTERBYTE_MS 14u                           /* max silence inside an LMS telegram */
+/*
+ * The silence after which the host drops a partial telegram. The device keeps its bytes
+ * within 14 ms, but a USB-serial adapter delivers them in bursts: FTDI's default latency
+ * timer is 16 ms (and sicktoolbox waits 35 ms per byte), so the host must wait longer
+ * than one latency period plus scheduling jitter. Configurable: lms_interbyte_ms.
+ */
+#define LMS_INTERBYTE_HOST_MS 40u
+#define LMS_INTERBYTE_MAX_MS  1000u /* upper bound of lms_interbyte_ms */
+#define LMS_CONFIG_LEN        34u   /* 74/F4, 77 block, 2006 firmware */
+#define LMS_CONFIG_LEN_OLD    32u   /* older firmware/docs */
+#define LMS_STATUS_LEN        152u  /* B1 payload (LEN 0x9A) */
+#define LMS_TYPE_MAX          40u   /* BA / 90 device string */
 
 /* Request codes (reference 3.1). */
 enum lms_cmd {
@@ -182,18 +190,25 @@ struct lms_parser {
 	int have_time;
 	uint64_t last_ms; /* time of the last byte fed */
 	uint64_t pos;     /* stream offset of buf[head] */
+	uint32_t gap_ms;  /* silence that cuts a partial frame (LMS_INTERBYTE_MS at init) */
 	struct lms_parser_stats stats;
 };
 
 /* Reset p for direction dir and device address (0..7F). */
 void lms_parser_init(struct lms_parser *p, enum lms_parse_dir dir, uint8_t address);
 
+/*
+ * Set the silence that cuts a partial frame (ms, 1..LMS_INTERBYTE_MAX_MS; other values
+ * are clamped). The parser starts at LMS_INTERBYTE_MS, the device's own bound.
+ */
+void lms_parser_set_gap(struct lms_parser *p, uint32_t gap_ms);
+
 /* Drop all buffered bytes (not the statistics), e.g. after a flush of the port. */
 void lms_parser_reset(struct lms_parser *p);
 
 /*
- * Append up to n received bytes, received at now_ms (any monotonic ms clock). If more
- * than LMS_INTERBYTE_MS passed since the previous byte, a partial frame before them is
+ * Append up to n received bytes, received at now_ms (any monotonic ms clock). If at
+ * least the gap (lms_parser_set_gap) passed since the previous byte, a partial frame before them is
  * dropped. Returns the number of bytes taken (less than n when the buffer is full:
  * take events with lms_parser_next() and feed the rest).
  */

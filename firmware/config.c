@@ -40,7 +40,13 @@ const struct cfg_entry cfg_table[] = {
 	{"start", "mission", CFG_STRING, OFF(start), "", 0, 0, "",
 	 "start pose 'x_m y_m heading_deg' in the world, empty: the world's own", NULL},
 	{"out", "mission", CFG_STRING, OFF(out), "out", 0, 0, "",
-	 "output directory (map.txt, map.svg, run.jsonl, summary.json)", NULL},
+	 "output directory (map.txt, map.svg, report.html, run.jsonl, summary.json); a "
+	 "directory that holds a mission is refused (--resume, --overwrite)",
+	 NULL},
+	{"state_dir", "mission", CFG_STRING, OFF(state_dir), "", 0, 0, "",
+	 "robot: each mission in a new STATE_DIR/<UTC time> (STATE_DIR/latest links it; "
+	 "--resume last continues the newest unfinished), empty: use out",
+	 NULL},
 	{"strategy", "mission", CFG_ENUM, OFF(strategy), "j", 0, 0, "",
 	 "scoring: j (relative entropy per effort), gb, frontier, random", strategy_names},
 	{"generator", "mission", CFG_ENUM, OFF(generator), "circle", 0, 0, "",
@@ -175,6 +181,9 @@ const struct cfg_entry cfg_table[] = {
 	 "angular resolution: 1, 0.5 or 0.25 (0.25 with 100 deg only)", NULL},
 	{"lms_unit", "lms", CFG_ENUM, OFF(lms_unit), "mm", 0, 0, "",
 	 "range unit: mm (8.183 m max) or cm (81.83 m max)", unit_names},
+	{"lms_interbyte_ms", "lms", CFG_INT, OFF(lms_interbyte_ms), "40", 1, 1000, "ms",
+	 "silence that cuts a partial telegram (USB-serial adapters deliver in 16 ms bursts)",
+	 NULL},
 	/* [can] */
 	{"can", "can", CFG_STRING, OFF(can), "", 0, 0, "",
 	 "CAN interface of the base (e.g. can0), empty: the simulator", NULL},
@@ -742,6 +751,10 @@ int cfg_parse_args(struct nbv_config *c, struct cfg_cli *cli, int argc, char **a
 				i++;
 			continue;
 		}
+		if (strcmp(a, "--overwrite") == 0) {
+			cli->overwrite = true;
+			continue;
+		}
 		if (strcmp(a, "--print-config") == 0 || strcmp(a, "--print_config") == 0) {
 			cli->print_config = true;
 			continue;
@@ -1116,7 +1129,9 @@ void cfg_print_help(FILE *fp)
 		    "  --config FILE      read parameters from FILE (INI style, see README)\n"
 		    "  --print-config     print the effective configuration and exit\n"
 		    "  --resume DIR       continue the mission in DIR from its checkpoint (its\n"
-		    "                     configuration is reused; implies --out DIR)\n"
+		    "                     configuration is reused; implies --out DIR); with\n"
+		    "                     state_dir set, --resume last: the newest unfinished\n"
+		    "  --overwrite        replace the mission already in --out (else refused)\n"
 		    "  --help-markdown    these options as markdown tables (for the README)\n"
 		    "  -q                 same as --quiet\n"
 		    "  -h, --help         this text\n");

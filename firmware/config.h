@@ -66,42 +66,43 @@ enum cfg_origin { CFG_FROM_DEFAULT, CFG_FROM_FILE, CFG_FROM_FLAG };
  */
 struct nbv_config {
 	/* [mission] */
-	char world[CFG_STR_MAX]; /* simulated world: NAME or FILE */
-	char start[CFG_STR_MAX]; /* "x_m y_m heading_deg" or "" for the world's start */
-	char out[CFG_STR_MAX];   /* output directory */
-	int strategy;            /* enum explore_strategy */
-	int generator;           /* enum explore_generator */
-	long k_circle;           /* K of the circle generator */
-	long k_rim;              /* K of the rim generator */
-	int motion;              /* enum mapper_motion_model */
-	double r_max_m;          /* range cap of the mission */
-	double sigma_m;          /* sensor accuracy, sigma of a fresh point */
-	double sigma_min_m;      /* floor of fused sigmas */
-	double d_fuse_m;         /* fusion threshold, 0: r_max/100 */
-	double pmap_cell_m;      /* point-map index cell */
-	double raster_cell_m;    /* free-space raster cell */
-	double noecho_free_m;    /* no-echo beams are free up to this (capped at r_max) */
-	bool icp;                /* align by ICP (else odometry only) */
-	double map_length_p_m;   /* P, the non-informative density's length */
-	double k_theta_radpm;    /* pose error growth, rotational, per metre */
-	double k_xy_mpm;         /* pose error growth, translational, per metre */
-	double v0_theta_rad;     /* floor of the current rotational pose error */
-	double v0_xy_m;          /* floor of the current translational pose error */
-	double gb_lambda_perm;   /* lambda of the gb strategy */
-	double gain_min_nats;    /* j: stop when the best E[dH] is below this */
-	double gb_area_min_m2;   /* gb: stop when the best A_u is below this */
-	long view_rays;          /* rays of a candidate's raster view */
-	int n_model;             /* enum explore_nmodel */
-	double chain_gap_m;      /* point-chain break distance when measuring a */
-	double robot_radius_m;   /* robot disc */
-	double margin_m;         /* clearance around the disc */
-	double free_halfwidth_m; /* half-width of the corridor that must be known free */
-	double plan_cell_m;      /* planner grid cell (motion = planned) */
-	long step_limit;         /* observation positions at most */
-	uint64_t seed;           /* PRNG seed (rim candidates, random strategy, simulator) */
-	long snapshot_every;     /* write map.txt/map.svg every n steps, 0: at the end only */
-	bool quiet;              /* no progress lines */
-	long fuse_passes;        /* bound on clustering passes per step */
+	char world[CFG_STR_MAX];     /* simulated world: NAME or FILE */
+	char start[CFG_STR_MAX];     /* "x_m y_m heading_deg" or "" for the world's start */
+	char out[CFG_STR_MAX];       /* output directory */
+	char state_dir[CFG_STR_MAX]; /* "": write to out; else a new run directory per mission */
+	int strategy;                /* enum explore_strategy */
+	int generator;               /* enum explore_generator */
+	long k_circle;               /* K of the circle generator */
+	long k_rim;                  /* K of the rim generator */
+	int motion;                  /* enum mapper_motion_model */
+	double r_max_m;              /* range cap of the mission */
+	double sigma_m;              /* sensor accuracy, sigma of a fresh point */
+	double sigma_min_m;          /* floor of fused sigmas */
+	double d_fuse_m;             /* fusion threshold, 0: r_max/100 */
+	double pmap_cell_m;          /* point-map index cell */
+	double raster_cell_m;        /* free-space raster cell */
+	double noecho_free_m;        /* no-echo beams are free up to this (capped at r_max) */
+	bool icp;                    /* align by ICP (else odometry only) */
+	double map_length_p_m;       /* P, the non-informative density's length */
+	double k_theta_radpm;        /* pose error growth, rotational, per metre */
+	double k_xy_mpm;             /* pose error growth, translational, per metre */
+	double v0_theta_rad;         /* floor of the current rotational pose error */
+	double v0_xy_m;              /* floor of the current translational pose error */
+	double gb_lambda_perm;       /* lambda of the gb strategy */
+	double gain_min_nats;        /* j: stop when the best E[dH] is below this */
+	double gb_area_min_m2;       /* gb: stop when the best A_u is below this */
+	long view_rays;              /* rays of a candidate's raster view */
+	int n_model;                 /* enum explore_nmodel */
+	double chain_gap_m;          /* point-chain break distance when measuring a */
+	double robot_radius_m;       /* robot disc */
+	double margin_m;             /* clearance around the disc */
+	double free_halfwidth_m;     /* half-width of the corridor that must be known free */
+	double plan_cell_m;          /* planner grid cell (motion = planned) */
+	long step_limit;             /* observation positions at most */
+	uint64_t seed;               /* PRNG seed (rim candidates, random strategy, simulator) */
+	long snapshot_every;         /* write map.txt/map.svg every n steps, 0: at the end only */
+	bool quiet;                  /* no progress lines */
+	long fuse_passes;            /* bound on clustering passes per step */
 	/* [icp] (0 for a length: derived from r_max_m / sigma_m as icp_params_default) */
 	int icp_metric;                /* enum icp_metric */
 	double icp_d_max_m;            /* initial correspondence gate, 0: r_max/10 */
@@ -135,6 +136,7 @@ struct nbv_config {
 	long lms_fov_deg;      /* 100 or 180 */
 	double lms_res_deg;    /* 1, 0.5 or 0.25 */
 	int lms_unit;          /* enum nbv_range_unit */
+	long lms_interbyte_ms; /* silence that cuts a partial telegram (USB adapters: bursts) */
 	/* [can] */
 	char can[CFG_STR_MAX];     /* CAN interface, "" for the simulator */
 	long can_left_node;        /* CiA 402 node id of the left drive */
@@ -188,6 +190,7 @@ struct cfg_cli {
 	bool print_config;        /* --print-config: print the effective configuration and exit 0 */
 	bool help_markdown;       /* --help-markdown: the options as markdown tables, exit 0 */
 	char resume[CFG_STR_MAX]; /* --resume DIR: continue the mission in DIR, "" if not */
+	bool overwrite;           /* --overwrite: replace the mission already in out */
 };
 
 /* The table row for name (dashes count as underscores), or NULL. */

@@ -291,6 +291,7 @@ int hwdev_lms_open(const struct nbv_config *c, struct hwdev_lms **out, struct sc
 		return NBV_EIO;
 	}
 	lms_params_default(&l->prm);
+	l->prm.interbyte_ms = (uint32_t)c->lms_interbyte_ms;
 	/* lms_baud 0: keep whatever rate the device is found at (detected first). */
 	l->prm.baud = c->lms_baud ? (unsigned)c->lms_baud : 9600u;
 	l->prm.fov_deg = (unsigned)c->lms_fov_deg;

@@ -444,7 +444,15 @@ static void tx_pump(struct lms_emu *e, long host_baud, double t, double dt)
 		return;
 	pthread_mutex_lock(&e->mu);
 	double cor = e->prm.faults.tx_corrupt, drop = e->prm.faults.tx_drop;
+	uint32_t burst_ms = e->prm.faults.burst_ms;
 	pthread_mutex_unlock(&e->mu);
+	if (e->lat_n > 0 && (t >= e->lat_flush_s || burst_ms == 0)) {
+		ssize_t r = write(e->fd, e->lat, e->lat_n);
+		size_t wr = r > 0 ? (size_t)r : 0;
+		if (wr < e->lat_n) /* no flow control: what the host cannot take is lost */
+			STAT_ADD(e, tx_overflow, e->lat_n - wr);
+		e->lat_n = 0;
+	}
 	uint8_t out[4096];
 	size_t k = 0, take = 0;
 	size_t avail = (size_t)e->tx_credit;
@@ -472,7 +480,14 @@ static void tx_pump(struct lms_emu *e, long host_baud, double t, double dt)
 	if (take == 0)
 		goto markers;
 	size_t w = 0;
-	if (k > 0) {
+	if (k > 0 && burst_ms > 0) {
+		/* the adapter takes what the line delivers and releases it in bursts */
+		w = k <= sizeof(e->lat) - e->lat_n ? k : sizeof(e->lat) - e->lat_n;
+		if (e->lat_n == 0)
+			e->lat_flush_s = t + (double)burst_ms / 1000.0 / e->prm.speedup;
+		memcpy(e->lat + e->lat_n, out, w);
+		e->lat_n += w;
+	} else if (k > 0) {
 		ssize_t r = write(e->fd, out, k);
 		if (r < 0 && errno != EAGAIN)
 			return;

@@ -50,6 +50,8 @@ struct lms_emu_faults {
 	uint32_t ack_delay_ms;      /* delay before each ACK */
 	uint32_t reset_after_scans; /* unsolicited reset after this many B0s (0: never) */
 	uint8_t status;             /* status byte of every reply (0: a healthy 10h) */
+	uint32_t burst_ms;          /* a USB-serial adapter: bytes held and delivered every burst_ms
+				     * (FTDI's latency timer, 16 ms by default), 0: byte by byte */
 };
 
 struct lms_emu_params {
@@ -123,6 +125,9 @@ struct lms_emu {
 	int inject_reset;
 	struct scan ws; /* source scan workspace */
 	uint8_t frame[LMS_FRAME_MAX];
+	uint8_t lat[LMS_EMU_TXQ]; /* faults.burst_ms: bytes held by the "adapter" */
+	size_t lat_n;
+	double lat_flush_s; /* when the held bytes go out */
 
 	struct lms_emu_stats stats;
 	struct lms_emu_rec rec[LMS_EMU_REC];

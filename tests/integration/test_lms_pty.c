@@ -373,6 +373,64 @@ static void test_500k_1000_scans(void **state)
 	rig_close(r);
 }
 
+/*
+ * A USB-serial adapter delivers the line in bursts (FTDI latency timer 16 ms): streamed
+ * scans at 38400 Bd, real time, every one delivered and none cut at the default
+ * inter-byte timeout; with the device's own 14 ms the same line loses scans (the
+ * reason the default is longer).
+ */
+static int burst_run(struct rig *r, uint32_t interbyte_ms, unsigned n_scans, uint32_t *lost,
+		     uint32_t *cut)
+{
+	rig_open(r, 38400, 1.0);
+	r->ep.streaming_at_start = 1;
+	r->ep.faults.burst_ms = 16;
+	rig_start_emu(r);
+	r->lp.baud = 38400;
+	r->lp.interbyte_ms = interbyte_ms;
+	*lost = 0;
+	*cut = 0;
+	int rc = bringup(r);
+	if (rc != NBV_OK) {
+		*cut = r->dev.parser.stats.timeouts;
+		rig_close(r);
+		return rc;
+	}
+	struct scanner sc = lms_scanner(&r->dev);
+	r->last_seq = 0;
+	for (unsigned i = 0; i < n_scans; i++) {
+		if (scanner_read(&sc, &r->scan, 3000) != NBV_OK) {
+			(*lost)++;
+			continue;
+		}
+		uint32_t prev = r->last_seq;
+		uint32_t s = match_sent(r, &r->scan);
+		assert_true(s > 0); /* never a corrupted scan */
+		if (i > 0)
+			*lost += s - prev - 1;
+	}
+	*cut = r->dev.parser.stats.timeouts;
+	(void)lms_shutdown(&r->dev);
+	rig_close(r);
+	return NBV_OK;
+}
+
+static void test_38400_usb_bursts(void **state)
+{
+	(void)state;
+	uint32_t lost = 0, cut = 0;
+	assert_int_equal(burst_run(&R, LMS_INTERBYTE_HOST_MS, 20, &lost, &cut), NBV_OK);
+	print_message("16 ms bursts, inter-byte timeout %u ms: 20 scans, lost %u, cut %u\n",
+		      LMS_INTERBYTE_HOST_MS, lost, cut);
+	assert_int_equal(lost, 0);
+	assert_int_equal(cut, 0);
+	/* the device's own 14 ms on the same adapter: telegrams are cut (bring-up fails) */
+	int rc = burst_run(&R, LMS_INTERBYTE_MS, 10, &lost, &cut);
+	print_message("16 ms bursts, inter-byte timeout %u ms: bring-up %s, cut %u\n",
+		      LMS_INTERBYTE_MS, nbv_strerror(rc), cut);
+	assert_true(cut > 0);
+}
+
 /* 1 % byte corruption both ways while streaming: no corrupted scan is ever delivered. */
 static void test_500k_corruption(void **state)
 {
@@ -510,6 +568,7 @@ int main(void)
 		cmocka_unit_test_setup_teardown(test_9600_power_on_polled, setup, teardown),
 		cmocka_unit_test_setup_teardown(test_38400_variant_units, setup, teardown),
 		cmocka_unit_test_setup_teardown(test_500k_1000_scans, setup, teardown),
+		cmocka_unit_test_setup_teardown(test_38400_usb_bursts, setup, teardown),
 		cmocka_unit_test_setup_teardown(test_500k_corruption, setup, teardown),
 		cmocka_unit_test_setup_teardown(test_link_faults, setup, teardown),
 		cmocka_unit_test_setup_teardown(test_unsolicited_reset, setup, teardown),
