@@ -1,6 +1,8 @@
 /* Exit codes of the subcommands (cmd.h). */
 #include "firmware/cmd.h"
 
+#include <string.h>
+
 #include "core/nbv_err.h"
 
 int nbv_exit_code(int err)
@@ -18,4 +20,31 @@ int nbv_exit_code(int err)
 	case NBV_EPARSE: return NBV_EXIT_USAGE;
 	default: return err > 0 ? NBV_EXIT_OK : NBV_EXIT_ERROR;
 	}
+}
+
+bool cmd_wants_help(int argc, char **argv)
+{
+	for (int i = 1; i < argc && argv; i++)
+		if (argv[i] && (strcmp(argv[i], "--help") == 0 || strcmp(argv[i], "-h") == 0))
+			return true;
+	return false;
+}
+
+/* name == s with '-' and '_' the same character. */
+static bool same_name(const char *s, const char *name)
+{
+	size_t i = 0;
+	for (; name[i] && s[i]; i++) {
+		char a = s[i] == '-' ? '_' : s[i], b = name[i] == '-' ? '_' : name[i];
+		if (a != b)
+			return false;
+	}
+	return name[i] == '\0' && s[i] == '\0';
+}
+
+bool cmd_opt(const char *arg, const char *name, const char *alias)
+{
+	if (!arg || strncmp(arg, "--", 2) != 0)
+		return false;
+	return same_name(arg + 2, name) || (alias && same_name(arg + 2, alias));
 }

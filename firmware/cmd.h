@@ -6,6 +6,8 @@
 #ifndef NBV_CMD_H
 #define NBV_CMD_H
 
+#include <stdbool.h>
+
 enum nbv_exit {
 	NBV_EXIT_OK = 0,     /* done (the mission ended normally, whatever the reason) */
 	NBV_EXIT_ERROR = 1,  /* output files could not be written, internal error */
@@ -16,6 +18,16 @@ enum nbv_exit {
 
 /* Map an enum nbv_err from the device / mission layer to an exit code. */
 int nbv_exit_code(int err);
+
+/* True if any of argv[1..argc) is --help or -h (every subcommand takes --help, exit 0). */
+bool cmd_wants_help(int argc, char **argv);
+
+/*
+ * The one option grammar: true if arg is --name, where name is the configuration key's
+ * spelling (dashes and underscores alike) or alias (the older short spelling, may be
+ * NULL). "--r-max" and "--r_max_m" both match cmd_opt(arg, "r_max_m", "r_max").
+ */
+bool cmd_opt(const char *arg, const char *name, const char *alias);
 
 int cmd_explore(int argc, char **argv);
 int cmd_match(int argc, char **argv);

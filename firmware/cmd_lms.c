@@ -12,6 +12,7 @@
 #include "drivers/lms_capture.h"
 #include "drivers/serlink.h"
 #include "firmware/cmd.h"
+#include "firmware/devices.h"
 #include "sim/lms_emu.h"
 #include "sim/sim.h"
 #include "sim/world.h"
@@ -22,7 +23,7 @@ static void lms_usage(FILE *fp)
 {
 	fprintf(fp,
 		"usage: nbvmap lms decode [--mode HEX] [FILE|-]\n"
-		"       nbvmap lms probe|info|stream --dev PATH [options]\n"
+		"       nbvmap lms probe|info|stream --lms PATH [options]\n"
 		"  decode   read a hex dump of captured bytes (whitespace-separated hex, '#'\n"
 		"           comments; both directions may be mixed) and print each telegram\n"
 		"           with its CRC verdict, lone ACK/NAK bytes and stray bytes\n"
@@ -30,23 +31,30 @@ static void lms_usage(FILE *fp)
 		"           changes nothing on the device\n"
 		"  info     bring the device up as configured below, print what it reports\n"
 		"  stream   bring it up streaming and print one line per scan\n"
-		"  --dev PATH      serial port or pty (libserialport, else POSIX termios)\n"
-		"  --baud N        session rate: 9600, 19200, 38400 (default), 500000\n"
-		"  --fov DEG       100 or 180 (default 180)\n"
-		"  --res DEG       1 (default), 0.5, 0.25 (0.25 needs --fov 100)\n"
-		"  --unit mm|cm    range unit (default mm: 8.18 m; cm: 81.8 m)\n"
+		"  --lms PATH            serial port or pty (libserialport, else POSIX\n"
+		"                        termios); alias --dev\n"
+		"  --lms_baud N          session rate: 9600, 19200, 38400 (default), 500000;\n"
+		"                        alias --baud\n"
+		"  --lms_fov_deg DEG     100 or 180 (default 180); alias --fov\n"
+		"  --lms_res_deg DEG     1 (default), 0.5, 0.25 (needs 100 deg); alias --res\n"
+		"  --lms_unit mm|cm      range unit (default mm: 8.18 m; cm: 81.8 m); alias "
+		"--unit\n"
+		"  --lms_interbyte_ms N  silence that cuts a partial telegram (default 40 ms:\n"
+		"                        USB-serial adapters deliver in 16 ms bursts)\n"
 		"  --mode HEX      measuring mode, config D (default 00)\n"
 		"  --poll          stream: poll each scan (30 01) instead of streaming (20 24)\n"
 		"  --count N       stream: stop after N scans (default 10, 0 = until Ctrl-C)\n"
 		"  --power-wait MS wait this long for the power-on telegram first (default 0)\n"
 		"  --keep          leave the device at the session rate (default: back to 9600)\n"
 		"\n"
-		"       nbvmap lms emulate [--world FILE] [--dev-baud N] [--speedup X]\n"
-		"                          [--corrupt P] [--seconds S]\n"
+		"       nbvmap lms emulate [--world NAME|FILE] [--dev-baud N] [--speedup X]\n"
+		"                          [--corrupt P] [--burst_ms MS] [--seconds S]\n"
 		"  emulate  serve an emulated LMS 200 on a new pseudo-terminal (its path is\n"
 		"           printed) until Ctrl-C: scans from the simulator at the world's start\n"
 		"           (default: a round room of radius 3 m); --dev-baud is the rate the\n"
-		"           device starts at (default 9600), --corrupt a per-byte corruption\n"
+		"           device starts at (default 9600), --burst_ms delivers the bytes in\n"
+		"           bursts as a USB-serial adapter does (FTDI: 16), --corrupt a per-byte "
+		"corruption\n"
 		"           probability for fault tests\n");
 }
 
@@ -168,11 +176,11 @@ static int parse_dev_opts(int argc, char **argv, struct dev_opts *o)
 	o->count = 10;
 	for (int i = 2; i < argc; i++) {
 		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
-		if (strcmp(a, "--poll") == 0) {
+		if (cmd_opt(a, "poll", NULL)) {
 			o->p.streaming = 0;
 			continue;
 		}
-		if (strcmp(a, "--keep") == 0) {
+		if (cmd_opt(a, "keep", NULL)) {
 			o->keep = 1;
 			continue;
 		}
@@ -183,50 +191,58 @@ static int parse_dev_opts(int argc, char **argv, struct dev_opts *o)
 		i++;
 		char *end = NULL;
 		errno = 0;
-		if (strcmp(a, "--dev") == 0) {
+		if (cmd_opt(a, "lms", "dev")) {
 			o->dev = v;
-		} else if (strcmp(a, "--baud") == 0) {
+		} else if (cmd_opt(a, "lms_baud", "baud")) {
 			unsigned long b = strtoul(v, &end, 10);
 			if (*end || errno || lms_baud_mode((unsigned)b) < 0) {
 				fprintf(stderr,
-					"nbvmap lms: --baud is 9600, 19200, 38400 or 500000\n");
+					"nbvmap lms: --lms_baud is 9600, 19200, 38400 or 500000\n");
 				return 0;
 			}
 			o->p.baud = (unsigned)b;
-		} else if (strcmp(a, "--fov") == 0) {
+		} else if (cmd_opt(a, "lms_fov_deg", "fov")) {
 			unsigned long f = strtoul(v, &end, 10);
 			if (*end || (f != 100 && f != 180)) {
-				fprintf(stderr, "nbvmap lms: --fov is 100 or 180\n");
+				fprintf(stderr, "nbvmap lms: --lms_fov_deg is 100 or 180\n");
 				return 0;
 			}
 			o->p.fov_deg = (unsigned)f;
-		} else if (strcmp(a, "--res") == 0) {
+		} else if (cmd_opt(a, "lms_res_deg", "res")) {
 			double r = strtod(v, &end);
 			if (*end || (r != 1.0 && r != 0.5 && r != 0.25)) {
-				fprintf(stderr, "nbvmap lms: --res is 1, 0.5 or 0.25\n");
+				fprintf(stderr, "nbvmap lms: --lms_res_deg is 1, 0.5 or 0.25\n");
 				return 0;
 			}
 			o->p.res_deg = r;
-		} else if (strcmp(a, "--unit") == 0) {
+		} else if (cmd_opt(a, "lms_unit", "unit")) {
 			if (strcmp(v, "mm") == 0)
 				o->p.unit = LMS_UNIT_MM;
 			else if (strcmp(v, "cm") == 0)
 				o->p.unit = LMS_UNIT_CM;
 			else {
-				fprintf(stderr, "nbvmap lms: --unit is mm or cm\n");
+				fprintf(stderr, "nbvmap lms: --lms_unit is mm or cm\n");
 				return 0;
 			}
 		} else if (strcmp(a, "--mode") == 0) {
 			if (!parse_mode(v, &o->p.meas_mode))
 				return 0;
-		} else if (strcmp(a, "--count") == 0) {
+		} else if (cmd_opt(a, "count", NULL)) {
 			long c = strtol(v, &end, 10);
 			if (*end || errno || c < 0) {
 				fprintf(stderr, "nbvmap lms: --count is a number >= 0\n");
 				return 0;
 			}
 			o->count = c;
-		} else if (strcmp(a, "--power-wait") == 0) {
+		} else if (cmd_opt(a, "lms_interbyte_ms", NULL)) {
+			unsigned long g = strtoul(v, &end, 10);
+			if (*end || errno || g < 1 || g > LMS_INTERBYTE_MAX_MS) {
+				fprintf(stderr, "nbvmap lms: --lms_interbyte_ms is 1..%u ms\n",
+					LMS_INTERBYTE_MAX_MS);
+				return 0;
+			}
+			o->p.interbyte_ms = (uint32_t)g;
+		} else if (cmd_opt(a, "power_wait", NULL)) {
 			unsigned long w = strtoul(v, &end, 10);
 			if (*end || errno || w > 120000) {
 				fprintf(stderr, "nbvmap lms: --power-wait is 0..120000 ms\n");
@@ -239,11 +255,12 @@ static int parse_dev_opts(int argc, char **argv, struct dev_opts *o)
 		}
 	}
 	if (!o->dev) {
-		fprintf(stderr, "nbvmap lms: --dev PATH is required\n");
+		fprintf(stderr, "nbvmap lms: --lms PATH is required\n");
 		return 0;
 	}
 	if (o->p.fov_deg == 180 && o->p.res_deg == 0.25) {
-		fprintf(stderr, "nbvmap lms: 0.25 deg needs --fov 100 (401 beams at most)\n");
+		fprintf(stderr,
+			"nbvmap lms: 0.25 deg needs --lms_fov_deg 100 (401 beams at most)\n");
 		return 0;
 	}
 	return 1;
@@ -388,6 +405,7 @@ static int do_emulate(int argc, char **argv)
 	const char *world = NULL;
 	double speedup = 1.0, corrupt = 0.0, seconds = 0.0;
 	unsigned dev_baud = 9600;
+	unsigned long burst_ms = 0;
 	for (int i = 2; i < argc; i++) {
 		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
 		char *end = NULL;
@@ -397,9 +415,9 @@ static int do_emulate(int argc, char **argv)
 			return NBV_EXIT_USAGE;
 		}
 		i++;
-		if (strcmp(a, "--world") == 0) {
+		if (cmd_opt(a, "world", NULL)) {
 			world = v;
-		} else if (strcmp(a, "--dev-baud") == 0) {
+		} else if (cmd_opt(a, "dev_baud", NULL)) {
 			dev_baud = (unsigned)strtoul(v, &end, 10);
 			if (*end || lms_baud_mode(dev_baud) < 0) {
 				fprintf(stderr,
@@ -407,19 +425,25 @@ static int do_emulate(int argc, char **argv)
 					"or 500000\n");
 				return NBV_EXIT_USAGE;
 			}
-		} else if (strcmp(a, "--speedup") == 0) {
+		} else if (cmd_opt(a, "speedup", NULL)) {
 			speedup = strtod(v, &end);
 			if (*end || !(speedup >= 0.1 && speedup <= 100.0)) {
 				fprintf(stderr, "nbvmap lms emulate: --speedup is 0.1 .. 100\n");
 				return NBV_EXIT_USAGE;
 			}
-		} else if (strcmp(a, "--corrupt") == 0) {
+		} else if (cmd_opt(a, "corrupt", NULL)) {
 			corrupt = strtod(v, &end);
 			if (*end || !(corrupt >= 0.0 && corrupt <= 1.0)) {
 				fprintf(stderr, "nbvmap lms emulate: --corrupt is 0 .. 1\n");
 				return NBV_EXIT_USAGE;
 			}
-		} else if (strcmp(a, "--seconds") == 0) {
+		} else if (cmd_opt(a, "burst_ms", NULL)) {
+			burst_ms = strtoul(v, &end, 10);
+			if (*end || burst_ms > 1000) {
+				fprintf(stderr, "nbvmap lms emulate: --burst_ms is 0 .. 1000\n");
+				return NBV_EXIT_USAGE;
+			}
+		} else if (cmd_opt(a, "seconds", NULL)) {
 			seconds = strtod(v, &end);
 			if (*end || !(seconds >= 0.0)) {
 				fprintf(stderr, "nbvmap lms emulate: --seconds is >= 0\n");
@@ -440,11 +464,16 @@ static int do_emulate(int argc, char **argv)
 	ep.speedup = speedup;
 	ep.faults.tx_corrupt = corrupt;
 	ep.faults.rx_corrupt = corrupt;
+	ep.faults.burst_ms = (uint32_t)burst_ms;
 	ep.source.ops = &round_ops;
 	if (world) {
 		struct sim_diag diag;
-		char msg[300];
-		if (sim_world_load(world, &w, &diag) != NBV_OK) {
+		char msg[300], path[DEV_PATH_MAX];
+		if (dev_resolve_world(world, path, sizeof path, msg, sizeof msg) != NBV_OK) {
+			fprintf(stderr, "nbvmap lms emulate: %s\n", msg);
+			return NBV_EXIT_USAGE;
+		}
+		if (sim_world_load(path, &w, &diag) != NBV_OK) {
 			fprintf(stderr, "nbvmap lms emulate: %s\n",
 				sim_diag_format(&diag, msg, sizeof(msg)));
 			return NBV_EXIT_USAGE;
@@ -497,7 +526,7 @@ out:
 
 int cmd_lms(int argc, char **argv)
 {
-	if (argc < 2 || strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0) {
+	if (argc < 2 || cmd_wants_help(argc, argv)) { /* also `lms probe --help` */
 		lms_usage(argc < 2 ? stderr : stdout);
 		return argc < 2 ? NBV_EXIT_USAGE : NBV_EXIT_OK;
 	}

@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <zlib.h>
 
 #include "core/nbv_err.h"
 #include "firmware/cmd.h"
@@ -16,18 +17,53 @@ static struct match_run run; /* ~2 MB: static, not on the stack */
 
 static void match_usage(FILE *fp)
 {
-	fprintf(fp, "usage: nbvmap match --carmen FILE[.gz] [options]\n"
-		    "  Aligns consecutive scans of a CARMEN log (FLASER/ODOM) by ICP from the raw\n"
-		    "  odometry guess; prints the relative pose error against the log's poses.\n"
-		    "  --carmen FILE     log to read (plain or gzip)\n"
-		    "  --out DIR         write DIR/traj.txt and DIR/pairs.txt (default: none)\n"
-		    "  --metric pl|pp    point-to-line (default) or point-to-point ICP\n"
-		    "  --r-max M         ignore ranges above M metres (default 40)\n"
-		    "  --max-range M     ranges >= M are 'no echo' (default 80)\n"
-		    "  --d-max M         initial correspondence distance (default 0.8)\n"
-		    "  --iter N          ICP iteration cap (default 50)\n"
-		    "  --limit N         match only the first N pairs\n"
-		    "  --quiet           print only the summary line\n");
+	fprintf(fp,
+		"usage: nbvmap match --carmen FILE[.gz] [options]\n"
+		"  Aligns consecutive scans of a CARMEN log (FLASER/ODOM) by ICP from the raw\n"
+		"  odometry guess; prints the relative pose error against the log's poses.\n"
+		"  --carmen FILE     log to read (plain or gzip)\n"
+		"  --out DIR         write DIR/traj.txt and DIR/pairs.txt (default: none)\n"
+		"  --icp_metric pl|pp  point-to-line (default) or point-to-point ICP\n"
+		"                      (alias --metric)\n"
+		"  --r_max_m M         ignore ranges above M metres (default 40; alias --r-max)\n"
+		"  --max_range_m M     ranges >= M are 'no echo' (default 80; alias --max-range)\n"
+		"  --icp_d_max_m M     initial correspondence distance (default 0.8;\n"
+		"                      alias --d-max)\n"
+		"  --icp_max_iter N    ICP iteration cap (default 50; alias --iter)\n"
+		"  --limit N           match only the first N pairs\n"
+		"  --quiet             print only the summary line\n"
+		"exit codes: 0 done, 1 outputs not written, 2 usage or corrupt input (no\n"
+		"  scan, a bad line, a broken or cut gzip stream)\n");
+}
+
+/*
+ * Corrupt input is never a success: a gzip stream must decompress to its end with its
+ * trailer (CRC and length) intact. Plain files pass (the parser judges them). Returns 1
+ * if intact, 0 with the reason on stderr.
+ */
+static int gzip_intact(const char *path)
+{
+	FILE *f = fopen(path, "rb");
+	if (!f)
+		return 1; /* match_log reports the missing file */
+	int c0 = fgetc(f), c1 = fgetc(f);
+	fclose(f);
+	if (c0 != 0x1f || c1 != 0x8b)
+		return 1;
+	gzFile gz = gzopen(path, "rb");
+	if (!gz)
+		return 1;
+	static char buf[65536];
+	int n, err = Z_OK;
+	for (unsigned long k = 0; k < (1ul << 26) && (n = gzread(gz, buf, sizeof buf)) > 0; k++)
+		;
+	const char *msg = gzerror(gz, &err);
+	int ok = err == Z_OK || err == Z_STREAM_END;
+	if (!ok)
+		fprintf(stderr, "nbvmap match: corrupt gzip stream: %s\n",
+			msg && msg[0] ? msg : path); /* zlib's text names the file */
+	gzclose(gz);
+	return ok;
 }
 
 static int num_arg(const char *opt, const char *v, double lo, double hi, double *out)
@@ -55,7 +91,7 @@ int cmd_match(int argc, char **argv)
 		if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
 			match_usage(stdout);
 			return NBV_EXIT_OK;
-		} else if (strcmp(a, "--quiet") == 0) {
+		} else if (cmd_opt(a, "quiet", NULL)) {
 			quiet = 1;
 			continue;
 		} else if (!v) {
@@ -63,11 +99,11 @@ int cmd_match(int argc, char **argv)
 			return NBV_EXIT_USAGE;
 		}
 		i++;
-		if (strcmp(a, "--carmen") == 0) {
+		if (cmd_opt(a, "carmen", NULL)) {
 			log = v;
-		} else if (strcmp(a, "--out") == 0) {
+		} else if (cmd_opt(a, "out", NULL)) {
 			out = v;
-		} else if (strcmp(a, "--metric") == 0) {
+		} else if (cmd_opt(a, "icp_metric", "metric")) {
 			if (strcmp(v, "pl") == 0)
 				run.p.icp.metric = ICP_POINT_TO_LINE;
 			else if (strcmp(v, "pp") == 0)
@@ -77,20 +113,20 @@ int cmd_match(int argc, char **argv)
 					v);
 				return NBV_EXIT_USAGE;
 			}
-		} else if (strcmp(a, "--r-max") == 0) {
+		} else if (cmd_opt(a, "r_max_m", "r_max")) {
 			if (!num_arg(a, v, 0.1, 1000, &run.p.r_max_m))
 				return NBV_EXIT_USAGE;
-		} else if (strcmp(a, "--max-range") == 0) {
+		} else if (cmd_opt(a, "max_range_m", "max_range")) {
 			if (!num_arg(a, v, 0.1, 1000, &run.p.max_range_m))
 				return NBV_EXIT_USAGE;
-		} else if (strcmp(a, "--d-max") == 0) {
+		} else if (cmd_opt(a, "icp_d_max_m", "d_max")) {
 			if (!num_arg(a, v, 0.01, 100, &run.p.icp.d_max_m))
 				return NBV_EXIT_USAGE;
-		} else if (strcmp(a, "--iter") == 0) {
+		} else if (cmd_opt(a, "icp_max_iter", "iter")) {
 			if (!num_arg(a, v, 1, 1000, &d))
 				return NBV_EXIT_USAGE;
 			run.p.icp.max_iter = (unsigned)d;
-		} else if (strcmp(a, "--limit") == 0) {
+		} else if (cmd_opt(a, "limit", NULL)) {
 			if (!num_arg(a, v, 0, 1e9, &d))
 				return NBV_EXIT_USAGE;
 			run.p.limit = (unsigned)d;
@@ -105,10 +141,16 @@ int cmd_match(int argc, char **argv)
 		match_usage(stderr);
 		return NBV_EXIT_USAGE;
 	}
+	if (!gzip_intact(log))
+		return NBV_EXIT_USAGE;
 	int rc = match_log(&run, log);
 	if (rc == NBV_ENOENT || rc == NBV_EPARSE) {
 		fprintf(stderr, "nbvmap match: %s\n", run.err);
-		return rc == NBV_ENOENT ? NBV_EXIT_USAGE : NBV_EXIT_ERROR;
+		return NBV_EXIT_USAGE; /* missing or corrupt input alike */
+	}
+	if (run.n_scans == 0) {
+		fprintf(stderr, "nbvmap match: %s: no FLASER scan (not a CARMEN log?)\n", log);
+		return NBV_EXIT_USAGE;
 	}
 	if (rc == NBV_EFULL)
 		fprintf(stderr, "nbvmap match: warning: %s\n", run.err);

@@ -49,7 +49,7 @@ static void usage(FILE *fp)
 
 static int cmd_help(int argc, char **argv)
 {
-	if (argc >= 2) {
+	if (argc >= 2 && !cmd_wants_help(argc, argv)) {
 		const struct nbv_cmd *c = find_cmd(argv[1]);
 		if (!c || c->run == cmd_help) {
 			if (!c)

@@ -22,21 +22,24 @@
 #include "core/rng.h"
 #include "core/scan.h"
 #include "drivers/carmen.h"
+#include "firmware/cmd.h"
+#include "firmware/devices.h"
 #include "sim/lms_model.h"
 #include "sim/svg.h"
 #include "sim/textio.h"
 #include "sim/world.h"
 
-#define EXIT_USAGE 2
-#define EXIT_IO    3
-#define POINTS_MAX 1048576u /* rows of a map or trajectory file */
+#define EXIT_USAGE NBV_EXIT_USAGE /* firmware/cmd.h: the same codes as nbvmap */
+#define EXIT_IO    NBV_EXIT_ERROR /* an output that cannot be written */
+#define POINTS_MAX 1048576u       /* rows of a map or trajectory file */
 
 static void usage(FILE *f)
 {
 	fprintf(f, "usage:\n"
-		   "  nbvsim scan --world FILE --pose X Y THETA_DEG [--beams 181|361|401]\n"
+		   "  nbvsim scan --world NAME|FILE --pose X Y THETA_DEG [--beams 181|361|401]\n"
 		   "              [--seed N] [--noise-free] [--cm]\n"
-		   "  nbvsim render --world FILE --out FILE.svg [--map map.txt] [--traj traj.txt]\n"
+		   "  nbvsim render --world NAME|FILE --out FILE.svg [--map map.txt] [--traj "
+		   "traj.txt]\n"
 		   "                [--scale PX_PER_M]\n");
 }
 
@@ -51,10 +54,16 @@ static int parse_double(const char *s, double *v)
 	return 0;
 }
 
-static struct sim_world *load_world(const char *path)
+/* A world NAME or FILE, resolved as `nbvmap explore --world` does (devices.h). */
+static struct sim_world *load_world(const char *name)
 {
 	struct sim_world *w;
 	struct sim_diag d;
+	char path[DEV_PATH_MAX], err[600];
+	if (dev_resolve_world(name, path, sizeof path, err, sizeof err) != NBV_OK) {
+		fprintf(stderr, "nbvsim: %s\n", err);
+		return NULL;
+	}
 	if (sim_world_load(path, &w, &d) != NBV_OK) {
 		char buf[400];
 		fprintf(stderr, "nbvsim: %s\n", sim_diag_format(&d, buf, sizeof(buf)));
@@ -272,6 +281,10 @@ int main(int argc, char **argv)
 	if (argc < 2) {
 		usage(stderr);
 		return EXIT_USAGE;
+	}
+	if (cmd_wants_help(argc, argv)) { /* nbvsim --help, nbvsim render --help */
+		usage(stdout);
+		return 0;
 	}
 	if (strcmp(argv[1], "scan") == 0)
 		return cmd_scan(argc - 2, argv + 2);
