@@ -3,6 +3,7 @@
  */
 #include <stdbool.h>
 #include <stdio.h>
+#include <string.h>
 
 #include "core/explore.h"
 #include "core/nbv_err.h"
@@ -11,6 +12,7 @@
 #include "firmware/config.h"
 #include "firmware/devices.h"
 #include "firmware/mission.h"
+#include "firmware/rundir.h"
 
 int cmd_explore(int argc, char **argv)
 {
@@ -33,6 +35,16 @@ int cmd_explore(int argc, char **argv)
 		fprintf(stderr, "nbvmap explore: %s\n", err);
 		return NBV_EXIT_USAGE;
 	}
+	if (strcmp(cli.resume, "last") == 0 && cfg.state_dir[0] && !rundir_holds_mission("last")) {
+		/* the robot: continue the newest unfinished mission under state_dir */
+		char dir[CFG_STR_MAX];
+		if (rundir_last_unfinished(cfg.state_dir, dir, sizeof dir, err, sizeof err) !=
+		    NBV_OK) {
+			fprintf(stderr, "nbvmap explore: cannot resume: %s\n", err);
+			return NBV_EXIT_USAGE;
+		}
+		memcpy(cli.resume, dir, sizeof dir);
+	}
 	if (cli.resume[0]) {
 		rc = ckpt_resume_config(cli.resume, &cfg, err, sizeof err);
 		if (rc != NBV_OK) {
@@ -42,6 +54,23 @@ int cmd_explore(int argc, char **argv)
 	}
 	if (cli.print_config)
 		return cfg_print(&cfg, stdout) == NBV_OK ? NBV_EXIT_OK : NBV_EXIT_ERROR;
+	if (!cli.resume[0] && cfg.state_dir[0]) {
+		/* a new run directory per mission: a restart never replaces a checkpoint */
+		if (rundir_new(cfg.state_dir, cfg.out, sizeof cfg.out, err, sizeof err) != NBV_OK) {
+			fprintf(stderr, "nbvmap explore: %s\n", err);
+			return NBV_EXIT_ERROR;
+		}
+	} else if (!cli.resume[0] && !cli.overwrite && rundir_holds_mission(cfg.out)) {
+		fprintf(stderr,
+			"nbvmap explore: %s already holds a mission (run.jsonl, summary.json or "
+			"checkpoint); refusing to overwrite it.\n"
+			"  continue it:      nbvmap explore --resume %s\n"
+			"  start a new one:  --out ANOTHER_DIR (or state_dir = DIR: one directory "
+			"per mission)\n"
+			"  replace it:       --overwrite\n",
+			cfg.out, cfg.out);
+		return NBV_EXIT_USAGE;
+	}
 
 	rc = dev_open(&cfg, &dev, err, sizeof err);
 	if (rc != NBV_OK) {

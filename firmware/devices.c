@@ -161,6 +161,16 @@ static int open_sim(const struct nbv_config *c, struct nbv_devices *d, char *err
 	}
 	struct sim_config sc;
 	dev_sim_config(c, &sc);
+	/* A start pose in collision is refused: the robot disc must be free, not only its
+	 * centre (the simulator would refuse every move, and the map would start wrong). */
+	if (sc.use_start && !sim_world_is_free(d->world, (struct vec2){sc.start.x, sc.start.y},
+					       c->robot_radius_m)) {
+		errf(err, err_len,
+		     "start pose %.2f %.2f in %s: the robot disc (robot_radius_m %.2f) overlaps "
+		     "an obstacle (is the start pose inside a wall?)",
+		     sc.start.x, sc.start.y, d->world->name, c->robot_radius_m);
+		return NBV_EINVAL;
+	}
 	rc = sim_create(d->world, &sc, &d->sim);
 	if (rc != NBV_OK) {
 		errf(err, err_len, "simulator on %s: %s%s", d->world_path, nbv_strerror(rc),
