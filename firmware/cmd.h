@@ -31,5 +31,6 @@ bool cmd_opt(const char *arg, const char *name, const char *alias);
 
 int cmd_explore(int argc, char **argv);
 int cmd_match(int argc, char **argv);
+int cmd_report(int argc, char **argv);
 
 #endif

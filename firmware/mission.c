@@ -19,6 +19,8 @@
 #include "firmware/jsonw.h"
 #include "firmware/motion.h"
 #include "firmware/outputs.h"
+#include "firmware/report.h"
+#include "firmware/track.h"
 
 static volatile sig_atomic_t stop_flag;
 
@@ -79,7 +81,13 @@ static struct vec2 est_path[MISSION_PATH_CAP], true_path[MISSION_PATH_CAP];
 static struct vec2 obs_pos[MISSION_PATH_CAP];
 static struct vec2 wall_a[MISSION_WALLS_CAP], wall_b[MISSION_WALLS_CAP];
 static struct out_cand ocand[EXPLORE_MAX_CANDS];
+static size_t n_ocand;
+static uint32_t ocand_step; /* the step (from 1) whose candidates ocand holds, 0: none */
 static struct out_scene scene;
+/* The driven path (firmware/track.h) and where blocked moves stopped (map.svg, report). */
+static struct track trk;
+static struct vec2 blocked_pos[MISSION_BLOCKED_MARKS];
+static size_t n_blocked;
 /* Checkpoints (firmware/checkpoint.h): the state view, its path, the coverage bits. */
 static struct ckpt_state ck;
 static char path_ckpt[ATOMIC_PATH_MAX];
@@ -308,7 +316,7 @@ static int record_step(const struct mapper_step_result *r, const struct step_tim
 	jw_init(&w, rec, sizeof rec - 1);
 	jw_obj(&w, NULL);
 	jw_str(&w, "type", "step");
-	jw_int(&w, "step", r->step);
+	jw_int(&w, "step", r->step + 1); /* from 1, as stderr and the pictures */
 	jw_num(&w, "t_s", M.t_last_s - M.t_first_s);
 	jw_num(&w, "wall_s", now_s() - M.wall0_s);
 	jw_int(&w, "status", r->status);
@@ -427,6 +435,24 @@ static int record_start(void)
 	return append_record(&w);
 }
 
+/* The candidates of the last step that scored any: a step that ends the mission
+ * (cannot_turn, step_limit) has none, and the picture shows the last ones. */
+static void keep_candidates(const struct mapper_step_result *r)
+{
+	if (!r->cands || r->n_cands == 0)
+		return;
+	size_t nc = 0;
+	for (uint32_t i = 0; i < r->n_cands && i < EXPLORE_MAX_CANDS; i++) {
+		const struct explore_cand *c = &r->cands[i];
+		ocand[nc++] = (struct out_cand){
+			c->q,         c->reachable, (int)i == r->selected,
+			c->n_a,       c->n_new,     c->c_m,
+			c->gain_nats, c->j,         reach_verdict_name(c->verdict)};
+	}
+	n_ocand = nc;
+	ocand_step = r->step + 1;
+}
+
 static void build_scene(void)
 {
 	const struct mapper_step_result *r = M.have_res ? &M.res : NULL;
@@ -441,19 +467,13 @@ static void build_scene(void)
 	scene.n_true_path = M.n_true;
 	scene.obs = obs_pos;
 	scene.n_obs = M.n_obs;
+	scene.blocked = blocked_pos;
+	scene.n_blocked = n_blocked;
 	scene.robot = mp.pose;
 	scene.robot_radius_m = M.cfg->robot_radius_m;
-	size_t nc = 0;
-	for (uint32_t i = 0; r && r->cands && i < r->n_cands && i < EXPLORE_MAX_CANDS; i++) {
-		const struct explore_cand *c = &r->cands[i];
-		ocand[nc] = (struct out_cand){
-			c->q,         c->reachable, (int)i == r->selected,
-			c->n_a,       c->n_new,     c->c_m,
-			c->gain_nats, c->j,         reach_verdict_name(c->verdict)};
-		nc++;
-	}
 	scene.cands = ocand;
-	scene.n_cands = nc;
+	scene.n_cands = n_ocand;
+	scene.cand_step = ocand_step;
 	const struct nbv_config *c = M.cfg;
 	const struct mission_summary *s = M.sum;
 	size_t k = 0;
@@ -743,6 +763,7 @@ static void loop(void)
 		push(obs_pos, &M.n_obs, (struct vec2){r->pose.x, r->pose.y});
 		push(est_path, &M.n_est, (struct vec2){r->pose.x, r->pose.y});
 		progress(r);
+		keep_candidates(r);
 
 		struct motion_stats mv;
 		memset(&mv, 0, sizeof mv);
@@ -750,19 +771,21 @@ static void loop(void)
 		bool moved = false;
 		if (r->selected >= 0 && r->motion.n_legs > 0) {
 			struct vec2 pts[REACH_MAX_LEGS];
-			for (unsigned i = 0; i < r->motion.n_legs && i < REACH_MAX_LEGS; i++) {
+			for (unsigned i = 0; i < r->motion.n_legs && i < REACH_MAX_LEGS; i++)
 				pts[i] = r->motion.legs[i].to_odom;
-				push(est_path, &M.n_est, r->motion.legs[i].to);
-			}
 			t = now_s();
+			track_begin(&trk);
 			move_rc = motion_follow(&M.dev->base, &M.lim, pts, r->motion.n_legs, &mv);
 			tm.move_ms = 1e3 * (now_s() - t);
 			note_odom(&mv);
 			moved = true;
-			struct pose2 tp;
-			if (dev_truth_pose(M.dev, &tp))
-				push(true_path, &M.n_true, (struct vec2){tp.x, tp.y});
 		}
+		/* the path as driven (a blocked move ends where it stopped), the true one sampled
+		 */
+		size_t est0 = M.n_est, tru0 = M.n_true;
+		if (moved)
+			track_end(&trk, r->pose, M.odom[MAPPER_SCANS - 1], est_path, &M.n_est,
+				  true_path, &M.n_true, MISSION_PATH_CAP);
 		/* A blocked move continues the mission (blocked = continue) unless too many
 		 * came in a row; any other move failure ends it. */
 		bool blocked = moved && move_blocked(move_rc, &mv);
@@ -770,6 +793,13 @@ static void loop(void)
 			     M.blocked_run < MISSION_BLOCKED_RUN_MAX;
 		rc = record_step(r, &tm, move_rc, &mv, moved,
 				 blocked ? (go_on ? "continue" : "abort") : NULL);
+		if (blocked && M.n_est > est0 && n_blocked < MISSION_BLOCKED_MARKS)
+			blocked_pos[n_blocked++] = est_path[M.n_est - 1];
+		struct report_trace rt = {r->step + 1,    M.sum->distance_m, est_path + est0,
+					  M.n_est - est0, true_path + tru0,  M.n_true - tru0,
+					  blocked};
+		if (rc == NBV_OK)
+			rc = report_log_trace(&runlog, &rt, &mp, M.dev);
 		if (rc != NBV_OK) {
 			(void)base_quick_stop(&M.dev->base);
 			char msg[256];
@@ -914,6 +944,10 @@ static void finish(void)
 	int rc2 = M.mapper_ready ? write_snapshot(s->steps) : NBV_OK;
 	int rc3 = write_summary();
 	(void)linelog_close(&runlog);
+	int rc4 = report_write(&af, M.cfg->out);
+	if (rc4 != NBV_OK && rc4 != NBV_ENOENT)
+		fprintf(stderr, "nbvmap explore: warning: cannot write %s/report.html: %s\n",
+			M.cfg->out, nbv_strerror(rc4));
 	if ((rc1 != NBV_OK || rc2 != NBV_OK || rc3 != NBV_OK) && s->exit_code == NBV_EXIT_OK) {
 		s->exit_code = NBV_EXIT_ERROR;
 		snprintf(s->message, sizeof s->message, "cannot write the outputs in %.160s: %s",
@@ -987,7 +1021,9 @@ int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mi
 	long cl = ckpt_config_text(cfg, ck.config, sizeof ck.config);
 	if (cl >= 0)
 		ck.config_len = (uint32_t)cl;
-	if ((rc = cfg->resume ? NBV_OK : record_start()) != NBV_OK) {
+	if ((rc = cfg->resume ? NBV_OK : record_start()) != NBV_OK ||
+	    (!cfg->resume && M.dev->simulated &&
+	     (rc = report_log_world(&runlog, wall_a, wall_b, M.n_walls)) != NBV_OK)) {
 		set_end("error", rc, NBV_EXIT_ERROR, "cannot write run.jsonl");
 		finish();
 		return out->exit_code;
@@ -1024,8 +1060,14 @@ int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mi
 		(void)linelog_close(&runlog);
 		return out->exit_code;
 	}
+	struct base inner = dev->base;
+	dev->base = track_wrap(&trk, inner, dev);
+	n_blocked = 0;
+	n_ocand = 0;
+	ocand_step = 0;
 	if (!ck_resumed_ended)
 		loop();
 	finish();
+	dev->base = inner;
 	return out->exit_code;
 }

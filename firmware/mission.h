@@ -30,10 +30,11 @@
 #include "firmware/config.h"
 #include "firmware/devices.h"
 
-#define MISSION_PATH_CAP    16384u  /* trajectory points kept for map.svg */
-#define MISSION_WALLS_CAP   65536u  /* true wall segments drawn in map.svg */
-#define MISSION_RECORD_MAX  262144u /* bytes of one run.jsonl line (64 candidates ~ 40 KB) */
-#define MISSION_REST_WAIT_S 5.0     /* after the final stop: wait this long for standstill (s) */
+#define MISSION_PATH_CAP      16384u  /* trajectory points kept for map.svg */
+#define MISSION_WALLS_CAP     65536u  /* true wall segments drawn in map.svg */
+#define MISSION_BLOCKED_MARKS 256u    /* blocked-move stops marked in map.svg */
+#define MISSION_RECORD_MAX    262144u /* bytes of one run.jsonl line (64 candidates ~ 40 KB) */
+#define MISSION_REST_WAIT_S   5.0     /* after the final stop: wait this long for standstill (s) */
 /* blocked = continue: this many blocked moves in a row end the mission anyway (exit 4):
  * the mapper keeps choosing a goal the robot cannot reach, so it is not learning. */
 #define MISSION_BLOCKED_RUN_MAX 3u

@@ -25,6 +25,7 @@ static const struct nbv_cmd {
 	{"base", cmd_base, "CAN base: status, guarded test drive, replay a candump log"},
 	{"match", cmd_match, "scan-match a recorded CARMEN log against its reference poses"},
 	{"lms", cmd_lms, "SICK LMS 2xx: decode a hex capture; probe, info, stream, emulate"},
+	{"report", cmd_report, "rebuild DIR/report.html (the mission report) from DIR/run.jsonl"},
 	{"sim", cmd_sim, "serve a simulated LMS (pty) and CAN base (slcan pty) for a world"},
 	{"help", cmd_help, "list the subcommands, or `help CMD` for one"},
 };

@@ -12,6 +12,9 @@
 #define SVG_MARGIN_M  1.0    /* world margin around everything drawn */
 #define SVG_LEGEND_PX 130.0  /* band above the map for the legend */
 #define SVG_MERGE_MAX 4096u  /* positions checked for revisits (quadratic, so bounded) */
+/* Two discs nearer than this overlap: the later number is listed beside the first. */
+#define SVG_MERGE_PX          (2.0 * OUT_DISC_PX)
+#define EXPLORE_MAX_CANDS_OUT 64u /* labels placed without overlap (>= the mapper's K) */
 
 int out_map_txt(struct atomic_file *f, const char *path, const struct pmap *map,
 		const struct nbv_config *cfg, uint32_t step)
@@ -143,8 +146,40 @@ static void polyline(struct atomic_file *f, const struct view *v, const struct v
 	atomic_printf(f, "\"/>\n");
 }
 
+/* Label boxes placed so far (px); a label goes to the first place that overlaps none. */
+struct boxes {
+	double x[2 * EXPLORE_MAX_CANDS_OUT], y[2 * EXPLORE_MAX_CANDS_OUT];
+	double w[2 * EXPLORE_MAX_CANDS_OUT], h[2 * EXPLORE_MAX_CANDS_OUT];
+	size_t n;
+};
+
+static bool box_free(const struct boxes *b, double x, double y, double w, double h)
+{
+	for (size_t i = 0; i < b->n; i++)
+		if (x < b->x[i] + b->w[i] && b->x[i] < x + w && y < b->y[i] + b->h[i] &&
+		    b->y[i] < y + h)
+			return false;
+	return true;
+}
+
+static void box_add(struct boxes *b, double x, double y, double w, double h)
+{
+	if (b->n >= 2 * EXPLORE_MAX_CANDS_OUT)
+		return;
+	b->x[b->n] = x;
+	b->y[b->n] = y;
+	b->w[b->n] = w;
+	b->h[b->n] = h;
+	b->n++;
+}
+
 static void candidates(struct atomic_file *f, const struct view *v, const struct out_scene *sc)
 {
+	static struct boxes lab;
+	lab.n = 0;
+	/* the discs of the candidates are obstacles for the labels too */
+	for (size_t i = 0; i < sc->n_cands && i < EXPLORE_MAX_CANDS_OUT; i++)
+		box_add(&lab, px(v, sc->cands[i].q.x) - 6, py(v, sc->cands[i].q.y) - 6, 12, 12);
 	atomic_printf(f, "<g id=\"candidates\" font-size=\"9\" font-family=\"sans-serif\">\n");
 	/* Unreachable first so that the labelled ones are drawn on top. */
 	for (int pass = 0; pass < 2; pass++) {
@@ -161,21 +196,30 @@ static void candidates(struct atomic_file *f, const struct view *v, const struct
 			atomic_printf(
 				f,
 				"<circle cx=\"%.1f\" cy=\"%.1f\" r=\"%.1f\" fill=\"white\" "
-				"stroke=\"%s\" stroke-width=\"%s\"><title>candidate %zu (%.2f, "
-				"%.2f) %s: A=%u N=%.1f C=%.2f m E[dH]=%.1f J=%.2f</title>"
+				"stroke=\"%s\" stroke-width=\"%s\"><title>step %u, candidate %zu "
+				"(%.2f, %.2f) %s: A=%u N=%.1f C=%.2f m E[dH]=%.1f J=%.2f</title>"
 				"</circle>\n",
-				x, y, c->chosen ? 6.0 : 4.0, col, c->chosen ? "2.5" : "1.2", i,
-				c->q.x, c->q.y, verdict, (unsigned)c->n_a, c->n_new, c->c_m,
-				c->gain_nats, c->j);
+				x, y, c->chosen ? 6.0 : 4.0, col, c->chosen ? "2.5" : "1.2",
+				(unsigned)sc->cand_step, i, c->q.x, c->q.y, verdict,
+				(unsigned)c->n_a, c->n_new, c->c_m, c->gain_nats, c->j);
 			if (!c->reachable)
 				continue;
+			/* two lines, about 95 x 20 px: right, below-right, left, above-left */
+			static const double off[4][2] = {
+				{7, -10}, {7, 8}, {-102, -10}, {-102, -28}};
+			const double lw = 95.0, lh = 20.0;
+			unsigned k = 0;
+			while (k < 3 && !box_free(&lab, x + off[k][0], y + off[k][1], lw, lh))
+				k++;
+			double lx = x + off[k][0], ly = y + off[k][1];
+			box_add(&lab, lx, ly, lw, lh);
 			atomic_printf(
 				f,
 				"<text x=\"%.1f\" y=\"%.1f\" fill=\"%s\"%s>J %.1f</text>\n"
 				"<text x=\"%.1f\" y=\"%.1f\" fill=\"#555555\">A %u N %.0f C %.1f "
 				"E %.0f</text>\n",
-				x + 7, y - 2, col, c->chosen ? " font-weight=\"bold\"" : "", c->j,
-				x + 7, y + 8, (unsigned)c->n_a, c->n_new, c->c_m, c->gain_nats);
+				lx, ly + 8, col, c->chosen ? " font-weight=\"bold\"" : "", c->j, lx,
+				ly + 18, (unsigned)c->n_a, c->n_new, c->c_m, c->gain_nats);
 		}
 	}
 	atomic_printf(f, "</g>\n");
@@ -244,6 +288,17 @@ int out_svg(struct atomic_file *f, const char *path, const struct out_scene *sc)
 	polyline(f, &v, sc->path, sc->n_path,
 		 "id=\"path\" fill=\"none\" stroke=\"#1f77b4\" stroke-width=\"2\"");
 
+	if (sc->n_blocked) {
+		atomic_printf(f, "<g id=\"blocked\" stroke=\"#ff7f0e\" stroke-width=\"3\">\n");
+		for (size_t i = 0; i < sc->n_blocked; i++) {
+			double x = px(&v, sc->blocked[i].x), y = py(&v, sc->blocked[i].y);
+			atomic_printf(f,
+				      "<path d=\"M%.1f %.1fl10 10M%.1f %.1fl10 -10\"><title>move "
+				      "blocked, stopped here</title></path>\n",
+				      x - 5, y - 5, x - 5, y + 5);
+		}
+		atomic_printf(f, "</g>\n");
+	}
 	candidates(f, &v, sc);
 
 	atomic_printf(f, "<g id=\"positions\" font-size=\"11\" font-family=\"sans-serif\" "
@@ -254,18 +309,20 @@ int out_svg(struct atomic_file *f, const char *path, const struct out_scene *sc)
 		double x = px(&v, sc->obs[i].x), y = py(&v, sc->obs[i].y);
 		bool again = false;
 		for (size_t j = 0; j < i && i < SVG_MERGE_MAX && !again; j++)
-			again = hypot(px(&v, sc->obs[j].x) - x, py(&v, sc->obs[j].y) - y) < 10.0;
+			again = hypot(px(&v, sc->obs[j].x) - x, py(&v, sc->obs[j].y) - y) <
+				SVG_MERGE_PX;
 		if (again)
 			continue;
 		atomic_printf(f,
-			      "<circle cx=\"%.1f\" cy=\"%.1f\" r=\"8\" fill=\"#1f77b4\"/>"
+			      "<circle cx=\"%.1f\" cy=\"%.1f\" r=\"%.0f\" fill=\"#1f77b4\"/>"
 			      "<text x=\"%.1f\" y=\"%.1f\" fill=\"white\">%zu</text>\n",
-			      x, y, x, y + 4, i + 1);
+			      x, y, OUT_DISC_PX, x, y + 4, i + 1);
 		char later[96];
 		size_t used = 0;
 		later[0] = '\0';
 		for (size_t j = i + 1; j < sc->n_obs && j < SVG_MERGE_MAX; j++) {
-			if (hypot(px(&v, sc->obs[j].x) - x, py(&v, sc->obs[j].y) - y) >= 10.0)
+			if (hypot(px(&v, sc->obs[j].x) - x, py(&v, sc->obs[j].y) - y) >=
+			    SVG_MERGE_PX)
 				continue;
 			int n = snprintf(later + used, sizeof later - used, "%s%zu",
 					 used ? ", " : "", j + 1);
@@ -285,7 +342,7 @@ int out_svg(struct atomic_file *f, const char *path, const struct out_scene *sc)
 		double x = px(&v, sc->robot.x), y = py(&v, sc->robot.y);
 		double r = sc->robot_radius_m * ppm;
 		atomic_printf(f,
-			      "<g id=\"robot\" stroke=\"#d62728\" stroke-width=\"2\" fill=\"none\">"
+			      "<g id=\"robot\" stroke=\"#9467bd\" stroke-width=\"2\" fill=\"none\">"
 			      "<circle cx=\"%.1f\" cy=\"%.1f\" r=\"%.1f\"/><line x1=\"%.1f\" "
 			      "y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\"/></g>\n",
 			      x, y, r, x, y, x + r * cos(sc->robot.theta),
@@ -306,9 +363,16 @@ int out_svg(struct atomic_file *f, const char *path, const struct out_scene *sc)
 		      width - 20 - ppm, 20.0, width - 20, 20.0, width - 20 - ppm, 36.0);
 	atomic_printf(f,
 		      "<text x=\"10\" y=\"%.0f\" font-size=\"10\" fill=\"#555555\">dots: map; "
-		      "grey: true walls; blue: path and numbered positions; green dashed: true "
-		      "path; circles: candidates (red: chosen)</text>\n",
-		      SVG_LEGEND_PX - 10.0);
+		      "grey: true walls; blue: path as driven, numbered positions; green dashed: "
+		      "true path (sampled); orange x: blocked move stopped; purple: robot</text>\n",
+		      SVG_LEGEND_PX - 22.0);
+	if (sc->cand_step)
+		atomic_printf(
+			f,
+			"<text x=\"10\" y=\"%.0f\" font-size=\"10\" fill=\"#555555\">circles: "
+			"candidates of step %u (red: chosen, blue: reachable, grey: "
+			"unreachable)</text>\n",
+			SVG_LEGEND_PX - 10.0, (unsigned)sc->cand_step);
 	atomic_printf(f, "</g>\n</svg>\n");
 	return atomic_commit(f);
 }

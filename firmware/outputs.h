@@ -15,11 +15,15 @@
  *   (%.6f). The header's point count equals the number of data lines.
  *
  * map.svg — a picture in the manner of Amigoni & Caglioti's figures: map points as
- *   dots, the true walls (grey, simulated runs), the robot's path (estimated: blue,
- *   true: dashed green), observation positions as numbered discs, the last step's
- *   candidates as small circles labelled with J and A/N/C/E[dH] (the chosen one red,
- *   unreachable ones grey), a legend and a 1 m scale bar. Every candidate carries a
- *   <title> with all its terms (hover in a browser).
+ *   dots, the true walls (grey, simulated runs), the robot's path (estimated as driven:
+ *   blue, a blocked move ends where it stopped, marked by an orange cross; true: the
+ *   sampled trajectory, dashed green), observation positions as numbered discs (from 1;
+ *   a place visited again lists its later numbers beside the first disc), the
+ *   candidates of the last step that scored any (also when the mission then ended
+ *   cannot_turn or step_limit) as small circles labelled with J and A/N/C/E[dH] (the
+ *   chosen one red, unreachable ones grey; labels placed where they overlap no other),
+ *   the robot (purple), a legend and a 1 m scale bar. Every candidate carries a <title>
+ *   with all its terms (hover in a browser).
  */
 #ifndef NBV_OUTPUTS_H
 #define NBV_OUTPUTS_H
@@ -35,6 +39,7 @@
 
 #define OUT_LEGEND_LINES 6u   /* lines of the SVG legend (they fill its band) */
 #define OUT_LEGEND_CHARS 120u /* characters a legend line */
+#define OUT_DISC_PX      8.0  /* radius of an observation position's disc */
 
 /* A candidate as the picture shows it. */
 struct out_cand {
@@ -60,8 +65,11 @@ struct out_scene {
 	size_t n_true_path;
 	const struct vec2 *obs; /* observation positions, numbered from 1 */
 	size_t n_obs;
-	const struct out_cand *cands; /* the last step's candidates */
+	const struct out_cand *cands; /* the candidates of the last step that scored any */
 	size_t n_cands;
+	uint32_t cand_step;         /* that step (from 1), 0: none */
+	const struct vec2 *blocked; /* where blocked moves stopped (estimated, m) */
+	size_t n_blocked;
 	struct pose2 robot;    /* current estimated pose */
 	double robot_radius_m; /* drawn as a circle, 0: not drawn */
 	char legend[OUT_LEGEND_LINES][OUT_LEGEND_CHARS];

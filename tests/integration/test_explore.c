@@ -166,10 +166,16 @@ static void test_full_run(void **state)
 			assert_non_null(json_find_key(line, ln, "config", &vl));
 		} else if (strncmp(type, "\"end\"", 5) == 0) {
 			ends++;
+		} else if (strncmp(type, "\"trace\"", 7) == 0) {
+			/* the report's record of the step just logged (firmware/report.h) */
+			assert_int_equal((unsigned)json_num(line, ln, "step"), step_lines);
+			assert_non_null(json_find_key(line, ln, "map", &vl));
+		} else if (strncmp(type, "\"world\"", 7) == 0) {
+			assert_non_null(json_find_key(line, ln, "walls", &vl));
 		} else {
 			assert_true(strncmp(type, "\"step\"", 6) == 0);
+			step_lines++; /* numbered from 1, as on stderr and in map.svg */
 			assert_int_equal((unsigned)json_num(line, ln, "step"), step_lines);
-			step_lines++;
 			assert_non_null(json_find_key(line, ln, "true_pose", &vl));
 			assert_non_null(json_find_key(line, ln, "global", &vl));
 			const char *cands = json_find_key(line, ln, "candidates", &vl);
@@ -241,7 +247,7 @@ static void test_progress_lines(void **state)
 	assert_non_null(strstr(buf, "step_limit after 2 steps"));
 	/* the mission started where --start said (the first record after "start") */
 	slurp_in("p/run.jsonl");
-	assert_non_null(strstr(buf, "\"step\":0,"));
+	assert_non_null(strstr(buf, "\"step\":1,"));
 	assert_non_null(strstr(buf, "\"true_pose\":{\"x\":7.0000,\"y\":1.5000,"));
 }
 
