@@ -765,6 +765,7 @@ static void loop(void)
 		progress(r);
 		keep_candidates(r);
 
+		double dist_at_scan = M.sum->distance_m; /* the report's x axis */
 		struct motion_stats mv;
 		memset(&mv, 0, sizeof mv);
 		int move_rc = NBV_OK;
@@ -795,8 +796,8 @@ static void loop(void)
 				 blocked ? (go_on ? "continue" : "abort") : NULL);
 		if (blocked && M.n_est > est0 && n_blocked < MISSION_BLOCKED_MARKS)
 			blocked_pos[n_blocked++] = est_path[M.n_est - 1];
-		struct report_trace rt = {r->step + 1,    M.sum->distance_m, est_path + est0,
-					  M.n_est - est0, true_path + tru0,  M.n_true - tru0,
+		struct report_trace rt = {r->step + 1,    dist_at_scan,     est_path + est0,
+					  M.n_est - est0, true_path + tru0, M.n_true - tru0,
 					  blocked};
 		if (rc == NBV_OK)
 			rc = report_log_trace(&runlog, &rt, &mp, M.dev);

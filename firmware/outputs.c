@@ -14,7 +14,8 @@
 #define SVG_MERGE_MAX 4096u  /* positions checked for revisits (quadratic, so bounded) */
 /* Two discs nearer than this overlap: the later number is listed beside the first. */
 #define SVG_MERGE_PX          (2.0 * OUT_DISC_PX)
-#define EXPLORE_MAX_CANDS_OUT 64u /* labels placed without overlap (>= the mapper's K) */
+#define EXPLORE_MAX_CANDS_OUT 64u   /* labels placed without overlap (>= the mapper's K) */
+#define SVG_BOXES_MAX         4096u /* label obstacles: discs, candidates, labels */
 
 int out_map_txt(struct atomic_file *f, const char *path, const struct pmap *map,
 		const struct nbv_config *cfg, uint32_t step)
@@ -148,8 +149,7 @@ static void polyline(struct atomic_file *f, const struct view *v, const struct v
 
 /* Label boxes placed so far (px); a label goes to the first place that overlaps none. */
 struct boxes {
-	double x[2 * EXPLORE_MAX_CANDS_OUT], y[2 * EXPLORE_MAX_CANDS_OUT];
-	double w[2 * EXPLORE_MAX_CANDS_OUT], h[2 * EXPLORE_MAX_CANDS_OUT];
+	double x[SVG_BOXES_MAX], y[SVG_BOXES_MAX], w[SVG_BOXES_MAX], h[SVG_BOXES_MAX];
 	size_t n;
 };
 
@@ -164,7 +164,7 @@ static bool box_free(const struct boxes *b, double x, double y, double w, double
 
 static void box_add(struct boxes *b, double x, double y, double w, double h)
 {
-	if (b->n >= 2 * EXPLORE_MAX_CANDS_OUT)
+	if (b->n >= SVG_BOXES_MAX)
 		return;
 	b->x[b->n] = x;
 	b->y[b->n] = y;
@@ -177,7 +177,10 @@ static void candidates(struct atomic_file *f, const struct view *v, const struct
 {
 	static struct boxes lab;
 	lab.n = 0;
-	/* the discs of the candidates are obstacles for the labels too */
+	/* the position discs and the candidates' circles are obstacles for the labels too */
+	for (size_t i = 0; i < sc->n_obs && i < SVG_BOXES_MAX / 2; i++)
+		box_add(&lab, px(v, sc->obs[i].x) - OUT_DISC_PX, py(v, sc->obs[i].y) - OUT_DISC_PX,
+			2 * OUT_DISC_PX, 2 * OUT_DISC_PX);
 	for (size_t i = 0; i < sc->n_cands && i < EXPLORE_MAX_CANDS_OUT; i++)
 		box_add(&lab, px(v, sc->cands[i].q.x) - 6, py(v, sc->cands[i].q.y) - 6, 12, 12);
 	atomic_printf(f, "<g id=\"candidates\" font-size=\"9\" font-family=\"sans-serif\">\n");

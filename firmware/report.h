@@ -49,7 +49,7 @@ int report_log_world(struct linelog *log, const struct vec2 *a, const struct vec
 /* What a trace record holds besides the mapper's state. */
 struct report_trace {
 	uint32_t step;          /* from 1 */
-	double distance_m;      /* odometry travel so far */
+	double distance_m;      /* odometry travel up to the step's scans (m) */
 	const struct vec2 *est; /* the step's driven path, world frame (may be empty) */
 	size_t n_est;
 	const struct vec2 *tru; /* the step's true path (simulated; may be empty) */

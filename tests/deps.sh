@@ -3,8 +3,9 @@
 # (and prints the exact apt-get command otherwise); `install` always installs.
 # The build needs BUILD_PKGS; `make fuzz` and the clang CI build need FUZZ_PKGS.
 BUILD_PKGS="make gcc libc6-dev pkg-config libserialport-dev libcmocka-dev zlib1g-dev"
-# make valgrind (CI)
-CHECK_PKGS="valgrind"
+# make valgrind (CI); test_report drives report.html in headless Chromium (it skips,
+# saying so, without chromium or python3)
+CHECK_PKGS="valgrind chromium python3"
 FUZZ_PKGS="clang libclang-rt-14-dev"
 # Optional: tests/vcan/replay.sh uses can-utils' canplayer (it skips without it).
 VCAN_PKGS="can-utils iproute2"
