@@ -74,7 +74,12 @@ TEST_BINS  := $(patsubst tests/%.c,$(BUILD)/tests/%,$(UNIT_SRCS) $(INTEG_SRCS))
 BENCH_BINS := $(patsubst tests/bench/%.c,$(BUILD)/bench/%,$(BENCH_SRCS))
 PROG_BINS  := $(PROGS:%=$(BUILD)/%)
 
-all: $(BUILD)/.deps-ok $(PROG_BINS)
+all: $(BUILD)/.deps-ok $(PROG_BINS) $(BUILD)/nbvmap.1
+
+# The man page, generated from the tables that drive --help (nbvmap --man).
+$(BUILD)/nbvmap.1: $(BUILD)/nbvmap
+	@$(if $(Q),echo "  MAN     $@")
+	$(Q)$(BUILD)/nbvmap --man > $@
 
 # ---- dependencies (Debian packages) -------------------------------------------------
 deps:
@@ -209,8 +214,10 @@ SYSCONFDIR ?= /etc
 install: all
 	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/share/nbvmap/worlds \
 		$(DESTDIR)$(PREFIX)/share/doc/nbvmap $(DESTDIR)$(SYSCONFDIR)/nbvmap \
-		$(DESTDIR)$(PREFIX)/lib/systemd/system $(DESTDIR)$(PREFIX)/lib/udev/rules.d
+		$(DESTDIR)$(PREFIX)/lib/systemd/system $(DESTDIR)$(PREFIX)/lib/udev/rules.d \
+		$(DESTDIR)$(PREFIX)/share/man/man1
 	install -m 755 $(PROG_BINS) $(DESTDIR)$(PREFIX)/bin/
+	install -m 644 $(BUILD)/nbvmap.1 $(DESTDIR)$(PREFIX)/share/man/man1/
 	install -m 644 $(wildcard sim/worlds/*.world sim/worlds/*.yaml sim/worlds/*.pgm \
 		sim/worlds/README.md) $(DESTDIR)$(PREFIX)/share/nbvmap/worlds/
 	install -m 644 README.md firmware/deploy/robot.conf $(DESTDIR)$(PREFIX)/share/doc/nbvmap/

@@ -1291,3 +1291,52 @@ int cfg_mapper_params(const struct nbv_config *c, struct mapper_params *p, char 
 	}
 	return NBV_OK;
 }
+
+/* troff text: backslashes doubled, '-' as \-, a leading '.' or '\'' made literal. */
+static void man_text(FILE *fp, const char *s)
+{
+	if (s[0] == '.' || s[0] == '\'')
+		fputs("\\&", fp);
+	for (const char *p = s; *p; p++) {
+		if (*p == '\\')
+			fputs("\\\\", fp);
+		else if (*p == '-')
+			fputs("\\-", fp);
+		else
+			fputc(*p, fp);
+	}
+}
+
+void cfg_print_man_options(FILE *fp)
+{
+	for (size_t s = 0; s < N_SECTIONS; s++) {
+		fprintf(fp, ".SS [%s]\n", section_names[s]);
+		for (size_t i = 0; i < cfg_table_len; i++) {
+			const struct cfg_entry *e = &cfg_table[i];
+			if (strcmp(e->section, section_names[s]) != 0)
+				continue;
+			char range[160];
+			range_text(e, range, sizeof range);
+			fputs(".TP\n.B \\-\\-", fp);
+			man_text(fp, e->name);
+			fputs(e->type == CFG_BOOL     ? "\n"
+			      : e->type == CFG_STRING ? " \\fITEXT\\fR\n"
+			      : e->type == CFG_ENUM   ? " \\fINAME\\fR\n"
+						      : " \\fIN\\fR\n",
+			      fp);
+			man_text(fp, e->help);
+			fputs(". Default ", fp);
+			man_text(fp, e->def[0] ? e->def : "\"\"");
+			if ((e->type == CFG_DOUBLE || e->type == CFG_INT) && e->unit[0]) {
+				fputc(' ', fp);
+				man_text(fp, e->unit);
+			}
+			if (range[0] && e->type != CFG_STRING && e->type != CFG_BOOL &&
+			    e->type != CFG_U64) {
+				fputs("; ", fp);
+				man_text(fp, range);
+			}
+			fputs(".\n", fp);
+		}
+	}
+}

@@ -244,6 +244,9 @@ int cfg_print(const struct nbv_config *c, FILE *fp);
 /* Write the options of `nbvmap explore`, generated from the table. */
 void cfg_print_help(FILE *fp);
 
+/* The options as man page (troff) paragraphs, one .SS per section (nbvmap --man). */
+void cfg_print_man_options(FILE *fp);
+
 /* The same as markdown tables, one per section (for the README: --help-markdown). */
 void cfg_print_markdown(FILE *fp);
 

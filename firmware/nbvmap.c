@@ -9,6 +9,7 @@
 #include "firmware/cmd_base.h"
 #include "firmware/cmd_lms.h"
 #include "firmware/cmd_sim.h"
+#include "firmware/config.h"
 
 #ifndef NBV_VERSION
 #define NBV_VERSION "0.1"
@@ -45,7 +46,7 @@ static void usage(FILE *fp)
 		"usage: nbvmap COMMAND [OPTIONS]   (nbvmap COMMAND --help for its options)\n\n");
 	for (size_t i = 0; i < N_CMDS; i++)
 		fprintf(fp, "  %-10s %s\n", cmds[i].name, cmds[i].summary);
-	fprintf(fp, "\n  --version  print the version\n");
+	fprintf(fp, "\n  --version  print the version\n  --man      print the man page (troff)\n");
 }
 
 static int cmd_help(int argc, char **argv)
@@ -65,6 +66,56 @@ static int cmd_help(int argc, char **argv)
 	return NBV_EXIT_OK;
 }
 
+/*
+ * nbvmap.1, generated from the same tables as --help (this command table and the
+ * configuration's parameter table), so the two never disagree. make builds it into
+ * build/nbvmap.1; make install puts it in PREFIX/share/man/man1.
+ */
+static void print_man(FILE *fp)
+{
+	fprintf(fp,
+		".TH NBVMAP 1 \"\" \"nbvmap %s\" \"User Commands\"\n"
+		".SH NAME\nnbvmap \\- autonomous robot mapping with a SICK LMS 2xx and a CiA 402 "
+		"base\n"
+		".SH SYNOPSIS\n.B nbvmap\n.I COMMAND\n[\\fIOPTIONS\\fR]\n.br\n"
+		".B nbvmap\n.I COMMAND\n.B \\-\\-help\n"
+		".SH DESCRIPTION\nnbvmap maps an unknown indoor environment: it takes four laser "
+		"scans at each observation position, aligns and fuses them into a point map, and "
+		"chooses the next position by relative entropy (the criterion J). It drives the "
+		"real scanner and base, or a software-in-the-loop simulator. Every command takes "
+		"\\fB\\-\\-help\\fR. Options are spelled as the configuration keys "
+		"(\\fB\\-\\-lms_baud\\fR); dashes and underscores are alike, and older short "
+		"spellings are accepted as aliases.\n"
+		".SH COMMANDS\n",
+		NBV_VERSION);
+	for (size_t i = 0; i < N_CMDS; i++)
+		fprintf(fp, ".TP\n.B %s\n%s (\\fBnbvmap %s \\-\\-help\\fR).\n", cmds[i].name,
+			cmds[i].summary, cmds[i].name);
+	fprintf(fp, ".SH EXPLORE OPTIONS\nEvery option is also a key of the configuration file "
+		    "(\\fB\\-\\-config\\fR \\fIFILE\\fR, INI style, the same name).\n"
+		    ".TP\n.B \\-\\-config \\fIFILE\\fR\nread parameters from FILE; options given "
+		    "override it.\n"
+		    ".TP\n.B \\-\\-print\\-config\nprint the effective configuration and exit.\n"
+		    ".TP\n.B \\-\\-resume \\fIDIR\\fR|last\ncontinue the mission in DIR from its "
+		    "checkpoint; with state_dir set, \\fBlast\\fR is the newest unfinished one.\n"
+		    ".TP\n.B \\-\\-overwrite\nreplace the mission already in the output directory "
+		    "(else a directory that holds one is refused, exit 2).\n");
+	cfg_print_man_options(fp);
+	fprintf(fp, ".SH FILES\nIn the run directory (\\fBout\\fR, or a new "
+		    "\\fISTATE_DIR\\fR/\\fIYYYYmmddTHHMMSSZ\\fR with \\fBstate_dir\\fR): "
+		    "\\fBrun.jsonl\\fR (one record a step), \\fBmap.txt\\fR, \\fBmap.svg\\fR, "
+		    "\\fBreport.html\\fR (the mission report, \\fBnbvmap report\\fR rebuilds it), "
+		    "\\fBsummary.json\\fR and \\fBcheckpoint\\fR.\n"
+		    ".SH EXIT STATUS\n.TP\n0\ndone (the mission ended by a mission rule).\n"
+		    ".TP\n1\noutputs could not be written, internal error.\n"
+		    ".TP\n2\nusage, configuration or corrupt input.\n"
+		    ".TP\n3\nscanner or base failure.\n"
+		    ".TP\n4\naborted for safety (base stopped), also a stop by SIGINT or SIGTERM.\n"
+		    ".SH SIGNALS\nSIGINT and SIGTERM stop the base, write the outputs and the "
+		    "checkpoint, and exit 4 (the systemd unit counts that as success).\n"
+		    ".SH SEE ALSO\n/usr/share/doc/nbvmap/README.md\n");
+}
+
 int main(int argc, char **argv)
 {
 	if (argc < 2) {
@@ -73,6 +124,10 @@ int main(int argc, char **argv)
 	}
 	if (strcmp(argv[1], "--version") == 0 || strcmp(argv[1], "version") == 0) {
 		printf("nbvmap %s\n", NBV_VERSION);
+		return NBV_EXIT_OK;
+	}
+	if (strcmp(argv[1], "--man") == 0) {
+		print_man(stdout);
 		return NBV_EXIT_OK;
 	}
 	if (strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0)

@@ -17,6 +17,7 @@
 #include <cmocka.h>
 
 #include "firmware/cmd.h"
+#include "firmware/config.h"
 
 static char dir[64], prog[256], sim[256];
 static char buf[1 << 20];
@@ -191,12 +192,40 @@ static void test_match_corrupt(void **state)
 	assert_int_equal(run(prog, args), NBV_EXIT_OK);
 }
 
+/* The man page comes from the same tables as --help: every command, every key. */
+static void test_man_page(void **state)
+{
+	(void)state;
+	assert_int_equal(run(prog, "--man"), NBV_EXIT_OK);
+	slurp_in("out.txt");
+	assert_non_null(strstr(buf, ".TH NBVMAP 1"));
+	assert_non_null(strstr(buf, ".SH EXIT STATUS"));
+	for (size_t i = 0; i < cfg_table_len; i++) {
+		char want[128], *o = want + snprintf(want, sizeof want, ".B \\-\\-");
+		for (const char *p = cfg_table[i].name; *p && o < want + sizeof want - 3; p++) {
+			if (*p == '-')
+				*o++ = '\\';
+			*o++ = *p;
+		}
+		*o = '\0';
+		if (!strstr(buf, want))
+			fail_msg("nbvmap --man: no %s", want);
+	}
+	static const char *const cmds[] = {"explore", "base", "match", "lms", "report", "sim"};
+	for (size_t i = 0; i < sizeof cmds / sizeof cmds[0]; i++) {
+		char want[64];
+		snprintf(want, sizeof want, ".TP\n.B %s\n", cmds[i]);
+		assert_non_null(strstr(buf, want));
+	}
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_every_help),
 		cmocka_unit_test(test_used_dir_refused),
 		cmocka_unit_test(test_match_corrupt),
+		cmocka_unit_test(test_man_page),
 	};
 	return cmocka_run_group_tests(tests, setup, teardown);
 }
