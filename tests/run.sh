@@ -10,6 +10,17 @@
 REALTIME="test_lms_pty test_lms_cli test_robuter_slcan test_wire_mission test_wire_faults_lms
 test_wire_faults_can test_wire_cli"
 build=$1; shift
+# The last line is the total over every program's cmocka summary, exactly
+# "N passed, N failed, N skipped": this script runs itself with its output copied to a
+# file, then counts.
+if [ -z "${NBV_RUN_TOTALS:-}" ]; then
+	log=$(mktemp) && rcf=$(mktemp) || exit 1
+	{ NBV_RUN_TOTALS=1 sh "$0" "$build" "$@"; echo $? > "$rcf"; } 2>&1 | tee "$log"
+	count() { sed -n "s/^\[  $1 *\] \([0-9]*\) test.*/\1/p" "$log" | awk '{n += $1} END {print n + 0}'; }
+	echo "$(count PASSED) passed, $(count FAILED) failed, $(count SKIPPED) skipped"
+	rc=$(cat "$rcf"); rm -f "$log" "$rcf"
+	exit "${rc:-1}"
+fi
 failed=""
 for t in "$@"; do
 	echo "== $t"
