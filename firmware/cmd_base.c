@@ -391,6 +391,68 @@ static int cmd_drive(struct base_opts *o)
 	return exit_code;
 }
 
+#define REPLAY_IFACES_MAX 8u   /* interfaces told apart in a log (more are "others") */
+#define REPLAY_LINE_MAX   512u /* longest log line looked at (longer: skipped) */
+
+/*
+ * The interfaces a candump log holds and how many frames each (a "candump -l any" log
+ * mixes them). Fills names/counts, returns how many names (0 if unreadable).
+ */
+static size_t log_ifaces(const char *path, char names[][CANDUMP_IFNAMSIZ], unsigned long *counts)
+{
+	FILE *fp = fopen(path, "r");
+	if (!fp)
+		return 0;
+	static char line[REPLAY_LINE_MAX];
+	static struct candump_line cl;
+	size_t n = 0;
+	while (fgets(line, sizeof line, fp)) {
+		size_t len = strcspn(line, "\r\n");
+		if (candump_parse_line(line, len, CANDUMP_COMPAT, &cl) <= 0) /* 1: a frame */
+			continue;
+		size_t i = 0;
+		while (i < n && strcmp(names[i], cl.ifname) != 0)
+			i++;
+		if (i == n && n < REPLAY_IFACES_MAX) {
+			snprintf(names[n], CANDUMP_IFNAMSIZ, "%s", cl.ifname);
+			counts[n++] = 0;
+		}
+		if (i < n)
+			counts[i]++;
+	}
+	fclose(fp);
+	return n;
+}
+
+/* Several interfaces and no --iface: replay the busiest and say so. */
+static void pick_iface(struct base_opts *o, const char *spec, void *reader)
+{
+	const char *colon = strchr(spec, ':');
+	if (o->iface || !colon)
+		return;
+	static char names[REPLAY_IFACES_MAX][CANDUMP_IFNAMSIZ];
+	static unsigned long counts[REPLAY_IFACES_MAX];
+	size_t n = log_ifaces(colon + 1, names, counts);
+	if (n < 2)
+		return;
+	size_t best = 0;
+	char list[256] = "";
+	size_t used = 0;
+	for (size_t i = 0; i < n; i++) {
+		if (counts[i] > counts[best])
+			best = i;
+		int k = snprintf(list + used, sizeof list - used, "%s%s %lu", i ? ", " : "",
+				 names[i], counts[i]);
+		if (k > 0 && (size_t)k < sizeof list - used)
+			used += (size_t)k;
+	}
+	(void)candump_reader_only_iface(reader, names[best]);
+	fprintf(stderr,
+		"nbvmap base replay: warning: the log holds frames of %zu interfaces (%s "
+		"frames); replaying %s only (choose another with --iface NAME)\n",
+		n, list, names[best]);
+}
+
 static int cmd_replay(struct base_opts *o)
 {
 	static char spec[1100];
@@ -418,6 +480,8 @@ static int cmd_replay(struct base_opts *o)
 		close_link(&ls);
 		return NBV_EXIT_USAGE;
 	}
+	if (from_log)
+		pick_iface(o, spec, ls.raw.ctx);
 	const char *out = o->out ? o->out : "odom_replay.txt";
 	FILE *fp = fopen(out, "w");
 	if (!fp) {

@@ -192,6 +192,33 @@ static void test_match_corrupt(void **state)
 	assert_int_equal(run(prog, args), NBV_EXIT_OK);
 }
 
+/* A log of two interfaces: replay warns, says which it used, and that one alone counts. */
+static void test_replay_mixed(void **state)
+{
+	(void)state;
+	char cmd[1024], args[512];
+	const char *log = "tests/data/robuter_drive.log";
+	snprintf(cmd, sizeof cmd,
+		 "(cat %s; sed 's/ can0 / can1 /' %s | head -200) > '%s/mixed.log'", log, log, dir);
+	assert_int_equal(system(cmd), 0);
+	snprintf(args, sizeof args, "base replay --candump %s --out '%s/a.txt' --print-every 0",
+		 log, dir);
+	assert_int_equal(run(prog, args), NBV_EXIT_OK);
+	slurp_in("out.txt");
+	static char clean[4096];
+	memcpy(clean, strstr(buf, "final pose"), 60);
+	snprintf(args, sizeof args,
+		 "base replay --candump '%s/mixed.log' --out '%s/b.txt' "
+		 "--print-every 0",
+		 dir, dir);
+	assert_int_equal(run(prog, args), NBV_EXIT_OK);
+	slurp_in("err.txt");
+	assert_non_null(strstr(buf, "holds frames of 2 interfaces (can0 2187, can1 200 frames)"));
+	assert_non_null(strstr(buf, "replaying can0 only"));
+	slurp_in("out.txt");
+	assert_memory_equal(strstr(buf, "final pose"), clean, 60);
+}
+
 /* The man page comes from the same tables as --help: every command, every key. */
 static void test_man_page(void **state)
 {
@@ -222,10 +249,9 @@ static void test_man_page(void **state)
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
-		cmocka_unit_test(test_every_help),
-		cmocka_unit_test(test_used_dir_refused),
-		cmocka_unit_test(test_match_corrupt),
-		cmocka_unit_test(test_man_page),
+		cmocka_unit_test(test_every_help),    cmocka_unit_test(test_used_dir_refused),
+		cmocka_unit_test(test_match_corrupt), cmocka_unit_test(test_man_page),
+		cmocka_unit_test(test_replay_mixed),
 	};
 	return cmocka_run_group_tests(tests, setup, teardown);
 }
