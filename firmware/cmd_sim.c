@@ -35,7 +35,7 @@ static void usage(FILE *fp)
 {
 	fprintf(fp,
 		"usage: nbvmap sim [--world NAME|FILE] [explore options] [--duration S]\n"
-		"                  [--lms-speedup X] [--lms-baud B] [--no-power-on]\n"
+		"                  [--speedup X] [--dev_baud B] [--no_power_on]\n"
 		"\n"
 		"Serves a simulated LMS 2xx on a pty and two CiA 402 drives behind an slcan\n"
 		"adapter on a second pty, moving in the world. Prints the device paths:\n"
@@ -44,9 +44,11 @@ static void usage(FILE *fp)
 		"then runs until SIGINT/SIGTERM, end of stdin, or --duration S.\n"
 		"\n"
 		"  --duration S      run S seconds (stdin is then not watched); 0: no limit\n"
-		"  --lms-speedup X   compress the LMS emulator's clocks (tests; 1 = real time)\n"
-		"  --lms-baud B      the scanner's line rate at start (9600, as after power-on)\n"
-		"  --no-power-on     no power-on telegram at start\n"
+		"  --speedup X       compress the LMS emulator's clocks (tests; 1 = real time);\n"
+		"                    alias --lms-speedup\n"
+		"  --dev_baud B      the scanner's line rate at start (9600, as after power-on;\n"
+		"                    as lms emulate); alias --lms-baud\n"
+		"  --no_power_on     no power-on telegram at start\n"
 		"  explore options   world, start, seed, r_max_m, sim_* (noise, odometry error),\n"
 		"                    can_left_node, can_right_node, wheel_radius_m, track_m,\n"
 		"                    --config FILE: see `nbvmap explore --help`\n");
@@ -83,14 +85,15 @@ int cmd_sim(int argc, char **argv)
 	rest[nrest++] = argv[0];
 	for (int i = 1; i < argc; i++) {
 		const char *a = argv[i];
-		double *dst = strcmp(a, "--duration") == 0      ? &duration_s
-			      : strcmp(a, "--lms-speedup") == 0 ? &speedup
-			      : strcmp(a, "--lms-baud") == 0    ? &baud
-								: NULL;
+		/* the spellings of `lms emulate`; the older --lms-* ones are aliases */
+		double *dst = cmd_opt(a, "duration", NULL)           ? &duration_s
+			      : cmd_opt(a, "speedup", "lms_speedup") ? &speedup
+			      : cmd_opt(a, "dev_baud", "lms_baud")   ? &baud
+								     : NULL;
 		if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
 			usage(stdout);
 			return NBV_EXIT_OK;
-		} else if (strcmp(a, "--no-power-on") == 0) {
+		} else if (cmd_opt(a, "no_power_on", NULL)) {
 			power_on = 0;
 		} else if (dst) {
 			if (i + 1 >= argc || number(argv[i + 1], dst) != NBV_OK) {
@@ -106,8 +109,8 @@ int cmd_sim(int argc, char **argv)
 	if (duration_s < 0 || speedup < 1.0 || speedup > SIM_MAX_SPEED ||
 	    (baud != 9600 && baud != 19200 && baud != 38400 && baud != 500000)) {
 		fprintf(stderr,
-			"nbvmap sim: --duration >= 0, --lms-speedup in [1, %g], "
-			"--lms-baud one of 9600 19200 38400 500000\n",
+			"nbvmap sim: --duration >= 0, --speedup in [1, %g], "
+			"--dev_baud one of 9600 19200 38400 500000\n",
 			SIM_MAX_SPEED);
 		return NBV_EXIT_USAGE;
 	}
