@@ -54,13 +54,14 @@ int cmd_explore(int argc, char **argv)
 	}
 	if (cli.print_config)
 		return cfg_print(&cfg, stdout) == NBV_OK ? NBV_EXIT_OK : NBV_EXIT_ERROR;
-	if (!cli.resume[0] && cfg.state_dir[0]) {
+	if (!cli.resume[0] && cfg.outputs && cfg.state_dir[0]) {
 		/* a new run directory per mission: a restart never replaces a checkpoint */
 		if (rundir_new(cfg.state_dir, cfg.out, sizeof cfg.out, err, sizeof err) != NBV_OK) {
 			fprintf(stderr, "nbvmap explore: %s\n", err);
 			return NBV_EXIT_ERROR;
 		}
-	} else if (!cli.resume[0] && !cli.overwrite && rundir_holds_mission(cfg.out)) {
+	} else if (!cli.resume[0] && cfg.outputs && !cli.overwrite &&
+		   rundir_holds_mission(cfg.out)) {
 		fprintf(stderr,
 			"nbvmap explore: %s already holds a mission (run.jsonl, summary.json or "
 			"checkpoint); refusing to overwrite it.\n"
