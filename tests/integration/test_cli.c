@@ -157,6 +157,12 @@ static void test_used_dir_refused(void **state)
 	assert_int_equal(run(prog, args), NBV_EXIT_USAGE);
 	slurp_in("err.txt");
 	assert_non_null(strstr(buf, "no unfinished mission"));
+	/* a crash (no summary.json) leaves the newest unfinished: --resume last finds it */
+	snprintf(cmd, sizeof cmd, "rm '%s/state/latest/summary.json'", dir);
+	assert_int_equal(system(cmd), 0);
+	assert_int_equal(run(prog, args), NBV_EXIT_OK);
+	snprintf(cmd, sizeof cmd, "test -f '%s/state/latest/summary.json'", dir);
+	assert_int_equal(system(cmd), 0);
 }
 
 static void test_match_corrupt(void **state)
