@@ -15,6 +15,7 @@
 /* Two discs nearer than this overlap: the later number is listed beside the first. */
 #define SVG_MERGE_PX          (2.0 * OUT_DISC_PX)
 #define EXPLORE_MAX_CANDS_OUT 64u   /* labels placed without overlap (>= the mapper's K) */
+#define SVG_LABEL_PLACES      8u    /* places tried around a candidate for its label */
 #define SVG_BOXES_MAX         4096u /* label obstacles: discs, candidates, labels */
 
 int out_map_txt(struct atomic_file *f, const char *path, const struct pmap *map,
@@ -76,6 +77,7 @@ void out_xml_escape(const char *in, char *out, size_t out_len)
 /* World-to-picture transform. */
 struct view {
 	double xmin, ymax, ppm, top_px;
+	double width_px; /* labels stay inside */
 };
 
 static double px(const struct view *v, double x)
@@ -207,13 +209,25 @@ static void candidates(struct atomic_file *f, const struct view *v, const struct
 				(unsigned)c->n_a, c->n_new, c->c_m, c->gain_nats, c->j);
 			if (!c->reachable)
 				continue;
-			/* two lines, about 95 x 20 px: right, below-right, left, above-left */
-			static const double off[4][2] = {
-				{7, -10}, {7, 8}, {-102, -10}, {-102, -28}};
+			/* two lines, about 95 x 20 px: right, below-right, left, above-left,
+			 * below, above, farther below and above */
+			static const double off[SVG_LABEL_PLACES][2] = {
+				{7, -10}, {7, 8},     {-102, -10}, {-102, -28},
+				{-47, 9}, {-47, -29}, {-47, 24},   {-47, -44}};
 			const double lw = 95.0, lh = 20.0;
-			unsigned k = 0;
-			while (k < 3 && !box_free(&lab, x + off[k][0], y + off[k][1], lw, lh))
-				k++;
+			/* the first free place inside the picture, else the first inside */
+			unsigned k = SVG_LABEL_PLACES, inside = SVG_LABEL_PLACES;
+			for (unsigned o = 0; o < SVG_LABEL_PLACES && k == SVG_LABEL_PLACES; o++) {
+				double ox = x + off[o][0];
+				if (ox < 0 || ox + lw > v->width_px)
+					continue;
+				if (inside == SVG_LABEL_PLACES)
+					inside = o;
+				if (box_free(&lab, ox, y + off[o][1], lw, lh))
+					k = o;
+			}
+			if (k == SVG_LABEL_PLACES)
+				k = inside == SVG_LABEL_PLACES ? 0 : inside;
 			double lx = x + off[k][0], ly = y + off[k][1];
 			box_add(&lab, lx, ly, lw, lh);
 			atomic_printf(
@@ -237,8 +251,8 @@ int out_svg(struct atomic_file *f, const char *path, const struct out_scene *sc)
 	double w_m = b.x1 - b.x0, h_m = b.y1 - b.y0;
 	double ppm = SVG_TARGET_PX / fmax(w_m, h_m);
 	ppm = ppm < SVG_MIN_PPM ? SVG_MIN_PPM : ppm > SVG_MAX_PPM ? SVG_MAX_PPM : ppm;
-	struct view v = {b.x0, b.y1, ppm, SVG_LEGEND_PX};
 	double width = fmax(w_m * ppm, 420.0), height = h_m * ppm + SVG_LEGEND_PX;
+	struct view v = {b.x0, b.y1, ppm, SVG_LEGEND_PX, width};
 
 	int rc = atomic_open(f, path);
 	if (rc != NBV_OK)
