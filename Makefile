@@ -148,8 +148,8 @@ bench: $(BENCH_BINS) $(PROG_BINS)
 		else echo "cross: $(CROSS_CC) not installed, Cortex-M4F build skipped"; fi
 
 run: all
-	$(Q)./$(BUILD)/nbvmap explore --out out && \
-		echo "map: out/map.txt  picture: out/map.svg  log: out/run.jsonl"
+	$(Q)./$(BUILD)/nbvmap explore --out out --overwrite && \
+		echo "report: out/report.html  map: out/map.txt  picture: out/map.svg  log: out/run.jsonl"
 
 # ---- fuzz (clang libFuzzer; own object tree) ----------------------------------------
 FUZZ_DIR  := $(BUILD)/fuzz
