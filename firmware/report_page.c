@@ -284,6 +284,7 @@ const char *const report_page_tail[] = {
 	"	const YE = function (e) { return CH - B - (CH - T - B) * e / emax; };\n",
 	"	const cov = pts.filter(function (p) { return isFinite(p.cov); }).map(function (p) { return X(p.d).toFixed(1) + ',' + YC(p.cov).toFixed(1); }).join(' ');\n",
 	"	const err = pts.filter(function (p) { return isFinite(p.err); }).map(function (p) { return X(p.d).toFixed(1) + ',' + YE(1000 * p.err).toFixed(1); }).join(' ');\n",
+	"	if (!cov && !err) mk('text', {x: L + 10, y: T + 20, 'font-size': 12, 'font-family': 'sans-serif'}, chart).textContent = 'no ground truth: coverage and map error are known in simulated runs only';\n",
 	"	mk('polyline', {points: cov, fill: 'none', stroke: '#2ca02c', 'stroke-width': 2}, chart);\n",
 	"	mk('polyline', {points: err, fill: 'none', stroke: '#d62728', 'stroke-width': 2}, chart);\n",
 	"	const tx = function (x, y, s, a, c) { mk('text', {x: x, y: y, 'font-size': 11, 'font-family': 'sans-serif', 'text-anchor': a || 'middle', fill: c || '#333'}, chart).textContent = s; };\n",
