@@ -69,6 +69,8 @@ struct nbv_config {
 	char world[CFG_STR_MAX]; /* simulated world: NAME or FILE */
 	char start[CFG_STR_MAX]; /* "x_m y_m heading_deg" or "" for the world's start */
 	char out[CFG_STR_MAX];   /* output directory */
+	/* "": write to out; else a new run directory per mission (firmware/rundir.h) */
+	char state_dir[CFG_STR_MAX];
 	int strategy;            /* enum explore_strategy */
 	int generator;           /* enum explore_generator */
 	long k_circle;           /* K of the circle generator */
@@ -136,6 +138,7 @@ struct nbv_config {
 	long lms_fov_deg;      /* 100 or 180 */
 	double lms_res_deg;    /* 1, 0.5 or 0.25 */
 	int lms_unit;          /* enum nbv_range_unit */
+	long lms_interbyte_ms; /* silence that cuts a partial telegram (USB adapters: bursts) */
 	/* [can] */
 	char can[CFG_STR_MAX];     /* CAN interface, "" for the simulator */
 	long can_left_node;        /* CiA 402 node id of the left drive */
@@ -189,6 +192,7 @@ struct cfg_cli {
 	bool print_config;        /* --print-config: print the effective configuration and exit 0 */
 	bool help_markdown;       /* --help-markdown: the options as markdown tables, exit 0 */
 	char resume[CFG_STR_MAX]; /* --resume DIR: continue the mission in DIR, "" if not */
+	bool overwrite;           /* --overwrite: replace the mission already in out */
 };
 
 /* The table row for name (dashes count as underscores), or NULL. */
@@ -241,6 +245,9 @@ int cfg_print(const struct nbv_config *c, FILE *fp);
 
 /* Write the options of `nbvmap explore`, generated from the table. */
 void cfg_print_help(FILE *fp);
+
+/* The options as man page (troff) paragraphs, one .SS per section (nbvmap --man). */
+void cfg_print_man_options(FILE *fp);
 
 /* The same as markdown tables, one per section (for the README: --help-markdown). */
 void cfg_print_markdown(FILE *fp);
