@@ -114,7 +114,7 @@ printf '[can]\ncan_sdo_timeout_ms = 1000\ncan_hb_timeout_ms = 3000\ncan_drive_hb
 if want drive; then
 t=$(up)
 mkdir -p /tmp/cd && rm -f /tmp/cd/*
-nbvmap sim --world tests/data/wire_room.world --can-serve socketcan:vcan0 --duration 120 \
+nbvmap sim --world tests/data/wire_room.world --can_serve socketcan:vcan0 --duration 120 \
 	>/tmp/sim3.out 2>/tmp/sim3.err &
 sim=$!
 (cd /tmp/cd && exec candump -l vcan0) &
@@ -179,7 +179,7 @@ check3() {
 	echo "replays $n_drv / $n_cd samples, final pose $(cat /tmp/fin.cd) (driver: $(cat /tmp/fin.drv))"
 }
 if check3 >/tmp/c3.txt 2>&1; then
-	ok drive "base drive on socketcan:vcan0 vs nbvmap sim --can-serve: $(tr '\n' ';' </tmp/c3.txt) ($(since "$t"))"
+	ok drive "base drive on socketcan:vcan0 vs nbvmap sim --can_serve: $(tr '\n' ';' </tmp/c3.txt) ($(since "$t"))"
 else
 	ko drive "$(tr '\n' ';' </tmp/c3.txt) ($(since "$t"))"
 	cat /tmp/drive.txt /tmp/sim3.err | sed 's/^/    /' | tail -n 30
@@ -199,7 +199,7 @@ OPTS="--r_max_m 4 --step_limit 2 --v_max_mps 1.0 --omega_max_radps 3 --acc_max_m
 	--alpha_max_radps2 6 --heading_tol_rad 0.02 --pos_tol_m 0.02 --lms_baud 19200
 	--can_stale_cycles 50 --odom_timeout_ms 1500 --seed 1 --quiet $SLACK
 	$(sed -n 's/.*nbv_opts=\([^ ]*\).*/\1/p' /proc/cmdline | tr , ' ')"
-mission() { # name [--can-serve SPEC]: nbvmap sim + nbvmap explore; writes /tmp/m/NAME.*
+mission() { # name [--can_serve SPEC]: nbvmap sim + nbvmap explore; writes /tmp/m/NAME.*
 	name=$1
 	shift
 	rm -f /tmp/m/$name.fifo && mkfifo /tmp/m/$name.fifo
@@ -231,7 +231,7 @@ t=$(up)
 mission slcan
 t_sl=$(since "$t")
 t=$(up)
-mission vcan --can-serve socketcan:vcan0
+mission vcan --can_serve socketcan:vcan0
 t_vc=$(since "$t")
 check4() {
 	for n in slcan vcan; do
