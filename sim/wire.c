@@ -175,14 +175,23 @@ static const struct scanner_ops src_ops = {.read = src_read};
 
 /* ---- life cycle ------------------------------------------------------------------------- */
 
-/* The two drives on link, their emulator thread running. NBV_OK or NBV_EIO. */
-static int start_drives(struct sim_wire *sw, const struct sim_wire_params *p, struct canlink link,
-			char *err, size_t err_len)
+/*
+ * The drives directly on the transport p->can_spec (a kernel CAN interface, no adapter):
+ * the emulator on its own link, its thread running. NBV_OK or the error (why in err).
+ */
+static int start_ext_drives(struct sim_wire *sw, const struct sim_wire_params *p, char *err,
+			    size_t err_len)
 {
+	char why[200];
+	int rc = canlink_open_spec(&sw->ext, p->can_spec, why, sizeof why);
+	if (rc != NBV_OK) {
+		errf(err, err_len, "sim_wire: drives on %s: %s", p->can_spec, why);
+		return rc;
+	}
 	struct cia402_emu_config ec[2] = {cia402_emu_default_config(p->node_left),
 					  cia402_emu_default_config(p->node_right)};
 	ec[0].vel_unit_cps = ec[1].vel_unit_cps = p->vel_unit_cps;
-	if (cia402_emu_init(&sw->emu, link, ec, 2)) {
+	if (cia402_emu_init(&sw->emu, sw->ext, ec, 2)) {
 		errf(err, err_len, "sim_wire: drive emulator");
 		return NBV_EIO;
 	}
@@ -195,54 +204,6 @@ static int start_drives(struct sim_wire *sw, const struct sim_wire_params *p, st
 	}
 	sw->emu_running = true;
 	return NBV_OK;
-}
-
-/* The drives on an in-process bus behind the slcan adapter on a pty. */
-static int start_adapter(struct sim_wire *sw, const struct sim_wire_params *p, char *err,
-			 size_t err_len)
-{
-	if (canbus_init(&sw->bus) != NBV_OK) {
-		errf(err, err_len, "sim_wire: CAN bus");
-		return NBV_EIO;
-	}
-	sw->bus_ok = true;
-	struct canlink ep_br, ep_emu;
-	sw->ep_bridge = canbus_attach(&sw->bus, &ep_br);
-	sw->ep_emu = canbus_attach(&sw->bus, &ep_emu);
-	if (sw->ep_bridge < 0 || sw->ep_emu < 0) {
-		errf(err, err_len, "sim_wire: CAN bus endpoints");
-		return NBV_EIO;
-	}
-	if (serlink_pty_open(&sw->can_pty) != NBV_OK) {
-		errf(err, err_len, "sim_wire: cannot create the CAN adapter's pty");
-		return NBV_EIO;
-	}
-	sw->can_pty_open = true;
-	if (slcan_bridge_init(&sw->br, sw->can_pty.master_fd, ep_br) != NBV_OK) {
-		errf(err, err_len, "sim_wire: slcan bridge");
-		return NBV_EIO;
-	}
-	if (start_drives(sw, p, ep_emu, err, err_len) != NBV_OK)
-		return NBV_EIO;
-	if (slcan_bridge_start(&sw->br) != NBV_OK) {
-		errf(err, err_len, "sim_wire: slcan bridge thread");
-		return NBV_EIO;
-	}
-	sw->br_running = true;
-	return NBV_OK;
-}
-
-/* The drives directly on the transport p->can_spec (a kernel CAN interface). */
-static int start_ext_drives(struct sim_wire *sw, const struct sim_wire_params *p, char *err,
-			    size_t err_len)
-{
-	char why[200];
-	int rc = canlink_open_spec(&sw->ext, p->can_spec, why, sizeof why);
-	if (rc != NBV_OK) {
-		errf(err, err_len, "sim_wire: drives on %s: %s", p->can_spec, why);
-		return rc;
-	}
-	return start_drives(sw, p, sw->ext, err, err_len);
 }
 
 int sim_wire_start(const struct sim_world *w, const struct sim_wire_params *p,
@@ -294,16 +255,55 @@ int sim_wire_start(const struct sim_world *w, const struct sim_wire_params *p,
 	struct scanner ss = sim_scanner(sw->sim);
 	(void)scanner_start(&ss);
 
+	/* The base on a kernel CAN interface (can_spec): the drives alone, on it. */
+	if (p->can_spec) {
+		rc = start_ext_drives(sw, p, err, err_len);
+		if (rc != NBV_OK)
+			goto fail;
+		rc = NBV_EIO;
+		goto scanner;
+	}
 	/* The base: bus, drives, adapter on a pty. */
 	rc = NBV_EIO;
-	if (p->can_spec)
-		rc = start_ext_drives(sw, p, err, err_len);
-	else
-		rc = start_adapter(sw, p, err, err_len);
-	if (rc != NBV_OK)
+	if (canbus_init(&sw->bus) != NBV_OK) {
+		errf(err, err_len, "sim_wire: CAN bus");
 		goto fail;
-	rc = NBV_EIO;
+	}
+	sw->bus_ok = true;
+	struct canlink ep_br, ep_emu;
+	sw->ep_bridge = canbus_attach(&sw->bus, &ep_br);
+	sw->ep_emu = canbus_attach(&sw->bus, &ep_emu);
+	struct cia402_emu_config ec[2] = {cia402_emu_default_config(p->node_left),
+					  cia402_emu_default_config(p->node_right)};
+	ec[0].vel_unit_cps = ec[1].vel_unit_cps = p->vel_unit_cps;
+	if (sw->ep_bridge < 0 || sw->ep_emu < 0 || cia402_emu_init(&sw->emu, ep_emu, ec, 2)) {
+		errf(err, err_len, "sim_wire: drive emulator");
+		goto fail;
+	}
+	sw->emu_ok = true;
+	sw->emu.on_step = on_drive_step;
+	sw->emu.on_step_user = sw;
+	if (serlink_pty_open(&sw->can_pty) != NBV_OK) {
+		errf(err, err_len, "sim_wire: cannot create the CAN adapter's pty");
+		goto fail;
+	}
+	sw->can_pty_open = true;
+	if (slcan_bridge_init(&sw->br, sw->can_pty.master_fd, ep_br) != NBV_OK) {
+		errf(err, err_len, "sim_wire: slcan bridge");
+		goto fail;
+	}
+	if (cia402_emu_thread_start(&sw->emu, p->can_period_ms) != NBV_OK) {
+		errf(err, err_len, "sim_wire: drive emulator thread");
+		goto fail;
+	}
+	sw->emu_running = true;
+	if (slcan_bridge_start(&sw->br) != NBV_OK) {
+		errf(err, err_len, "sim_wire: slcan bridge thread");
+		goto fail;
+	}
+	sw->br_running = true;
 
+scanner:
 	/* The scanner. */
 	if (serlink_pty_open(&sw->lms_pty) != NBV_OK) {
 		errf(err, err_len, "sim_wire: cannot create the LMS pty");
