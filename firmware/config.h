@@ -140,6 +140,11 @@ struct nbv_config {
 	int lms_unit;          /* enum nbv_range_unit */
 	long lms_interbyte_ms; /* silence that cuts a partial telegram (USB adapters: bursts) */
 	/* [can] */
+	/* CANopen timeouts (ms): a drive's SDO answer, the drives' heartbeat (our consumer),
+	 * and the drives' consumer time on our heartbeat (written to their 0x1016) */
+	long can_sdo_timeout_ms;
+	long can_hb_timeout_ms;
+	long can_drive_hb_timeout_ms;
 	char can[CFG_STR_MAX];     /* CAN interface, "" for the simulator */
 	long can_left_node;        /* CiA 402 node id of the left drive */
 	long can_right_node;       /* node id of the right drive */
@@ -151,10 +156,7 @@ struct nbv_config {
 	double can_gear_ratio;     /* motor revolutions per wheel revolution */
 	long can_sign_left;        /* +1 or -1: counts direction for forward motion */
 	long can_sign_right;
-	long can_stale_cycles;        /* cycles without drive feedback before a quick stop */
-	long can_sdo_timeout_ms;      /* per SDO transfer (bring-up) */
-	long can_hb_timeout_ms;       /* controller's consumer time on the drives' heartbeat */
-	long can_drive_hb_timeout_ms; /* drives' consumer time on the controller's heartbeat */
+	long can_stale_cycles; /* cycles without drive feedback before a quick stop */
 	/* [sim] */
 	double sim_sigma_m;             /* simulated range noise (0: noise-free) */
 	double sim_dropout;             /* probability of a weak-return beam */

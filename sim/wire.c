@@ -173,8 +173,6 @@ static int src_read(void *ctx, struct scan *out, uint32_t timeout_ms)
 
 static const struct scanner_ops src_ops = {.read = src_read};
 
-/* ---- life cycle ------------------------------------------------------------------------- */
-
 /*
  * The drives directly on the transport p->can_spec (a kernel CAN interface, no adapter):
  * the emulator on its own link, its thread running. NBV_OK or the error (why in err).
@@ -205,6 +203,8 @@ static int start_ext_drives(struct sim_wire *sw, const struct sim_wire_params *p
 	sw->emu_running = true;
 	return NBV_OK;
 }
+
+/* ---- life cycle ------------------------------------------------------------------------- */
 
 int sim_wire_start(const struct sim_world *w, const struct sim_wire_params *p,
 		   struct sim_wire **out, char *err, size_t err_len)

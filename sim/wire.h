@@ -64,6 +64,10 @@
 struct sim_wire_params {
 	struct sim_config sim;     /* world simulation: seed, start, LMS noise, odometry error;
 				      the base's dt and limits are overridden (see above) */
+	/* NULL: the drives behind the slcan adapter on a pty (above). Else the drives on
+	 * this CAN transport instead (canlink_open_spec, e.g. "socketcan:vcan0"): the host
+	 * opens the same bus; no adapter, no pty (sim_wire_can_path() is ""). */
+	const char *can_spec;
 	unsigned lms_initial_baud; /* device rate at start (9600: as after power-on) */
 	int lms_power_on;          /* send the 90h power-on telegram at start (1) */
 	double lms_speedup;        /* LMS emulator clock compression, 1 = real time (1) */
@@ -73,10 +77,6 @@ struct sim_wire_params {
 	int sign_left, sign_right;
 	double vel_unit_cps;
 	uint32_t can_period_ms; /* drive emulator step (1) */
-	/* NULL: the drives behind the slcan adapter on a pty (above). Else the drives on
-	 * this CAN transport instead (canlink_open_spec, e.g. "socketcan:vcan0"): the host
-	 * opens the same bus; no adapter, no pty (sim_wire_can_path() is ""). */
-	const char *can_spec;
 };
 
 /* The defaults documented above (sim_config_default for the simulation). */
