@@ -438,23 +438,6 @@ static void tx_pump(struct lms_emu *e, long host_baud, double t, double dt)
 	double rate = (double)e->baud / 10.0 * e->prm.speedup; /* bytes per second */
 	e->tx_credit += dt * rate;
 	double cap = rate * 0.004 > 64.0 ? rate * 0.004 : 64.0; /* no catch-up bursts */
-	/*
-	 * A telegram (STX ADR LEN LEN data CRC CRC) leaves whole, when the line time of its
-	 * last byte has come: a real LMS never pauses inside one, and the host drops a
-	 * telegram with a silence of LMS_INTERBYTE_MS in it. Sent in slices, a thread that
-	 * is not scheduled for 14 ms (an emulated CPU on a busy host) would make that
-	 * silence. Single bytes (ACK, NAK) go at once.
-	 */
-	size_t whole = 0;
-	if (e->tx_n >= 4 && e->txq[e->tx_head] == LMS_STX) {
-		size_t len = e->txq[(e->tx_head + 2) % LMS_EMU_TXQ] |
-			     (size_t)e->txq[(e->tx_head + 3) % LMS_EMU_TXQ] << 8;
-		whole = len + LMS_FRAME_OVH;
-		if (whole > e->tx_n || whole > LMS_FRAME_MAX)
-			whole = 0;
-	}
-	if ((double)whole > cap)
-		cap = (double)whole;
 	if (e->tx_credit > cap)
 		e->tx_credit = cap;
 	if (t < e->hold_until_s)
@@ -473,10 +456,6 @@ static void tx_pump(struct lms_emu *e, long host_baud, double t, double dt)
 	uint8_t out[4096];
 	size_t k = 0, take = 0;
 	size_t avail = (size_t)e->tx_credit;
-	if (whole && avail < whole)
-		return;
-	if (whole)
-		avail = whole;
 	/* stop at a pending switch/reset point so it happens exactly after that byte */
 	uint64_t limit = UINT64_MAX;
 	if (e->switch_at)
@@ -485,8 +464,6 @@ static void tx_pump(struct lms_emu *e, long host_baud, double t, double dt)
 		limit = e->reset_at;
 	while (take < e->tx_n && take < avail && k < sizeof(out) && e->tx_sent + take < limit) {
 		uint8_t c = e->txq[(e->tx_head + take) % LMS_EMU_TXQ];
-		if (!whole && take > 0 && c == LMS_STX)
-			break; /* the next telegram goes whole, on a later turn */
 		take++;
 		if (host_baud != (long)e->baud) {
 			if (rng_below(&e->rng, 2) == 0)

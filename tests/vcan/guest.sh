@@ -194,10 +194,12 @@ WORLD=tests/data/wire_room.world
 # (4 scan periods: 780 ms instead of 150 ms) tolerates an emulated CPU on a busy host
 # (measured with 6-10 runnable processes per host core: scan gaps of 155-204 ms at
 # 500000 Bd, 410 ms at 38400 Bd); the CAN timeouts with the slack of check 3 (stale
-# feedback 50 cycles, odometry 1.5 s).
+# feedback 50 cycles, odometry 1.5 s), and 200 ms of silence inside an LMS telegram
+# before the driver takes it as cut (lms_interbyte_ms, default 40): the emulator thread
+# may not run for that long.
 OPTS="--r_max_m 4 --step_limit 2 --v_max_mps 1.0 --omega_max_radps 3 --acc_max_mps2 2
 	--alpha_max_radps2 6 --heading_tol_rad 0.02 --pos_tol_m 0.02 --lms_baud 19200
-	--can_stale_cycles 50 --odom_timeout_ms 1500 --seed 1 --quiet $SLACK
+	--can_stale_cycles 50 --odom_timeout_ms 1500 --seed 1 --quiet $SLACK --lms_interbyte_ms 200
 	$(sed -n 's/.*nbv_opts=\([^ ]*\).*/\1/p' /proc/cmdline | tr , ' ')"
 mission() { # name [--can_serve SPEC]: nbvmap sim + nbvmap explore; writes /tmp/m/NAME.*
 	name=$1
