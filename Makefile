@@ -37,6 +37,8 @@ CPPFLAGS += -I. -D_DEFAULT_SOURCE -D_POSIX_C_SOURCE=200809L
 SERIAL_CFLAGS := $(shell pkg-config --cflags libserialport 2>/dev/null)
 SERIAL_LIBS   := $(shell pkg-config --libs libserialport 2>/dev/null || echo -lserialport)
 CMOCKA_LIBS   := $(shell pkg-config --libs cmocka 2>/dev/null || echo -lcmocka)
+# map.yaml (libyaml), bz2/lz4-compressed bag chunks (issue 16)
+FMT_LIBS      := $(shell pkg-config --libs yaml-0.1 liblz4 2>/dev/null || echo -lyaml -llz4) -lbz2
 
 ifneq ($(SANITIZE),)
 SANFLAGS := -fsanitize=$(SANITIZE) -fno-sanitize-recover=all -fno-omit-frame-pointer
@@ -44,7 +46,7 @@ endif
 
 CFLAGS  += $(WARN) $(OPT) $(SANFLAGS) $(SERIAL_CFLAGS) -MMD -MP
 LDFLAGS += $(SANFLAGS)
-LDLIBS  += $(SERIAL_LIBS) -lz -lutil -lpthread -lm
+LDLIBS  += $(SERIAL_LIBS) $(FMT_LIBS) -lz -lutil -lpthread -lm
 
 .DELETE_ON_ERROR:
 .SECONDARY:

@@ -14,6 +14,7 @@
 #include "core/nbv_err.h"
 #include "core/reach.h"
 #include "firmware/atomic.h"
+#include "firmware/gridmap.h"
 #include "firmware/checkpoint.h"
 #include "firmware/cmd.h"
 #include "firmware/jsonw.h"
@@ -496,7 +497,8 @@ static int write_snapshot(uint32_t step)
 	if (rc != NBV_OK)
 		return rc;
 	build_scene();
-	return out_svg(&af, M.path_svg, &scene);
+	rc = out_svg(&af, M.path_svg, &scene);
+	return rc != NBV_OK ? rc : gridmap_save_mapper(&af, M.cfg->out, &mp);
 }
 
 static void progress(const struct mapper_step_result *r)

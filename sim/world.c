@@ -7,6 +7,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <yaml.h>
 
 #include "core/nbv_err.h"
 
@@ -799,16 +800,6 @@ struct map_meta {
 	bool have_image, have_res, have_origin;
 };
 
-static char *trim(char *s)
-{
-	while (*s == ' ' || *s == '\t' || *s == '\r')
-		s++;
-	size_t n = strlen(s);
-	while (n > 0 && (s[n - 1] == ' ' || s[n - 1] == '\t' || s[n - 1] == '\r'))
-		s[--n] = '\0';
-	return s;
-}
-
 static int yaml_num(const char *s, double *v)
 {
 	char *end;
@@ -824,152 +815,249 @@ static int yaml_num(const char *s, double *v)
 	return 0;
 }
 
+/*
+ * map_server's YAML, read with libyaml (any YAML 1.1 syntax: comments, quoted or plain
+ * scalars, block or flow collections, a "---" document start). The grammar on top:
+ *   file    := mapping of key: value
+ *   image   := scalar (file name, relative to the YAML file)
+ *   resolution, occupied_thresh, free_thresh := scalar number
+ *   origin  := sequence of 3 scalar numbers [x, y, yaw]
+ *   negate  := 0 | 1 | true | false;  mode := trinary | scale (raw: unsupported)
+ * Other keys are skipped whatever their value (map_server tolerates extras). Lines in
+ * messages are the key's line (libyaml marks count from 0).
+ */
+struct yrd {
+	yaml_parser_t p;
+	yaml_event_t ev;
+	bool have_ev;
+	const char *file;
+	struct sim_diag *diag;
+};
+
+static int yrd_next(struct yrd *r)
+{
+	if (r->have_ev)
+		yaml_event_delete(&r->ev);
+	r->have_ev = false;
+	if (!yaml_parser_parse(&r->p, &r->ev)) {
+		/* a simple key without ':' is marked at the key, not where the scan gave up */
+		const yaml_mark_t *mk = r->p.error == YAML_SCANNER_ERROR && r->p.context
+						? &r->p.context_mark
+						: &r->p.problem_mark;
+		diag_set(r->diag, r->file, (unsigned)mk->line + 1, "YAML syntax: %s%s%s",
+			 r->p.problem ? r->p.problem : "error", r->p.context ? " " : "",
+			 r->p.context ? r->p.context : "");
+		return NBV_EPARSE;
+	}
+	r->have_ev = true;
+	return NBV_OK;
+}
+
+static unsigned yrd_line(const struct yrd *r)
+{
+	return (unsigned)r->ev.start_mark.line + 1;
+}
+
+static const char *yrd_text(const struct yrd *r)
+{
+	return (const char *)r->ev.data.scalar.value;
+}
+
+/* Skip the node whose first event is current (scalar, alias or a whole collection). */
+static int yrd_skip(struct yrd *r)
+{
+	int depth = 0;
+	for (unsigned guard = 0; guard < 1000000u; guard++) {
+		yaml_event_type_t t = r->ev.type;
+		if (t == YAML_SEQUENCE_START_EVENT || t == YAML_MAPPING_START_EVENT)
+			depth++;
+		else if (t == YAML_SEQUENCE_END_EVENT || t == YAML_MAPPING_END_EVENT)
+			depth--;
+		if (depth <= 0)
+			return NBV_OK;
+		int rc = yrd_next(r);
+		if (rc)
+			return rc;
+	}
+	diag_set(r->diag, r->file, yrd_line(r), "YAML nested too deeply");
+	return NBV_EPARSE;
+}
+
+/* The value of key (current event: its first event) as a scalar's text, or NULL. */
+static const char *yrd_scalar(struct yrd *r)
+{
+	return r->ev.type == YAML_SCALAR_EVENT ? yrd_text(r) : NULL;
+}
+
+static int yaml_origin(struct yrd *r, unsigned line, struct map_meta *m)
+{
+	if (r->ev.type != YAML_SEQUENCE_START_EVENT) {
+		diag_set(r->diag, r->file, line, "origin: expected [x, y, yaw]");
+		return NBV_EPARSE;
+	}
+	int k = 0, rc;
+	for (;;) {
+		if ((rc = yrd_next(r)) != NBV_OK)
+			return rc;
+		if (r->ev.type == YAML_SEQUENCE_END_EVENT)
+			break;
+		if (k >= 3) {
+			diag_set(r->diag, r->file, line, "origin: expected 3 numbers");
+			return NBV_EPARSE;
+		}
+		const char *t = yrd_scalar(r);
+		if (!t || yaml_num(t, &m->origin[k]) ||
+		    fabs(m->origin[k]) > SIM_WORLD_COORD_MAX_M) {
+			diag_set(r->diag, r->file, line,
+				 "origin: element %d is not a number in range", k + 1);
+			return NBV_EPARSE;
+		}
+		k++;
+	}
+	if (k != 3) {
+		diag_set(r->diag, r->file, line, "origin: expected 3 numbers");
+		return NBV_EPARSE;
+	}
+	if (m->origin[2] != 0.0) {
+		diag_set(r->diag, r->file, line, "origin: non-zero yaw is not supported");
+		return NBV_EUNSUP;
+	}
+	m->have_origin = true;
+	return NBV_OK;
+}
+
+/* One key's value (current event: the value's first event). */
+static int yaml_value(struct yrd *r, const char *key, unsigned line, struct map_meta *m,
+		      unsigned *seen)
+{
+	static const char *const keys[] = {"image",           "resolution",  "origin", "negate",
+					   "occupied_thresh", "free_thresh", "mode"};
+	unsigned ki = 0;
+	while (ki < sizeof(keys) / sizeof(keys[0]) && strcmp(key, keys[ki]) != 0)
+		ki++;
+	if (ki == sizeof(keys) / sizeof(keys[0]))
+		return yrd_skip(r); /* other keys are ignored */
+	if (*seen & (1u << ki)) {
+		diag_set(r->diag, r->file, line, "duplicate key '%s'", key);
+		return NBV_EPARSE;
+	}
+	*seen |= 1u << ki;
+	if (ki == 2)
+		return yaml_origin(r, line, m);
+	const char *v = yrd_scalar(r);
+	switch (ki) {
+	case 0:
+		if (!v || !*v || strlen(v) >= sizeof(m->image)) {
+			diag_set(r->diag, r->file, line, "image: empty or too long");
+			return NBV_EPARSE;
+		}
+		snprintf(m->image, sizeof(m->image), "%s", v);
+		m->have_image = true;
+		return NBV_OK;
+	case 1:
+		if (!v || yaml_num(v, &m->res_m) || !(m->res_m > 0.0) || m->res_m > 100.0) {
+			diag_set(r->diag, r->file, line,
+				 "resolution: expected a number in (0, 100] m/px");
+			return NBV_EPARSE;
+		}
+		m->have_res = true;
+		return NBV_OK;
+	case 3:
+		if (v &&
+		    (strcmp(v, "0") == 0 || strcmp(v, "false") == 0 || strcmp(v, "False") == 0)) {
+			m->negate = 0;
+		} else if (v && (strcmp(v, "1") == 0 || strcmp(v, "true") == 0 ||
+				 strcmp(v, "True") == 0)) {
+			m->negate = 1;
+		} else {
+			diag_set(r->diag, r->file, line, "negate: expected 0 or 1");
+			return NBV_EPARSE;
+		}
+		return NBV_OK;
+	case 4:
+	case 5: {
+		double *th = ki == 4 ? &m->occ_th : &m->free_th;
+		if (!v || yaml_num(v, th) || *th < 0.0 || *th > 1.0) {
+			diag_set(r->diag, r->file, line, "%s: expected a number in [0, 1]", key);
+			return NBV_EPARSE;
+		}
+		return NBV_OK;
+	}
+	default: /* mode */
+		if (v && strcmp(v, "raw") == 0) {
+			diag_set(r->diag, r->file, line, "mode: raw is not supported");
+			return NBV_EUNSUP;
+		}
+		if (!v || (strcmp(v, "trinary") != 0 && strcmp(v, "scale") != 0)) {
+			diag_set(r->diag, r->file, line, "mode: expected trinary or scale");
+			return NBV_EPARSE;
+		}
+		return NBV_OK;
+	}
+}
+
+static int yaml_mapping(struct yrd *r, struct map_meta *m)
+{
+	int rc;
+	do { /* stream start, document start, then the top node */
+		if ((rc = yrd_next(r)) != NBV_OK)
+			return rc;
+	} while (r->ev.type == YAML_STREAM_START_EVENT || r->ev.type == YAML_DOCUMENT_START_EVENT);
+	if (r->ev.type != YAML_MAPPING_START_EVENT) {
+		diag_set(r->diag, r->file, r->ev.type == YAML_STREAM_END_EVENT ? 0 : yrd_line(r),
+			 "expected 'key: value'");
+		return NBV_EPARSE;
+	}
+	unsigned seen = 0;
+	char key[64];
+	for (unsigned guard = 0; guard < 100000u; guard++) {
+		if ((rc = yrd_next(r)) != NBV_OK)
+			return rc;
+		if (r->ev.type == YAML_MAPPING_END_EVENT)
+			return NBV_OK;
+		unsigned line = yrd_line(r);
+		if (r->ev.type != YAML_SCALAR_EVENT) {
+			diag_set(r->diag, r->file, line, "expected 'key: value'");
+			return NBV_EPARSE;
+		}
+		snprintf(key, sizeof key, "%s", yrd_text(r));
+		if ((rc = yrd_next(r)) != NBV_OK ||
+		    (rc = yaml_value(r, key, line, m, &seen)) != NBV_OK)
+			return rc;
+	}
+	diag_set(r->diag, r->file, 0, "too many keys");
+	return NBV_EPARSE;
+}
+
 static int parse_yaml(const char *buf, size_t len, const char *file, struct map_meta *m,
 		      struct sim_diag *diag)
 {
 	memset(m, 0, sizeof(*m));
 	m->occ_th = 0.65;
 	m->free_th = 0.196;
-	bool seen_neg = false, seen_occ = false, seen_free = false, seen_mode = false;
-	char line[1024];
-	unsigned lineno = 0;
-	size_t pos = 0;
-	while (pos < len) {
-		lineno++;
-		size_t end = pos;
-		while (end < len && buf[end] != '\n')
-			end++;
-		size_t n = end - pos;
-		const char *src = buf + pos;
-		pos = end + 1;
-		if (n >= sizeof(line)) {
-			diag_set(diag, file, lineno, "line longer than %zu bytes",
-				 sizeof(line) - 1);
-			return NBV_EPARSE;
-		}
-		if (memchr(src, '\0', n)) {
-			diag_set(diag, file, lineno, "NUL byte in line");
-			return NBV_EPARSE;
-		}
-		memcpy(line, src, n);
-		line[n] = '\0';
-		/* '#' at the start or after a blank begins a comment (YAML) */
-		for (size_t k = 0; k < n; k++) {
-			if (line[k] == '#' &&
-			    (k == 0 || line[k - 1] == ' ' || line[k - 1] == '\t')) {
-				line[k] = '\0';
-				break;
-			}
-		}
-		char *s = trim(line);
-		if (!*s || strcmp(s, "---") == 0)
-			continue;
-		char *colon = strchr(s, ':');
-		if (!colon) {
-			diag_set(diag, file, lineno, "expected 'key: value'");
-			return NBV_EPARSE;
-		}
-		*colon = '\0';
-		char *key = trim(s), *val = trim(colon + 1);
-		if (strcmp(key, "image") == 0) {
-			if (m->have_image)
-				goto dup;
-			size_t vl = strlen(val);
-			if (vl >= 2 && (val[0] == '"' || val[0] == '\'') && val[vl - 1] == val[0]) {
-				val[vl - 1] = '\0';
-				val++;
-			}
-			if (!*val || strlen(val) >= sizeof(m->image)) {
-				diag_set(diag, file, lineno, "image: empty or too long");
-				return NBV_EPARSE;
-			}
-			snprintf(m->image, sizeof(m->image), "%s", val);
-			m->have_image = true;
-		} else if (strcmp(key, "resolution") == 0) {
-			if (m->have_res)
-				goto dup;
-			if (yaml_num(val, &m->res_m) || !(m->res_m > 0.0) || m->res_m > 100.0) {
-				diag_set(diag, file, lineno,
-					 "resolution: expected a number in (0, 100] m/px");
-				return NBV_EPARSE;
-			}
-			m->have_res = true;
-		} else if (strcmp(key, "origin") == 0) {
-			if (m->have_origin)
-				goto dup;
-			size_t vl = strlen(val);
-			if (vl < 2 || val[0] != '[' || val[vl - 1] != ']') {
-				diag_set(diag, file, lineno, "origin: expected [x, y, yaw]");
-				return NBV_EPARSE;
-			}
-			val[vl - 1] = '\0';
-			char *p = val + 1;
-			for (int k = 0; k < 3; k++) {
-				char *comma = strchr(p, ',');
-				if ((k < 2) != (comma != NULL)) {
-					diag_set(diag, file, lineno, "origin: expected 3 numbers");
-					return NBV_EPARSE;
-				}
-				if (comma)
-					*comma = '\0';
-				if (yaml_num(trim(p), &m->origin[k]) ||
-				    fabs(m->origin[k]) > SIM_WORLD_COORD_MAX_M) {
-					diag_set(diag, file, lineno,
-						 "origin: element %d is not a number in range",
-						 k + 1);
-					return NBV_EPARSE;
-				}
-				p = comma ? comma + 1 : p;
-			}
-			if (m->origin[2] != 0.0) {
-				diag_set(diag, file, lineno,
-					 "origin: non-zero yaw is not supported");
-				return NBV_EUNSUP;
-			}
-			m->have_origin = true;
-		} else if (strcmp(key, "negate") == 0) {
-			if (seen_neg)
-				goto dup;
-			seen_neg = true;
-			if (strcmp(val, "0") == 0 || strcmp(val, "false") == 0)
-				m->negate = 0;
-			else if (strcmp(val, "1") == 0 || strcmp(val, "true") == 0)
-				m->negate = 1;
-			else {
-				diag_set(diag, file, lineno, "negate: expected 0 or 1");
-				return NBV_EPARSE;
-			}
-		} else if (strcmp(key, "occupied_thresh") == 0 || strcmp(key, "free_thresh") == 0) {
-			bool occ = key[0] == 'o';
-			bool *seen = occ ? &seen_occ : &seen_free;
-			if (*seen)
-				goto dup;
-			*seen = true;
-			double *th = occ ? &m->occ_th : &m->free_th;
-			if (yaml_num(val, th) || *th < 0.0 || *th > 1.0) {
-				diag_set(diag, file, lineno, "%s: expected a number in [0, 1]",
-					 key);
-				return NBV_EPARSE;
-			}
-		} else if (strcmp(key, "mode") == 0) {
-			if (seen_mode)
-				goto dup;
-			seen_mode = true;
-			if (strcmp(val, "raw") == 0) {
-				diag_set(diag, file, lineno, "mode: raw is not supported");
-				return NBV_EUNSUP;
-			}
-			if (strcmp(val, "trinary") != 0 && strcmp(val, "scale") != 0) {
-				diag_set(diag, file, lineno, "mode: expected trinary or scale");
-				return NBV_EPARSE;
-			}
-		}
-		/* other keys (map_server tolerates extras) are ignored */
-		continue;
-	dup:
-		diag_set(diag, file, lineno, "duplicate key '%s'", key);
+	if (memchr(buf, '\0', len)) {
+		const char *z = memchr(buf, '\0', len);
+		unsigned line = 1;
+		for (const char *q = buf; q < z; q++)
+			line += *q == '\n';
+		diag_set(diag, file, line, "NUL byte in line");
 		return NBV_EPARSE;
 	}
+	struct yrd r;
+	memset(&r, 0, sizeof r);
+	r.file = file;
+	r.diag = diag;
+	if (!yaml_parser_initialize(&r.p)) {
+		diag_set(diag, file, 0, "out of memory");
+		return NBV_EIO;
+	}
+	yaml_parser_set_input_string(&r.p, (const unsigned char *)buf, len);
+	int rc = yaml_mapping(&r, m);
+	if (r.have_ev)
+		yaml_event_delete(&r.ev);
+	yaml_parser_delete(&r.p);
+	if (rc)
+		return rc;
 	const char *missing = !m->have_image    ? "image"
 			      : !m->have_res    ? "resolution"
 			      : !m->have_origin ? "origin"

@@ -2,7 +2,7 @@
 # Debian packages nbvmap needs. `check` installs what is missing when run as root
 # (and prints the exact apt-get command otherwise); `install` always installs.
 # The build needs BUILD_PKGS; `make fuzz` and the clang CI build need FUZZ_PKGS.
-BUILD_PKGS="make gcc libc6-dev pkg-config libserialport-dev libcmocka-dev zlib1g-dev"
+BUILD_PKGS="make gcc libc6-dev pkg-config libserialport-dev libcmocka-dev zlib1g-dev libyaml-dev libbz2-dev liblz4-dev"
 # make valgrind (CI)
 CHECK_PKGS="valgrind"
 FUZZ_PKGS="clang libclang-rt-14-dev"

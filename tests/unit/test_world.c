@@ -308,6 +308,42 @@ static void test_map_memory(void **state)
 	sim_world_free(w);
 }
 
+/* What map_saver and hand-written map_server files look like: every one loads. */
+static void test_map_yaml_syntax(void **state)
+{
+	(void)state;
+	static const char *const ok[] = {
+		"# map_saver\nimage: \"m.pgm\"\nresolution: 0.5 # m/px\norigin: [-1, 2, 0.0]\n"
+		"negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+		"---\nimage: 'm.pgm'\nmode: trinary\nresolution: 5.0e-1\norigin:\n  - -1.0\n  - 2\n"
+		"  - 0\nnegate: false\n",
+		"{image: m.pgm, resolution: 0.5, origin: [-1.0, 2.0, 0], mode: scale}\n",
+		"image: m.pgm\nresolution: \"0.5\"\norigin: [ -1.0 , 2.0 , 0.0 ]\nextra: {a: [1, "
+		"2]}\n"
+		"free_thresh: 0.1\n",
+	};
+	uint8_t pgm[64];
+	int h = snprintf((char *)pgm, sizeof(pgm), "P5 4 3 255\n");
+	memset(pgm + h, 254, 12);
+	pgm[h] = 0;
+	for (size_t k = 0; k < sizeof(ok) / sizeof(ok[0]); k++) {
+		struct sim_world *w = NULL;
+		struct sim_diag d;
+		memset(&d, 0, sizeof(d));
+		int rc = sim_world_parse_map(ok[k], strlen(ok[k]), "m.yaml", pgm, (size_t)h + 12,
+					     "m.pgm", &w, &d);
+		if (rc != NBV_OK)
+			fprintf(stderr, "yaml %zu: %s:%u %s\n", k, d.file, d.line, d.reason);
+		assert_int_equal(rc, NBV_OK);
+		assert_true(fabs(w->grid.res_m - 0.5) < 1e-12);
+		assert_true(fabs(w->grid.ox_m + 1.0) < 1e-12 && fabs(w->grid.oy_m - 2.0) < 1e-12);
+		struct vec2 tl = {-0.75, 3.25}, tr = {0.75, 3.25};
+		assert_int_equal(sim_world_cell_at(w, tl), SIM_CELL_SOLID);
+		assert_int_equal(sim_world_cell_at(w, tr), SIM_CELL_FREE);
+		sim_world_free(w);
+	}
+}
+
 struct map_bad {
 	const char *yaml;
 	const char *pgm;
@@ -346,7 +382,15 @@ static const struct map_bad map_bad_cases[] = {
 	 "free_thresh 0.5 above occupied_thresh 0.2", NBV_EPARSE},
 	{Y_OK "mode: raw\n", P_OK, 0, "m.yaml", 4, "mode: raw is not supported", NBV_EUNSUP},
 	{Y_OK "mode: fancy\n", P_OK, 0, "m.yaml", 4, "mode: expected trinary or scale", NBV_EPARSE},
-	{Y_OK "just text\n", P_OK, 0, "m.yaml", 4, "expected 'key: value'", NBV_EPARSE},
+	{Y_OK "just text\n", P_OK, 0, "m.yaml", 4, "YAML syntax: could not find expected ':'",
+	 NBV_EPARSE},
+	{"- a\n- b\n", P_OK, 0, "m.yaml", 1, "expected 'key: value'", NBV_EPARSE},
+	{"image: [m.pgm]\nresolution: 0.1\norigin: [0, 0, 0]\n", P_OK, 0, "m.yaml", 1,
+	 "image: empty or too long", NBV_EPARSE},
+	{"image: m.pgm\nresolution: 0.1\norigin: [0, 0, 0, 0]\n", P_OK, 0, "m.yaml", 3,
+	 "origin: expected 3 numbers", NBV_EPARSE},
+	{"image: m.pgm\nresolution: 0.1\norigin: [0, 0\n", P_OK, 0, "m.yaml", 4, "YAML syntax",
+	 NBV_EPARSE},
 	{Y_OK, "P6 2 1 255\n\xfe\xfe\xfe\xfe\xfe\xfe", 0, "m.pgm", 1, "not a PGM", NBV_EPARSE},
 	{Y_OK, "P5\n2\n", 0, "m.pgm", 3, "bad width or height", NBV_EPARSE},
 	{Y_OK, "P5 0 1 255\n", 0, "m.pgm", 1, "size 0x1 outside", NBV_EPARSE},
@@ -474,7 +518,8 @@ int main(void)
 		cmocka_unit_test(test_parse_bad),           cmocka_unit_test(test_parse_limits),
 		cmocka_unit_test(test_bundled_text_worlds), cmocka_unit_test(test_bundled_maps),
 		cmocka_unit_test(test_map_memory),          cmocka_unit_test(test_map_bad),
-		cmocka_unit_test(test_raycast_vs_brute),    cmocka_unit_test(test_raycast_square),
+		cmocka_unit_test(test_map_yaml_syntax),     cmocka_unit_test(test_raycast_vs_brute),
+		cmocka_unit_test(test_raycast_square),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -1,0 +1,9 @@
+---
+# c
+image: "m.pgm"
+resolution: 0.05
+origin:
+  - 0
+  - 0
+  - 0
+negate: 0

@@ -1,0 +1,1 @@
+{image: m.pgm, resolution: 0.5, origin: [-1.0, 2.0, 0], mode: scale}
