@@ -41,6 +41,8 @@ const struct cfg_entry cfg_table[] = {
 	 "start pose 'x_m y_m heading_deg' in the world, empty: the world's own", NULL},
 	{"out", "mission", CFG_STRING, OFF(out), "out", 0, 0, "",
 	 "output directory (map.txt, map.svg, run.jsonl, summary.json)", NULL},
+	{"bag", "mission", CFG_STRING, OFF(bag), "", 0, 0, "",
+	 "record the mission as a ROS bag FILE (/scan /odom /tf /map ...), empty: none", NULL},
 	{"strategy", "mission", CFG_ENUM, OFF(strategy), "j", 0, 0, "",
 	 "scoring: j (relative entropy per effort), gb, frontier, random", strategy_names},
 	{"generator", "mission", CFG_ENUM, OFF(generator), "circle", 0, 0, "",

@@ -69,6 +69,7 @@ struct nbv_config {
 	char world[CFG_STR_MAX]; /* simulated world: NAME or FILE */
 	char start[CFG_STR_MAX]; /* "x_m y_m heading_deg" or "" for the world's start */
 	char out[CFG_STR_MAX];   /* output directory */
+	char bag[CFG_STR_MAX];   /* ROS bag of the mission, empty: none (firmware/bag_rec.h) */
 	int strategy;            /* enum explore_strategy */
 	int generator;           /* enum explore_generator */
 	long k_circle;           /* K of the circle generator */

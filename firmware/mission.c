@@ -14,9 +14,10 @@
 #include "core/nbv_err.h"
 #include "core/reach.h"
 #include "firmware/atomic.h"
-#include "firmware/gridmap.h"
+#include "firmware/bag_rec.h"
 #include "firmware/checkpoint.h"
 #include "firmware/cmd.h"
+#include "firmware/gridmap.h"
 #include "firmware/jsonw.h"
 #include "firmware/motion.h"
 #include "firmware/outputs.h"
@@ -780,6 +781,7 @@ static void loop(void)
 			set_end("error", rc, NBV_EXIT_ERROR, msg);
 			return;
 		}
+		bagrec_mission_step(&mp, r, sp, M.odom); /* --bag: warns once on failure */
 		bool ended = r->selected < 0 && r->end != EXPLORE_END_ERROR;
 		if (move_rc != NBV_OK && !go_on) {
 			save_checkpoint(r, ended);
@@ -916,6 +918,10 @@ static void finish(void)
 	int rc2 = M.mapper_ready ? write_snapshot(s->steps) : NBV_OK;
 	int rc3 = write_summary();
 	(void)linelog_close(&runlog);
+	if (bagrec_close() != NBV_OK && s->exit_code == NBV_EXIT_OK) {
+		s->exit_code = NBV_EXIT_ERROR;
+		snprintf(s->message, sizeof s->message, "%.250s", bagrec_error());
+	}
 	if ((rc1 != NBV_OK || rc2 != NBV_OK || rc3 != NBV_OK) && s->exit_code == NBV_EXIT_OK) {
 		s->exit_code = NBV_EXIT_ERROR;
 		snprintf(s->message, sizeof s->message, "cannot write the outputs in %.160s: %s",
@@ -991,6 +997,11 @@ int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mi
 		ck.config_len = (uint32_t)cl;
 	if ((rc = cfg->resume ? NBV_OK : record_start()) != NBV_OK) {
 		set_end("error", rc, NBV_EXIT_ERROR, "cannot write run.jsonl");
+		finish();
+		return out->exit_code;
+	}
+	if ((rc = bagrec_mission_open(cfg, &dev->scanner)) != NBV_OK) {
+		set_end("error", rc, NBV_EXIT_ERROR, bagrec_error());
 		finish();
 		return out->exit_code;
 	}
