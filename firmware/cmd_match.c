@@ -16,10 +16,17 @@ static struct match_run run; /* ~2 MB: static, not on the stack */
 
 static void match_usage(FILE *fp)
 {
-	fprintf(fp, "usage: nbvmap match --carmen FILE[.gz] [options]\n"
-		    "  Aligns consecutive scans of a CARMEN log (FLASER/ODOM) by ICP from the raw\n"
-		    "  odometry guess; prints the relative pose error against the log's poses.\n"
+	fprintf(fp, "usage: nbvmap match --carmen FILE[.gz] | --bag FILE [options]\n"
+		    "  Aligns consecutive scans of a CARMEN log (FLASER/ODOM) or a ROS bag by ICP\n"
+		    "  from the raw odometry guess; prints the relative pose error against the\n"
+		    "  log's poses (a bag's reference topic).\n"
 		    "  --carmen FILE     log to read (plain or gzip)\n"
+		    "  --bag FILE        ROS bag (format 2.0; chunks plain, bz2 or lz4)\n"
+		    "  --scan-topic T    sensor_msgs/LaserScan topic of the bag (default /scan)\n"
+		    "  --odom-topic T    nav_msgs/Odometry topic (default /odom; without it the\n"
+		    "                    odom -> base_link transforms of /tf)\n"
+		    "  --ref-topic T     reference poses, Odometry or PoseStamped (default\n"
+		    "                    /base_pose_ground_truth; without them the odometry)\n"
 		    "  --out DIR         write DIR/traj.txt and DIR/pairs.txt (default: none)\n"
 		    "  --metric pl|pp    point-to-line (default) or point-to-point ICP\n"
 		    "  --r-max M         ignore ranges above M metres (default 40)\n"
@@ -46,7 +53,8 @@ static int num_arg(const char *opt, const char *v, double lo, double hi, double 
 
 int cmd_match(int argc, char **argv)
 {
-	const char *log = NULL, *out = NULL;
+	const char *log = NULL, *out = NULL, *bag = NULL;
+	struct match_topics tp = {"/scan", "/odom", "/base_pose_ground_truth"};
 	int quiet = 0;
 	match_params_default(&run.p);
 	for (int i = 1; i < argc; i++) {
@@ -65,6 +73,14 @@ int cmd_match(int argc, char **argv)
 		i++;
 		if (strcmp(a, "--carmen") == 0) {
 			log = v;
+		} else if (strcmp(a, "--bag") == 0) {
+			bag = v;
+		} else if (strcmp(a, "--scan-topic") == 0) {
+			tp.scan = v;
+		} else if (strcmp(a, "--odom-topic") == 0) {
+			tp.odom = v;
+		} else if (strcmp(a, "--ref-topic") == 0) {
+			tp.ref = v;
 		} else if (strcmp(a, "--out") == 0) {
 			out = v;
 		} else if (strcmp(a, "--metric") == 0) {
@@ -100,12 +116,14 @@ int cmd_match(int argc, char **argv)
 			return NBV_EXIT_USAGE;
 		}
 	}
-	if (!log) {
-		fprintf(stderr, "nbvmap match: --carmen FILE is required\n");
+	if (!log == !bag) {
+		fprintf(stderr, "nbvmap match: one of --carmen FILE and --bag FILE is required\n");
 		match_usage(stderr);
 		return NBV_EXIT_USAGE;
 	}
-	int rc = match_log(&run, log);
+	int rc = log ? match_log(&run, log) : match_bag(&run, bag, &tp);
+	if (!log)
+		log = bag;
 	if (rc == NBV_ENOENT || rc == NBV_EPARSE) {
 		fprintf(stderr, "nbvmap match: %s\n", run.err);
 		return rc == NBV_ENOENT ? NBV_EXIT_USAGE : NBV_EXIT_ERROR;

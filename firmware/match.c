@@ -9,6 +9,7 @@
 
 #include "core/nbv_err.h"
 #include "drivers/carmen.h"
+#include "drivers/rosbag.h"
 #include "firmware/atomic.h"
 
 void match_params_default(struct match_params *p)
@@ -57,22 +58,87 @@ static void match_one(struct match_run *run, struct pose2 guess, struct pose2 re
 	run->n_pairs++;
 }
 
+/*
+ * The reader-independent part of a run: odometry and laser records in log order. A
+ * CARMEN log and a bag both come down to these (so `match --bag` on a converted log
+ * gives the numbers `match --carmen` gives on the log).
+ */
+struct match_feed {
+	struct pose2 odom, odom_prev, ref_prev;
+	bool have_odom;
+	double laser_off_m;
+};
+
+static void feed_init(struct match_run *run, struct match_feed *f)
+{
+	run->n_pairs = 0;
+	run->n_scans = 0;
+	run->err[0] = '\0';
+	memset(f, 0, sizeof(*f));
+	f->odom = f->odom_prev = f->ref_prev = pose_identity();
+}
+
+static void feed_odom(struct match_feed *f, struct pose2 odom)
+{
+	f->odom = odom;
+	f->have_odom = true;
+}
+
+/*
+ * One laser record; fan (may be NULL) overrides CARMEN's beam-angle convention with the
+ * recorded one. NBV_OK, 1 when the pair limit is reached, NBV_EPARSE / NBV_EFULL with
+ * run->err set ("where: why").
+ */
+static int feed_laser(struct match_run *run, struct match_feed *f, const struct carmen_laser *l,
+		      const double fan[2], const char *where)
+{
+	struct pose2 odom_now = f->have_odom ? f->odom : l->odom_pose;
+	struct scan *dst = run->n_scans == 0 ? &run->prev : &run->cur;
+	if (carmen_laser_to_scan(l, run->p.max_range_m, run->p.r_max_m, dst) != NBV_OK) {
+		snprintf(run->err, sizeof(run->err), "%s: laser scan with %u beams", where,
+			 l->n_beams);
+		return NBV_EPARSE;
+	}
+	if (fan) {
+		dst->start_rad = fan[0];
+		dst->step_rad = fan[1];
+	}
+	if (run->n_scans > 0) {
+		if (run->n_pairs >= MATCH_MAX_PAIRS) {
+			snprintf(run->err, sizeof(run->err),
+				 "%s: more than %u scan pairs; the rest is ignored", where,
+				 MATCH_MAX_PAIRS);
+			return NBV_EFULL;
+		}
+		struct pose2 guess =
+			laser_motion(pose_between(f->odom_prev, odom_now), f->laser_off_m);
+		struct pose2 ref = pose_between(f->ref_prev, l->pose);
+		match_one(run, guess, ref);
+		unsigned k1 = run->n_pairs;
+		run->traj[k1] = pose_compose(run->traj[k1 - 1], run->pair[k1 - 1].icp);
+		run->traj_t[k1] = l->logger_t_s;
+		run->prev = run->cur;
+	} else {
+		run->traj[0] = l->pose;
+		run->traj_t[0] = l->logger_t_s;
+	}
+	run->n_scans++;
+	f->odom_prev = odom_now;
+	f->ref_prev = l->pose;
+	return run->p.limit && run->n_pairs >= run->p.limit ? 1 : NBV_OK;
+}
+
 int match_log(struct match_run *run, const char *path)
 {
 	static struct carmen_record rec;
 	static char line[CARMEN_LINE_MAX + 2];
-	run->n_pairs = 0;
-	run->n_scans = 0;
-	run->err[0] = '\0';
+	struct match_feed f;
+	feed_init(run, &f);
 	gzFile gz = gzopen(path, "rb");
 	if (!gz) {
 		snprintf(run->err, sizeof(run->err), "%s: cannot open", path);
 		return NBV_ENOENT;
 	}
-	struct pose2 odom = pose_identity(), odom_prev = pose_identity();
-	struct pose2 ref_prev = pose_identity();
-	bool have_odom = false;
-	double laser_off_m = 0.0;
 	unsigned lineno = 0;
 	int rc = NBV_OK;
 	while (gzgets(gz, line, (int)sizeof(line))) {
@@ -85,9 +151,9 @@ int match_log(struct match_run *run, const char *path)
 			break;
 		}
 		if (strncmp(line, "PARAM robot_frontlaser_offset ", 30) == 0) {
-			laser_off_m = strtod(line + 30, NULL);
-			if (!isfinite(laser_off_m))
-				laser_off_m = 0.0;
+			f.laser_off_m = strtod(line + 30, NULL);
+			if (!isfinite(f.laser_off_m))
+				f.laser_off_m = 0.0;
 			continue;
 		}
 		int k = carmen_parse_line(line, len, &rec);
@@ -97,48 +163,137 @@ int match_log(struct match_run *run, const char *path)
 			break;
 		}
 		if (k == CARMEN_ODOM) {
-			odom = rec.u.odom.pose;
-			have_odom = true;
+			feed_odom(&f, rec.u.odom.pose);
 			continue;
 		}
 		if (k != CARMEN_FLASER)
 			continue;
-		struct pose2 odom_now = have_odom ? odom : rec.u.laser.odom_pose;
-		struct scan *dst = run->n_scans == 0 ? &run->prev : &run->cur;
-		if (carmen_laser_to_scan(&rec.u.laser, run->p.max_range_m, run->p.r_max_m, dst) !=
-		    NBV_OK) {
-			snprintf(run->err, sizeof(run->err), "%s:%u: FLASER with %u beams", path,
-				 lineno, rec.u.laser.n_beams);
+		char where[200];
+		snprintf(where, sizeof where, "%.180s:%u", path, lineno);
+		rc = feed_laser(run, &f, &rec.u.laser, NULL, where);
+		if (rc != NBV_OK) {
+			rc = rc == 1 ? NBV_OK : rc;
+			break;
+		}
+	}
+	gzclose(gz);
+	return rc;
+}
+
+/* A LaserScan as the CARMEN laser record the pipeline takes: no echo as the logger's
+ * maximum, errors as 0; the fan when it is not CARMEN's convention for that count. */
+static bool scan_to_laser(const struct rosbag_scan *s, double max_range_m, struct carmen_laser *l,
+			  double fan[2])
+{
+	memset(l, 0, sizeof(*l));
+	l->n_beams = s->n;
+	for (unsigned i = 0; i < s->n && i < SCAN_MAX_BEAMS; i++)
+		l->range_m[i] = isnan(s->range_m[i])   ? 0.0
+				: isinf(s->range_m[i]) ? max_range_m
+						       : s->range_m[i];
+	l->logger_t_s = l->ipc_t_s = rostime_s(s->stamp);
+	double a0, da;
+	if (carmen_beam_angles(s->n, &a0, &da) == NBV_OK && fabs(a0 - s->angle_min_rad) < 1e-6 &&
+	    fabs(da - s->angle_inc_rad) < 1e-7)
+		return false; /* float32 of CARMEN's fan: take it exactly */
+	fan[0] = s->angle_min_rad;
+	fan[1] = s->angle_inc_rad;
+	return true;
+}
+
+int match_bag(struct match_run *run, const char *path, const struct match_topics *tp)
+{
+	static struct rosbag_reader rd;
+	static struct rosbag_scan s;
+	static struct carmen_laser l;
+	struct match_feed f;
+	feed_init(run, &f);
+	int rc = rosbag_open(&rd, path, NULL, 0);
+	if (rc != NBV_OK) {
+		snprintf(run->err, sizeof(run->err), "%s", rd.err);
+		return rc == NBV_ENOENT ? NBV_ENOENT : NBV_EPARSE;
+	}
+	struct pose2 ref = pose_identity(), tf_odom = pose_identity();
+	bool have_ref = false, have_tf_odom = false;
+	struct rosbag_msg m;
+	uint64_t n = 0;
+	while ((rc = rosbag_next(&rd, &m)) == 1) {
+		n++;
+		const char *topic = m.conn->topic, *type = m.conn->type;
+		char where[160];
+		snprintf(where, sizeof where, "%.80s: message %llu on %.50s", path,
+			 (unsigned long long)n, topic);
+		struct rostime t;
+		struct pose2 p;
+		int d = NBV_OK;
+		if (strcmp(topic, tp->odom) == 0 || strcmp(topic, tp->ref) == 0) {
+			bool is_odom = strcmp(topic, tp->odom) == 0;
+			if (strcmp(type, "nav_msgs/Odometry") == 0)
+				d = rosbag_decode_odom(m.data, m.len, &t, &p, NULL, 0);
+			else if (strcmp(type, "geometry_msgs/PoseStamped") == 0)
+				d = rosbag_decode_pose_stamped(m.data, m.len, &t, &p);
+			else
+				d = NBV_EUNSUP;
+			if (d == NBV_EUNSUP) {
+				snprintf(run->err, sizeof(run->err),
+					 "%s: type %.40s, not Odometry/PoseStamped", where, type);
+				rc = NBV_EPARSE;
+				break;
+			}
+			if (d == NBV_OK && is_odom)
+				feed_odom(&f, p);
+			if (d == NBV_OK && !is_odom) {
+				ref = p;
+				have_ref = true;
+			}
+		} else if (strcmp(type, "tf2_msgs/TFMessage") == 0) {
+			int k = rosbag_decode_tf(m.data, m.len, "base_link", "laser", &t, &p);
+			if (k == 1)
+				f.laser_off_m = p.x; /* a forward offset, as CARMEN's PARAM */
+			k = k >= 0 ? rosbag_decode_tf(m.data, m.len, "odom", "base_link", &t, &p)
+				   : k;
+			if (k == 1) {
+				tf_odom = p;
+				have_tf_odom = true;
+			}
+			d = k < 0 ? k : NBV_OK;
+		} else if (strcmp(topic, tp->scan) == 0) {
+			if (strcmp(type, "sensor_msgs/LaserScan") != 0) {
+				snprintf(run->err, sizeof(run->err),
+					 "%s: type %.60s, not sensor_msgs/LaserScan", where, type);
+				rc = NBV_EPARSE;
+				break;
+			}
+			d = rosbag_decode_scan(m.data, m.len, &s);
+			if (d == NBV_OK) {
+				double fan[2];
+				bool own = scan_to_laser(&s, run->p.max_range_m, &l, fan);
+				if (!f.have_odom && have_tf_odom)
+					l.odom_pose = tf_odom; /* odometry from tf */
+				else if (!f.have_odom)
+					l.odom_pose = have_ref ? ref : pose_identity();
+				l.pose = have_ref ? ref : (f.have_odom ? f.odom : l.odom_pose);
+				rc = feed_laser(run, &f, &l, own ? fan : NULL, where);
+				if (rc != NBV_OK)
+					break;
+			}
+		}
+		if (d != NBV_OK) {
+			snprintf(run->err, sizeof(run->err), "%s: malformed %.60s", where, type);
 			rc = NBV_EPARSE;
 			break;
 		}
-		if (run->n_scans > 0) {
-			if (run->n_pairs >= MATCH_MAX_PAIRS) {
-				snprintf(run->err, sizeof(run->err),
-					 "%s:%u: more than %u scan pairs; the rest is ignored",
-					 path, lineno, MATCH_MAX_PAIRS);
-				rc = NBV_EFULL;
-				break;
-			}
-			struct pose2 guess =
-				laser_motion(pose_between(odom_prev, odom_now), laser_off_m);
-			struct pose2 ref = pose_between(ref_prev, rec.u.laser.pose);
-			match_one(run, guess, ref);
-			unsigned k1 = run->n_pairs;
-			run->traj[k1] = pose_compose(run->traj[k1 - 1], run->pair[k1 - 1].icp);
-			run->traj_t[k1] = rec.u.laser.logger_t_s;
-			run->prev = run->cur;
-		} else {
-			run->traj[0] = rec.u.laser.pose;
-			run->traj_t[0] = rec.u.laser.logger_t_s;
-		}
-		run->n_scans++;
-		odom_prev = odom_now;
-		ref_prev = rec.u.laser.pose;
-		if (run->p.limit && run->n_pairs >= run->p.limit)
-			break;
 	}
-	gzclose(gz);
+	if (rc < 0 && rc != NBV_EFULL && !run->err[0])
+		snprintf(run->err, sizeof(run->err), "%s", rd.err);
+	rosbag_close(&rd);
+	if (rc == 1 || rc == 0)
+		rc = NBV_OK;
+	if (rc == NBV_OK && run->n_scans == 0) {
+		snprintf(run->err, sizeof(run->err), "%s: no sensor_msgs/LaserScan on %.100s", path,
+			 tp->scan);
+		return NBV_EPARSE;
+	}
 	return rc;
 }
 

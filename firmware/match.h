@@ -74,6 +74,23 @@ void match_params_default(struct match_params *p);
  */
 int match_log(struct match_run *run, const char *path);
 
+/* The topics `match --bag` reads. */
+struct match_topics {
+	const char *scan; /* sensor_msgs/LaserScan, "/scan" */
+	const char *odom; /* nav_msgs/Odometry (or PoseStamped), "/odom"; without it the
+			     odom -> base_link transforms of /tf */
+	const char *ref;  /* reference poses (Odometry or PoseStamped), e.g. Stage's
+			     "/base_pose_ground_truth"; without them the odometry */
+};
+
+/*
+ * The same on a ROS bag (drivers/rosbag.h; uncompressed, bz2 or lz4 chunks), in the
+ * bag's order: the latest odometry and reference message before each scan are its
+ * odometry and reference pose, a base_link -> laser transform on any tf topic its laser
+ * offset. Errors as match_log ("bag: message N on /topic: why", or the reader's).
+ */
+int match_bag(struct match_run *run, const char *path, const struct match_topics *tp);
+
 /* Statistics of the pairs matched so far. */
 void match_stats(struct match_run *run, struct match_stats *st);
 

@@ -1,0 +1,185 @@
+/*
+ * ROS bags end to end with the built program and the real rosbag (python3-rosbag; the
+ * tests that need it skip with the reason when it cannot be imported):
+ * - a mission with --bag: rosbag.Bag reads every message, with the counts and poses
+ *   run.jsonl implies (tests/ros/check_bag.py), and `rosbag info` accepts it;
+ * - the intel CARMEN log converted to bags by Python's rosbag (tests/ros/carmen_to_bag.py;
+ *   plain, bz2 and lz4 chunks): `nbvmap match --bag` gives the numbers `--carmen` gives;
+ * - a bag whose recorder died (unindexed), a truncated one, a missing topic: clear errors.
+ */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmocka.h>
+
+static char dir[64], prog[256], python[256];
+
+static int setup(void **state)
+{
+	(void)state;
+	snprintf(dir, sizeof dir, "/tmp/nbv_test_rosbag_XXXXXX");
+	if (!mkdtemp(dir))
+		return -1;
+	const char *b = getenv("NBV_BUILD");
+	snprintf(prog, sizeof prog, "%s/nbvmap", b && b[0] ? b : "build");
+	const char *py = getenv("NBV_PYTHON");
+	snprintf(python, sizeof python, "%s", py && py[0] ? py : "/usr/bin/python3");
+	return access(prog, X_OK) == 0 ? 0 : -1;
+}
+
+static int teardown(void **state)
+{
+	(void)state;
+	char cmd[128];
+	snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
+	return system(cmd) == 0 ? 0 : -1;
+}
+
+static int run(const char *fmt, ...)
+{
+	char cmd[2048];
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(cmd, sizeof cmd, fmt, ap);
+	va_end(ap);
+	int rc = system(cmd);
+	return WIFEXITED(rc) ? WEXITSTATUS(rc) : 128;
+}
+
+static void skip_without_rosbag(void)
+{
+	if (run("%s -c 'import rosbag, genpy, sensor_msgs.msg, nav_msgs.msg, tf2_msgs.msg, "
+		"visualization_msgs.msg' 2>/dev/null",
+		python) != 0) {
+		fprintf(stderr,
+			"skipped: %s cannot import rosbag and the message packages "
+			"(tests/deps.sh installs python3-rosbag ...)\n",
+			python);
+		skip();
+	}
+}
+
+static void test_mission_bag(void **state)
+{
+	(void)state;
+	assert_int_equal(run("%s explore --world office --out %s/m --bag %s/m.bag --quiet "
+			     "2>/dev/null",
+			     prog, dir, dir),
+			 0);
+	skip_without_rosbag();
+	assert_int_equal(run("%s tests/ros/check_bag.py %s/m.bag --run %s/m/run.jsonl --defs "
+			     "drivers/rosmsg_defs.c",
+			     python, dir, dir),
+			 0);
+	/* rosbag info, the CLI when installed, else its code through python */
+	if (access("/usr/bin/rosbag", X_OK) == 0)
+		assert_int_equal(run("/usr/bin/rosbag info %s/m.bag > %s/info.txt 2>&1", dir, dir),
+				 0);
+	else
+		assert_int_equal(run("%s -c 'import sys, rosbag.rosbag_main as m; sys.argv = "
+				     "[\"rosbag\", \"info\", \"%s/m.bag\"]; m.rosbagmain()' > "
+				     "%s/info.txt 2>&1",
+				     python, dir, dir),
+				 0);
+	assert_int_equal(run("grep -q 'sensor_msgs/LaserScan' %s/info.txt && ! grep -qi "
+			     "'warn\\|error' %s/info.txt",
+			     dir, dir),
+			 0);
+	/* a bag is an output: an unwritable path fails the start, with the reason */
+	assert_int_equal(run("%s explore --world office --out %s/m2 --bag %s/no/such/dir/x.bag "
+			     "--quiet 2>%s/err.txt",
+			     prog, dir, dir, dir),
+			 1);
+	assert_int_equal(run("grep -q 'x.bag: cannot create' %s/err.txt", dir), 0);
+}
+
+/* The summary lines (without the timing line) and the trajectory of two match runs. */
+static void same_match(const char *a, const char *b)
+{
+	assert_int_equal(run("bash -c 'diff <(sed -n 2,4p %s/%s.txt) <(sed -n 2,4p %s/%s.txt)' >&2",
+			     dir, a, dir, b),
+			 0);
+	assert_int_equal(run("cmp %s/%s/traj.txt %s/%s/traj.txt", dir, a, dir, b), 0);
+	/* per pair: the ICP result and its error columns (odometry theta may differ in the
+	 * 6th decimal: a quaternion round trip) */
+	assert_int_equal(run("bash -c 'diff <(cut -d\" \" -f1-5,10-12,16,17 %s/%s/pairs.txt) "
+			     "<(cut -d\" \" -f1-5,10-12,16,17 %s/%s/pairs.txt)' >&2",
+			     dir, a, dir, b),
+			 0);
+}
+
+static void test_carmen_bag_match(void **state)
+{
+	(void)state;
+	skip_without_rosbag();
+	const char *log = "tests/data/carmen/intel-corrected.log.gz";
+	assert_int_equal(run("%s match --carmen %s --out %s/c > %s/c.txt", prog, log, dir, dir), 0);
+	static const char *const comp[] = {"none", "bz2", "lz4"};
+	for (int i = 0; i < 3; i++) {
+		assert_int_equal(run("%s tests/ros/carmen_to_bag.py %s %s/intel_%s.bag "
+				     "--compression %s >/dev/null",
+				     python, log, dir, comp[i], comp[i]),
+				 0);
+		char name[16];
+		snprintf(name, sizeof name, "b_%s", comp[i]);
+		assert_int_equal(run("%s match --bag %s/intel_%s.bag --out %s/%s > %s/%s.txt", prog,
+				     dir, comp[i], dir, name, dir, name),
+				 0);
+		same_match("c", name);
+	}
+	assert_int_equal(run("grep -q '910 scans, 909 pairs' %s/b_lz4.txt", dir), 0);
+	/* without the reference topic: errors against the odometry (ICP still runs) */
+	assert_int_equal(
+		run("%s match --bag %s/intel_none.bag --ref-topic /none --quiet >/dev/null", prog,
+		    dir),
+		0);
+}
+
+static void test_bad_bags(void **state)
+{
+	(void)state;
+	skip_without_rosbag();
+	/* a recorder that died before closing: the index is missing */
+	assert_int_equal(run("%s -c 'import os, rosbag, genpy; from sensor_msgs.msg import "
+			     "LaserScan; b = rosbag.Bag(\"%s/dead.bag\", \"w\"); "
+			     "[b.write(\"/scan\", LaserScan(ranges=[1.0, 2.0, 3.0]), "
+			     "genpy.Time(k + 1)) for k in range(5)]; b.flush(); os._exit(0)'",
+			     python, dir),
+			 0);
+	assert_int_equal(run("%s match --bag %s/dead.bag 2>%s/e1.txt", prog, dir, dir), 1);
+	assert_int_equal(run("grep -q 'unindexed bag.*rosbag reindex' %s/e1.txt", dir), 0);
+	/* truncated in the middle */
+	assert_int_equal(
+		run("%s tests/ros/carmen_to_bag.py tests/data/carmen/intel-corrected.log.gz "
+		    "%s/small.bag --limit 40 >/dev/null && head -c 30000 %s/small.bag > "
+		    "%s/cut.bag",
+		    python, dir, dir, dir),
+		0);
+	assert_int_equal(run("%s match --bag %s/cut.bag 2>%s/e2.txt", prog, dir, dir), 1);
+	assert_int_equal(run("grep -q 'truncated' %s/e2.txt", dir), 0);
+	/* the whole small bag reads; a topic that is not there is named */
+	assert_int_equal(run("%s match --bag %s/small.bag --quiet >/dev/null", prog, dir), 0);
+	assert_int_equal(
+		run("%s match --bag %s/small.bag --scan-topic /nope 2>%s/e3.txt", prog, dir, dir),
+		1);
+	assert_int_equal(run("grep -q 'no sensor_msgs/LaserScan on /nope' %s/e3.txt", dir), 0);
+	assert_int_equal(run("%s match --bag %s/none.bag 2>/dev/null", prog, dir), 2);
+	assert_int_equal(run("%s match --bag %s/small.bag --carmen x 2>/dev/null", prog, dir), 2);
+}
+
+int main(void)
+{
+	const struct CMUnitTest tests[] = {
+		cmocka_unit_test(test_mission_bag),
+		cmocka_unit_test(test_carmen_bag_match),
+		cmocka_unit_test(test_bad_bags),
+	};
+	return cmocka_run_group_tests(tests, setup, teardown);
+}
