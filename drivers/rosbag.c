@@ -242,8 +242,9 @@ static int decompress(struct rosbag_reader *r, const char *comp, uint32_t in_len
 		    (unsigned long long)at, comp);
 }
 
-/* Read the record at r->pos: header into r->hdr (*hlen), data length, data offset. */
-static int file_record(struct rosbag_reader *r, uint32_t *hlen, uint32_t *dlen, uint64_t *doff)
+/* Read the record at r->pos: header into r->hdr (*hlen), data length, data offset, op. */
+static int file_record(struct rosbag_reader *r, uint32_t *hlen, uint32_t *dlen, uint64_t *doff,
+		       uint64_t *op)
 {
 	uint8_t l4[4];
 	uint64_t at = r->pos;
@@ -266,6 +267,9 @@ static int file_record(struct rosbag_reader *r, uint32_t *hlen, uint32_t *dlen, 
 			    "truncated at byte %llu: the record needs %u data bytes, %llu left; "
 			    "try `rosbag reindex`",
 			    (unsigned long long)at, *dlen, (unsigned long long)(r->size - *doff));
+	if (hu(r->hdr, *hlen, "op", 1, op))
+		return fail(r, NBV_EPARSE, "record at byte %llu without op",
+			    (unsigned long long)at);
 	return NBV_OK;
 }
 
@@ -276,12 +280,9 @@ static int check_index(struct rosbag_reader *r)
 	for (unsigned guard = 0; r->pos < r->size && guard < 10000000u; guard++) {
 		uint32_t hl, dl;
 		uint64_t doff, op;
-		int rc = file_record(r, &hl, &dl, &doff);
+		int rc = file_record(r, &hl, &dl, &doff, &op);
 		if (rc)
 			return rc;
-		if (hu(r->hdr, hl, "op", 1, &op))
-			return fail(r, NBV_EPARSE, "index record at byte %llu without op",
-				    (unsigned long long)r->pos);
 		conns += op == ROSBAG_OP_CONNECTION;
 		infos += op == ROSBAG_OP_CHUNK_INFO;
 		r->pos = doff + dl;
@@ -407,12 +408,9 @@ int rosbag_next(struct rosbag_reader *r, struct rosbag_msg *m)
 			return check_index(r);
 		uint32_t hl, dl;
 		uint64_t doff, op;
-		int rc = file_record(r, &hl, &dl, &doff);
+		int rc = file_record(r, &hl, &dl, &doff, &op);
 		if (rc)
 			return rc;
-		if (hu(r->hdr, hl, "op", 1, &op))
-			return fail(r, NBV_EPARSE, "record at byte %llu without op",
-				    (unsigned long long)r->pos);
 		if (op == ROSBAG_OP_CHUNK && (rc = load_chunk(r, hl, dl, doff)) != NBV_OK)
 			return rc;
 		r->pos = doff + dl; /* index data records between chunks are not needed */

@@ -6,10 +6,15 @@ BUILD_PKGS="make gcc libc6-dev pkg-config libserialport-dev libcmocka-dev zlib1g
 # make valgrind (CI)
 CHECK_PKGS="valgrind"
 FUZZ_PKGS="clang libclang-rt-14-dev"
+# The ROS bag tests (tests/unit/test_bag.c, tests/integration/test_rosbag.c) check against
+# the real rosbag and genpy classes (/usr/bin/python3); they skip with the reason without.
+ROS_PKGS="python3-rosbag python3-roslz4 python3-genpy python3-sensor-msgs python3-nav-msgs
+	python3-tf2-msgs python3-visualization-msgs python3-geometry-msgs"
 # Optional: tests/vcan/replay.sh uses can-utils' canplayer (it skips without it).
 VCAN_PKGS="can-utils iproute2"
 PKGS="$BUILD_PKGS"
 [ "${NBV_DEPS_FUZZ:-0}" = 1 ] && PKGS="$PKGS $FUZZ_PKGS $CHECK_PKGS"
+[ "${NBV_DEPS_ROS:-0}" = 1 ] && PKGS="$PKGS $ROS_PKGS"
 [ "${NBV_DEPS_VCAN:-0}" = 1 ] && PKGS="$PKGS $VCAN_PKGS"
 
 missing=""

@@ -19,37 +19,25 @@
 #include "core/geom.h"
 #include "core/nbv_err.h"
 #include "sim/world.h"
+#include "tests/support/cmdrun.h"
 
 static char dir[64], prog[256];
 
 static int setup(void **state)
 {
 	(void)state;
-	snprintf(dir, sizeof dir, "/tmp/nbv_test_gridmap_XXXXXX");
-	if (!mkdtemp(dir))
-		return -1;
-	const char *b = getenv("NBV_BUILD");
-	snprintf(prog, sizeof prog, "%s/nbvmap", b && b[0] ? b : "build");
-	return access(prog, X_OK) == 0 ? 0 : -1;
+	return cmdrun_tmpdir(dir, sizeof dir, "gridmap") == 0 && cmdrun_prog(prog, sizeof prog)
+		       ? 0
+		       : -1;
 }
 
 static int teardown(void **state)
 {
 	(void)state;
-	char cmd[128];
-	snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
-	return system(cmd) == 0 ? 0 : -1;
+	return cmdrun_rmdir(dir);
 }
 
-static int run(const char *fmt, ...)
-{
-	char cmd[1024];
-	va_list ap;
-	va_start(ap, fmt);
-	vsnprintf(cmd, sizeof cmd, fmt, ap);
-	va_end(ap);
-	return system(cmd);
-}
+#define run cmdrun
 
 #define MAX_PTS 65536
 static struct vec2 pa[MAX_PTS], pb[MAX_PTS];
@@ -160,8 +148,8 @@ static void test_roundtrip(void **state)
 	assert_true(mw->grid.res_m > 0.0999 && mw->grid.res_m < 0.1001);
 	sim_world_free(mw);
 	/* usage errors */
-	assert_int_equal(WEXITSTATUS(run("%s export %s/none 2>/dev/null", prog, dir)), 2);
-	assert_int_equal(WEXITSTATUS(run("%s export %s/a --res 0 2>/dev/null", prog, dir)), 2);
+	assert_int_equal(run("%s export %s/none 2>/dev/null", prog, dir), 2);
+	assert_int_equal(run("%s export %s/a --res 0 2>/dev/null", prog, dir), 2);
 }
 
 int main(void)

@@ -19,51 +19,31 @@
 
 #include <cmocka.h>
 
-static char dir[64], prog[256], python[256];
+#include "tests/support/cmdrun.h"
+
+static char dir[64], prog[256];
+static const char *python;
 
 static int setup(void **state)
 {
 	(void)state;
-	snprintf(dir, sizeof dir, "/tmp/nbv_test_rosbag_XXXXXX");
-	if (!mkdtemp(dir))
-		return -1;
-	const char *b = getenv("NBV_BUILD");
-	snprintf(prog, sizeof prog, "%s/nbvmap", b && b[0] ? b : "build");
-	const char *py = getenv("NBV_PYTHON");
-	snprintf(python, sizeof python, "%s", py && py[0] ? py : "/usr/bin/python3");
-	return access(prog, X_OK) == 0 ? 0 : -1;
+	python = cmdrun_python();
+	return cmdrun_tmpdir(dir, sizeof dir, "rosbag") == 0 && cmdrun_prog(prog, sizeof prog) ? 0
+											       : -1;
 }
 
 static int teardown(void **state)
 {
 	(void)state;
-	char cmd[128];
-	snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
-	return system(cmd) == 0 ? 0 : -1;
+	return cmdrun_rmdir(dir);
 }
 
-static int run(const char *fmt, ...)
-{
-	char cmd[2048];
-	va_list ap;
-	va_start(ap, fmt);
-	vsnprintf(cmd, sizeof cmd, fmt, ap);
-	va_end(ap);
-	int rc = system(cmd);
-	return WIFEXITED(rc) ? WEXITSTATUS(rc) : 128;
-}
+#define run cmdrun
 
 static void skip_without_rosbag(void)
 {
-	if (run("%s -c 'import rosbag, genpy, sensor_msgs.msg, nav_msgs.msg, tf2_msgs.msg, "
-		"visualization_msgs.msg' 2>/dev/null",
-		python) != 0) {
-		fprintf(stderr,
-			"skipped: %s cannot import rosbag and the message packages "
-			"(tests/deps.sh installs python3-rosbag ...)\n",
-			python);
+	if (!cmdrun_have_rosbag())
 		skip();
-	}
 }
 
 static void test_mission_bag(void **state)

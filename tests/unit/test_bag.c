@@ -24,8 +24,10 @@
 #include "drivers/rosbag.h"
 #include "firmware/bag_rec.h"
 #include "firmware/bag_write.h"
+#include "tests/support/cmdrun.h"
 
-static char dir[64], python[256];
+static char dir[64];
+static const char *python;
 static struct bagw W;
 static struct rosbag_reader R;
 static struct gridmap G;
@@ -34,48 +36,22 @@ static uint8_t buf[4u << 20];
 static int setup(void **state)
 {
 	(void)state;
-	snprintf(dir, sizeof dir, "/tmp/nbv_test_bag_XXXXXX");
-	const char *py = getenv("NBV_PYTHON");
-	snprintf(python, sizeof python, "%s", py && py[0] ? py : "/usr/bin/python3");
-	return mkdtemp(dir) ? 0 : -1;
+	python = cmdrun_python();
+	return cmdrun_tmpdir(dir, sizeof dir, "bag");
 }
 
 static int teardown(void **state)
 {
 	(void)state;
-	char cmd[128];
-	snprintf(cmd, sizeof cmd, "rm -rf %s", dir);
-	return system(cmd) == 0 ? 0 : -1;
+	return cmdrun_rmdir(dir);
 }
 
-static int run(const char *fmt, ...)
-{
-	char cmd[2048];
-	va_list ap;
-	va_start(ap, fmt);
-	vsnprintf(cmd, sizeof cmd, fmt, ap);
-	va_end(ap);
-	int rc = system(cmd);
-	return WIFEXITED(rc) ? WEXITSTATUS(rc) : 128;
-}
-
-/* python3 with rosbag and the message packages, or the reason it is missing. */
-static bool have_rosbag(void)
-{
-	return run("%s -c 'import rosbag, genpy, sensor_msgs.msg, nav_msgs.msg, tf2_msgs.msg, "
-		   "visualization_msgs.msg' 2>/dev/null",
-		   python) == 0;
-}
+#define run cmdrun
 
 #define SKIP_NO_ROSBAG()                                                                           \
 	do {                                                                                       \
-		if (!have_rosbag()) {                                                              \
-			fprintf(stderr,                                                            \
-				"skipped: %s cannot import rosbag and the message "                \
-				"packages (tests/deps.sh installs python3-rosbag ...)\n",          \
-				python);                                                           \
+		if (!cmdrun_have_rosbag())                                                         \
 			skip();                                                                    \
-		}                                                                                  \
 	} while (0)
 
 static void scan_of(struct scan *s, unsigned k)
