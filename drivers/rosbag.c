@@ -121,6 +121,7 @@ int rosbag_open(struct rosbag_reader *r, const char *path, const uint8_t *mem, s
 	r->msgs_read = 0;
 	r->in_chunk = false;
 	r->err[0] = '\0';
+	r->lz4 = NULL;
 	const char *name = path ? path : "<memory>";
 	if (path) {
 		r->fd = open(path, O_RDONLY | O_CLOEXEC);
@@ -160,6 +161,9 @@ int rosbag_open(struct rosbag_reader *r, const char *path, const uint8_t *mem, s
 		return fail(r, NBV_EPARSE, "%.200s: truncated bag header record", name);
 	}
 	r->pos = ROSBAG_MAGIC_LEN + 8 + hl + get32(d4);
+	LZ4F_dctx *dc = NULL;
+	if (!LZ4F_isError(LZ4F_createDecompressionContext(&dc, LZ4F_VERSION)))
+		r->lz4 = dc; /* NULL: lz4 chunks are refused with the reason */
 	r->index_pos = ip;
 	r->conn_count = (uint32_t)cc;
 	r->chunk_count = (uint32_t)kc;
@@ -182,9 +186,15 @@ int rosbag_open(struct rosbag_reader *r, const char *path, const uint8_t *mem, s
 
 void rosbag_close(struct rosbag_reader *r)
 {
-	if (r && r->fd >= 0) {
+	if (!r)
+		return;
+	if (r->fd >= 0) {
 		close(r->fd);
 		r->fd = -1;
+	}
+	if (r->lz4) {
+		LZ4F_freeDecompressionContext(r->lz4);
+		r->lz4 = NULL;
 	}
 }
 
@@ -194,6 +204,24 @@ const struct rosbag_conn *rosbag_find(const struct rosbag_reader *r, const char 
 		if (strcmp(r->conn[i].topic, topic) == 0)
 			return &r->conn[i];
 	return NULL;
+}
+
+/* libbz2's allocator: a bump arena in the reader, emptied before every chunk. */
+static void *bz_alloc(void *opaque, int n, int m)
+{
+	struct rosbag_reader *r = opaque;
+	size_t want = ((size_t)n * (size_t)m + 15u) & ~(size_t)15u;
+	if (n <= 0 || m <= 0 || want > ROSBAG_BZ2_ARENA - r->bz_used)
+		return NULL;
+	void *p = r->bz_arena + r->bz_used;
+	r->bz_used += want;
+	return p;
+}
+
+static void bz_free(void *opaque, void *p)
+{
+	(void)opaque;
+	(void)p; /* the whole arena is reset for the next chunk */
 }
 
 static int decompress(struct rosbag_reader *r, const char *comp, uint32_t in_len, uint32_t out_len,
@@ -207,18 +235,31 @@ static int decompress(struct rosbag_reader *r, const char *comp, uint32_t in_len
 		return NBV_OK;
 	}
 	if (strcmp(comp, "bz2") == 0) {
-		unsigned int n = out_len;
-		int rc = BZ2_bzBuffToBuffDecompress((char *)r->chunk, &n, (char *)r->raw, in_len, 0,
-						    0);
-		if (rc != BZ_OK || n != out_len)
+		bz_stream bz;
+		memset(&bz, 0, sizeof bz);
+		bz.bzalloc = bz_alloc;
+		bz.bzfree = bz_free;
+		bz.opaque = r;
+		r->bz_used = 0;
+		int rc = BZ2_bzDecompressInit(&bz, 0, 0);
+		if (rc == BZ_OK) {
+			bz.next_in = (char *)r->raw;
+			bz.avail_in = in_len;
+			bz.next_out = (char *)r->chunk;
+			bz.avail_out = out_len;
+			rc = BZ2_bzDecompress(&bz);
+			BZ2_bzDecompressEnd(&bz);
+		}
+		if (rc != BZ_STREAM_END || bz.avail_out != 0)
 			return fail(r, NBV_EPARSE, "chunk at byte %llu: bad bz2 data (%d)",
 				    (unsigned long long)at, rc);
 		return NBV_OK;
 	}
 	if (strcmp(comp, "lz4") == 0) {
-		LZ4F_dctx *dc;
-		if (LZ4F_isError(LZ4F_createDecompressionContext(&dc, LZ4F_VERSION)))
-			return fail(r, NBV_EIO, "lz4: out of memory");
+		LZ4F_dctx *dc = r->lz4;
+		if (!dc)
+			return fail(r, NBV_EIO, "lz4: no decompression context (out of memory)");
+		LZ4F_resetDecompressionContext(dc);
 		size_t in_pos = 0, out_pos = 0, ret = 1;
 		for (unsigned k = 0; k < 1000000u && ret != 0 && in_pos < in_len; k++) {
 			size_t src = in_len - in_pos, dst = out_len - out_pos;
@@ -231,7 +272,6 @@ static int decompress(struct rosbag_reader *r, const char *comp, uint32_t in_len
 			if (src == 0 && dst == 0)
 				break;
 		}
-		LZ4F_freeDecompressionContext(dc);
 		if (LZ4F_isError(ret) || out_pos != out_len)
 			return fail(r, NBV_EPARSE, "chunk at byte %llu: bad lz4 data (%s)",
 				    (unsigned long long)at,

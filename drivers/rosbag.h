@@ -27,8 +27,10 @@
  * refused with the reason and the fix (`rosbag reindex`).
  *
  * Memory: struct rosbag_reader holds the buffers for one compressed and one
- * uncompressed chunk (ROSBAG_CHUNK_MAX each): place it statically. A memory image can
- * be read instead of a file (the fuzz target).
+ * uncompressed chunk (ROSBAG_CHUNK_MAX each) and libbz2's working memory (an arena
+ * handed to its allocator hooks, reset for every chunk): place it statically. The lz4
+ * decompression context is made once, at open (liblz4 allocates it); nothing is
+ * allocated per chunk. A memory image can be read instead of a file (the fuzz target).
  */
 #ifndef NBV_ROSBAG_H
 #define NBV_ROSBAG_H
@@ -59,6 +61,9 @@
 #define ROSBAG_HEADER_MAX 65536u /* bytes of one record header (connection headers ~4 KiB) */
 #define ROSBAG_NAME_MAX   128u
 #define ROSBAG_ERR_MAX    256u
+/* libbz2 decompression, small = 0: 64 KiB + 4 x 100 kB x block size (at most 9), plus
+ * the stream state; rounded up */
+#define ROSBAG_BZ2_ARENA (3700u * 1024u)
 
 struct rosbag_conn {
 	uint32_t id;
@@ -90,6 +95,9 @@ struct rosbag_reader {
 	uint32_t chunk_len, chunk_pos;
 	uint64_t chunk_at; /* file offset of its record (for messages) */
 	char err[ROSBAG_ERR_MAX];
+	void *lz4; /* LZ4F_dctx, made at open */
+	size_t bz_used;
+	_Alignas(16) uint8_t bz_arena[ROSBAG_BZ2_ARENA];
 	uint8_t hdr[ROSBAG_HEADER_MAX];
 	uint8_t raw[ROSBAG_CHUNK_MAX];
 	uint8_t chunk[ROSBAG_CHUNK_MAX];
@@ -109,6 +117,7 @@ int rosbag_open(struct rosbag_reader *r, const char *path, const uint8_t *mem, s
  */
 int rosbag_next(struct rosbag_reader *r, struct rosbag_msg *m);
 
+/* Close the file and free the lz4 context; after every successful rosbag_open(). */
 void rosbag_close(struct rosbag_reader *r);
 
 /* The connection of a topic, NULL if none seen so far. */

@@ -2,7 +2,8 @@
  * ROS bags end to end with the built program and the real rosbag (python3-rosbag; the
  * tests that need it skip with the reason when it cannot be imported):
  * - a mission with --bag: rosbag.Bag reads every message, with the counts and poses
- *   run.jsonl implies (tests/ros/check_bag.py), and `rosbag info` accepts it;
+ *   run.jsonl implies (tests/ros/check_bag.py), `rosbag info` accepts it, and map.yaml
+ *   read the way map_server reads it is the last /map message;
  * - the intel CARMEN log converted to bags by Python's rosbag (tests/ros/carmen_to_bag.py;
  *   plain, bz2 and lz4 chunks): `nbvmap match --bag` gives the numbers `--carmen` gives;
  * - a bag whose recorder died (unindexed), a truncated one, a missing topic: clear errors.
@@ -54,9 +55,10 @@ static void test_mission_bag(void **state)
 			     prog, dir, dir),
 			 0);
 	skip_without_rosbag();
+	/* ... and map.yaml + map.pgm, loaded as map_server does, are the last /map */
 	assert_int_equal(run("%s tests/ros/check_bag.py %s/m.bag --run %s/m/run.jsonl --defs "
-			     "drivers/rosmsg_defs.c",
-			     python, dir, dir),
+			     "drivers/rosmsg_defs.c --map-yaml %s/m/map.yaml",
+			     python, dir, dir, dir),
 			 0);
 	/* rosbag info, the CLI when installed, else its code through python */
 	if (access("/usr/bin/rosbag", X_OK) == 0)

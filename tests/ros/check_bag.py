@@ -13,7 +13,9 @@ and the genpy message classes):
   candidate with a plan) and the poses agree with the log;
 - --expect: the messages equal, field by field, what the writer was given (a JSON file
   the C test writes beside the bag);
-- --defs: drivers/rosmsg_defs.c holds each type's md5sum and definition text.
+- --defs: drivers/rosmsg_defs.c holds each type's md5sum and definition text;
+- --map-yaml: map.yaml + map.pgm, loaded the way map_server's image_loader does (trinary,
+  thresholds, negate, rows flipped), is the bag's last /map message.
 Exit 0 when all holds, 1 with the reasons otherwise."""
 import io
 import json
@@ -226,6 +228,63 @@ def check_expect(msgs, path):
         len(scans), len(odoms), len(maps)))
 
 
+def read_pgm(path):
+    data = open(path, "rb").read()
+    fields, pos = [], 2
+    assert data[:2] == b"P5", "map_server reads P5 here"
+    while len(fields) < 3:
+        while data[pos:pos + 1].isspace():
+            pos += 1
+        if data[pos:pos + 1] == b"#":
+            pos = data.index(b"\n", pos) + 1
+            continue
+        end = pos
+        while not data[end:end + 1].isspace():
+            end += 1
+        fields.append(int(data[pos:end]))
+        pos = end
+    return fields[0], fields[1], fields[2], data[pos + 1:]
+
+
+def check_map_yaml(msgs, path):
+    """map_server (ROS 1 map_server/src/image_loader.cpp) on the YAML + PGM pair."""
+    import os
+    import yaml
+    with open(path) as f:
+        doc = yaml.safe_load(f)
+    img = os.path.join(os.path.dirname(path), doc["image"])
+    mode = doc.get("mode", "trinary")
+    if mode != "trinary":
+        fail("map.yaml: mode %s" % mode)
+    w, h, maxval, px = read_pgm(img)
+    occ_th, free_th, neg = doc["occupied_thresh"], doc["free_thresh"], doc["negate"]
+    data = []
+    for j in range(h):  # map row j is image row h - 1 - j
+        row = px[(h - 1 - j) * w:(h - j) * w]
+        for v in row:
+            occ = (v / maxval) if neg else (maxval - v) / maxval
+            data.append(100 if occ > occ_th else 0 if occ < free_th else -1)
+    maps = by_topic(msgs, "/map")
+    if not maps:
+        fail("no /map message to compare map.yaml with")
+        return
+    m = maps[-1]
+    i = m.info
+    if (i.width, i.height) != (w, h) or abs(i.resolution - doc["resolution"]) > 1e-7 or \
+            abs(i.origin.position.x - doc["origin"][0]) > 1e-9 or \
+            abs(i.origin.position.y - doc["origin"][1]) > 1e-9:
+        fail("map.yaml: %dx%d res %s origin %s, last /map %dx%d res %s origin %s" % (
+            w, h, doc["resolution"], doc["origin"], i.width, i.height, i.resolution,
+            (i.origin.position.x, i.origin.position.y)))
+    elif list(m.data) != data:
+        diff = sum(1 for a, b in zip(m.data, data) if a != b)
+        fail("map.yaml + map.pgm as map_server loads them: %d of %d cells differ from /map"
+             % (diff, len(data)))
+    else:
+        print("check_bag: %s loads as map_server would: %dx%d, equal to the last /map" % (
+            path, w, h))
+
+
 def check_defs(path):
     text = open(path).read()
     for t, cls in CLASSES.items():
@@ -246,6 +305,8 @@ def main():
         check_run(msgs, opts["--run"])
     if "--expect" in opts:
         check_expect(msgs, opts["--expect"])
+    if "--map-yaml" in opts:
+        check_map_yaml(msgs, opts["--map-yaml"])
     if "--defs" in opts:
         check_defs(opts["--defs"])
     for e in errors:

@@ -309,6 +309,7 @@ static void test_truncated(void **state)
 			struct rosbag_msg m;
 			for (unsigned g = 0; g < 1000 && rosbag_next(&R, &m) == 1; g++)
 				;
+			rosbag_close(&R);
 		}
 		buf[k] ^= 0x5a;
 	}
