@@ -117,6 +117,15 @@ static void test_carmen_bag_match(void **state)
 		same_match("c", name);
 	}
 	assert_int_equal(run("grep -q '910 scans, 909 pairs' %s/b_lz4.txt", dir), 0);
+	/* odometry as odom -> base_link on /tf instead of an Odometry topic */
+	assert_int_equal(run("%s tests/ros/carmen_to_bag.py %s %s/intel_tf.bag --compression lz4 "
+			     "--odom tf >/dev/null",
+			     python, log, dir),
+			 0);
+	assert_int_equal(run("%s match --bag %s/intel_tf.bag --out %s/b_tf > %s/b_tf.txt", prog,
+			     dir, dir, dir),
+			 0);
+	same_match("c", "b_tf");
 	/* without the reference topic: errors against the odometry (ICP still runs) */
 	assert_int_equal(
 		run("%s match --bag %s/intel_none.bag --ref-topic /none --quiet >/dev/null", prog,

@@ -3,10 +3,11 @@
 rosbag (Debian python3-rosbag), as a ROS user would: the peer nbvmap's bag reader is
 tested against.
 
-    carmen_to_bag.py LOG[.gz] BAG [--compression none|bz2|lz4] [--limit N]
+    carmen_to_bag.py LOG[.gz] BAG [--compression none|bz2|lz4] [--limit N] [--odom tf]
 
 Topics, in the log's order, record time = the logger timestamp:
-  /odom                   nav_msgs/Odometry per ODOM line (odom -> base_link)
+  /odom                   nav_msgs/Odometry per ODOM line (odom -> base_link); with
+                          --odom tf instead a tf2_msgs/TFMessage odom -> base_link on /tf
   /base_pose_ground_truth nav_msgs/Odometry per FLASER: the log's laser pose (in the
                           "corrected" Radish logs the SLAM pose, the reference), written
                           just before its scan
@@ -61,6 +62,7 @@ def main():
     opts = dict(zip(args[2::2], args[3::2]))
     comp = opts.get("--compression", "none")
     limit = int(opts.get("--limit", "0"))
+    odom_tf = opts.get("--odom", "odom") == "tf"
     opener = gzip.open if src.endswith(".gz") else open
     n_scans = n_odom = 0
     offset = 0.0
@@ -75,7 +77,18 @@ def main():
             elif tok[0] == "ODOM" and len(tok) >= 9:
                 x, y, th = map(float, tok[1:4])
                 t = float(tok[-1])
-                bag.write("/odom", odom_msg(t, x, y, th, "odom", "base_link"), stamp(t))
+                if odom_tf:
+                    tr = TransformStamped()
+                    tr.header.stamp = stamp(t)
+                    tr.header.frame_id = "odom"
+                    tr.child_frame_id = "base_link"
+                    tr.transform.translation.x = x
+                    tr.transform.translation.y = y
+                    tr.transform.rotation.z = math.sin(th / 2)
+                    tr.transform.rotation.w = math.cos(th / 2)
+                    bag.write("/tf", TFMessage(transforms=[tr]), stamp(t))
+                else:
+                    bag.write("/odom", odom_msg(t, x, y, th, "odom", "base_link"), stamp(t))
                 n_odom += 1
             elif tok[0] == "FLASER":
                 n = int(tok[1])
