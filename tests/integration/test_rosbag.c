@@ -82,6 +82,42 @@ static void test_mission_bag(void **state)
 	assert_int_equal(run("grep -q 'x.bag: cannot create' %s/err.txt", dir), 0);
 }
 
+/* A mission killed with SIGKILL while recording: whatever its bag holds is whole steps,
+ * readable after `rosbag reindex` (when the kill came before the end). */
+static void test_killed_mission(void **state)
+{
+	(void)state;
+	skip_without_rosbag();
+	int rc = run("timeout -s KILL 1 %s explore --world maze --out %s/k --bag %s/k.bag --quiet "
+		     "2>/dev/null",
+		     prog, dir, dir);
+	if (rc == 137 || rc == 128) { /* killed: the bag has no index */
+		assert_int_equal(
+			run("%s match --bag %s/k.bag 2>&1 | grep -q 'unindexed bag'", prog, dir),
+			0);
+		assert_int_equal(run("%s -c 'import rosbag; b = rosbag.Bag(\"%s/k.bag\", \"a\", "
+				     "allow_unindexed=True); [0 for _ in b.reindex()]; b.close()' "
+				     ">/dev/null 2>&1",
+				     python, dir),
+				 0);
+		fprintf(stderr, "killed mission: bag reindexed\n");
+	} else {
+		assert_int_equal(rc, 0); /* finished first on a fast machine: a closed bag */
+	}
+	/* every step in the bag is whole: 4 scans a map, and at most one step behind the log */
+	assert_int_equal(
+		run("%s -c 'import json, rosbag; b = rosbag.Bag(\"%s/k.bag\"); "
+		    "n = {t: 0 for t in (\"/scan\", \"/map\")}; "
+		    "[n.__setitem__(t, n[t] + 1) for t, m, _ in b.read_messages() if t in n]; "
+		    "s = sum(1 for l in open(\"%s/k/run.jsonl\") if "
+		    "json.loads(l).get(\"type\") == \"step\"); print(\"bag steps\", "
+		    "n[\"/map\"], \"log steps\", s); "
+		    "exit(0 if n[\"/scan\"] == 4 * n[\"/map\"] and s - 1 <= n[\"/map\"] "
+		    "<= s else 1)' >&2",
+		    python, dir, dir),
+		0);
+}
+
 /* The summary lines (without the timing line) and the trajectory of two match runs. */
 static void same_match(const char *a, const char *b)
 {
@@ -171,6 +207,7 @@ int main(void)
 		cmocka_unit_test(test_mission_bag),
 		cmocka_unit_test(test_carmen_bag_match),
 		cmocka_unit_test(test_bad_bags),
+		cmocka_unit_test(test_killed_mission),
 	};
 	return cmocka_run_group_tests(tests, setup, teardown);
 }
