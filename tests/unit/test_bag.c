@@ -279,6 +279,23 @@ static void test_crash_reindex(void **state)
 	assert_int_equal(run("%s tests/ros/check_bag.py %s", python, bag), 0);
 }
 
+/* A mission that ends before its first step: connections, no chunk. */
+static void test_empty(void **state)
+{
+	(void)state;
+	char bag[128];
+	snprintf(bag, sizeof bag, "%s/empty.bag", dir);
+	assert_int_equal(bagw_open(&W, bag), NBV_OK);
+	assert_int_equal(bagw_connection(&W, "/scan", ROSMSG_LASERSCAN), 0);
+	assert_int_equal(bagw_flush(&W), NBV_OK);
+	assert_int_equal(bagw_close(&W), NBV_OK);
+	unsigned scans, all;
+	assert_int_equal(read_bag(bag, &scans, &all), 0);
+	assert_int_equal(all, 0);
+	SKIP_NO_ROSBAG();
+	assert_int_equal(run("%s tests/ros/check_bag.py %s", python, bag), 0);
+}
+
 static void test_truncated(void **state)
 {
 	(void)state;
@@ -321,6 +338,7 @@ int main(void)
 		cmocka_unit_test(test_write_check),
 		cmocka_unit_test(test_crash_reindex),
 		cmocka_unit_test(test_truncated),
+		cmocka_unit_test(test_empty),
 	};
 	return cmocka_run_group_tests(tests, setup, teardown);
 }
