@@ -180,7 +180,7 @@ static void test_bad_bags(void **state)
 			     "genpy.Time(k + 1)) for k in range(5)]; b.flush(); os._exit(0)'",
 			     python, dir),
 			 0);
-	assert_int_equal(run("%s match --bag %s/dead.bag 2>%s/e1.txt", prog, dir, dir), 1);
+	assert_int_equal(run("%s match --bag %s/dead.bag 2>%s/e1.txt", prog, dir, dir), 2);
 	assert_int_equal(run("grep -q 'unindexed bag.*rosbag reindex' %s/e1.txt", dir), 0);
 	/* truncated in the middle */
 	assert_int_equal(
@@ -189,13 +189,13 @@ static void test_bad_bags(void **state)
 		    "%s/cut.bag",
 		    python, dir, dir, dir),
 		0);
-	assert_int_equal(run("%s match --bag %s/cut.bag 2>%s/e2.txt", prog, dir, dir), 1);
+	assert_int_equal(run("%s match --bag %s/cut.bag 2>%s/e2.txt", prog, dir, dir), 2);
 	assert_int_equal(run("grep -q 'truncated' %s/e2.txt", dir), 0);
 	/* the whole small bag reads; a topic that is not there is named */
 	assert_int_equal(run("%s match --bag %s/small.bag --quiet >/dev/null", prog, dir), 0);
 	assert_int_equal(
 		run("%s match --bag %s/small.bag --scan-topic /nope 2>%s/e3.txt", prog, dir, dir),
-		1);
+		2);
 	assert_int_equal(run("grep -q 'no sensor_msgs/LaserScan on /nope' %s/e3.txt", dir), 0);
 	assert_int_equal(run("%s match --bag %s/none.bag 2>/dev/null", prog, dir), 2);
 	assert_int_equal(run("%s match --bag %s/small.bag --carmen x 2>/dev/null", prog, dir), 2);
