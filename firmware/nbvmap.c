@@ -24,7 +24,7 @@ static const struct nbv_cmd {
 } cmds[] = {
 	{"explore", cmd_explore, "run the mapping mission (simulator or robot)"},
 	{"base", cmd_base, "CAN base: status, guarded test drive, replay a candump log"},
-	{"match", cmd_match, "scan-match a recorded CARMEN log against its reference poses"},
+	{"match", cmd_match, "scan-match a CARMEN log or ROS bag against its reference poses"},
 	{"export", cmd_export, "map_server map.pgm + map.yaml of a run (its checkpoint)"},
 	{"lms", cmd_lms, "SICK LMS 2xx: decode a hex capture; probe, info, stream, emulate"},
 	{"report", cmd_report, "rebuild DIR/report.html (the mission report) from DIR/run.jsonl"},
