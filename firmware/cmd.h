@@ -31,6 +31,7 @@ bool cmd_opt(const char *arg, const char *name, const char *alias);
 
 int cmd_explore(int argc, char **argv);
 int cmd_match(int argc, char **argv);
+int cmd_export(int argc, char **argv);
 int cmd_report(int argc, char **argv);
 
 #endif

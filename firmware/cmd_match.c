@@ -18,10 +18,17 @@ static struct match_run run; /* ~2 MB: static, not on the stack */
 static void match_usage(FILE *fp)
 {
 	fprintf(fp,
-		"usage: nbvmap match --carmen FILE[.gz] [options]\n"
-		"  Aligns consecutive scans of a CARMEN log (FLASER/ODOM) by ICP from the raw\n"
-		"  odometry guess; prints the relative pose error against the log's poses.\n"
-		"  --carmen FILE     log to read (plain or gzip)\n"
+		"usage: nbvmap match --carmen FILE[.gz] | --bag FILE [options]\n"
+		"  Aligns consecutive scans of a CARMEN log (FLASER/ODOM) or a ROS bag by ICP\n"
+		"  from the raw odometry guess; prints the relative pose error against the\n"
+		"  log's poses (a bag's reference topic).\n"
+		"  --carmen FILE       log to read (plain or gzip)\n"
+		"  --bag FILE          ROS bag (format 2.0; chunks plain, bz2 or lz4)\n"
+		"  --scan-topic T      sensor_msgs/LaserScan topic of the bag (default /scan)\n"
+		"  --odom-topic T      nav_msgs/Odometry topic (default /odom; without it the\n"
+		"                      odom -> base_link transforms of /tf)\n"
+		"  --ref-topic T       reference poses, Odometry or PoseStamped (default\n"
+		"                      /base_pose_ground_truth; without them the odometry)\n"
 		"  --out DIR         write DIR/traj.txt and DIR/pairs.txt (default: none)\n"
 		"  --icp_metric pl|pp  point-to-line (default) or point-to-point ICP\n"
 		"                      (alias --metric)\n"
@@ -37,7 +44,7 @@ static void match_usage(FILE *fp)
 		"  --reps N            time each match as the fastest of N runs (default 1)\n"
 		"  --quiet             print only the summary line\n"
 		"exit codes: 0 done, 1 outputs not written, 2 usage or corrupt input (no\n"
-		"  scan, a bad line, a broken or cut gzip stream)\n");
+		"  scan, a bad line, a broken or cut gzip stream, a truncated or unindexed bag)\n");
 }
 
 /*
@@ -86,7 +93,8 @@ static int num_arg(const char *opt, const char *v, double lo, double hi, double 
 
 int cmd_match(int argc, char **argv)
 {
-	const char *log = NULL, *out = NULL;
+	const char *log = NULL, *out = NULL, *bag = NULL;
+	struct match_topics tp = {"/scan", "/odom", "/base_pose_ground_truth"};
 	int quiet = 0;
 	match_params_default(&run.p);
 	for (int i = 1; i < argc; i++) {
@@ -105,6 +113,14 @@ int cmd_match(int argc, char **argv)
 		i++;
 		if (cmd_opt(a, "carmen", NULL)) {
 			log = v;
+		} else if (cmd_opt(a, "bag", NULL)) {
+			bag = v;
+		} else if (cmd_opt(a, "scan_topic", NULL)) {
+			tp.scan = v;
+		} else if (cmd_opt(a, "odom_topic", NULL)) {
+			tp.odom = v;
+		} else if (cmd_opt(a, "ref_topic", NULL)) {
+			tp.ref = v;
 		} else if (cmd_opt(a, "out", NULL)) {
 			out = v;
 		} else if (cmd_opt(a, "icp_metric", "metric")) {
@@ -147,14 +163,16 @@ int cmd_match(int argc, char **argv)
 			return NBV_EXIT_USAGE;
 		}
 	}
-	if (!log) {
-		fprintf(stderr, "nbvmap match: --carmen FILE is required\n");
+	if (!log == !bag) {
+		fprintf(stderr, "nbvmap match: one of --carmen FILE and --bag FILE is required\n");
 		match_usage(stderr);
 		return NBV_EXIT_USAGE;
 	}
-	if (!gzip_intact(log))
+	if (log && !gzip_intact(log))
 		return NBV_EXIT_USAGE;
-	int rc = match_log(&run, log);
+	int rc = log ? match_log(&run, log) : match_bag(&run, bag, &tp);
+	if (!log)
+		log = bag;
 	if (rc == NBV_ENOENT || rc == NBV_EPARSE) {
 		fprintf(stderr, "nbvmap match: %s\n", run.err);
 		return NBV_EXIT_USAGE; /* missing or corrupt input alike */

@@ -47,6 +47,8 @@ const struct cfg_entry cfg_table[] = {
 	 "robot: each mission in a new STATE_DIR/<UTC time> (STATE_DIR/latest links it; "
 	 "--resume last continues the newest unfinished), empty: use out",
 	 NULL},
+	{"bag", "mission", CFG_STRING, OFF(bag), "", 0, 0, "",
+	 "record the mission as a ROS bag FILE (/scan /odom /tf /map ...), empty: none", NULL},
 	{"strategy", "mission", CFG_ENUM, OFF(strategy), "j", 0, 0, "",
 	 "scoring: j (relative entropy per effort), gb, frontier, random", strategy_names},
 	{"generator", "mission", CFG_ENUM, OFF(generator), "circle", 0, 0, "",
