@@ -82,7 +82,9 @@ void mapper_params_default(struct mapper_params *p)
 	p->margin_m = 0.10;
 	p->free_halfwidth_m = 0.20;
 	p->motion = MAPPER_MOTION_STRAIGHT;
-	p->plan_cell_m = 0.2;
+	p->plan_cell_m = 0.05;
+	p->plan_clear_weight = 2.0;
+	p->plan_clear_decay_m = 0.3;
 	p->far_k = 16;
 	p->far_sep_m = 2.0;
 	p->step_limit = 200;
@@ -141,7 +143,9 @@ int mapper_params_check(const struct mapper_params *p, const char **bad_name)
 	CHECK(p->margin_m >= 0.0 && p->margin_m < 5.0, "margin");
 	CHECK(p->free_halfwidth_m >= 0.0 && p->free_halfwidth_m < 5.0, "free_halfwidth");
 	CHECK((unsigned)p->motion < 2u, "motion");
-	CHECK(p->plan_cell_m >= p->raster_cell_m && p->plan_cell_m <= 1.0, "plan_cell");
+	CHECK(p->plan_cell_m >= 0.01 && p->plan_cell_m <= 1.0, "plan_cell");
+	CHECK(p->plan_clear_weight >= 0.0 && p->plan_clear_weight <= 100.0, "plan_clear_weight");
+	CHECK(p->plan_clear_decay_m >= 0.01 && p->plan_clear_decay_m <= 10.0, "plan_clear_decay");
 	CHECK(p->step_limit >= 1, "step_limit");
 	CHECK(p->far_k <= EXPLORE_MAX_CANDS / 2u, "far_k");
 	CHECK(p->far_sep_m >= 0.0, "far_sep");
@@ -175,6 +179,11 @@ int mapper_init(struct mapper *m, const struct mapper_params *prm, struct pose2 
 	m->rprm.robot_radius_m = prm->robot_radius_m;
 	m->rprm.margin_m = prm->margin_m;
 	m->rprm.free_halfwidth_m = prm->free_halfwidth_m;
+	cspace_params_default(&m->cprm);
+	m->cprm.cell_m = prm->plan_cell_m;
+	m->cprm.clear_weight = prm->plan_clear_weight;
+	m->cprm.clear_decay_m = prm->plan_clear_decay_m;
+	m->planned_ok = false;
 	pmap_init(&m->global, prm->pmap_cell_m);
 	pmap_init(&m->partial, prm->pmap_cell_m);
 	raster_init(&m->ras, prm->raster_cell_m, start.x, start.y);
@@ -617,40 +626,60 @@ static void plan_motion(const struct mapper *m, const struct explore_cand *c,
 	}
 }
 
+/* Goals up to three sensor ranges of flood cost away (a path in the open costs its length,
+ * one along walls up to 1 + w times): farther ones wait for a later step. */
+static double flood_limit(const struct mapper *m)
+{
+	return 3.0 * m->prm.r_max_m;
+}
+
+/* The step's one flood, run on first need; every goal of the step uses it. */
+static void ensure_flood(struct mapper *m, struct vec2 p)
+{
+	if (m->planned_ok)
+		return;
+	(void)cspace_plan(&m->plan, &m->global, &m->ras, &m->rprm, &m->cprm, p, flood_limit(m));
+	m->planned_ok = true;
+}
+
 /*
  * Far-frontier goals: the candidates of SPEC 2.7 all lie within r_max/2 of the robot, so
  * once its neighbourhood is explored the mission would end (low gain or no candidate)
  * with unexplored space elsewhere in the map. This fallback looks at every frontier
- * cell, keeps those the planner reaches (a traversable coarse cell next to it), and
- * adds up to far_k of them, nearest by path first and at least far_sep_m apart, as
- * candidates with planned paths; they are then scored by the same criterion.
+ * cell in the planner's window, keeps those with a reached planner cell within
+ * MAPPER_FAR_REACH_M (the goal keeps the known-free corridor from the unknown side, so
+ * it stands a little inside), and adds up to far_k of them, cheapest by flood cost first
+ * and at least far_sep_m apart, as candidates with planned paths; they are then scored by
+ * the same criterion. All of them come from the step's one flood.
  */
+#define MAPPER_FAR_REACH_M 0.5 /* tuning: free_halfwidth + a raster cell + slack */
 static uint32_t add_far_goals(struct mapper *m, struct vec2 p, uint32_t first)
 {
-	/* goals up to three sensor ranges of path away: farther ones wait for a later step */
-	reach_plan_from(&m->plan, &m->global, &m->ras, &m->rprm, p, m->prm.plan_cell_m,
-			3.0 * m->prm.r_max_m);
+	ensure_flood(m, p);
 	/* frontiers inside the planner's window only: nothing else can be reached anyway */
 	int32_t x0, y0, x1, y1;
-	double half = 0.5 * (double)REACH_PLAN_DIM * m->plan.cell_m;
+	double half = 0.5 * (double)CSPACE_DIM * m->plan.cell_m;
 	raster_cell_of(&m->ras, p.x - half, p.y - half, &x0, &y0);
 	raster_cell_of(&m->ras, p.x + half, p.y + half, &x1, &y1);
 	size_t nf =
 		raster_frontiers_in(&m->ras, x0, y0, x1, y1, m->fx, m->fy, MAPPER_MAX_FRONTIERS);
 	if (nf > MAPPER_MAX_FRONTIERS)
 		nf = MAPPER_MAX_FRONTIERS;
+	/* the planner cells around a frontier, sampled about a raster cell apart */
+	double cell = m->plan.cell_m;
+	int32_t stride = (int32_t)fmax(1.0, floor(m->ras.cell_m / cell + 0.5));
+	int32_t reach = (int32_t)ceil(MAPPER_FAR_REACH_M / cell);
 	size_t k = 0;
 	for (size_t i = 0; i < nf; i++) {
 		struct vec2 c = raster_cell_centre(&m->ras, m->fx[i], m->fy[i]);
 		int32_t cx, cy;
-		if (!reach_plan_cell(&m->plan, c, &cx, &cy))
+		if (!cspace_cell(&m->plan, c, &cx, &cy))
 			continue;
-		/* the best traversable coarse cell within 2 cells of the frontier */
 		double best = INFINITY;
 		int32_t bx = 0, by = 0;
-		for (int32_t dy = -2; dy <= 2; dy++)
-			for (int32_t dx = -2; dx <= 2; dx++) {
-				double d = reach_plan_cell_dist(&m->plan, cx + dx, cy + dy);
+		for (int32_t dy = -reach; dy <= reach; dy += stride)
+			for (int32_t dx = -reach; dx <= reach; dx += stride) {
+				double d = cspace_cell_cost(&m->plan, cx + dx, cy + dy);
 				if (d < best) {
 					best = d;
 					bx = cx + dx;
@@ -659,7 +688,7 @@ static uint32_t add_far_goals(struct mapper *m, struct vec2 p, uint32_t first)
 			}
 		if (!isfinite(best))
 			continue;
-		m->fx[k] = bx; /* reuse: now the goal's coarse cell */
+		m->fx[k] = bx; /* reuse: now the goal's planner cell */
 		m->fy[k] = by;
 		m->fdist[k] = best;
 		m->forder[k] = (uint32_t)k;
@@ -679,7 +708,7 @@ static uint32_t add_far_goals(struct mapper *m, struct vec2 p, uint32_t first)
 			   tries < 4u * m->prm.far_k;
 	     j++) {
 		uint32_t i = m->forder[j];
-		struct vec2 g = reach_plan_centre(&m->plan, m->fx[i], m->fy[i]);
+		struct vec2 g = cspace_centre(&m->plan, m->fx[i], m->fy[i]);
 		bool near = vec2_dist2(g, p) < sep2;
 		for (uint32_t c = first; c < n && !near; c++)
 			near = vec2_dist2(g, m->cands[c].q) < sep2;
@@ -693,7 +722,8 @@ static uint32_t add_far_goals(struct mapper *m, struct vec2 p, uint32_t first)
 		c->far = true;
 		double len = 0.0;
 		tries++;
-		int nl = reach_plan_path(&m->plan, &m->global, &m->ras, &m->rprm, g, c->legs, &len);
+		int nl = cspace_path(&m->plan, &m->global, &m->ras, &m->rprm, g, c->legs,
+				     REACH_MAX_LEGS, &len);
 		if (nl <= 0) {
 			if (n_failed < 4u * EXPLORE_MAX_CANDS)
 				failed[n_failed++] = g;
@@ -732,9 +762,7 @@ int mapper_score(struct mapper *m, struct mapper_step_result *res)
 	m->n_cands = (uint32_t)explore_candidates(m->prm.generator, k, m->prm.r_max_m, p, &m->rng,
 						  m->cands, EXPLORE_MAX_CANDS);
 	bool planned = m->prm.motion == MAPPER_MOTION_PLANNED;
-	if (planned)
-		reach_plan_from(&m->plan, &m->global, &m->ras, &m->rprm, p, m->prm.plan_cell_m,
-				2.0 * m->prm.r_max_m);
+	m->planned_ok = false;
 	for (uint32_t i = 0; i < m->n_cands; i++) {
 		struct explore_cand *c = &m->cands[i];
 		c->verdict = reach_segment(&m->global, &m->ras, &m->rprm, p, c->q);
@@ -744,8 +772,9 @@ int mapper_score(struct mapper *m, struct mapper_step_result *res)
 		if (planned && c->verdict != REACH_OK && c->verdict != REACH_TARGET_OUTSIDE &&
 		    c->verdict != REACH_TARGET_UNKNOWN && c->verdict != REACH_TARGET_BLOCKED) {
 			double len = 0.0;
-			int nl = reach_plan_path(&m->plan, &m->global, &m->ras, &m->rprm, c->q,
-						 c->legs, &len);
+			ensure_flood(m, p);
+			int nl = cspace_path(&m->plan, &m->global, &m->ras, &m->rprm, c->q,
+					     c->legs, REACH_MAX_LEGS, &len);
 			if (nl > 0) {
 				c->verdict = REACH_OK;
 				c->n_legs = (uint8_t)nl;

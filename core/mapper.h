@@ -21,7 +21,7 @@
  * selected position closed-loop on odometry (mapper_world_to_odom).
  *
  * Memory: struct mapper holds the global and partial point maps, the raster and the
- * planner's workspace, about 11 MB (11.0 MB measured) at the default capacities: allocate it
+ * planner's workspace, about 16 MB at the default capacities: allocate it
  * statically or once at start-up. Nothing else is allocated; every loop is bounded.
  */
 #ifndef NBV_MAPPER_H
@@ -31,6 +31,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "core/cspace.h"
 #include "core/explore.h"
 #include "core/fuse.h"
 #include "core/geom.h"
@@ -50,7 +51,7 @@
 /* The motion model of reachability and of the plan handed to the controller. */
 enum mapper_motion_model {
 	MAPPER_MOTION_STRAIGHT = 0, /* the paper's: one rotation in place, one straight move */
-	MAPPER_MOTION_PLANNED = 1,  /* shortest raster path pulled taut into straight legs */
+	MAPPER_MOTION_PLANNED = 1,  /* configuration-space path (core/cspace.h) in straight legs */
 };
 const char *mapper_motion_name(enum mapper_motion_model m); /* "straight", "planned" */
 int mapper_motion_parse(const char *name, enum mapper_motion_model *out); /* NBV_OK/EINVAL */
@@ -130,7 +131,11 @@ struct mapper_params {
 	double margin_m;         /* "margin": safety margin around the disc (m), 0.10 */
 	double free_halfwidth_m; /* "free_halfwidth": corridor that must be known free (m), 0.20 */
 	enum mapper_motion_model motion; /* "motion": straight | planned, straight */
-	double plan_cell_m;              /* "plan_cell": planner grid cell (m), 0.2 */
+	double plan_cell_m;              /* "plan_cell": planner grid cell (m), 0.05 */
+	double plan_clear_weight;        /* "plan_clear_weight": extra cost per metre at the
+					    clearance limit (w of core/cspace.h), 2 */
+	double plan_clear_decay_m;       /* "plan_clear_decay": clearance beyond r + m over which
+					    the extra cost falls by e, and what legs keep (m), 0.3 */
 	uint32_t far_k;   /* "far_k": when no local candidate is worth going to, up to
 			     this many frontier goals anywhere in the planner window are
 			     scored too (0: off, the paper's behaviour), default 16 */
@@ -209,10 +214,12 @@ struct mapper {
 	struct mapper_params prm;
 	struct explore_params xprm; /* derived from prm */
 	struct reach_params rprm;   /* derived from prm */
+	struct cspace_params cprm;  /* derived from prm */
 	struct pmap global;         /* M_k, world frame */
 	struct pmap partial;        /* m_k, in the frame of the first scan of the step */
 	struct raster ras;          /* free space, world frame */
-	struct reach_plan plan;     /* planner workspace */
+	struct cspace plan;         /* planner workspace */
+	bool planned_ok;            /* plan holds this step's flood (mapper_score) */
 	struct rng rng;
 	uint32_t step;                          /* observation positions merged so far */
 	bool have_partial;                      /* mapper_build_partial succeeded for this step */

@@ -11,10 +11,9 @@
  *   within free_halfwidth_m of the segment, nor on the segment itself; and q's own
  *   cell must be free (a candidate in unknown space is not a place to go).
  *
- * The planned alternative (reach_plan) searches the shortest 8-connected path on a
- * coarse grid over the raster around p (Dijkstra from p once per step, so every
- * candidate gets its distance from one search), then pulls the path taut into a few
- * straight legs, each re-checked with reach_segment(). C is then the legs' length.
+ * The planned alternative is the configuration-space planner of core/cspace.h: one
+ * flood a step on 0.05 m cells that serves every goal, paths pulled into straight legs,
+ * each leg re-checked with reach_segment(). C is then the legs' length.
  */
 #ifndef NBV_REACH_H
 #define NBV_REACH_H
@@ -67,69 +66,14 @@ bool reach_disc_clear(const struct pmap *map, struct vec2 p, double radius_m);
 enum reach_verdict reach_segment(const struct pmap *map, const struct raster *ras,
 				 const struct reach_params *p, struct vec2 a, struct vec2 b);
 
-/* ---- planned paths (option) -------------------------------------------------------- */
-
-#ifndef REACH_PLAN_DIM
-#define REACH_PLAN_DIM 256u /* coarse cells a side: 51.2 m at 0.2 m (far frontiers too) */
-#endif
-#define REACH_PLAN_CELLS (REACH_PLAN_DIM * REACH_PLAN_DIM)
-#define REACH_MAX_LEGS   8u /* straight legs of a planned path (tuning: rooms off corridors) */
-
 /*
- * Workspace of the planner: a grid of REACH_PLAN_DIM^2 coarse cells centred on the
- * start, each cell plan_cell_m wide; traversable cells are known free with the robot
- * disc (radius + margin) clear of map points at the cell centre. dist_m holds the
- * 8-connected path length from the start; the heap is a binary heap of cell indices
- * with a position table (decrease-key), so it never holds more than one entry a cell.
- * Clearance is decided lazily per cell: a chamfer distance transform of the raster's
- * occupied cells says "surely clear" for most of the free space, and only cells near
- * walls take the exact radius query on the point map. This relies on every map point
- * lying in (or next to) an occupied raster cell, which the mapper's raster guarantees
- * (each point comes from a beam whose end cell it marked); each leg of a returned path
- * is checked exactly (reach_segment) in any case.
+ * True when a map point lies closer than r_m to the segment a-b (radius queries every
+ * step_m along it, confirmed with the exact point-to-segment distance). A point already
+ * within r_m of a blocks only if the segment gets closer to it.
  */
-struct reach_plan {
-	double cell_m;      /* coarse cell side (m) */
-	struct vec2 origin; /* world position of cell (0,0)'s lower-left corner */
-	int32_t start_cx, start_cy;
-	float dist_m[REACH_PLAN_CELLS];   /* path length from the start (m), INFINITY if none */
-	int32_t parent[REACH_PLAN_CELLS]; /* previous cell on the path, -1 at the start */
-	uint8_t state[REACH_PLAN_CELLS];  /* 0 unseen, 1 blocked, 2 open, 3 closed */
-	uint32_t heap[REACH_PLAN_CELLS];
-	int32_t heap_pos[REACH_PLAN_CELLS];
-	uint32_t chain[REACH_PLAN_CELLS]; /* reach_plan_path: the cell chain goal -> start */
-	float clear_m[REACH_PLAN_CELLS];  /* chamfer distance to the nearest coarse cell with an
-					     occupied raster cell (m): a cheap "surely clear" */
-	uint32_t heap_n;
-	uint32_t expanded; /* cells settled by the last search */
-};
+bool reach_seg_blocked(const struct pmap *map, struct vec2 a, struct vec2 b, double r_m,
+		       double step_m);
 
-/*
- * Dijkstra from `start` over cells of plan_cell_m (<= 0: twice the raster cell), up to
- * max_dist_m of path length. Returns NBV_OK, or NBV_EINVAL for bad arguments.
- */
-int reach_plan_from(struct reach_plan *pl, const struct pmap *map, const struct raster *ras,
-		    const struct reach_params *p, struct vec2 start, double plan_cell_m,
-		    double max_dist_m);
-
-/* Path length from the last search's start to the coarse cell holding p (m), INFINITY
- * when unreached or outside the window. */
-double reach_plan_dist(const struct reach_plan *pl, struct vec2 p);
-/* Centre of the coarse cell holding p and its up to 8 neighbours' (for goal search). */
-bool reach_plan_cell(const struct reach_plan *pl, struct vec2 p, int32_t *cx, int32_t *cy);
-struct vec2 reach_plan_centre(const struct reach_plan *pl, int32_t cx, int32_t cy);
-/* Path length of coarse cell (cx, cy), INFINITY when unreached or outside. */
-double reach_plan_cell_dist(const struct reach_plan *pl, int32_t cx, int32_t cy);
-
-/*
- * A path from the last search's start to goal: at most REACH_MAX_LEGS waypoints
- * (excluding the start, ending with goal itself) written to legs, each leg checked by
- * reach_segment() (string pulling with O(log n) checks a leg; uses pl->chain).
- * Returns the number of waypoints (>= 1) and the path length in
- * *len_m, or a negative reach_verdict (-REACH_NO_PATH, ...) when there is none.
- */
-int reach_plan_path(struct reach_plan *pl, const struct pmap *map, const struct raster *ras,
-		    const struct reach_params *p, struct vec2 goal, struct vec2 *legs,
-		    double *len_m);
+#define REACH_MAX_LEGS 16u /* straight legs of a planned path (tuning: rooms off corridors) */
 
 #endif

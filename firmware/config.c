@@ -97,8 +97,13 @@ const struct cfg_entry cfg_table[] = {
 	 "safety margin kept around the robot disc", NULL},
 	{"free_halfwidth_m", "mission", CFG_DOUBLE, OFF(free_halfwidth_m), "0.2", 0, 4.99, "m",
 	 "half-width of the corridor along a move that must be known free", NULL},
-	{"plan_cell_m", "mission", CFG_DOUBLE, OFF(plan_cell_m), "0.2", 0.01, 1.0, "m",
-	 "planner grid cell (motion = planned), >= raster_cell_m", NULL},
+	{"plan_cell_m", "mission", CFG_DOUBLE, OFF(plan_cell_m), "0.05", 0.01, 1.0, "m",
+	 "configuration-space planner cell (planned paths, far frontiers)", NULL},
+	{"plan_clear_weight", "mission", CFG_DOUBLE, OFF(plan_clear_weight), "2", 0, 100, "",
+	 "planner: extra cost per metre at the clearance limit r+m (0: shortest path)", NULL},
+	{"plan_clear_decay_m", "mission", CFG_DOUBLE, OFF(plan_clear_decay_m), "0.3", 0.01, 10,
+	 "m", "planner: the extra cost falls by e per this much clearance beyond r+m; legs keep it",
+	 NULL},
 	{"step_limit", "mission", CFG_INT, OFF(step_limit), "200", 1, 100000, "",
 	 "step limit: observation positions at most", NULL},
 	{"seed", "mission", CFG_U64, OFF(seed), "1", 0, 0, "",
@@ -882,13 +887,6 @@ int cfg_validate(const struct nbv_config *c, char *err, size_t err_len)
 		     c->robot_radius_m + c->margin_m, c->r_max_m / 4.0);
 		return NBV_EINVAL;
 	}
-	if (c->plan_cell_m < c->raster_cell_m) {
-		k = blame(c, "plan_cell_m", "raster_cell_m");
-		origin_text(c, k, where, sizeof where);
-		errf(err, err_len, "%s: plan_cell_m = %g must not be below raster_cell_m = %g",
-		     where, c->plan_cell_m, c->raster_cell_m);
-		return NBV_EINVAL;
-	}
 	if (c->can_sign_left == 0 || c->can_sign_right == 0) {
 		k = c->can_sign_left == 0 ? "can_sign_left" : "can_sign_right";
 		origin_text(c, k, where, sizeof where);
@@ -1238,6 +1236,8 @@ int cfg_mapper_params(const struct nbv_config *c, struct mapper_params *p, char 
 	p->free_halfwidth_m = c->free_halfwidth_m;
 	p->motion = (enum mapper_motion_model)c->motion;
 	p->plan_cell_m = c->plan_cell_m;
+	p->plan_clear_weight = c->plan_clear_weight;
+	p->plan_clear_decay_m = c->plan_clear_decay_m;
 	p->step_limit = (uint32_t)c->step_limit;
 	p->seed = c->seed;
 	p->fuse_passes = (unsigned)c->fuse_passes;

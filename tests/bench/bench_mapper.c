@@ -270,6 +270,12 @@ int main(int argc, char **argv)
 	rng_seed(&rng, 1);
 	static const unsigned sizes[] = {1000, 4000, 16000, 64000};
 	bool quick = argc > 1 && strcmp(argv[1], "--quick") == 0;
+	if (argc > 1 && strcmp(argv[1], "--step") == 0) {
+		/* one case for callgrind: 50 000 points on the 40 m building, far goals on */
+		timing_header();
+		bench_size("dense", 50000, true, true, MAPPER_MOTION_PLANNED, EXPLORE_STRAT_J, 16);
+		return 0;
+	}
 	printf("mapper step time by phase (median of %d, ms), 181-beam scans, ICP on (trimmed), "
 	       "straight motion, strategy j\n",
 	       REPS);

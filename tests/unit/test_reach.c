@@ -13,7 +13,6 @@
 
 static struct pmap map;
 static struct raster ras;
-static struct reach_plan plan;
 
 /* Known free square [-5, 5]^2 (everything else unknown), no map points. */
 static void setup_free(void)
@@ -150,50 +149,12 @@ static void test_unknown_space(void **state)
 	assert_int_equal(reach_segment(&map, &ras, &p, P0, Q), REACH_TARGET_UNKNOWN);
 }
 
-static void test_planner(void **state)
-{
-	(void)state;
-	struct reach_params p = params();
-	setup_free();
-	/* a wall across the straight line, open above y = 2 (the gap is 1.5 m .. 5 m) */
-	wall_x(1.5, -5.0, 1.5);
-	assert_int_equal(reach_segment(&map, &ras, &p, P0, Q), REACH_PATH_BLOCKED);
-	assert_int_equal(reach_plan_from(&plan, &map, &ras, &p, P0, 0.2, 20.0), NBV_OK);
-	assert_true(plan.expanded > 100);
-	struct vec2 legs[REACH_MAX_LEGS];
-	double len = 0;
-	int n = reach_plan_path(&plan, &map, &ras, &p, Q, legs, &len);
-	assert_true(n >= 2);
-	assert_true(legs[n - 1].x == Q.x && legs[n - 1].y == Q.y);
-	/* around the wall end at (1.5, 1.5) with 0.45 m clearance: >= 2 * |(1.5, 1.95)| */
-	assert_true(len > 2.0 * sqrt(1.5 * 1.5 + 1.95 * 1.95) - 0.05);
-	assert_true(len < 8.0);
-	struct vec2 from = P0;
-	double sum = 0;
-	for (int i = 0; i < n; i++) {
-		assert_int_equal(reach_segment(&map, &ras, &p, from, legs[i]), REACH_OK);
-		sum += vec2_dist(from, legs[i]);
-		from = legs[i];
-	}
-	assert_true(fabs(sum - len) < 1e-9);
-	/* a straight-reachable goal is one leg of its own length */
-	n = reach_plan_path(&plan, &map, &ras, &p, (struct vec2){-2.0, 1.0}, legs, &len);
-	assert_int_equal(n, 1);
-	assert_true(fabs(len - sqrt(5.0)) < 1e-9);
-	/* close the wall: no path (the square's edge is unknown space) */
-	wall_x(1.5, 1.5, 5.5);
-	reach_plan_from(&plan, &map, &ras, &p, P0, 0.2, 20.0);
-	n = reach_plan_path(&plan, &map, &ras, &p, Q, legs, &len);
-	assert_int_equal(n, -(int)REACH_NO_PATH);
-	assert_string_equal(reach_verdict_name(REACH_NO_PATH), "no_path");
-}
-
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_clear_kept),      cmocka_unit_test(test_behind_wall),
 		cmocka_unit_test(test_start_near_wall), cmocka_unit_test(test_gaps),
-		cmocka_unit_test(test_unknown_space),   cmocka_unit_test(test_planner),
+		cmocka_unit_test(test_unknown_space),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }

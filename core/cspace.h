@@ -1,0 +1,143 @@
+/*
+ * Configuration-space planner (issue 13 item 2): paths that keep their promise.
+ *
+ * The robot is a disc of radius r plus a margin m. A point of the plan is safe when every
+ * map point is at least need = r + m away and no unknown raster cell is nearer than the
+ * known-free half-width (SPEC 2.8, core/reach.h). The planner works on a square window of
+ * CSPACE_DIM^2 cells of cell_m (default 0.05 m) centred on the robot, once per step:
+ *
+ * 1. Obstacles: every map point marks the fine cell that holds it; every fine cell whose
+ *    centre lies in a raster cell that is not known (free or occupied) is "unknown".
+ * 2. Two exact Euclidean distance transforms (Felzenszwalb and Huttenlocher 2012, two
+ *    separable passes, O(cells)) give each cell centre its distance to the nearest
+ *    point cell and to the nearest unknown cell, over the raster's known box only.
+ * 3. One Dijkstra flood from the robot serves every goal of the step (the local
+ *    candidates and the far frontiers). A cell is entered when its raster cell is free,
+ *    the unknown distance keeps the known-free corridor, and it is clear of map points
+ *    by need + s, where s = L^2 / (8 need) (L the diagonal step) is what the straight
+ *    step between two clear cell centres can lose at worst: then every 8-connected edge
+ *    of the graph is itself clear. Clearance is decided exactly: the point cells put a
+ *    map point within h = cell_m / sqrt(2) of its cell centre, so d - h >= need + s is
+ *    surely clear, d + h < need + s surely blocked, and only the thin band between
+ *    asks the point map (an exact disc query, pmap). Any door wider than
+ *    2 * need + cell_m (+ 2 s, 3 mm) leaves a strip of centres that are clear and
+ *    connected, so 0.9 m doors pass at r 0.3 + m 0.1 with 0.05 m cells; 0.2 m cells
+ *    needed 1.1 m.
+ * 4. Cost: each step costs its length times 1 + w exp(-(d - need) / lambda) (mean of its
+ *    two cells), d the cell's clearance: like the inflation layer of the ROS costmap and
+ *    navfn, the path keeps away from walls where it can, and a door is crossed in its
+ *    middle.
+ * 5. Legs: the cell chain to a goal is pulled taut into at most REACH_MAX_LEGS straight
+ *    legs from the goal end. Each leg is checked exactly against the map points (the
+ *    robot's swept disc, reach_segment) and must keep the clearance the chain it
+ *    replaces had, up to need + lambda: smoothing never buys length with clearance.
+ *
+ * cspace_check_legs() re-checks a plan (the remaining legs from where the robot stands)
+ * against the current maps: the controller calls it after every map update during a
+ * move, and a change on the path says so before the robot gets there.
+ *
+ * Memory: about 26 bytes a cell, 6.5 MB at 512 x 512, inside the struct. Every loop is
+ * bounded by the cell count or a named cap.
+ */
+#ifndef NBV_CSPACE_H
+#define NBV_CSPACE_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "core/geom.h"
+#include "core/pmap.h"
+#include "core/raster.h"
+#include "core/reach.h"
+
+#ifndef CSPACE_DIM
+#define CSPACE_DIM 512u /* cells a side: 25.6 m at 0.05 m, +-12.8 m around the robot */
+#endif
+#define CSPACE_CELLS     (CSPACE_DIM * CSPACE_DIM)
+#define CSPACE_MAX_CHAIN 8192u /* cells of one goal's chain: 410 m of path at 0.05 m */
+
+/* Tuning of the planner; the robot's size and margins are the reach_params. */
+struct cspace_params {
+	double cell_m;        /* cell side (m), default 0.05 */
+	double clear_weight;  /* w: extra cost per metre at the clearance limit, default 2 */
+	double clear_decay_m; /* lambda: the extra cost falls by e every lambda of clearance
+				 beyond need (m), default 0.3 (also what taut legs keep) */
+};
+
+void cspace_params_default(struct cspace_params *p);
+/* NBV_OK, or NBV_EINVAL when a value is out of range (cell 0.01..1 m, w 0..100,
+ * lambda 0.01..10 m). */
+int cspace_params_check(const struct cspace_params *p);
+
+/*
+ * The planner's workspace and the last flood's result. Fields are public for tests and
+ * the run log; change them only through the functions.
+ */
+struct cspace {
+	double cell_m;                /* cell side (m) */
+	struct vec2 origin;           /* world position of cell (0,0)'s lower-left corner */
+	int32_t start_cx, start_cy;   /* the robot's cell (the window's middle) */
+	int32_t bx0, by0, bx1, by1;   /* box the transforms cover (inclusive), empty: bx0 > bx1 */
+	double need_m;                /* r + m of the last flood (m) */
+	double keep_m;                /* clearance beyond need that legs keep (lambda, m) */
+	float obs_d2[CSPACE_CELLS];   /* squared distance to the nearest map point's cell
+					 (cells^2), INFINITY when none in the box */
+	float unk_d2[CSPACE_CELLS];   /* squared distance to the nearest unknown cell (cells^2) */
+	float pen[CSPACE_CELLS];      /* clearance penalty of an entered cell: w exp(..) */
+	float cost[CSPACE_CELLS];     /* flood cost from the start (m), INFINITY if unreached */
+	uint8_t dir[CSPACE_CELLS];    /* step into the cell from its parent (0..7), 255 none */
+	uint8_t state[CSPACE_CELLS];  /* 0 unseen, 1 blocked, 2 open, 3 closed */
+	uint32_t heap[CSPACE_CELLS];  /* binary heap of open cells by cost */
+	int32_t heap_pos[CSPACE_CELLS];
+	uint32_t heap_n;
+	uint32_t chain[CSPACE_MAX_CHAIN]; /* cspace_path: the cell chain goal -> start */
+	float chain_clear[CSPACE_MAX_CHAIN];
+	int32_t env_v[CSPACE_DIM];       /* transform scratch: envelope parabolas */
+	float env_z[CSPACE_DIM + 1u];    /* and their boundaries */
+	float row_f[CSPACE_DIM], row_d[CSPACE_DIM];
+	uint32_t expanded;               /* cells settled by the last flood */
+	uint32_t exact_checks;           /* clearance decided by the point map (the band) */
+};
+
+/*
+ * Build the configuration space around `start` and flood it (Dijkstra) up to max_cost_m
+ * of cost. Afterwards cspace_cost() answers for every cell and cspace_path() extracts a
+ * path to any reached goal. NBV_OK, or NBV_EINVAL for bad arguments.
+ */
+int cspace_plan(struct cspace *cs, const struct pmap *map, const struct raster *ras,
+		const struct reach_params *rp, const struct cspace_params *cp, struct vec2 start,
+		double max_cost_m);
+
+/* Cell of a world point in the window; false when outside. */
+bool cspace_cell(const struct cspace *cs, struct vec2 p, int32_t *cx, int32_t *cy);
+/* Centre of cell (cx, cy). */
+struct vec2 cspace_centre(const struct cspace *cs, int32_t cx, int32_t cy);
+/* Flood cost of cell (cx, cy) / of the cell holding p (m); INFINITY when unreached. */
+double cspace_cell_cost(const struct cspace *cs, int32_t cx, int32_t cy);
+double cspace_cost(const struct cspace *cs, struct vec2 p);
+/* Clearance of the cell holding p from the transform (m, within cell_m / sqrt 2 of the
+ * exact distance to the nearest map point); INFINITY when none in the box. */
+double cspace_clearance(const struct cspace *cs, struct vec2 p);
+
+/*
+ * A path from the flood's start to goal (goal's cell reached): at most max_legs
+ * (<= REACH_MAX_LEGS) waypoints written to legs, the last one goal itself, each leg
+ * checked exactly (see the header comment). Returns the number of waypoints (>= 1) and
+ * their total length in *len_m, or -REACH_NO_PATH when the goal is unreached or its
+ * chain cannot be pulled into max_legs safe legs.
+ */
+int cspace_path(struct cspace *cs, const struct pmap *map, const struct raster *ras,
+		const struct reach_params *rp, struct vec2 goal, struct vec2 *legs,
+		unsigned max_legs, double *len_m);
+
+/*
+ * Re-check a plan against the current maps: the legs from `from` (where the robot is)
+ * through legs[0..n) with reach_segment(). Returns REACH_OK, or the first failing leg's
+ * verdict with its index in *bad_leg (if not NULL).
+ */
+enum reach_verdict cspace_check_legs(const struct pmap *map, const struct raster *ras,
+				     const struct reach_params *rp, struct vec2 from,
+				     const struct vec2 *legs, unsigned n, unsigned *bad_leg);
+
+#endif
