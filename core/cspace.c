@@ -7,6 +7,10 @@
 
 enum { CS_UNSEEN = 0, CS_BLOCKED = 1, CS_OPEN = 2, CS_CLOSED = 3 };
 #define CS_NO_DIR 255u
+#define CS_STATE(st) ((uint8_t)((st) & 3u))
+#define CS_GOAL      4u  /* a goal cell (cspace_mark_goal) */
+#define CS_SOFT      8u  /* blocked only by the clearance to map points */
+#define CS_ESCAPE    16u /* entered by the escape from the start */
 
 static const int8_t ddx[8] = {1, -1, 0, 0, 1, 1, -1, -1};
 static const int8_t ddy[8] = {0, 0, 1, -1, 1, -1, 1, -1};
@@ -74,22 +78,29 @@ static void edt_1d(struct cspace *cs, const float *f, float *d, int32_t n)
 /*
  * In place: g holds 0 at obstacle cells and INFINITY elsewhere over the box; afterwards
  * the squared distance (cells^2) from each cell centre to the nearest obstacle centre.
- * Columns first, then rows.
+ * Columns first: for a binary image the nearest obstacle in the column is two sweeps,
+ * done row by row (all columns at once, in memory order); then the rows' lower envelopes.
  */
 static void edt_2d(struct cspace *cs, float *g)
 {
 	const int32_t D = (int32_t)CSPACE_DIM;
-	int32_t w = cs->bx1 - cs->bx0 + 1, h = cs->by1 - cs->by0 + 1;
-	for (int32_t x = cs->bx0; x <= cs->bx1; x++) {
-		for (int32_t y = 0; y < h; y++)
-			cs->row_f[y] = g[(cs->by0 + y) * D + x];
-		edt_1d(cs, cs->row_f, cs->row_d, h);
-		for (int32_t y = 0; y < h; y++)
-			g[(cs->by0 + y) * D + x] = cs->row_d[y];
+	int32_t w = cs->bx1 - cs->bx0 + 1;
+	for (int32_t y = cs->by0 + 1; y <= cs->by1; y++) {
+		float *row = &g[y * D + cs->bx0];
+		const float *up = row - D;
+		for (int32_t x = 0; x < w; x++)
+			row[x] = fminf(row[x], up[x] + 1.0f);
+	}
+	for (int32_t y = cs->by1 - 1; y >= cs->by0; y--) {
+		float *row = &g[y * D + cs->bx0];
+		const float *dn = row + D;
+		for (int32_t x = 0; x < w; x++)
+			row[x] = fminf(row[x], dn[x] + 1.0f);
 	}
 	for (int32_t y = cs->by0; y <= cs->by1; y++) {
 		float *row = &g[y * D + cs->bx0];
-		memcpy(cs->row_f, row, (size_t)w * sizeof(float));
+		for (int32_t x = 0; x < w; x++)
+			cs->row_f[x] = row[x] * row[x];
 		edt_1d(cs, cs->row_f, row, w);
 	}
 }
@@ -145,147 +156,152 @@ static void set_box(struct cspace *cs, const struct raster *ras, int32_t rim)
 		cs->bx0 = cs->bx1 + 1; /* nothing known */
 }
 
+/* State of raster cell (rx, ry) without the call (the raster's layout is public). */
+static enum raster_cell ras_cell(const struct raster *r, int32_t rx, int32_t ry)
+{
+	if (rx < 0 || ry < 0 || rx >= (int32_t)RASTER_DIM || ry >= (int32_t)RASTER_DIM)
+		return RASTER_UNKNOWN;
+	uint32_t i = (uint32_t)ry * RASTER_DIM + (uint32_t)rx;
+	return (enum raster_cell)(((unsigned)r->bits[i >> 2] >> ((i & 3u) * 2u)) & 3u);
+}
+
 static void mark_obstacles(struct cspace *cs, const struct pmap *map, const struct raster *ras)
 {
 	const uint32_t D = CSPACE_DIM;
+	/* the raster column of every cell column (env_v is free until the transforms) */
+	for (int32_t x = cs->bx0; x <= cs->bx1; x++) {
+		double wx = cs->origin.x + ((double)x + 0.5) * cs->cell_m;
+		cs->env_v[x] = (int32_t)floor((wx - ras->origin_x) * ras->inv_cell);
+	}
 	for (int32_t y = cs->by0; y <= cs->by1; y++) {
 		float *o = &cs->obs_d2[(uint32_t)y * D];
 		float *u = &cs->unk_d2[(uint32_t)y * D];
+		uint8_t *st = &cs->state[(uint32_t)y * D];
 		double wy = cs->origin.y + ((double)y + 0.5) * cs->cell_m;
+		int32_t ry = (int32_t)floor((wy - ras->origin_y) * ras->inv_cell);
 		for (int32_t x = cs->bx0; x <= cs->bx1; x++) {
-			double wx = cs->origin.x + ((double)x + 0.5) * cs->cell_m;
+			enum raster_cell rc = ras_cell(ras, cs->env_v[x], ry);
 			o[x] = INFINITY;
-			u[x] = raster_at(ras, wx, wy) == RASTER_UNKNOWN ? 0.0f : INFINITY;
+			u[x] = rc == RASTER_UNKNOWN ? 0.0f : INFINITY;
+			/* only free cells may be entered: the rest are decided now */
+			st[x] = rc == RASTER_FREE ? CS_UNSEEN : CS_BLOCKED;
 		}
 	}
 	for (uint32_t i = 0; map && i < map->n; i++) {
-		int32_t cx, cy;
-		if (!cspace_cell(cs, (struct vec2){map->pts[i].x, map->pts[i].y}, &cx, &cy))
+		double gx = floor((map->pts[i].x - cs->origin.x) / cs->cell_m);
+		double gy = floor((map->pts[i].y - cs->origin.y) / cs->cell_m);
+		if (!(gx >= (double)cs->bx0 && gx <= (double)cs->bx1 && gy >= (double)cs->by0 &&
+		      gy <= (double)cs->by1))
 			continue;
-		if (cx < cs->bx0 || cx > cs->bx1 || cy < cs->by0 || cy > cs->by1)
-			continue;
-		cs->obs_d2[(uint32_t)cy * D + (uint32_t)cx] = 0.0f;
+		cs->obs_d2[(uint32_t)gy * D + (uint32_t)gx] = 0.0f;
 	}
 }
 
 /* Is cell idx (centre c) a place the robot may stand? Sets its penalty when it is. */
-static bool cell_free(struct cspace *cs, const struct pmap *map, const struct raster *ras,
-		      const struct reach_params *rp, const struct cspace_params *cp, uint32_t idx,
-		      struct vec2 c)
+static bool cell_free(struct cspace *cs, uint32_t idx, struct vec2 c)
 {
-	int32_t cx = (int32_t)(idx % CSPACE_DIM), cy = (int32_t)(idx / CSPACE_DIM);
-	if (cx < cs->bx0 || cx > cs->bx1 || cy < cs->by0 || cy > cs->by1)
-		return false;
-	if (raster_at(ras, c.x, c.y) != RASTER_FREE)
-		return false;
+	const struct reach_params *rp = &cs->rp;
 	const double cell = cs->cell_m, diag = cell * 1.4142135623730951;
 	if (rp->free_halfwidth_m > 0.0) {
-		/* an edge of length L between two cells each this far from an unknown centre
-		 * stays free_halfwidth from it: sqrt(w^2 + L^2 / 4) */
-		double wn = rp->free_halfwidth_m;
+		/* reach_segment wants no unknown raster cell touching the band of half-width w:
+		 * a raster cell's edge lies within h (half a diagonal) of a marked centre here,
+		 * and an edge of length L between two cells each R from a point keeps
+		 * sqrt(R^2 - L^2 / 4) from it: R^2 = (w + h)^2 + L^2 / 4 */
+		double wn = rp->free_halfwidth_m + 0.5 * diag;
 		double need_u2 = (wn * wn + 0.25 * diag * diag) / (cell * cell);
 		if ((double)cs->unk_d2[idx] < need_u2)
 			return false;
 	}
 	double need = cs->need_m + diag * diag / (8.0 * cs->need_m);
 	double d = sqrt((double)cs->obs_d2[idx]) * cell, h = 0.5 * diag;
-	if (d + h < need)
-		return false;
-	if (d - h < need) {
+	bool clear = d + h >= need;
+	if (clear && d - h < need) {
 		cs->exact_checks++;
-		if (!reach_disc_clear(map, c, need))
-			return false;
+		clear = reach_disc_clear(cs->map, c, need);
+	}
+	if (!clear) {
+		/* too near a map point, otherwise fine: a robot that stands this near may
+		 * still back out through such cells (the flood's escape) */
+		cs->pen[idx] = (float)cs->cp.clear_weight;
+		cs->state[idx] |= CS_SOFT;
+		return false;
 	}
 	double over = isfinite(d) ? fmax(d - cs->need_m, 0.0) : INFINITY;
-	cs->pen[idx] = (float)(cp->clear_weight * exp(-over / cp->clear_decay_m));
+	cs->pen[idx] = (float)(cs->cp.clear_weight * exp(-over / cs->cp.clear_decay_m));
 	return true;
 }
 
 /* ---- the flood ------------------------------------------------------------------------ */
 
-static bool heap_less(const struct cspace *cs, uint32_t a, uint32_t b)
+
+static uint32_t bucket_of(const struct cspace *cs, float cost)
 {
-	return cs->cost[cs->heap[a]] < cs->cost[cs->heap[b]];
+	return (uint32_t)((double)cost / cs->cell_m);
 }
 
-static void heap_swap(struct cspace *cs, uint32_t a, uint32_t b)
+/* q_prev of a bucket's first cell is -1 - (its bucket in the ring) */
+static void q_unlink(struct cspace *cs, uint32_t v)
 {
-	uint32_t t = cs->heap[a];
-	cs->heap[a] = cs->heap[b];
-	cs->heap[b] = t;
-	cs->heap_pos[cs->heap[a]] = (int32_t)a;
-	cs->heap_pos[cs->heap[b]] = (int32_t)b;
+	int32_t nx = cs->q_next[v], pv = cs->q_prev[v];
+	if (pv >= 0)
+		cs->q_next[pv] = nx;
+	else
+		cs->q_head[-1 - pv] = nx;
+	if (nx >= 0)
+		cs->q_prev[nx] = pv;
+	cs->q_n--;
 }
 
-static void heap_up(struct cspace *cs, uint32_t i)
+static void q_insert(struct cspace *cs, uint32_t v)
 {
-	while (i > 0) {
-		uint32_t parent = (i - 1u) / 2u;
-		if (!heap_less(cs, i, parent))
-			break;
-		heap_swap(cs, i, parent);
-		i = parent;
+	uint32_t b = bucket_of(cs, cs->cost[v]);
+	if (b < cs->q_cur)
+		b = cs->q_cur; /* rounding: never behind the bucket being emptied */
+	b %= CSPACE_BUCKETS;
+	cs->q_prev[v] = -1 - (int32_t)b;
+	cs->q_next[v] = cs->q_head[b];
+	if (cs->q_head[b] >= 0)
+		cs->q_prev[cs->q_head[b]] = (int32_t)v;
+	cs->q_head[b] = (int32_t)v;
+	cs->q_n++;
+}
+
+/* The open cell of least cost (bucket order), left queued; -1 when none. */
+static int32_t q_peek(struct cspace *cs)
+{
+	for (uint32_t k = 0; cs->q_n > 0 && k < CSPACE_BUCKETS; k++) {
+		int32_t h = cs->q_head[cs->q_cur % CSPACE_BUCKETS];
+		if (h >= 0)
+			return h;
+		cs->q_cur++;
 	}
+	return -1;
 }
 
-static void heap_down(struct cspace *cs, uint32_t i)
-{
-	for (;;) {
-		uint32_t l = 2u * i + 1u, r = l + 1u, m = i;
-		if (l < cs->heap_n && heap_less(cs, l, m))
-			m = l;
-		if (r < cs->heap_n && heap_less(cs, r, m))
-			m = r;
-		if (m == i)
-			break;
-		heap_swap(cs, i, m);
-		i = m;
-	}
-}
-
-static uint32_t heap_pop(struct cspace *cs)
-{
-	uint32_t top = cs->heap[0];
-	cs->heap_n--;
-	if (cs->heap_n > 0) {
-		cs->heap[0] = cs->heap[cs->heap_n];
-		cs->heap_pos[cs->heap[0]] = 0;
-		heap_down(cs, 0);
-	}
-	cs->heap_pos[top] = -1;
-	return top;
-}
-
-static void heap_push_or_decrease(struct cspace *cs, uint32_t v)
-{
-	if (cs->heap_pos[v] < 0) {
-		cs->heap[cs->heap_n] = v;
-		cs->heap_pos[v] = (int32_t)cs->heap_n;
-		cs->heap_n++;
-	}
-	heap_up(cs, (uint32_t)cs->heap_pos[v]);
-}
-
-/* State of neighbour v, deciding it on first sight. */
-static uint8_t touch(struct cspace *cs, const struct pmap *map, const struct raster *ras,
-		     const struct reach_params *rp, const struct cspace_params *cp, int32_t vx,
-		     int32_t vy)
+/* State of neighbour (vx, vy), deciding it on first sight. */
+static inline uint8_t touch(struct cspace *cs, int32_t vx, int32_t vy)
 {
 	uint32_t v = (uint32_t)vy * CSPACE_DIM + (uint32_t)vx;
-	if (cs->state[v] == CS_UNSEEN)
-		cs->state[v] = cell_free(cs, map, ras, rp, cp, v, centre_of(cs, vx, vy)) ? CS_OPEN
-											 : CS_BLOCKED;
-	return cs->state[v];
+	uint8_t st = cs->state[v];
+	if (CS_STATE(st) == CS_UNSEEN) {
+		bool ok = cell_free(cs, v, centre_of(cs, vx, vy)); /* may set CS_SOFT */
+		st = (uint8_t)((cs->state[v] & ~3u) | (ok ? CS_OPEN : CS_BLOCKED));
+		cs->state[v] = st;
+	}
+	return CS_STATE(st);
 }
 
-int cspace_plan(struct cspace *cs, const struct pmap *map, const struct raster *ras,
-		const struct reach_params *rp, const struct cspace_params *cp, struct vec2 start,
-		double max_cost_m)
+int cspace_begin(struct cspace *cs, const struct pmap *map, const struct raster *ras,
+		 const struct reach_params *rp, const struct cspace_params *cp, struct vec2 start)
 {
 	if (!cs || !map || !ras || !rp || cspace_params_check(cp) != NBV_OK ||
 	    !(rp->robot_radius_m + rp->margin_m > 0.0))
 		return NBV_EINVAL;
 	const uint32_t D = CSPACE_DIM;
+	cs->map = map;
+	cs->ras = ras;
+	cs->rp = *rp;
+	cs->cp = *cp;
 	cs->cell_m = cp->cell_m;
 	cs->need_m = rp->robot_radius_m + rp->margin_m;
 	cs->keep_m = cp->clear_decay_m;
@@ -293,13 +309,14 @@ int cspace_plan(struct cspace *cs, const struct pmap *map, const struct raster *
 	cs->origin.x = start.x - ((double)(D / 2u) + 0.5) * cs->cell_m;
 	cs->origin.y = start.y - ((double)(D / 2u) + 0.5) * cs->cell_m;
 	cs->start_cx = cs->start_cy = (int32_t)(D / 2u);
-	memset(cs->state, CS_UNSEEN, sizeof(cs->state));
-	memset(cs->dir, CS_NO_DIR, sizeof(cs->dir));
-	for (uint32_t i = 0; i < CSPACE_CELLS; i++) {
-		cs->cost[i] = INFINITY;
-		cs->heap_pos[i] = -1;
-	}
-	cs->heap_n = 0;
+	memset(cs->state, CS_BLOCKED, sizeof(cs->state));
+	for (uint32_t b = 0; b < CSPACE_BUCKETS; b++)
+		cs->q_head[b] = -1;
+	cs->q_n = 0;
+	cs->q_cur = 0;
+	cs->n_goals = 0;
+	cs->n_goal_cells = 0;
+	cs->goal_sep_m = 0.0;
 	cs->expanded = 0;
 	cs->exact_checks = 0;
 	/* rim: the clearance and the unknown corridor, in cells, plus one */
@@ -308,48 +325,157 @@ int cspace_plan(struct cspace *cs, const struct pmap *map, const struct raster *
 	if (rim > (int32_t)(D / 4u))
 		rim = (int32_t)(D / 4u);
 	set_box(cs, ras, rim);
-	if (cs->bx0 > cs->bx1 || cs->by0 > cs->by1)
-		return NBV_OK; /* nothing known: nothing reachable */
+	uint32_t s = (uint32_t)cs->start_cy * D + (uint32_t)cs->start_cx;
+	if (cs->bx0 > cs->bx1 || cs->by0 > cs->by1 || cs->start_cx < cs->bx0 ||
+	    cs->start_cx > cs->bx1 || cs->start_cy < cs->by0 || cs->start_cy > cs->by1)
+		return NBV_OK; /* nothing known around the start: nothing reachable */
 	mark_obstacles(cs, map, ras);
 	edt_2d(cs, cs->obs_d2);
 	edt_2d(cs, cs->unk_d2);
-	uint32_t s = (uint32_t)cs->start_cy * D + (uint32_t)cs->start_cx;
+	/* only cells of the box are ever read: initialise those */
+	for (int32_t y = cs->by0; y <= cs->by1; y++) {
+		uint32_t row = (uint32_t)y * D;
+		for (int32_t x = cs->bx0; x <= cs->bx1; x++) {
+			cs->cost[row + (uint32_t)x] = INFINITY;
+			cs->dir[row + (uint32_t)x] = CS_NO_DIR;
+		}
+	}
 	/* the start is always entered: a robot that drifted near a wall must get away */
 	cs->cost[s] = 0.0f;
-	cs->state[s] = CS_OPEN;
+	cs->state[s] = (uint8_t)((cs->state[s] & ~3u) | CS_OPEN | CS_ESCAPE);
 	cs->pen[s] = (float)cp->clear_weight;
-	heap_push_or_decrease(cs, s);
+	q_insert(cs, s);
+	return NBV_OK;
+}
+
+void cspace_mark_goal(struct cspace *cs, struct vec2 p, double radius_m, int32_t stride)
+{
+	int32_t cx, cy;
+	if (!cs || !cspace_cell(cs, p, &cx, &cy))
+		return;
+	if (stride < 1)
+		stride = 1;
+	int32_t r = (int32_t)ceil(radius_m / cs->cell_m);
+	if (r > (int32_t)(CSPACE_DIM / 8u))
+		r = (int32_t)(CSPACE_DIM / 8u); /* bound: 3.2 m at 0.05 m */
+	for (int32_t dy = -r; dy <= r; dy += stride) {
+		int32_t y = cy + dy;
+		if (y < cs->by0 || y > cs->by1)
+			continue;
+		for (int32_t dx = -r; dx <= r; dx += stride) {
+			int32_t x = cx + dx;
+			if (x < cs->bx0 || x > cs->bx1 || dx * dx + dy * dy > r * r)
+				continue;
+			cs->state[(uint32_t)y * CSPACE_DIM + (uint32_t)x] |= CS_GOAL;
+			cs->n_goal_cells++;
+		}
+	}
+}
+
+static void collect_goal(struct cspace *cs, uint32_t u, double sep_m)
+{
+	if (cs->n_goals >= CSPACE_MAX_GOALS)
+		return;
+	int32_t ux = (int32_t)(u % CSPACE_DIM), uy = (int32_t)(u / CSPACE_DIM);
+	double sep_c2 = sep_m * sep_m / (cs->cell_m * cs->cell_m);
+	for (uint32_t i = 0; i < cs->n_goals; i++) {
+		double dx = (double)(cs->goals[i].cx - ux), dy = (double)(cs->goals[i].cy - uy);
+		if (dx * dx + dy * dy < sep_c2)
+			return;
+	}
+	cs->goals[cs->n_goals++] = (struct cspace_goal){ux, uy, cs->cost[u]};
+}
+
+uint32_t cspace_flood(struct cspace *cs, double max_cost_m, uint32_t want_goals, double sep_m)
+{
+	cs->goal_sep_m = sep_m;
+	const uint32_t D = CSPACE_DIM;
 	const float straight = (float)cs->cell_m, diag = (float)(cs->cell_m * 1.4142135623730951);
 	/* every cell is settled at most once: the loop is bounded by CSPACE_CELLS */
-	while (cs->heap_n > 0 && cs->expanded < CSPACE_CELLS) {
-		uint32_t u = heap_pop(cs);
-		cs->state[u] = CS_CLOSED;
-		cs->expanded++;
-		if ((double)cs->cost[u] > max_cost_m)
+	while (cs->expanded < CSPACE_CELLS && (want_goals == 0 || cs->n_goals < want_goals)) {
+		int32_t top = q_peek(cs);
+		if (top < 0 || (double)cs->cost[top] > max_cost_m)
 			break;
+		uint32_t u = (uint32_t)top;
+		q_unlink(cs, u);
+		cs->state[u] = (uint8_t)((cs->state[u] & ~3u) | CS_CLOSED);
+		cs->expanded++;
+		if (cs->state[u] & CS_GOAL)
+			collect_goal(cs, u, sep_m);
 		int32_t ux = (int32_t)(u % D), uy = (int32_t)(u / D);
+		/* the box's edge cells are blocked (the rim), so neighbours stay inside; the
+		 * straight ones first: they are the side cells of the diagonal steps */
+		uint8_t sts[4];
+		for (int k = 0; k < 4; k++)
+			sts[k] = touch(cs, ux + ddx[k], uy + ddy[k]);
+		bool esc = (cs->state[u] & CS_ESCAPE) != 0;
 		for (int k = 0; k < 8; k++) {
 			int32_t vx = ux + ddx[k], vy = uy + ddy[k];
-			if (vx < cs->bx0 || vy < cs->by0 || vx > cs->bx1 || vy > cs->by1)
-				continue;
-			uint8_t st = touch(cs, map, ras, rp, cp, vx, vy);
-			if (st != CS_OPEN)
-				continue;
-			/* no corner cutting: both side cells must be free too */
-			if (k >= 4 && (touch(cs, map, ras, rp, cp, vx, uy) == CS_BLOCKED ||
-				       touch(cs, map, ras, rp, cp, ux, vy) == CS_BLOCKED))
-				continue;
+			uint8_t sv = k < 4 ? sts[k] : touch(cs, vx, vy);
 			uint32_t v = (uint32_t)vy * D + (uint32_t)vx;
+			/* Escape: from the start, and from cells entered so, a cell too near a map
+			 * point may be entered when it is farther from the points than the cell
+			 * before (the robot backs away, as reach_segment allows); a diagonal step
+			 * still needs its side cells not hard-blocked. */
+			if (sv == CS_BLOCKED && esc && (cs->state[v] & CS_SOFT) &&
+			    cs->obs_d2[v] > cs->obs_d2[u] && !isfinite(cs->cost[v])) {
+				if (k >= 4 && (!(cs->state[(uint32_t)uy * D + (uint32_t)vx] &
+						 (CS_SOFT | 2u)) ||
+					       !(cs->state[(uint32_t)vy * D + (uint32_t)ux] &
+						 (CS_SOFT | 2u))))
+					continue;
+				cs->state[v] = (uint8_t)((cs->state[v] & ~3u) | CS_OPEN | CS_ESCAPE);
+				sv = CS_OPEN;
+			}
+			if (sv != CS_OPEN)
+				continue;
+			/* no corner cutting: both side cells (x step, y step) must be free too */
+			if (k >= 4 && !(cs->state[v] & CS_ESCAPE) &&
+			    (sts[ddx[k] > 0 ? 0 : 1] == CS_BLOCKED ||
+			     sts[ddy[k] > 0 ? 2 : 3] == CS_BLOCKED))
+				continue;
 			float len = k >= 4 ? diag : straight;
 			float nd = cs->cost[u] + len * (1.0f + 0.5f * (cs->pen[u] + cs->pen[v]));
 			if (nd < cs->cost[v]) {
+				if (isfinite(cs->cost[v]))
+					q_unlink(cs, v);
 				cs->cost[v] = nd;
 				cs->dir[v] = (uint8_t)k;
-				heap_push_or_decrease(cs, v);
+				q_insert(cs, v);
 			}
 		}
 	}
-	return NBV_OK;
+	return cs->n_goals;
+}
+
+bool cspace_settle(struct cspace *cs, struct vec2 p, double max_cost_m)
+{
+	int32_t cx, cy;
+	if (!cs || !cspace_cell(cs, p, &cx, &cy))
+		return false;
+	uint32_t i = (uint32_t)cy * CSPACE_DIM + (uint32_t)cx;
+	/* blocked cells are never settled; the rest settle in cost order */
+	while (CS_STATE(cs->state[i]) != CS_CLOSED && CS_STATE(cs->state[i]) != CS_BLOCKED) {
+		uint32_t before = cs->expanded;
+		int32_t top = q_peek(cs);
+		if (top < 0 || (double)cs->cost[top] > max_cost_m)
+			return false;
+		/* settle this cost bucket (goals collected as ever) */
+		(void)cspace_flood(cs, (double)cs->cost[top], 0, cs->goal_sep_m);
+		if (cs->expanded == before)
+			return false;
+	}
+	return CS_STATE(cs->state[i]) == CS_CLOSED;
+}
+
+int cspace_plan(struct cspace *cs, const struct pmap *map, const struct raster *ras,
+		const struct reach_params *rp, const struct cspace_params *cp, struct vec2 start,
+		double max_cost_m)
+{
+	int rc = cspace_begin(cs, map, ras, rp, cp, start);
+	if (rc == NBV_OK)
+		(void)cspace_flood(cs, max_cost_m, 0, 0.0);
+	return rc;
 }
 
 double cspace_cell_cost(const struct cspace *cs, int32_t cx, int32_t cy)
@@ -358,7 +484,7 @@ double cspace_cell_cost(const struct cspace *cs, int32_t cx, int32_t cy)
 		return INFINITY;
 	uint32_t i = (uint32_t)cy * CSPACE_DIM + (uint32_t)cx;
 	/* only settled cells carry their final cost */
-	return cs->state[i] == CS_CLOSED ? (double)cs->cost[i] : INFINITY;
+	return CS_STATE(cs->state[i]) == CS_CLOSED ? (double)cs->cost[i] : INFINITY;
 }
 
 double cspace_cost(const struct cspace *cs, struct vec2 p)
@@ -392,23 +518,41 @@ static struct vec2 chain_pt(const struct cspace *cs, uint32_t j, uint32_t n, str
 	return centre_of(cs, (int32_t)(c % CSPACE_DIM), (int32_t)(c / CSPACE_DIM));
 }
 
+/* Exact clearance of chain point i (m): the nearest map point, computed once a chain. */
+static double chain_exact(struct cspace *cs, uint32_t i, struct vec2 p)
+{
+	if (!isnan(cs->chain_exact[i]))
+		return (double)cs->chain_exact[i];
+	double d2 = INFINITY, lim = cs->need_m + cs->keep_m + cs->cell_m;
+	if (pmap_nearest(cs->map, p.x, p.y, lim, PMAP_NIL, &d2) < 0)
+		d2 = INFINITY;
+	cs->chain_exact[i] = (float)sqrt(d2);
+	return (double)cs->chain_exact[i];
+}
+
 /*
  * May the robot drive straight from chain point j to the anchor a? The leg must pass
  * reach_segment (exact: map points, known-free corridor, target) and keep the clearance
- * the chain between them keeps, capped at need + keep_m (the chain's clearance comes from
- * the transform: less the half diagonal to be sure of it).
+ * the chain between them keeps at its tightest point (exactly, less what a straight step
+ * between two cells can lose), capped at need + keep_m: smoothing never moves the path
+ * off the middle of a door.
  */
 static bool leg_ok(struct cspace *cs, const struct pmap *map, const struct raster *ras,
 		   const struct reach_params *rp, struct vec2 pj, struct vec2 pa, uint32_t a,
-		   uint32_t j, double keep_m)
+		   uint32_t j, uint32_t n, struct vec2 goal, struct vec2 start)
 {
 	if (reach_segment(map, ras, rp, pj, pa) != REACH_OK)
 		return false;
-	float lo = INFINITY;
+	uint32_t lo_i = a;
 	for (uint32_t i = a; i <= j; i++)
-		if (cs->chain_clear[i] < lo)
-			lo = cs->chain_clear[i];
-	double want = fmin((double)lo - 0.7072 * cs->cell_m, cs->need_m + keep_m);
+		if (cs->chain_clear[i] < cs->chain_clear[lo_i])
+			lo_i = i;
+	/* the tightest chain point by the transform, and both ends (the transform is within
+	 * half a diagonal: the exact order may differ) */
+	double e = fmin(chain_exact(cs, lo_i, chain_pt(cs, lo_i, n, goal, start)),
+			fmin(chain_exact(cs, a, pa), chain_exact(cs, j, pj)));
+	double diag = cs->cell_m * 1.4142135623730951;
+	double want = fmin(e - diag * diag / (8.0 * cs->need_m) - 1e-3, cs->need_m + cs->keep_m);
 	if (!(want > cs->need_m))
 		return true;
 	return !reach_seg_blocked(map, pj, pa, want, rp->sample_step_m);
@@ -425,7 +569,7 @@ int cspace_path(struct cspace *cs, const struct pmap *map, const struct raster *
 	if (max_legs > REACH_MAX_LEGS)
 		max_legs = REACH_MAX_LEGS;
 	uint32_t g = (uint32_t)gy * D + (uint32_t)gx;
-	if (cs->state[g] != CS_CLOSED)
+	if (CS_STATE(cs->state[g]) != CS_CLOSED)
 		return -(int)REACH_NO_PATH;
 	struct vec2 start = centre_of(cs, cs->start_cx, cs->start_cy);
 	uint32_t s0 = (uint32_t)cs->start_cy * D + (uint32_t)cs->start_cx;
@@ -450,9 +594,11 @@ int cspace_path(struct cspace *cs, const struct pmap *map, const struct raster *
 	if (n == 1u) {
 		cs->chain[1] = s0;
 		cs->chain_clear[1] = cs->chain_clear[0];
-		n = 2u; /* goal and start share a cell: one leg */
+		n = 2u;
+		cs->chain_exact[1] = NAN; /* goal and start share a cell: one leg */
 	}
-	double keep_m = cs->keep_m;
+	for (uint32_t i = 0; i < n; i++)
+		cs->chain_exact[i] = NAN;
 	/*
 	 * String pulling from the goal end: from the anchor, the farthest chain point
 	 * towards the start still in safe straight reach (galloping, then bisection: O(log n)
@@ -464,7 +610,7 @@ int cspace_path(struct cspace *cs, const struct pmap *map, const struct raster *
 	rev[nrev++] = goal;
 	for (unsigned leg = 0; leg <= max_legs; leg++) {
 		struct vec2 pa = chain_pt(cs, a, n, goal, start);
-		if (leg_ok(cs, map, ras, rp, start, pa, a, n - 1u, keep_m)) {
+		if (leg_ok(cs, map, ras, rp, start, pa, a, n - 1u, n, goal, start)) {
 			double len = vec2_dist(start, rev[nrev - 1u]);
 			for (unsigned i = nrev - 1u; i > 0; i--)
 				len += vec2_dist(rev[i], rev[i - 1u]);
@@ -476,7 +622,7 @@ int cspace_path(struct cspace *cs, const struct pmap *map, const struct raster *
 		uint32_t ok = a, bad = n - 1u, step = 1;
 		while (a + step < n - 1u) {
 			struct vec2 pj = chain_pt(cs, a + step, n, goal, start);
-			if (!leg_ok(cs, map, ras, rp, pj, pa, a, a + step, keep_m)) {
+			if (!leg_ok(cs, map, ras, rp, pj, pa, a, a + step, n, goal, start)) {
 				bad = a + step;
 				break;
 			}
@@ -486,7 +632,7 @@ int cspace_path(struct cspace *cs, const struct pmap *map, const struct raster *
 		while (bad > ok + 1u) {
 			uint32_t mid = ok + (bad - ok) / 2u;
 			struct vec2 pj = chain_pt(cs, mid, n, goal, start);
-			if (leg_ok(cs, map, ras, rp, pj, pa, a, mid, keep_m))
+			if (leg_ok(cs, map, ras, rp, pj, pa, a, mid, n, goal, start))
 				ok = mid;
 			else
 				bad = mid;

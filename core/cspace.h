@@ -70,9 +70,19 @@ void cspace_params_default(struct cspace_params *p);
  * lambda 0.01..10 m). */
 int cspace_params_check(const struct cspace_params *p);
 
+#define CSPACE_BUCKETS   256u /* bucket queue ring: > (1 + w) sqrt 2 + 1 steps for w <= 100 */
+#define CSPACE_MAX_GOALS 64u  /* goals one flood collects (far frontiers) */
+
+/* A goal the flood settled: a cell marked by cspace_mark_goal, in the order of cost. */
+struct cspace_goal {
+	int32_t cx, cy; /* its cell */
+	float cost_m;   /* flood cost (m) */
+};
+
 /*
  * The planner's workspace and the last flood's result. Fields are public for tests and
- * the run log; change them only through the functions.
+ * the run log; change them only through the functions. The maps and parameters given to
+ * cspace_begin() must stay unchanged until the step's last cspace_flood/cspace_path.
  */
 struct cspace {
 	double cell_m;                /* cell side (m) */
@@ -81,30 +91,68 @@ struct cspace {
 	int32_t bx0, by0, bx1, by1;   /* box the transforms cover (inclusive), empty: bx0 > bx1 */
 	double need_m;                /* r + m of the last flood (m) */
 	double keep_m;                /* clearance beyond need that legs keep (lambda, m) */
+	const struct pmap *map;       /* the maps of this flood (caller-owned) */
+	const struct raster *ras;
+	struct reach_params rp;
+	struct cspace_params cp;
 	float obs_d2[CSPACE_CELLS];   /* squared distance to the nearest map point's cell
 					 (cells^2), INFINITY when none in the box */
 	float unk_d2[CSPACE_CELLS];   /* squared distance to the nearest unknown cell (cells^2) */
 	float pen[CSPACE_CELLS];      /* clearance penalty of an entered cell: w exp(..) */
 	float cost[CSPACE_CELLS];     /* flood cost from the start (m), INFINITY if unreached */
 	uint8_t dir[CSPACE_CELLS];    /* step into the cell from its parent (0..7), 255 none */
-	uint8_t state[CSPACE_CELLS];  /* 0 unseen, 1 blocked, 2 open, 3 closed */
-	uint32_t heap[CSPACE_CELLS];  /* binary heap of open cells by cost */
-	int32_t heap_pos[CSPACE_CELLS];
-	uint32_t heap_n;
+	uint8_t state[CSPACE_CELLS];  /* low bits: 0 unseen, 1 blocked, 2 open, 3 closed;
+					 bit 2: a goal cell (cspace_mark_goal) */
+	/* bucket queue (Dial): open cells in doubly linked lists by floor(cost / cell_m);
+	 * exact because every step costs at least one cell_m */
+	int32_t q_next[CSPACE_CELLS], q_prev[CSPACE_CELLS];
+	int32_t q_head[CSPACE_BUCKETS];
+	uint32_t q_n;                 /* cells queued */
+	uint32_t q_cur;               /* bucket number (not wrapped) being emptied */
+	struct cspace_goal goals[CSPACE_MAX_GOALS]; /* settled goal cells, by cost */
+	uint32_t n_goals;
+	uint32_t n_goal_cells;        /* cells marked as goals */
+	double goal_sep_m;            /* the separation of the last cspace_flood */
 	uint32_t chain[CSPACE_MAX_CHAIN]; /* cspace_path: the cell chain goal -> start */
-	float chain_clear[CSPACE_MAX_CHAIN];
+	float chain_clear[CSPACE_MAX_CHAIN]; /* its clearance from the transform (m) */
+	float chain_exact[CSPACE_MAX_CHAIN]; /* exact, computed on demand (NaN: not yet) */
 	int32_t env_v[CSPACE_DIM];       /* transform scratch: envelope parabolas */
 	float env_z[CSPACE_DIM + 1u];    /* and their boundaries */
 	float row_f[CSPACE_DIM], row_d[CSPACE_DIM];
-	uint32_t expanded;               /* cells settled by the last flood */
+	uint32_t expanded;               /* cells settled so far */
 	uint32_t exact_checks;           /* clearance decided by the point map (the band) */
 };
 
 /*
- * Build the configuration space around `start` and flood it (Dijkstra) up to max_cost_m
- * of cost. Afterwards cspace_cost() answers for every cell and cspace_path() extracts a
- * path to any reached goal. NBV_OK, or NBV_EINVAL for bad arguments.
+ * Build the configuration space around `start` (transforms, the start queued); nothing is
+ * settled yet. NBV_OK, or NBV_EINVAL for bad arguments.
  */
+int cspace_begin(struct cspace *cs, const struct pmap *map, const struct raster *ras,
+		 const struct reach_params *rp, const struct cspace_params *cp, struct vec2 start);
+
+/*
+ * Mark the cells within radius_m of p (every stride-th cell) as goals: when the flood
+ * settles one that lies at least sep_m from the goals collected so far, it is collected
+ * (cs->goals, by cost).
+ */
+void cspace_mark_goal(struct cspace *cs, struct vec2 p, double radius_m, int32_t stride);
+
+/*
+ * Go on with the flood (Dijkstra, resumable): settle cells in order of cost until the next
+ * would cost more than max_cost_m, or want_goals goals are collected (0: no goal limit), or
+ * nothing is left. A settled goal cell is collected when it lies at least sep_m from every
+ * goal collected before (pass the same sep_m to every call of a step). Returns the number
+ * of goals collected in all.
+ */
+uint32_t cspace_flood(struct cspace *cs, double max_cost_m, uint32_t want_goals, double sep_m);
+
+/*
+ * Flood on (as cspace_flood, same goal separation) until the cell holding p is settled or
+ * the next cell would cost more than max_cost_m. True when p's cell is settled (reached).
+ */
+bool cspace_settle(struct cspace *cs, struct vec2 p, double max_cost_m);
+
+/* cspace_begin() then cspace_flood(max_cost_m, 0, 0). */
 int cspace_plan(struct cspace *cs, const struct pmap *map, const struct raster *ras,
 		const struct reach_params *rp, const struct cspace_params *cp, struct vec2 start,
 		double max_cost_m);

@@ -626,37 +626,34 @@ static void plan_motion(const struct mapper *m, const struct explore_cand *c,
 	}
 }
 
-/* Goals up to three sensor ranges of flood cost away (a path in the open costs its length,
- * one along walls up to 1 + w times): farther ones wait for a later step. */
-static double flood_limit(const struct mapper *m)
+/*
+ * Flood limits, in cost (m): the local candidates' paths up to two sensor ranges, far goals
+ * up to three (farther ones wait for a later step). A step costs its length times 1 + the
+ * clearance penalty, at most 1 + w next to a wall and about 1 + w/2 in a corridor or door,
+ * so the limits allow for half the weight.
+ */
+static double flood_limit(const struct mapper *m, double ranges)
 {
-	return 3.0 * m->prm.r_max_m;
+	return ranges * m->prm.r_max_m * (1.0 + 0.5 * m->prm.plan_clear_weight);
 }
 
-/* The step's one flood, run on first need; every goal of the step uses it. */
+/* Goal cells stand within this of a frontier cell (the known-free corridor keeps them a
+ * little inside; tuning: free_halfwidth + a raster cell + slack). */
+#define MAPPER_FAR_REACH_M 0.5
+
+/*
+ * The step's one flood, begun on first need: the configuration space around p, and (when
+ * the far-frontier search is on) every frontier cell in the window marked as a goal, so
+ * the same flood serves the local candidates and the far goals, whichever comes first.
+ */
 static void ensure_flood(struct mapper *m, struct vec2 p)
 {
 	if (m->planned_ok)
 		return;
-	(void)cspace_plan(&m->plan, &m->global, &m->ras, &m->rprm, &m->cprm, p, flood_limit(m));
 	m->planned_ok = true;
-}
-
-/*
- * Far-frontier goals: the candidates of SPEC 2.7 all lie within r_max/2 of the robot, so
- * once its neighbourhood is explored the mission would end (low gain or no candidate)
- * with unexplored space elsewhere in the map. This fallback looks at every frontier
- * cell in the planner's window, keeps those with a reached planner cell within
- * MAPPER_FAR_REACH_M (the goal keeps the known-free corridor from the unknown side, so
- * it stands a little inside), and adds up to far_k of them, cheapest by flood cost first
- * and at least far_sep_m apart, as candidates with planned paths; they are then scored by
- * the same criterion. All of them come from the step's one flood.
- */
-#define MAPPER_FAR_REACH_M 0.5 /* tuning: free_halfwidth + a raster cell + slack */
-static uint32_t add_far_goals(struct mapper *m, struct vec2 p, uint32_t first)
-{
-	ensure_flood(m, p);
-	/* frontiers inside the planner's window only: nothing else can be reached anyway */
+	if (cspace_begin(&m->plan, &m->global, &m->ras, &m->rprm, &m->cprm, p) != NBV_OK ||
+	    m->prm.far_k == 0)
+		return;
 	int32_t x0, y0, x1, y1;
 	double half = 0.5 * (double)CSPACE_DIM * m->plan.cell_m;
 	raster_cell_of(&m->ras, p.x - half, p.y - half, &x0, &y0);
@@ -665,70 +662,46 @@ static uint32_t add_far_goals(struct mapper *m, struct vec2 p, uint32_t first)
 		raster_frontiers_in(&m->ras, x0, y0, x1, y1, m->fx, m->fy, MAPPER_MAX_FRONTIERS);
 	if (nf > MAPPER_MAX_FRONTIERS)
 		nf = MAPPER_MAX_FRONTIERS;
-	/* the planner cells around a frontier, sampled about a raster cell apart */
-	double cell = m->plan.cell_m;
-	int32_t stride = (int32_t)fmax(1.0, floor(m->ras.cell_m / cell + 0.5));
-	int32_t reach = (int32_t)ceil(MAPPER_FAR_REACH_M / cell);
-	size_t k = 0;
-	for (size_t i = 0; i < nf; i++) {
-		struct vec2 c = raster_cell_centre(&m->ras, m->fx[i], m->fy[i]);
-		int32_t cx, cy;
-		if (!cspace_cell(&m->plan, c, &cx, &cy))
-			continue;
-		double best = INFINITY;
-		int32_t bx = 0, by = 0;
-		for (int32_t dy = -reach; dy <= reach; dy += stride)
-			for (int32_t dx = -reach; dx <= reach; dx += stride) {
-				double d = cspace_cell_cost(&m->plan, cx + dx, cy + dy);
-				if (d < best) {
-					best = d;
-					bx = cx + dx;
-					by = cy + dy;
-				}
-			}
-		if (!isfinite(best))
-			continue;
-		m->fx[k] = bx; /* reuse: now the goal's planner cell */
-		m->fy[k] = by;
-		m->fdist[k] = best;
-		m->forder[k] = (uint32_t)k;
-		k++;
-	}
-	sort_by_key(m->fdist, m->forder, k);
+	/* sampled about a raster cell apart */
+	int32_t stride = (int32_t)fmax(1.0, floor(m->ras.cell_m / m->plan.cell_m + 0.5));
+	for (size_t i = 0; i < nf; i++)
+		cspace_mark_goal(&m->plan, raster_cell_centre(&m->ras, m->fx[i], m->fy[i]),
+				 MAPPER_FAR_REACH_M, stride);
+}
+
+/*
+ * Far-frontier goals: the candidates of SPEC 2.7 all lie within r_max/2 of the robot, so
+ * once its neighbourhood is explored the mission would end (low gain or no candidate)
+ * with unexplored space elsewhere in the map. This fallback goes on with the step's flood
+ * until it has settled enough goal cells (next to frontiers, at least far_sep_m apart,
+ * cheapest first) and adds up to far_k of them whose paths pull into safe legs, as
+ * candidates; they are then scored by the same criterion.
+ */
+static uint32_t add_far_goals(struct mapper *m, struct vec2 p, uint32_t first)
+{
+	ensure_flood(m, p);
+	if (m->plan.n_goal_cells == 0)
+		return 0; /* no frontier in the window: nothing to flood for */
+	/* four goals a wanted one: a goal whose path cannot be pulled into legs is skipped */
+	uint32_t want = 4u * m->prm.far_k + 2u;
+	if (want > CSPACE_MAX_GOALS)
+		want = CSPACE_MAX_GOALS;
+	uint32_t ng = cspace_flood(&m->plan, flood_limit(m, 3.0), want, m->prm.far_sep_m);
 	uint32_t n = first;
 	double sep2 = m->prm.far_sep_m * m->prm.far_sep_m;
-	/* bounded attempts: a goal whose path cannot be pulled into legs costs a few segment
-	 * checks; stop trying after four per wanted goal */
-	uint32_t tries = 0;
-	/* goals whose path failed: their neighbourhood is not tried again (the budget goes to
-	 * other frontiers) */
-	struct vec2 failed[4u * EXPLORE_MAX_CANDS];
-	uint32_t n_failed = 0;
-	for (size_t j = 0; j < k && n < EXPLORE_MAX_CANDS && n - first < m->prm.far_k &&
-			   tries < 4u * m->prm.far_k;
-	     j++) {
-		uint32_t i = m->forder[j];
-		struct vec2 g = cspace_centre(&m->plan, m->fx[i], m->fy[i]);
-		bool near = vec2_dist2(g, p) < sep2;
-		for (uint32_t c = first; c < n && !near; c++)
-			near = vec2_dist2(g, m->cands[c].q) < sep2;
-		for (uint32_t f = 0; f < n_failed && !near; f++)
-			near = vec2_dist2(g, failed[f]) < 0.25 * sep2;
-		if (near)
-			continue;
+	for (uint32_t j = 0; j < ng && n < EXPLORE_MAX_CANDS && n - first < m->prm.far_k; j++) {
+		struct vec2 g = cspace_centre(&m->plan, m->plan.goals[j].cx, m->plan.goals[j].cy);
+		if (vec2_dist2(g, p) < sep2)
+			continue; /* the local candidates cover the robot's own neighbourhood */
 		struct explore_cand *c = &m->cands[n];
 		memset(c, 0, sizeof(*c));
 		c->q = g;
 		c->far = true;
 		double len = 0.0;
-		tries++;
 		int nl = cspace_path(&m->plan, &m->global, &m->ras, &m->rprm, g, c->legs,
 				     REACH_MAX_LEGS, &len);
-		if (nl <= 0) {
-			if (n_failed < 4u * EXPLORE_MAX_CANDS)
-				failed[n_failed++] = g;
+		if (nl <= 0)
 			continue; /* not a usable goal: try the next one */
-		}
 		c->verdict = REACH_OK;
 		c->reachable = true;
 		c->n_legs = (uint8_t)nl;
@@ -773,6 +746,9 @@ int mapper_score(struct mapper *m, struct mapper_step_result *res)
 		    c->verdict != REACH_TARGET_UNKNOWN && c->verdict != REACH_TARGET_BLOCKED) {
 			double len = 0.0;
 			ensure_flood(m, p);
+			/* the flood goes only as far as this candidate needs */
+			m->plan.goal_sep_m = m->prm.far_sep_m;
+			(void)cspace_settle(&m->plan, c->q, flood_limit(m, 2.0));
 			int nl = cspace_path(&m->plan, &m->global, &m->ras, &m->rprm, c->q,
 					     c->legs, REACH_MAX_LEGS, &len);
 			if (nl > 0) {

@@ -243,9 +243,7 @@ struct mapper {
 	struct vec2 apts[MAPPER_PARTIAL_CAP], pts2[MAPPER_PARTIAL_CAP];
 	double adist[MAPPER_PARTIAL_CAP];
 	double sig[MAPPER_PARTIAL_CAP];
-	int32_t fx[MAPPER_MAX_FRONTIERS], fy[MAPPER_MAX_FRONTIERS]; /* frontier goal search */
-	double fdist[MAPPER_MAX_FRONTIERS];
-	uint32_t forder[MAPPER_MAX_FRONTIERS];
+	int32_t fx[MAPPER_MAX_FRONTIERS], fy[MAPPER_MAX_FRONTIERS]; /* frontier cells (far goals) */
 	double bearing[MAPPER_PARTIAL_CAP];
 	uint32_t order[MAPPER_PARTIAL_CAP];
 };

@@ -41,6 +41,7 @@ static size_t n_segs;
 static struct mapper mp;
 static struct scan scans[MAPPER_SCANS];
 static struct rng rng;
+static uint32_t mp_far; /* far goals of the last step */
 
 static double now_s(void)
 {
@@ -195,6 +196,7 @@ static void bench_size(const char *label, unsigned target, bool dense, bool icp,
 		med[k] = t[k][REPS / 2] * 1e3;
 		total += med[k];
 	}
+	mp_far = res.n_far;
 	printf("%-6s %7u %7u %6.1f %9.3f %9.3f %9.3f %9.3f %9.3f %5u %4u\n", label, target, n0,
 	       2 * half, med[0], med[1], med[2], med[3], total, res.n_cands, res.n_reachable);
 }
@@ -274,6 +276,8 @@ int main(int argc, char **argv)
 		/* one case for callgrind: 50 000 points on the 40 m building, far goals on */
 		timing_header();
 		bench_size("dense", 50000, true, true, MAPPER_MOTION_PLANNED, EXPLORE_STRAT_J, 16);
+		printf("planner: %u cells settled, %u exact clearance checks, %u goals, %u far\n",
+		       mp.plan.expanded, mp.plan.exact_checks, mp.plan.n_goals, mp_far);
 		return 0;
 	}
 	printf("mapper step time by phase (median of %d, ms), 181-beam scans, ICP on (trimmed), "

@@ -268,20 +268,20 @@ int main(void)
 	SZ("icp_workspace", sizeof(struct icp_workspace));
 	SZ("icp_scan_workspace", sizeof(struct icp_scan_workspace));
 	SZ("fuse_workspace", sizeof(struct fuse_workspace));
-	SZ("reach_plan", sizeof(struct reach_plan));
+	SZ("cspace (planner)", sizeof(struct cspace));
 	SZ("explore_cand x EXPLORE_MAX_CANDS", sizeof(struct explore_cand) * EXPLORE_MAX_CANDS);
 	SZ("mapper_step_result", sizeof(struct mapper_step_result));
 	SZ("mapper (all of the above it holds)", sizeof(struct mapper));
 #undef SZ
-	printf("\nof struct mapper: 2 pmap %.1f%%, raster %.1f%%, reach_plan %.1f%%, icp_workspace "
+	printf("\nof struct mapper: 2 pmap %.1f%%, raster %.1f%%, cspace %.1f%%, icp_workspace "
 	       "%.1f%%, the rest %.1f%%\n",
 	       200.0 * sizeof(struct pmap) / sizeof(struct mapper),
 	       100.0 * sizeof(struct raster) / sizeof(struct mapper),
-	       100.0 * sizeof(struct reach_plan) / sizeof(struct mapper),
+	       100.0 * sizeof(struct cspace) / sizeof(struct mapper),
 	       100.0 * sizeof(struct icp_workspace) / sizeof(struct mapper),
 	       100.0 *
 		       (double)(sizeof(struct mapper) - 2 * sizeof(struct pmap) -
-				sizeof(struct raster) - sizeof(struct reach_plan) -
+				sizeof(struct raster) - sizeof(struct cspace) -
 				sizeof(struct icp_workspace)) /
 		       sizeof(struct mapper));
 
