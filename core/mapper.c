@@ -682,17 +682,24 @@ static uint32_t add_far_goals(struct mapper *m, struct vec2 p, uint32_t first)
 	ensure_flood(m, p);
 	if (m->plan.n_goal_cells == 0)
 		return 0; /* no frontier in the window: nothing to flood for */
-	/* four goals a wanted one: a goal whose path cannot be pulled into legs is skipped */
-	uint32_t want = 4u * m->prm.far_k + 2u;
-	if (want > CSPACE_MAX_GOALS)
-		want = CSPACE_MAX_GOALS;
-	uint32_t ng = cspace_flood(&m->plan, flood_limit(m, 3.0), want, m->prm.far_sep_m);
+	/* The flood goes on only until it has settled the goals it needs: one more each time
+	 * the goals so far are used up, at most four tries a wanted goal (a goal whose path
+	 * cannot be pulled into legs is skipped). */
+	uint32_t budget = 4u * m->prm.far_k + 2u;
+	if (budget > CSPACE_MAX_GOALS)
+		budget = CSPACE_MAX_GOALS;
+	double limit = flood_limit(m, 3.0);
 	uint32_t n = first;
 	double sep2 = m->prm.far_sep_m * m->prm.far_sep_m;
-	for (uint32_t j = 0; j < ng && n < EXPLORE_MAX_CANDS && n - first < m->prm.far_k; j++) {
+	for (uint32_t j = 0; j < budget && n < EXPLORE_MAX_CANDS && n - first < m->prm.far_k; j++) {
+		if (j >= m->plan.n_goals &&
+		    cspace_flood(&m->plan, limit, j + 1u, m->prm.far_sep_m) <= j)
+			break; /* no goal left within the limit */
 		struct vec2 g = cspace_centre(&m->plan, m->plan.goals[j].cx, m->plan.goals[j].cy);
-		if (vec2_dist2(g, p) < sep2)
-			continue; /* the local candidates cover the robot's own neighbourhood */
+		/* a goal where the robot stands is no goal; one a little off still is (the local
+		 * candidates stand r_max/2 away and may all be in unknown space) */
+		if (vec2_dist2(g, p) < 0.25 * sep2)
+			continue;
 		struct explore_cand *c = &m->cands[n];
 		memset(c, 0, sizeof(*c));
 		c->q = g;

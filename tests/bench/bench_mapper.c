@@ -41,6 +41,10 @@ static size_t n_segs;
 static struct mapper mp;
 static struct scan scans[MAPPER_SCANS];
 static struct rng rng;
+/* Known free space only this far around the building's centre (m), 0: all of it. A
+ * smaller square leaves frontiers within the planner's window for the far search. */
+static double known_half_m;
+static double bench_r_max_m = 8.0; /* r_max of the step (m) */
 static uint32_t mp_far; /* far goals of the last step */
 
 static double now_s(void)
@@ -158,6 +162,12 @@ static void bench_size(const char *label, unsigned target, bool dense, bool icp,
 	p.motion = motion;
 	p.strategy = strat;
 	p.far_k = far_k;
+	if (bench_r_max_m != 8.0) {
+		p.r_max_m = bench_r_max_m;
+		p.noecho_free_m = bench_r_max_m;
+		p.d_fuse_m = bench_r_max_m / 100.0;
+		icp_params_default(&p.icp, p.r_max_m, p.sigma_m);
+	}
 	/* the robot in the middle of a room near the centre */
 	struct pose2 start = pose_make(-half + (rooms / 2) * room_m + 2.5,
 				       -half + (rooms / 2) * room_m + 2.5, 0.0);
@@ -165,7 +175,7 @@ static void bench_size(const char *label, unsigned target, bool dense, bool icp,
 		printf("%-6s %7u  (mapper_init failed)\n", label, target);
 		return;
 	}
-	fill_maps(spacing, half);
+	fill_maps(spacing, known_half_m > 0.0 && known_half_m < half ? known_half_m : half);
 	unsigned n0 = mp.global.n;
 	struct pose2 odom[MAPPER_SCANS];
 	for (unsigned i = 0; i < MAPPER_SCANS; i++) {
@@ -273,11 +283,15 @@ int main(int argc, char **argv)
 	static const unsigned sizes[] = {1000, 4000, 16000, 64000};
 	bool quick = argc > 1 && strcmp(argv[1], "--quick") == 0;
 	if (argc > 1 && strcmp(argv[1], "--step") == 0) {
-		/* one case for callgrind: 50 000 points on the 40 m building, far goals on */
+		/* one case for callgrind: 50 000 points on the 40 m building, planned motion, far
+		 * goals on; "--step H R": free space known only within H m of the centre (the
+		 * far-frontier search then has frontiers to go to), r_max R (default 8) */
 		timing_header();
+		known_half_m = argc > 2 ? atof(argv[2]) : 0.0;
+		bench_r_max_m = argc > 3 ? atof(argv[3]) : 8.0;
 		bench_size("dense", 50000, true, true, MAPPER_MOTION_PLANNED, EXPLORE_STRAT_J, 16);
-		printf("planner: %u cells settled, %u exact clearance checks, %u goals, %u far\n",
-		       mp.plan.expanded, mp.plan.exact_checks, mp.plan.n_goals, mp_far);
+		printf("planner: %u cells settled, %u exact clearance checks, %u goal cells, %u goals, %u far\n",
+		       mp.plan.expanded, mp.plan.exact_checks, mp.plan.n_goal_cells, mp.plan.n_goals, mp_far);
 		return 0;
 	}
 	printf("mapper step time by phase (median of %d, ms), 181-beam scans, ICP on (trimmed), "

@@ -343,6 +343,30 @@ static void test_prefers_clearance(void **state)
 	assert_true(c_w > c_0 + 0.2);         /* the weighted one keeps well off it */
 }
 
+/* A robot that stands inside the clearance (pose error, a door's jamb) still gets out:
+ * the flood escapes by cells that get farther from the points, and the legs pass. */
+static void test_escape(void **state)
+{
+	(void)state;
+	struct reach_params p = params();
+	struct cspace_params cp;
+	cspace_params_default(&cp);
+	setup_free();
+	wall((struct vec2){0.3, -5.0}, (struct vec2){0.3, 5.0}); /* 0.3 m east of the robot */
+	struct vec2 legs[REACH_MAX_LEGS], P0 = {0.0, 0.0}, G = {-2.0, 1.0};
+	double len;
+	int n = plan_to(&p, &cp, P0, G, legs, &len);
+	assert_true(n >= 1);
+	assert_true(cspace_check_legs(&map, &ras, &p, P0, legs, (unsigned)n, NULL) == REACH_OK);
+	/* but never along the wall, only away from it */
+	n = cspace_path(&cs, &map, &ras, &p, (struct vec2){0.0, 2.0}, legs, REACH_MAX_LEGS, &len);
+	if (n > 0)
+		assert_true(legs_clearance(legs[0], legs + 1, n - 1) >= 0.4);
+	int32_t cx, cy;
+	assert_true(cspace_cell(&cs, (struct vec2){0.0, 0.5}, &cx, &cy));
+	assert_true(isinf(cspace_cell_cost(&cs, cx, cy))); /* beside the wall: never entered */
+}
+
 static void test_params(void **state)
 {
 	(void)state;
@@ -373,7 +397,8 @@ int main(void)
 		cmocka_unit_test(test_around_wall),     cmocka_unit_test(test_doors),
 		cmocka_unit_test(test_clearance_property), cmocka_unit_test(test_transform_exact),
 		cmocka_unit_test(test_recheck),         cmocka_unit_test(test_one_flood),
-		cmocka_unit_test(test_prefers_clearance), cmocka_unit_test(test_params),
+		cmocka_unit_test(test_prefers_clearance), cmocka_unit_test(test_escape),
+		cmocka_unit_test(test_params),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
