@@ -6,8 +6,8 @@
 #include "core/nbv_err.h"
 
 enum { CS_UNSEEN = 0, CS_BLOCKED = 1, CS_OPEN = 2, CS_CLOSED = 3 };
-#define CS_NO_DIR 255u
-#define CS_STATE(st) ((uint8_t)((st) & 3u))
+#define CS_NO_DIR    255u
+#define CS_STATE(st) ((uint8_t)((st)&3u))
 #define CS_GOAL      4u  /* a goal cell (cspace_mark_goal) */
 #define CS_SOFT      8u  /* blocked only by the clearance to map points */
 #define CS_ESCAPE    16u /* entered by the escape from the start */
@@ -89,13 +89,13 @@ static void edt_2d(struct cspace *cs, float *g)
 		float *row = &g[y * D + cs->bx0];
 		const float *up = row - D;
 		for (int32_t x = 0; x < w; x++)
-			row[x] = fminf(row[x], up[x] + 1.0f);
+			row[x] = up[x] + 1.0f < row[x] ? up[x] + 1.0f : row[x];
 	}
 	for (int32_t y = cs->by1 - 1; y >= cs->by0; y--) {
 		float *row = &g[y * D + cs->bx0];
 		const float *dn = row + D;
 		for (int32_t x = 0; x < w; x++)
-			row[x] = fminf(row[x], dn[x] + 1.0f);
+			row[x] = dn[x] + 1.0f < row[x] ? dn[x] + 1.0f : row[x];
 	}
 	for (int32_t y = cs->by0; y <= cs->by1; y++) {
 		float *row = &g[y * D + cs->bx0];
@@ -226,13 +226,14 @@ static bool cell_free(struct cspace *cs, uint32_t idx, struct vec2 c)
 		cs->state[idx] |= CS_SOFT;
 		return false;
 	}
-	double over = isfinite(d) ? fmax(d - cs->need_m, 0.0) : INFINITY;
-	cs->pen[idx] = (float)(cs->cp.clear_weight * exp(-over / cs->cp.clear_decay_m));
+	/* the penalty by the squared distance (an integer in cells^2): a table up to where
+	 * it has fallen below 1e-3 of w, 0 beyond */
+	float d2 = cs->obs_d2[idx];
+	cs->pen[idx] = d2 < (float)CSPACE_PEN_TABLE ? cs->pen_tab[(uint32_t)d2] : 0.0f;
 	return true;
 }
 
 /* ---- the flood ------------------------------------------------------------------------ */
-
 
 static uint32_t bucket_of(const struct cspace *cs, float cost)
 {
@@ -319,6 +320,11 @@ int cspace_begin(struct cspace *cs, const struct pmap *map, const struct raster 
 	cs->goal_sep_m = 0.0;
 	cs->expanded = 0;
 	cs->exact_checks = 0;
+	for (uint32_t k = 0; k < CSPACE_PEN_TABLE; k++) {
+		double over = fmax(sqrt((double)k) * cs->cell_m - cs->need_m, 0.0);
+		double pen = cp->clear_weight * exp(-over / cp->clear_decay_m);
+		cs->pen_tab[k] = pen < 1e-3 * cp->clear_weight ? 0.0f : (float)pen;
+	}
 	/* rim: the clearance and the unknown corridor, in cells, plus one */
 	double reach_m = fmax(cs->need_m, rp->free_halfwidth_m) + cs->cell_m;
 	int32_t rim = (int32_t)ceil(reach_m / cs->cell_m) + 1;
@@ -424,7 +430,8 @@ uint32_t cspace_flood(struct cspace *cs, double max_cost_m, uint32_t want_goals,
 					       !(cs->state[(uint32_t)vy * D + (uint32_t)ux] &
 						 (CS_SOFT | 2u))))
 					continue;
-				cs->state[v] = (uint8_t)((cs->state[v] & ~3u) | CS_OPEN | CS_ESCAPE);
+				cs->state[v] =
+					(uint8_t)((cs->state[v] & ~3u) | CS_OPEN | CS_ESCAPE);
 				sv = CS_OPEN;
 			}
 			if (sv != CS_OPEN)

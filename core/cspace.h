@@ -72,6 +72,9 @@ int cspace_params_check(const struct cspace_params *p);
 
 #define CSPACE_BUCKETS   256u /* bucket queue ring: > (1 + w) sqrt 2 + 1 steps for w <= 100 */
 #define CSPACE_MAX_GOALS 64u  /* goals one flood collects (far frontiers) */
+/* Clearance penalties tabled by squared distance (cells^2): 7 decay lengths beyond need at
+ * the defaults (0.4 + 7 x 0.3 = 2.5 m, 50 cells), where w exp(-7) < 1e-3 w; beyond: 0. */
+#define CSPACE_PEN_TABLE 4096u
 
 /* A goal the flood settled: a cell marked by cspace_mark_goal, in the order of cost. */
 struct cspace_goal {
@@ -85,42 +88,43 @@ struct cspace_goal {
  * cspace_begin() must stay unchanged until the step's last cspace_flood/cspace_path.
  */
 struct cspace {
-	double cell_m;                /* cell side (m) */
-	struct vec2 origin;           /* world position of cell (0,0)'s lower-left corner */
-	int32_t start_cx, start_cy;   /* the robot's cell (the window's middle) */
-	int32_t bx0, by0, bx1, by1;   /* box the transforms cover (inclusive), empty: bx0 > bx1 */
-	double need_m;                /* r + m of the last flood (m) */
-	double keep_m;                /* clearance beyond need that legs keep (lambda, m) */
-	const struct pmap *map;       /* the maps of this flood (caller-owned) */
+	double cell_m;              /* cell side (m) */
+	struct vec2 origin;         /* world position of cell (0,0)'s lower-left corner */
+	int32_t start_cx, start_cy; /* the robot's cell (the window's middle) */
+	int32_t bx0, by0, bx1, by1; /* box the transforms cover (inclusive), empty: bx0 > bx1 */
+	double need_m;              /* r + m of the last flood (m) */
+	double keep_m;              /* clearance beyond need that legs keep (lambda, m) */
+	const struct pmap *map;     /* the maps of this flood (caller-owned) */
 	const struct raster *ras;
 	struct reach_params rp;
 	struct cspace_params cp;
-	float obs_d2[CSPACE_CELLS];   /* squared distance to the nearest map point's cell
-					 (cells^2), INFINITY when none in the box */
-	float unk_d2[CSPACE_CELLS];   /* squared distance to the nearest unknown cell (cells^2) */
-	float pen[CSPACE_CELLS];      /* clearance penalty of an entered cell: w exp(..) */
-	float cost[CSPACE_CELLS];     /* flood cost from the start (m), INFINITY if unreached */
-	uint8_t dir[CSPACE_CELLS];    /* step into the cell from its parent (0..7), 255 none */
-	uint8_t state[CSPACE_CELLS];  /* low bits: 0 unseen, 1 blocked, 2 open, 3 closed;
-					 bit 2: a goal cell (cspace_mark_goal) */
+	float obs_d2[CSPACE_CELLS]; /* squared distance to the nearest map point's cell
+				       (cells^2), INFINITY when none in the box */
+	float unk_d2[CSPACE_CELLS]; /* squared distance to the nearest unknown cell (cells^2) */
+	float pen[CSPACE_CELLS];    /* clearance penalty of an entered cell: w exp(..) */
+	float pen_tab[CSPACE_PEN_TABLE]; /* the penalty by squared distance (cells^2) */
+	float cost[CSPACE_CELLS];        /* flood cost from the start (m), INFINITY if unreached */
+	uint8_t dir[CSPACE_CELLS];       /* step into the cell from its parent (0..7), 255 none */
+	uint8_t state[CSPACE_CELLS];     /* low bits: 0 unseen, 1 blocked, 2 open, 3 closed;
+					    bit 2: a goal cell (cspace_mark_goal) */
 	/* bucket queue (Dial): open cells in doubly linked lists by floor(cost / cell_m);
 	 * exact because every step costs at least one cell_m */
 	int32_t q_next[CSPACE_CELLS], q_prev[CSPACE_CELLS];
 	int32_t q_head[CSPACE_BUCKETS];
-	uint32_t q_n;                 /* cells queued */
-	uint32_t q_cur;               /* bucket number (not wrapped) being emptied */
+	uint32_t q_n;                               /* cells queued */
+	uint32_t q_cur;                             /* bucket number (not wrapped) being emptied */
 	struct cspace_goal goals[CSPACE_MAX_GOALS]; /* settled goal cells, by cost */
 	uint32_t n_goals;
-	uint32_t n_goal_cells;        /* cells marked as goals */
-	double goal_sep_m;            /* the separation of the last cspace_flood */
-	uint32_t chain[CSPACE_MAX_CHAIN]; /* cspace_path: the cell chain goal -> start */
+	uint32_t n_goal_cells;               /* cells marked as goals */
+	double goal_sep_m;                   /* the separation of the last cspace_flood */
+	uint32_t chain[CSPACE_MAX_CHAIN];    /* cspace_path: the cell chain goal -> start */
 	float chain_clear[CSPACE_MAX_CHAIN]; /* its clearance from the transform (m) */
 	float chain_exact[CSPACE_MAX_CHAIN]; /* exact, computed on demand (NaN: not yet) */
-	int32_t env_v[CSPACE_DIM];       /* transform scratch: envelope parabolas */
-	float env_z[CSPACE_DIM + 1u];    /* and their boundaries */
+	int32_t env_v[CSPACE_DIM];           /* transform scratch: envelope parabolas */
+	float env_z[CSPACE_DIM + 1u];        /* and their boundaries */
 	float row_f[CSPACE_DIM], row_d[CSPACE_DIM];
-	uint32_t expanded;               /* cells settled so far */
-	uint32_t exact_checks;           /* clearance decided by the point map (the band) */
+	uint32_t expanded;     /* cells settled so far */
+	uint32_t exact_checks; /* clearance decided by the point map (the band) */
 };
 
 /*

@@ -756,8 +756,8 @@ int mapper_score(struct mapper *m, struct mapper_step_result *res)
 			/* the flood goes only as far as this candidate needs */
 			m->plan.goal_sep_m = m->prm.far_sep_m;
 			(void)cspace_settle(&m->plan, c->q, flood_limit(m, 2.0));
-			int nl = cspace_path(&m->plan, &m->global, &m->ras, &m->rprm, c->q,
-					     c->legs, REACH_MAX_LEGS, &len);
+			int nl = cspace_path(&m->plan, &m->global, &m->ras, &m->rprm, c->q, c->legs,
+					     REACH_MAX_LEGS, &len);
 			if (nl > 0) {
 				c->verdict = REACH_OK;
 				c->n_legs = (uint8_t)nl;

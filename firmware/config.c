@@ -51,7 +51,7 @@ const struct cfg_entry cfg_table[] = {
 	{"k_rim", "mission", CFG_INT, OFF(k_rim), "32", 1, 64, "",
 	 "K, candidates of the rim generator", NULL},
 	{"motion", "mission", CFG_ENUM, OFF(motion), "straight", 0, 0, "",
-	 "motion model: straight (rotate, one straight move) or planned (raster path)",
+	 "motion model: straight (rotate, one straight move) or planned (configuration-space path)",
 	 motion_names},
 	{"r_max_m", "mission", CFG_DOUBLE, OFF(r_max_m), "8.0", 0.5, 81.83, "m",
 	 "range cap of the mission (beams beyond are invalid)", NULL},
@@ -99,10 +99,10 @@ const struct cfg_entry cfg_table[] = {
 	 "half-width of the corridor along a move that must be known free", NULL},
 	{"plan_cell_m", "mission", CFG_DOUBLE, OFF(plan_cell_m), "0.05", 0.01, 1.0, "m",
 	 "configuration-space planner cell (planned paths, far frontiers)", NULL},
-	{"plan_clear_weight", "mission", CFG_DOUBLE, OFF(plan_clear_weight), "2", 0, 100, "",
+	{"plan_clear_weight", "mission", CFG_DOUBLE, OFF(plan_clear_w), "2", 0, 100, "",
 	 "planner: extra cost per metre at the clearance limit r+m (0: shortest path)", NULL},
-	{"plan_clear_decay_m", "mission", CFG_DOUBLE, OFF(plan_clear_decay_m), "0.3", 0.01, 10,
-	 "m", "planner: the extra cost falls by e per this much clearance beyond r+m; legs keep it",
+	{"plan_clear_decay_m", "mission", CFG_DOUBLE, OFF(plan_clear_dm), "0.3", 0.01, 10, "m",
+	 "planner: the extra cost falls by e per this much clearance beyond r+m; legs keep it",
 	 NULL},
 	{"step_limit", "mission", CFG_INT, OFF(step_limit), "200", 1, 100000, "",
 	 "step limit: observation positions at most", NULL},
@@ -1238,8 +1238,8 @@ int cfg_mapper_params(const struct nbv_config *c, struct mapper_params *p, char 
 	p->free_halfwidth_m = c->free_halfwidth_m;
 	p->motion = (enum mapper_motion_model)c->motion;
 	p->plan_cell_m = c->plan_cell_m;
-	p->plan_clear_weight = c->plan_clear_weight;
-	p->plan_clear_decay_m = c->plan_clear_decay_m;
+	p->plan_clear_weight = c->plan_clear_w;
+	p->plan_clear_decay_m = c->plan_clear_dm;
 	p->step_limit = (uint32_t)c->step_limit;
 	p->seed = c->seed;
 	p->fuse_passes = (unsigned)c->fuse_passes;

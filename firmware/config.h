@@ -97,8 +97,8 @@ struct nbv_config {
 	double margin_m;         /* clearance around the disc */
 	double free_halfwidth_m; /* half-width of the corridor that must be known free */
 	double plan_cell_m;      /* planner grid cell (motion = planned) */
-	double plan_clear_weight;  /* planner clearance cost weight */
-	double plan_clear_decay_m; /* planner clearance cost decay (m) */
+	double plan_clear_w;     /* planner clearance cost weight */
+	double plan_clear_dm;    /* planner clearance cost decay (m) */
 	long step_limit;         /* observation positions at most */
 	uint64_t seed;           /* PRNG seed (rim candidates, random strategy, simulator) */
 	long snapshot_every;     /* write map.txt/map.svg every n steps, 0: at the end only */

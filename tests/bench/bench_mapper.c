@@ -43,7 +43,7 @@ static struct rng rng;
  * smaller square leaves frontiers within the planner's window for the far search. */
 static double known_half_m;
 static double bench_r_max_m = 8.0; /* r_max of the step (m) */
-static uint32_t mp_far; /* far goals of the last step */
+static uint32_t mp_far;            /* far goals of the last step */
 
 static double now_s(void)
 {
@@ -282,8 +282,10 @@ int main(int argc, char **argv)
 		known_half_m = argc > 2 ? atof(argv[2]) : 0.0;
 		bench_r_max_m = argc > 3 ? atof(argv[3]) : 8.0;
 		bench_size("dense", 50000, true, true, MAPPER_MOTION_PLANNED, EXPLORE_STRAT_J, 16);
-		printf("planner: %u cells settled, %u exact clearance checks, %u goal cells, %u goals, %u far\n",
-		       mp.plan.expanded, mp.plan.exact_checks, mp.plan.n_goal_cells, mp.plan.n_goals, mp_far);
+		printf("planner: %u cells settled, %u exact clearance checks, %u goal cells, %u "
+		       "goals, %u far\n",
+		       mp.plan.expanded, mp.plan.exact_checks, mp.plan.n_goal_cells,
+		       mp.plan.n_goals, mp_far);
 		return 0;
 	}
 	printf("mapper step time by phase (median of %d, ms), 181-beam scans, ICP on (trimmed), "

@@ -77,8 +77,8 @@ static double legs_clearance(struct vec2 from, const struct vec2 *legs, int n)
 	return best;
 }
 
-static int plan_to(struct reach_params *rp, struct cspace_params *cp, struct vec2 s,
-		   struct vec2 g, struct vec2 *legs, double *len)
+static int plan_to(struct reach_params *rp, struct cspace_params *cp, struct vec2 s, struct vec2 g,
+		   struct vec2 *legs, double *len)
 {
 	assert_int_equal(cspace_plan(&cs, &map, &ras, rp, cp, s, 50.0), NBV_OK);
 	return cspace_path(&cs, &map, &ras, rp, g, legs, REACH_MAX_LEGS, len);
@@ -159,8 +159,8 @@ static void test_doors(void **state)
 		double yc = 0.01 * k;
 		wall((struct vec2){1.5, yc + 0.45}, (struct vec2){1.5, 6.0});
 		wall((struct vec2){1.5, yc - 0.45}, (struct vec2){1.5, -6.0});
-		assert_true(plan_to(&p, &cp, (struct vec2){0, 0}, (struct vec2){3, 0}, legs, &len) >=
-			    1);
+		assert_true(plan_to(&p, &cp, (struct vec2){0, 0}, (struct vec2){3, 0}, legs,
+				    &len) >= 1);
 	}
 	/* 0.75 m < 2 (r + m) = 0.8 m: never */
 	assert_int_equal(door_path(0.75, 0.0, legs, &len), -(int)REACH_NO_PATH);
@@ -187,7 +187,8 @@ static void test_clearance_property(void **state)
 			struct vec2 a = {urand(&r, -4.5, 4.5), urand(&r, -4.5, 4.5)};
 			double ang = urand(&r, 0.0, GEOM_PI), l = urand(&r, 0.2, 3.0);
 			struct vec2 b = {a.x + l * cos(ang), a.y + l * sin(ang)};
-			if (hypot(a.x, a.y) < 0.8 || geom_seg_dist2((struct vec2){0, 0}, a, b) < 0.64)
+			if (hypot(a.x, a.y) < 0.8 ||
+			    geom_seg_dist2((struct vec2){0, 0}, a, b) < 0.64)
 				continue; /* keep the start clear */
 			wall(a, b);
 		}
@@ -226,8 +227,7 @@ static void test_transform_exact(void **state)
 	rng_seed(&r, 7);
 	setup_free();
 	for (unsigned i = 0; i < 25; i++)
-		assert_true(pmap_add(&map, urand(&r, -4, 4), urand(&r, -4, 4), 0.01) >=
-			    0);
+		assert_true(pmap_add(&map, urand(&r, -4, 4), urand(&r, -4, 4), 0.01) >= 0);
 	assert_int_equal(cspace_plan(&cs, &map, &ras, &p, &cp, (struct vec2){0, 0}, 1.0), NBV_OK);
 	for (unsigned t = 0; t < 400; t++) {
 		struct vec2 q = {urand(&r, -4.9, 4.9), urand(&r, -4.9, 4.9)};
@@ -394,10 +394,14 @@ static void test_params(void **state)
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
-		cmocka_unit_test(test_around_wall),     cmocka_unit_test(test_doors),
-		cmocka_unit_test(test_clearance_property), cmocka_unit_test(test_transform_exact),
-		cmocka_unit_test(test_recheck),         cmocka_unit_test(test_one_flood),
-		cmocka_unit_test(test_prefers_clearance), cmocka_unit_test(test_escape),
+		cmocka_unit_test(test_around_wall),
+		cmocka_unit_test(test_doors),
+		cmocka_unit_test(test_clearance_property),
+		cmocka_unit_test(test_transform_exact),
+		cmocka_unit_test(test_recheck),
+		cmocka_unit_test(test_one_flood),
+		cmocka_unit_test(test_prefers_clearance),
+		cmocka_unit_test(test_escape),
 		cmocka_unit_test(test_params),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
