@@ -436,11 +436,9 @@ uint32_t cspace_flood(struct cspace *cs, double max_cost_m, uint32_t want_goals,
 			}
 			if (sv != CS_OPEN)
 				continue;
-			/* no corner cutting: both side cells (x step, y step) must be free too */
-			if (k >= 4 && !(cs->state[v] & CS_ESCAPE) &&
-			    (sts[ddx[k] > 0 ? 0 : 1] == CS_BLOCKED ||
-			     sts[ddy[k] > 0 ? 2 : 3] == CS_BLOCKED))
-				continue;
+			/* Diagonal steps need no free side cells: both ends keep need + s, so the
+			 * step itself keeps need from every point (and the corridor, likewise). A
+			 * diagonal door's strip of free centres is a diagonal chain of cells. */
 			float len = k >= 4 ? diag : straight;
 			float nd = cs->cost[u] + len * (1.0f + 0.5f * (cs->pen[u] + cs->pen[v]));
 			if (nd < cs->cost[v]) {

@@ -162,6 +162,9 @@ static void test_doors(void **state)
 		assert_true(plan_to(&p, &cp, (struct vec2){0, 0}, (struct vec2){3, 0}, legs,
 				    &len) >= 1);
 	}
+	/* the bound of the header: 2 (r + m) + cell + 2 s = 0.853 m passes too */
+	for (size_t i = 0; i < sizeof(angles) / sizeof(angles[0]); i++)
+		assert_true(door_path(0.86, angles[i], legs, &len) >= 1);
 	/* 0.75 m < 2 (r + m) = 0.8 m: never */
 	assert_int_equal(door_path(0.75, 0.0, legs, &len), -(int)REACH_NO_PATH);
 	assert_int_equal(door_path(0.75, 30.0, legs, &len), -(int)REACH_NO_PATH);
