@@ -3,6 +3,8 @@
 #   make [all]        libraries and programs (build/nbvmap, build/nbvsim)
 #   make test         every cmocka test (unit + integration), after the core purity check
 #   make bench        benchmarks (tests/bench), prints numbers, asserts nothing
+#   make perf-check   callgrind instruction counts of fixed workloads against the baselines
+#   make perf-baseline  re-record those baselines (tests/perf/perf_baseline.txt)
 #   make valgrind     memcheck on integration tests (VALGRIND_TESTS)
 #   make run          a SIL mission on the default bundled world
 #   make fuzz         every libFuzzer target for FUZZ_SECONDS (needs clang)
@@ -37,6 +39,8 @@ CPPFLAGS += -I. -D_DEFAULT_SOURCE -D_POSIX_C_SOURCE=200809L
 SERIAL_CFLAGS := $(shell pkg-config --cflags libserialport 2>/dev/null)
 SERIAL_LIBS   := $(shell pkg-config --libs libserialport 2>/dev/null || echo -lserialport)
 CMOCKA_LIBS   := $(shell pkg-config --libs cmocka 2>/dev/null || echo -lcmocka)
+# map.yaml (libyaml), bz2/lz4-compressed bag chunks (issue 16)
+FMT_LIBS      := $(shell pkg-config --libs yaml-0.1 liblz4 2>/dev/null || echo -lyaml -llz4) -lbz2
 
 ifneq ($(SANITIZE),)
 SANFLAGS := -fsanitize=$(SANITIZE) -fno-sanitize-recover=all -fno-omit-frame-pointer
@@ -44,12 +48,12 @@ endif
 
 CFLAGS  += $(WARN) $(OPT) $(SANFLAGS) $(SERIAL_CFLAGS) -MMD -MP
 LDFLAGS += $(SANFLAGS)
-LDLIBS  += $(SERIAL_LIBS) -lz -lutil -lpthread -lm
+LDLIBS  += $(SERIAL_LIBS) $(FMT_LIBS) -lz -lutil -lpthread -lm
 
 .DELETE_ON_ERROR:
 .SECONDARY:
 .PHONY: all test bench cross valgrind run fuzz hdr-check fmt fmt-check deps deps-check clean check-core \
-	install
+	install perf-check perf-baseline
 
 PROGS := $(basename $(notdir $(wildcard firmware/nbvmap.c firmware/nbvsim.c)))
 PROG_SRCS := $(PROGS:%=firmware/%.c)
@@ -74,7 +78,12 @@ TEST_BINS  := $(patsubst tests/%.c,$(BUILD)/tests/%,$(UNIT_SRCS) $(INTEG_SRCS))
 BENCH_BINS := $(patsubst tests/bench/%.c,$(BUILD)/bench/%,$(BENCH_SRCS))
 PROG_BINS  := $(PROGS:%=$(BUILD)/%)
 
-all: $(BUILD)/.deps-ok $(PROG_BINS)
+all: $(BUILD)/.deps-ok $(PROG_BINS) $(BUILD)/nbvmap.1
+
+# The man page, generated from the tables that drive --help (nbvmap --man).
+$(BUILD)/nbvmap.1: $(BUILD)/nbvmap
+	@$(if $(Q),echo "  MAN     $@")
+	$(Q)$(BUILD)/nbvmap --man > $@
 
 # ---- dependencies (Debian packages) -------------------------------------------------
 deps:
@@ -142,9 +151,24 @@ bench: $(BENCH_BINS) $(PROG_BINS)
 	$(Q)if command -v $(CROSS_CC) >/dev/null; then $(MAKE) --no-print-directory cross; \
 		else echo "cross: $(CROSS_CC) not installed, Cortex-M4F build skipped"; fi
 
+# ---- instruction-count guard (issue 18) ----------------------------------------------
+# Fixed workloads (tests/perf/perf_work.c) under callgrind; a count more than PERF_TOL %
+# above tests/perf/perf_baseline.txt fails. Counts depend on the compiler: the baselines
+# are for the default build (gcc, OPT -O2 -g); re-record with make perf-baseline.
+PERF_TOL ?= 3
+PERF_WORK := $(BUILD)/perf/perf_work
+$(PERF_WORK): $(BUILD)/tests/perf/perf_work.o $(LIBS)
+	@mkdir -p $(@D)
+	@$(if $(Q),echo "  LD      $@")
+	$(Q)$(CC) $(LDFLAGS) -o $@ $< $(LIBS) $(LDLIBS)
+perf-check: $(PERF_WORK)
+	$(Q)PERF_TOL=$(PERF_TOL) sh tests/perf/perf_check.sh check $(PERF_WORK)
+perf-baseline: $(PERF_WORK)
+	$(Q)sh tests/perf/perf_check.sh record $(PERF_WORK)
+
 run: all
-	$(Q)./$(BUILD)/nbvmap explore --out out && \
-		echo "map: out/map.txt  picture: out/map.svg  log: out/run.jsonl"
+	$(Q)./$(BUILD)/nbvmap explore --out out --overwrite && \
+		echo "report: out/report.html  map: out/map.txt  picture: out/map.svg  log: out/run.jsonl"
 
 # ---- fuzz (clang libFuzzer; own object tree) ----------------------------------------
 FUZZ_DIR  := $(BUILD)/fuzz
@@ -209,8 +233,10 @@ SYSCONFDIR ?= /etc
 install: all
 	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/share/nbvmap/worlds \
 		$(DESTDIR)$(PREFIX)/share/doc/nbvmap $(DESTDIR)$(SYSCONFDIR)/nbvmap \
-		$(DESTDIR)$(PREFIX)/lib/systemd/system $(DESTDIR)$(PREFIX)/lib/udev/rules.d
+		$(DESTDIR)$(PREFIX)/lib/systemd/system $(DESTDIR)$(PREFIX)/lib/udev/rules.d \
+		$(DESTDIR)$(PREFIX)/share/man/man1
 	install -m 755 $(PROG_BINS) $(DESTDIR)$(PREFIX)/bin/
+	install -m 644 $(BUILD)/nbvmap.1 $(DESTDIR)$(PREFIX)/share/man/man1/
 	install -m 644 $(wildcard sim/worlds/*.world sim/worlds/*.yaml sim/worlds/*.pgm \
 		sim/worlds/README.md) $(DESTDIR)$(PREFIX)/share/nbvmap/worlds/
 	install -m 644 README.md firmware/deploy/robot.conf $(DESTDIR)$(PREFIX)/share/doc/nbvmap/
