@@ -503,7 +503,10 @@ static int rb_read_odom(void *ctx, struct base_odom *out, uint32_t timeout_ms)
 		if (w) {
 			int rc = canopen_wait(&r->co, w, NULL, NULL);
 			if (rc != NBV_ETIMEDOUT && rc != NBV_OK) {
+				/* The link failed (interface down): stopped, as when a send fails,
+				 * so motion needs a new enable once the bus is back. */
 				snprintf(r->err, sizeof r->err, "%s", r->co.err);
+				(void)do_quick_stop(r, -1);
 				return rc;
 			}
 		}
