@@ -66,6 +66,14 @@ void canbus_set_idle(struct canbus *b, uint32_t (*idle)(void *user, uint32_t max
 	pthread_mutex_unlock(&b->mu);
 }
 
+void canbus_set_clock(struct canbus *b, double (*clock)(void *user), void *user)
+{
+	pthread_mutex_lock(&b->mu);
+	b->clock = clock;
+	b->clock_user = user;
+	pthread_mutex_unlock(&b->mu);
+}
+
 void canbus_set_tap(struct canbus *b,
 		    void (*tap)(void *user, unsigned from_ep, const struct canlink_frame *f),
 		    void *user)
@@ -176,11 +184,13 @@ static int bus_send(void *ctx, const struct canlink_frame *f, uint32_t timeout_m
 	}
 	if (b->tap)
 		b->tap(b->tap_user, e->index, f);
+	struct canlink_frame g = *f;
+	g.t_s = b->clock ? b->clock(b->clock_user) : 0.0;
 	for (unsigned i = 0; i < b->n_ep; i++) {
 		struct canbus_endpoint *r = &b->ep[i];
 		if (!r->open || (r == e && !r->loopback))
 			continue;
-		if (!enqueue(r, f)) {
+		if (!enqueue(r, &g)) {
 			r->st.rx_dropped++;
 			r->overflow_note = true;
 			snprintf(e->err, sizeof e->err, "bus: receive queue of endpoint %u full",

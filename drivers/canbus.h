@@ -13,6 +13,9 @@
  * thread sends. The hook is never re-entered (a receive issued from inside the hook only
  * looks at its queue).
  *
+ * Receive stamps: with a clock set (canbus_set_clock), every frame carries its send time
+ * (= its arrival: delivery is immediate) in t_s, as SocketCAN's SO_TIMESTAMP would.
+ *
  * Faults: an endpoint can be put bus-off (its sends fail with NBV_ESTATE, it receives a
  * bus-off error frame), can lose the next N frames it sends (the sender sees success),
  * and overflowing a receiver's queue is reported to the sender as NBV_EFULL and counted
@@ -59,6 +62,9 @@ struct canbus {
 	/* Optional tap: sees every frame put on the bus (tracing, recording). */
 	void (*tap)(void *user, unsigned from_ep, const struct canlink_frame *f);
 	void *tap_user;
+	/* Optional clock: stamps every frame sent with its arrival time (canlink_frame.t_s). */
+	double (*clock)(void *user);
+	void *clock_user;
 	pthread_mutex_t mu;
 	pthread_cond_t cv;
 };
@@ -74,6 +80,9 @@ void canbus_set_idle(struct canbus *b, uint32_t (*idle)(void *user, uint32_t max
 void canbus_set_tap(struct canbus *b,
 		    void (*tap)(void *user, unsigned from_ep, const struct canlink_frame *f),
 		    void *user);
+/* Stamp the frames sent from now on with clock(user) (NULL: no stamps, t_s = 0). The
+ * clock is called with the bus lock held; it must not use the bus. */
+void canbus_set_clock(struct canbus *b, double (*clock)(void *user), void *user);
 /* Fault injection. NBV_OK or NBV_EINVAL (bad endpoint). */
 int canbus_set_busoff(struct canbus *b, unsigned ep, bool busoff);
 int canbus_drop_tx(struct canbus *b, unsigned ep, uint32_t n_frames);

@@ -53,6 +53,13 @@ struct canlink_frame {
 	bool err;    /* error frame (never sent; delivered by receive) */
 	uint8_t dlc; /* payload length 0..8 */
 	uint8_t data[CANLINK_MAX_DLEN];
+	/*
+	 * Receive time, set by receive when the backend knows when the frame arrived (the
+	 * kernel's SO_TIMESTAMP on SocketCAN, converted to CLOCK_MONOTONIC seconds; the send
+	 * time on the clock of an in-process bus that has one); 0 = unknown (the caller's
+	 * read time is the best it has). Ignored by send and by canlink_frame_equal.
+	 */
+	double t_s;
 };
 
 enum canlink_state {

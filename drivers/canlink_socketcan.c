@@ -11,7 +11,9 @@
 #include <string.h>
 #include <sys/ioctl.h>
 #include <sys/socket.h>
+#include <sys/time.h>
 #include <sys/uio.h>
+#include <time.h>
 #include <unistd.h>
 
 #include "core/nbv_err.h"
@@ -68,6 +70,26 @@ static int fail(struct canlink_socketcan *s, int e, const char *what)
 	}
 }
 
+/* Ask the kernel for receive stamps (SO_TIMESTAMP): optional, a failure only means the
+ * caller judges frames by their read time. */
+static void want_stamps(int fd)
+{
+	int one = 1;
+	(void)setsockopt(fd, SOL_SOCKET, SO_TIMESTAMP, &one, sizeof one);
+}
+
+/* A CLOCK_REALTIME receive stamp on CLOCK_MONOTONIC: now, less the frame's age. */
+static double stamp_to_mono(const struct timeval *tv)
+{
+	struct timespec rt, mt;
+	clock_gettime(CLOCK_REALTIME, &rt);
+	clock_gettime(CLOCK_MONOTONIC, &mt);
+	double age = ((double)rt.tv_sec + 1e-9 * (double)rt.tv_nsec) -
+		     ((double)tv->tv_sec + 1e-6 * (double)tv->tv_usec);
+	double t = (double)mt.tv_sec + 1e-9 * (double)mt.tv_nsec - (age > 0.0 ? age : 0.0);
+	return t > 0.0 ? t : 0.0;
+}
+
 void canlink_socketcan_init(struct canlink_socketcan *s)
 {
 	memset(s, 0, sizeof *s);
@@ -109,6 +131,7 @@ static int sc_open(void *ctx, const char *arg)
 	int one = 1;
 	/* Drop counter: optional (old kernels), so a failure is not fatal. */
 	(void)setsockopt(fd, SOL_SOCKET, SO_RXQ_OVFL, &one, sizeof one);
+	want_stamps(fd);
 	struct sockaddr_can addr;
 	memset(&addr, 0, sizeof addr);
 	addr.can_family = AF_CAN;
@@ -130,6 +153,7 @@ int canlink_socketcan_attach_fd(struct canlink_socketcan *s, int fd, const char 
 	canlink_socketcan_init(s);
 	memcpy(s->ifname, ifname, strlen(ifname) + 1);
 	s->fd = fd;
+	want_stamps(fd);
 	s->st.state = CANLINK_STATE_ACTIVE;
 	return NBV_OK;
 }
@@ -235,7 +259,7 @@ static int sc_recv(void *ctx, struct canlink_frame *f, uint32_t timeout_ms)
 	if (pr < 0)
 		return errno == EINTR ? NBV_ETIMEDOUT : fail(s, errno, "poll");
 	struct can_frame cf;
-	char cbuf[CMSG_SPACE(sizeof(uint32_t))];
+	char cbuf[CMSG_SPACE(sizeof(uint32_t)) + CMSG_SPACE(sizeof(struct timeval))];
 	struct iovec iov = {.iov_base = &cf, .iov_len = sizeof cf};
 	struct msghdr msg;
 	memset(&msg, 0, sizeof msg);
@@ -256,7 +280,14 @@ static int sc_recv(void *ctx, struct canlink_frame *f, uint32_t timeout_ms)
 			 k);
 		return NBV_EPROTO;
 	}
+	double t_rx = 0.0;
 	for (struct cmsghdr *c = CMSG_FIRSTHDR(&msg); c; c = CMSG_NXTHDR(&msg, c)) {
+		if (c->cmsg_level == SOL_SOCKET && c->cmsg_type == SCM_TIMESTAMP &&
+		    c->cmsg_len >= CMSG_LEN(sizeof(struct timeval))) {
+			struct timeval tv;
+			memcpy(&tv, CMSG_DATA(c), sizeof tv);
+			t_rx = stamp_to_mono(&tv);
+		}
 		if (c->cmsg_level == SOL_SOCKET && c->cmsg_type == SO_RXQ_OVFL) {
 			uint32_t drops;
 			memcpy(&drops, CMSG_DATA(c), sizeof drops);
@@ -274,6 +305,7 @@ static int sc_recv(void *ctx, struct canlink_frame *f, uint32_t timeout_ms)
 	f->dlc = cf.len > 8 ? 8 : cf.len;
 	if (!f->rtr)
 		memcpy(f->data, cf.data, f->dlc);
+	f->t_s = t_rx;
 	s->st.rx_frames++;
 	if (f->err)
 		note_error_frame(s, &cf);

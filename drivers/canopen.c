@@ -37,6 +37,8 @@ int canopen_init(struct canopen_master *m, struct canlink link, double (*clock)(
 	m->own_id = own_id;
 	m->hb_period_ms = hb_period_ms;
 	m->next_hb_s = canopen_now(m);
+	/* SocketCAN stamps on CLOCK_MONOTONIC (canlink.h): usable on the default clock only. */
+	m->rx_stamps = m->clock == canopen_clock_monotonic;
 	return NBV_OK;
 }
 
@@ -125,6 +127,7 @@ static void heartbeat_tick(struct canopen_master *m, double now)
 		m->next_hb_s = now + p;
 }
 
+/* Call only after draining the receive queue: then no heartbeat arrived since hb_t_s. */
 static void consumer_tick(struct canopen_master *m, double now)
 {
 	for (unsigned i = 0; i < m->n_nodes; i++) {
@@ -132,6 +135,15 @@ static void consumer_tick(struct canopen_master *m, double now)
 		if (n->hb_timeout_ms && !n->hb_lost && now - n->hb_t_s > n->hb_timeout_ms * 1e-3)
 			n->hb_lost = true;
 	}
+}
+
+/* Arrival time of f: its receive stamp when it is on our clock and plausible, else now.
+ * *stamped tells which (only a true stamp can prove a gap between two frames). */
+static double arrival(const struct canopen_master *m, const struct canlink_frame *f, double now,
+		      bool *stamped)
+{
+	*stamped = m->rx_stamps && f->t_s > 0.0 && f->t_s <= now + 1e-3 && f->t_s > now - 60.0;
+	return *stamped ? fmin(f->t_s, now) : now;
 }
 
 void canopen_process(struct canopen_master *m, const struct canlink_frame *f)
@@ -146,7 +158,8 @@ void canopen_process(struct canopen_master *m, const struct canlink_frame *f)
 	}
 	if (f->ext || f->rtr)
 		goto observe;
-	double now = canopen_now(m);
+	bool stamped;
+	double now = arrival(m, f, canopen_now(m), &stamped);
 	uint32_t id = f->id;
 	if (id == CANOPEN_COB_SYNC) {
 		m->sync_seen++;
@@ -163,7 +176,12 @@ void canopen_process(struct canopen_master *m, const struct canlink_frame *f)
 		if (n->nmt_state == CANOPEN_STATE_BOOTUP)
 			n->bootup_seen = true;
 		n->hb_seen = true;
-		n->hb_t_s = now;
+		/* A stamped heartbeat that came more than the consumer time after the previous
+		 * one proves a silence, however late we read it. */
+		if (stamped && n->hb_timeout_ms && now - n->hb_t_s > n->hb_timeout_ms * 1e-3)
+			n->hb_lost = true;
+		if (now > n->hb_t_s)
+			n->hb_t_s = now;
 	} else if (fn == 0x080u) {
 		uint8_t src;
 		if (canopen_emcy_decode(f, &src, &n->emcy) == NBV_OK) {
@@ -186,19 +204,57 @@ observe:
 		m->on_frame(m->on_frame_user, f);
 }
 
+/*
+ * Receive and process the frames already waiting (no wait), until the queue is empty
+ * (NBV_OK) or done() holds (1: frame by frame, as a log replay must stop at the frame
+ * that completes the wait). A hard transport error is returned.
+ */
+static int drain(struct canopen_master *m, uint32_t *budget, bool (*done)(void *user), void *user)
+{
+	while (*budget) {
+		(*budget)--;
+		struct canlink_frame f;
+		int rc = canlink_recv(&m->link, &f, 0);
+		if (rc == NBV_ETIMEDOUT)
+			return NBV_OK;
+		if (rc != NBV_OK)
+			return rc;
+		canopen_process(m, &f);
+		if (done && done(user))
+			return 1;
+	}
+	return NBV_OK;
+}
+
+static int link_failed(struct canopen_master *m, int rc)
+{
+	m->link_err = rc;
+	snprintf(m->err, sizeof m->err, "CAN receive failed: %s (%s)", nbv_strerror(rc),
+		 canlink_last_error(&m->link));
+	return rc;
+}
+
 int canopen_wait(struct canopen_master *m, uint32_t timeout_ms, bool (*done)(void *user),
 		 void *user)
 {
 	double start = canopen_now(m);
 	double deadline = start + timeout_ms * 1e-3;
-	for (uint32_t it = 0; it < CANOPEN_WAIT_MAX_ITER; it++) {
+	uint32_t budget = CANOPEN_WAIT_MAX_ITER;
+	while (budget) {
+		/* Drain first, then judge: what arrived while we were not looking counts. */
+		int rc = drain(m, &budget, done, user);
+		if (rc == 1)
+			return NBV_OK;
+		if (rc)
+			return link_failed(m, rc);
 		double now = canopen_now(m);
 		heartbeat_tick(m, now);
 		consumer_tick(m, now);
 		if (done && done(user))
 			return NBV_OK;
-		if (now >= deadline - 1e-9)
+		if (now >= deadline - 1e-9 || !budget)
 			return NBV_ETIMEDOUT;
+		budget--;
 		double until = deadline;
 		if (m->hb_period_ms && !m->listen_only && m->next_hb_s < until)
 			until = m->next_hb_s;
@@ -207,7 +263,7 @@ int canopen_wait(struct canopen_master *m, uint32_t timeout_ms, bool (*done)(voi
 		if (wait_ms == 0)
 			wait_ms = 1;
 		struct canlink_frame f;
-		int rc = canlink_recv(&m->link, &f, wait_ms);
+		rc = canlink_recv(&m->link, &f, wait_ms);
 		if (rc == NBV_OK) {
 			canopen_process(m, &f);
 			continue;
@@ -219,10 +275,7 @@ int canopen_wait(struct canopen_master *m, uint32_t timeout_ms, bool (*done)(voi
 				return done && done(user) ? NBV_OK : NBV_ETIMEDOUT;
 			continue;
 		}
-		m->link_err = rc;
-		snprintf(m->err, sizeof m->err, "CAN receive failed: %s (%s)", nbv_strerror(rc),
-			 canlink_last_error(&m->link));
-		return rc;
+		return link_failed(m, rc);
 	}
 	return NBV_ETIMEDOUT;
 }
@@ -348,7 +401,8 @@ static int sdo_xfer(struct canopen_master *m, uint8_t node, const struct canlink
 	for (unsigned tries = 0; tries < 16; tries++) {
 		double left = deadline - canopen_now(m);
 		uint32_t left_ms = left > 0 ? (uint32_t)ceil(left * 1e3 - 1e-6) : 0;
-		rc = left_ms ? canopen_wait(m, left_ms, sdo_done, m) : NBV_ETIMEDOUT;
+		/* Even with no time left, a wait drains: a response already queued counts. */
+		rc = canopen_wait(m, left_ms, sdo_done, m);
 		if (rc == NBV_OK && !m->sdo_have_resp)
 			rc = NBV_ETIMEDOUT;
 		if (rc) {

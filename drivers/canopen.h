@@ -10,6 +10,16 @@
  * the virtual clock. While waiting, every received frame is processed and the heartbeat
  * is produced on time.
  *
+ * Timeouts are judged on arrival times, never on when the master got round to looking: a
+ * wait first drains every frame already waiting, then checks done() and the deadline, and
+ * the heartbeat consumer judges a node by the arrival of its heartbeats. A frame's arrival
+ * is its receive stamp (canlink_frame.t_s: SO_TIMESTAMP, an in-process bus's clock) when
+ * rx_stamps says the stamps are on this master's clock, else the time it is read. So a
+ * controller that was not scheduled for a while finds the heartbeats that came meanwhile
+ * and is not told its drives are lost; a real silence (no heartbeat arrived for the
+ * consumer time, seen in the gap between two stamped heartbeats or between the last one
+ * and now after the drain) still is.
+ *
  * COB-ids (predefined connection set): NMT 0x000, SYNC 0x080, EMCY 0x080+n, TPDOk
  * 0x180+0x100(k-1)+n, RPDOk 0x200+0x100(k-1)+n, SDO 0x600+n (request) / 0x580+n
  * (response), heartbeat 0x700+n.
@@ -88,7 +98,7 @@ struct canopen_node {
 	bool hb_seen;             /* at least one heartbeat since monitoring started */
 	bool hb_lost;             /* consumer timeout expired (latched until re-armed) */
 	uint32_t hb_timeout_ms;   /* consumer time, 0 = not monitored */
-	double hb_t_s;            /* time of the last heartbeat (or of arming) */
+	double hb_t_s;            /* arrival of the last heartbeat (or time of arming) */
 	bool bootup_seen;         /* a boot-up message (state 0) arrived */
 	struct canopen_emcy emcy; /* last EMCY */
 	uint32_t emcy_count;      /* EMCYs received */
@@ -97,7 +107,7 @@ struct canopen_node {
 		uint8_t data[8];
 		uint8_t dlc;
 		uint32_t seq; /* incremented on every reception */
-		double t_s;   /* clock at reception */
+		double t_s;   /* arrival (receive stamp, or the clock when read) */
 	} tpdo[CANOPEN_MAX_PDO];
 };
 
@@ -106,6 +116,8 @@ struct canopen_master {
 	double (*clock)(void *user); /* monotonic seconds */
 	void *clock_user;
 	bool listen_only;      /* never transmit (replay of a recording) */
+	bool rx_stamps;        /* frames' t_s are on this clock (set by init for the monotonic
+				* clock; a test on virtual time sets it with a stamping bus) */
 	uint8_t own_id;        /* controller node id (heartbeat 0x700 + own_id) */
 	uint32_t hb_period_ms; /* controller heartbeat period, 0 = none */
 	double next_hb_s;

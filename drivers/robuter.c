@@ -508,7 +508,9 @@ static int rb_read_odom(void *ctx, struct base_odom *out, uint32_t timeout_ms)
 			}
 		}
 		double t_sync = now_s(r);
-		if (t_sync > deadline + 1e-9) {
+		/* The first cycle always runs: a caller that comes late (not scheduled) is
+		 * not a drive that failed to answer. */
+		if (cyc > 0 && t_sync > deadline + 1e-9) {
 			snprintf(r->err, sizeof r->err, "read_odom: no sample within %u ms",
 				 timeout_ms);
 			return NBV_ETIMEDOUT;

@@ -93,9 +93,11 @@ struct hwdev_lms {
 	pthread_cond_t cv;
 	struct scan latest;
 	uint64_t seq;    /* scans delivered by the driver */
-	double latest_s; /* when the last one arrived (monotonic) */
+	double latest_s; /* when the last one arrived (monotonic: its read time) */
+	double polled_s; /* when the reader last came back from the driver (any result) */
 	int fatal;       /* the error that ended the reader, 0 while it runs */
 	uint32_t watch_ms;
+	uint32_t slice_ms; /* one driver read of the reader thread */
 	char err[HWDEV_ERR_LEN];
 	char text[HWDEV_ERR_LEN]; /* last_error() copy for the mission thread */
 };
@@ -110,12 +112,14 @@ static void *lms_reader(void *arg)
 {
 	struct hwdev_lms *l = arg;
 	while (l->run) {
-		int rc = lms_read_scan(&l->dev, &l->tmp, HWDEV_READ_SLICE_MS);
+		int rc = lms_read_scan(&l->dev, &l->tmp, l->slice_ms);
+		double t = mono_s();
 		pthread_mutex_lock(&l->mu);
+		l->polled_s = t;
 		if (rc == NBV_OK) {
 			l->latest = l->tmp;
 			l->seq++;
-			l->latest_s = mono_s();
+			l->latest_s = t;
 			pthread_cond_broadcast(&l->cv);
 		} else if (rc == NBV_ETIMEDOUT || rc == NBV_EPROTO || rc == NBV_EFAULT ||
 			   rc == NBV_EUNSUP) {
@@ -156,7 +160,7 @@ static int lsc_start(void *ctx)
 	(void)lms_info(&l->dev, &l->info);
 	pthread_mutex_lock(&l->mu);
 	l->fatal = 0;
-	l->latest_s = mono_s();
+	l->latest_s = l->polled_s = mono_s();
 	l->err[0] = '\0';
 	pthread_mutex_unlock(&l->mu);
 	l->run = true;
@@ -245,19 +249,32 @@ static const struct scanner_ops lms_ops = {
 	.last_error = lsc_last_error,
 };
 
+bool hwdev_scan_stale(double latest_s, double polled_s, double now_s, uint32_t watch_ms)
+{
+	double watch = watch_ms * 1e-3;
+	/* Evidence from a running reader: it came back from the driver with nothing for
+	 * longer than the watch time. */
+	if (polled_s - latest_s > watch)
+		return true;
+	/* No evidence because the reader itself has not come back: a late thread is not a
+	 * silent scanner, but only for HWDEV_READER_LATE_MS beyond the watch time. */
+	return now_s - latest_s > watch && now_s - polled_s > watch + HWDEV_READER_LATE_MS * 1e-3;
+}
+
 /* Scanner health for the guard: NBV_OK, or the failure with its reason in why. */
 static int lms_health(struct hwdev_lms *l, char *why, size_t why_len)
 {
 	int rc = NBV_OK;
 	pthread_mutex_lock(&l->mu);
-	double age_ms = 1e3 * (mono_s() - l->latest_s);
+	double now = mono_s();
+	double age_ms = 1e3 * (now - l->latest_s);
 	if (!l->th_started) {
 		rc = NBV_ESTATE;
 		errf(why, why_len, "scanner not started");
 	} else if (l->fatal) {
 		rc = l->fatal;
 		errf(why, why_len, "%s", l->err);
-	} else if (age_ms > l->watch_ms) {
+	} else if (hwdev_scan_stale(l->latest_s, l->polled_s, now, l->watch_ms)) {
 		rc = NBV_ETIMEDOUT;
 		errf(why, why_len, "no scan for %.0f ms (limit %u ms)%s%.400s", age_ms, l->watch_ms,
 		     l->err[0] ? ": " : "", l->err);
@@ -303,6 +320,9 @@ int hwdev_lms_open(const struct nbv_config *c, struct hwdev_lms **out, struct sc
 				    (unsigned)c->lms_fov_deg, c->lms_res_deg);
 	double watch = fmax((double)HWDEV_SCAN_WATCH_MIN_MS, 4.0 * per);
 	l->watch_ms = (uint32_t)ceil(watch);
+	/* The reader reports back 4 times per watch time, so that a silence is proven
+	 * (hwdev_scan_stale) within a quarter of the watch time after it is due. */
+	l->slice_ms = (uint32_t)fmin((double)HWDEV_READ_SLICE_MS, fmax(10.0, watch / 4.0));
 	l->prm.stall_ms = (uint32_t)ceil(fmax(2.0 * watch, 500.0));
 	int rc = serlink_open(&l->port, c->lms, 9600, lms_log, NULL);
 	if (rc != NBV_OK) {

@@ -24,7 +24,11 @@
  *     so a hung mission cannot keep the robot moving because the thread keeps cycling;
  *   - scanner guard: while the base moves or is commanded to, a scanner that failed
  *     (reader thread ended) or delivered nothing for the watch time (max(150 ms, 4 scan
- *     periods at the configured rate)) -> quick stop, NBV_ESAFETY: never drive blind;
+ *     periods at the configured rate)) -> quick stop, NBV_ESAFETY: never drive blind.
+ *     The silence is judged on arrival times (hwdev_scan_stale): the reader thread
+ *     must have come back from the driver empty-handed for the watch time; a reader
+ *     that was not scheduled is given HWDEV_READER_LATE_MS more before it counts as a
+ *     failed scanner (so a loaded machine does not stop the robot, a hung reader does);
  *   - the driver's own checks (stale TPDOs, heartbeat loss, drive fault, bus-off) quick
  *     stop inside the cycle (robuter.h) and their error is returned as above.
  * Closing the base quick-stops the drives (they are left disabled, not timing out).
@@ -34,6 +38,7 @@
 #ifndef NBV_HWDEV_H
 #define NBV_HWDEV_H
 
+#include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -44,6 +49,9 @@
 #define HWDEV_CMD_TIMEOUT_MS    250u /* = the drives' heartbeat consumer time (robuter.h) */
 #define HWDEV_SCAN_WATCH_MIN_MS 150u /* scanner guard: at least this (> 10 scans at 75 Hz) */
 #define HWDEV_SYNC_LEAD_MS      2u   /* the cycle thread wakes this long before SYNC */
+/* A scanner reader thread late by more than this beyond the watch time counts as a
+ * failed scanner (the command watchdog's bound: what a hung mission may have). */
+#define HWDEV_READER_LATE_MS HWDEV_CMD_TIMEOUT_MS
 
 struct hwdev_lms;
 struct hwdev_base;
@@ -68,5 +76,14 @@ void hwdev_lms_close(struct hwdev_lms *l);
 int hwdev_base_open(const struct nbv_config *c, struct hwdev_lms *guard, struct hwdev_base **out,
 		    struct base *b, char *err, size_t err_len);
 void hwdev_base_close(struct hwdev_base *hb);
+
+/*
+ * The scanner guard's verdict, on explicit times (monotonic seconds; pure, for tests on
+ * a simulated clock): latest_s = arrival of the last scan, polled_s = the reader's last
+ * return from the driver. True (stale) when the reader came back with no scan for more
+ * than watch_ms, or has not come back for watch_ms + HWDEV_READER_LATE_MS while the last
+ * scan is older than watch_ms.
+ */
+bool hwdev_scan_stale(double latest_s, double polled_s, double now_s, uint32_t watch_ms);
 
 #endif

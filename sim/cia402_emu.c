@@ -665,17 +665,23 @@ static void timers(struct cia402_emu *e, unsigned i)
 	}
 }
 
-int cia402_emu_step(struct cia402_emu *e, double dt_s)
+static int step(struct cia402_emu *e, double dt_s, const struct canlink_frame *first)
 {
 	if (!e || !(dt_s >= 0))
 		return NBV_EINVAL;
+	/* Time first, then the frames that came during the step, then the timers: a frame
+	 * is handled at the end of the interval it arrived in (its read time), so an
+	 * emulator that was not scheduled for a while does not take the heartbeats waiting
+	 * in its queue for a silent controller. */
+	e->t_s += dt_s;
+	if (first)
+		cia402_emu_handle(e, first);
 	struct canlink_frame f;
 	for (unsigned k = 0; k < EMU_RX_PER_STEP; k++) {
 		if (canlink_recv(&e->link, &f, 0) != NBV_OK)
 			break;
 		cia402_emu_handle(e, &f);
 	}
-	e->t_s += dt_s;
 	for (unsigned i = 0; i < e->n; i++) {
 		dynamics(e, i, dt_s);
 		timers(e, i);
@@ -683,6 +689,11 @@ int cia402_emu_step(struct cia402_emu *e, double dt_s)
 	if (e->on_step)
 		e->on_step(e->on_step_user, e, dt_s);
 	return NBV_OK;
+}
+
+int cia402_emu_step(struct cia402_emu *e, double dt_s)
+{
+	return step(e, dt_s, NULL);
 }
 
 int cia402_emu_wheel(const struct cia402_emu *e, unsigned i, double *pos_counts, double *vel_cps)
@@ -752,14 +763,15 @@ static void *emu_thread(void *arg)
 	double last = mono_s();
 	double period = e->th_period_ms * 1e-3;
 	while (e->run) {
+		/* Sleep on the bus until a frame comes or the next step is due. */
+		double left = last + period - mono_s();
+		uint32_t wait_ms = left > 0 ? (uint32_t)ceil(left * 1e3) : 0u;
 		struct canlink_frame f;
-		int rc = canlink_recv(&e->link, &f, 1);
+		int rc = canlink_recv(&e->link, &f, wait_ms);
 		pthread_mutex_lock(&e->mu);
-		if (rc == NBV_OK)
-			cia402_emu_handle(e, &f);
 		double now = mono_s();
-		if (now - last >= period) {
-			(void)cia402_emu_step(e, now - last);
+		if (rc == NBV_OK || now - last >= period) {
+			(void)step(e, now - last, rc == NBV_OK ? &f : NULL);
 			last = now;
 		}
 		pthread_mutex_unlock(&e->mu);

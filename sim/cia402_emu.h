@@ -139,8 +139,9 @@ int cia402_emu_drop_tpdos(struct cia402_emu *e, unsigned i, uint32_t n);
 int cia402_emu_set_silent(struct cia402_emu *e, unsigned i, bool silent);
 
 /*
- * Real-time wrapper for wire-level use: a thread that receives frames (1 ms timeout)
- * and steps the drives every period_ms on CLOCK_MONOTONIC. NBV_OK or NBV_EIO.
+ * Real-time wrapper for wire-level use: a thread that sleeps on the bus until a frame
+ * comes or the next step is due, and steps the drives on CLOCK_MONOTONIC at every frame
+ * and at least every period_ms (no polling). NBV_OK or NBV_EIO.
  * While it runs, use cia402_emu_lock/unlock around accessors.
  */
 int cia402_emu_thread_start(struct cia402_emu *e, uint32_t period_ms);

@@ -74,7 +74,7 @@ void sim_wire_params_default(struct sim_wire_params *p)
 	p->sign_left = 1;
 	p->sign_right = -1;
 	p->vel_unit_cps = 1.0;
-	p->can_period_ms = 1;
+	p->can_period_ms = 5;
 }
 
 static bool params_ok(const struct sim_wire_params *p)

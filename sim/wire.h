@@ -72,7 +72,7 @@ struct sim_wire_params {
 	double counts_per_rev, gear_ratio;
 	int sign_left, sign_right;
 	double vel_unit_cps;
-	uint32_t can_period_ms; /* drive emulator step (1) */
+	uint32_t can_period_ms; /* longest drive emulator step (5; it also steps at every frame) */
 };
 
 /* The defaults documented above (sim_config_default for the simulation). */

@@ -358,6 +358,41 @@ static void test_position_counter_wrap(void **state)
 	can_harness_destroy(&H);
 }
 
+/*
+ * The drive emulator judges the controller's heartbeat by arrival too: a step that comes
+ * 280 ms late (its thread was not scheduled) finds the heartbeats sent meanwhile in its
+ * queue and must not take the controller for silent (consumer time 250 ms); a real
+ * silence of 280 ms still trips it (EMCY 0x8130, hb_timeout).
+ */
+static void test_emulator_late_step(void **state)
+{
+	(void)state;
+	for (int silent = 0; silent < 2; silent++) {
+		static struct canbus bus;
+		assert_int_equal(canbus_init(&bus), NBV_OK);
+		struct canlink ctrl, drv;
+		canbus_attach(&bus, &ctrl);
+		canbus_attach(&bus, &drv);
+		static struct cia402_emu emu;
+		struct cia402_emu_config ec[1] = {cia402_emu_default_config(1)};
+		assert_int_equal(cia402_emu_init(&emu, drv, ec, 1), NBV_OK);
+		emu.d[0].nmt = CANOPEN_STATE_OPERATIONAL;
+		emu.d[0].hb_consumer = 0x007F0000u | 250u;
+		uint8_t op = CANOPEN_STATE_OPERATIONAL;
+		struct canlink_frame hb = canlink_frame_make(CANOPEN_COB_HB(0x7F), &op, 1);
+		canlink_send(&ctrl, &hb, 0);
+		assert_int_equal(cia402_emu_step(&emu, 0.010), NBV_OK);
+		assert_true(emu.d[0].ctrl_hb_seen);
+		if (!silent) {
+			canlink_send(&ctrl, &hb, 0); /* at 110 ms */
+			canlink_send(&ctrl, &hb, 0); /* at 210 ms */
+		}
+		assert_int_equal(cia402_emu_step(&emu, 0.280), NBV_OK);
+		assert_int_equal(emu.d[0].hb_timeout, silent ? true : false);
+		canbus_destroy(&bus);
+	}
+}
+
 /* The emulator's real-time thread on a thread-safe bus (no idle hook), real clock. */
 static void test_emulator_thread_real_time(void **state)
 {
@@ -418,6 +453,7 @@ int main(void)
 		cmocka_unit_test(test_enable_fails_without_drives),
 		cmocka_unit_test(test_custom_nodes_and_signs),
 		cmocka_unit_test(test_position_counter_wrap),
+		cmocka_unit_test(test_emulator_late_step),
 		cmocka_unit_test(test_emulator_thread_real_time),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);

@@ -318,6 +318,99 @@ static void test_heartbeat_producer_consumer(void **state)
 	canbus_destroy(&S.bus);
 }
 
+/*
+ * Timeouts are judged on arrival times (canopen.h). The consumer time is the drives'
+ * 250 ms (robuter.h); the controller is paused for 280 ms, longer than that, while the
+ * drive's heartbeats (every 100 ms) wait in its queue.
+ */
+static void hb_send_at(double t, uint8_t state)
+{
+	S.t_s = t;
+	struct canlink_frame h = canlink_frame_make(0x701, &state, 1);
+	canlink_send(&S.peer, &h, 0);
+}
+
+static void late_start(bool stamps)
+{
+	start(NULL, 0);
+	S.record = true;
+	if (stamps)
+		canbus_set_clock(&S.bus, clk, &S);
+	M.rx_stamps = stamps;
+	M.nodes[0].hb_timeout_ms = 250;
+	canopen_arm_heartbeat(&M); /* at t = 0 */
+}
+
+static void test_heartbeat_late_controller_not_lost(void **state)
+{
+	(void)state;
+	for (int stamps = 0; stamps < 2; stamps++) {
+		late_start(stamps);
+		hb_send_at(0.100, CANOPEN_STATE_OPERATIONAL);
+		hb_send_at(0.200, CANOPEN_STATE_OPERATIONAL);
+		S.t_s = 0.280; /* the controller comes back after 280 ms */
+		canopen_wait(&M, 5, NULL, NULL);
+		assert_false(M.nodes[0].hb_lost);
+		assert_true(M.nodes[0].hb_seen);
+		if (stamps) /* the arrival, not the time it was read */
+			assert_true(M.nodes[0].hb_t_s > 0.1995 && M.nodes[0].hb_t_s < 0.2005);
+		/* A wait with no time left still takes what is queued. */
+		hb_send_at(0.300, CANOPEN_STATE_OPERATIONAL);
+		S.t_s = 0.540;
+		assert_int_equal(canopen_wait(&M, 0, NULL, NULL), NBV_ETIMEDOUT);
+		assert_false(M.nodes[0].hb_lost);
+		canbus_destroy(&S.bus);
+	}
+}
+
+static void test_heartbeat_real_silence_lost(void **state)
+{
+	(void)state;
+	/* Nothing at all for 280 ms: lost, stamps or not. */
+	for (int stamps = 0; stamps < 2; stamps++) {
+		late_start(stamps);
+		S.t_s = 0.280;
+		canopen_wait(&M, 5, NULL, NULL);
+		assert_true(M.nodes[0].hb_lost);
+		canbus_destroy(&S.bus);
+	}
+	/* A silence of 270 ms between two stamped heartbeats, both read late together: the
+	 * stamps prove the gap (without stamps the read time cannot tell, see above). */
+	late_start(true);
+	hb_send_at(0.010, CANOPEN_STATE_OPERATIONAL);
+	hb_send_at(0.280, CANOPEN_STATE_OPERATIONAL);
+	S.t_s = 0.285;
+	canopen_wait(&M, 5, NULL, NULL);
+	assert_true(M.nodes[0].hb_lost);
+	canbus_destroy(&S.bus);
+}
+
+static bool tpdo1_fresh(void *user)
+{
+	return M.nodes[0].tpdo[0].seq != *(uint32_t *)user;
+}
+
+static void test_tpdo_freshness_late_controller(void **state)
+{
+	(void)state;
+	late_start(true);
+	uint32_t seq0 = M.nodes[0].tpdo[0].seq;
+	/* SYNC at t = 0, the drive answers at 2 ms, the controller is back at 30 ms, past
+	 * the next SYNC time (20 ms): the TPDO in its queue answers that cycle. */
+	S.t_s = 0.002;
+	uint8_t d[6] = {0x37, 0x06, 1, 2, 3, 4};
+	struct canlink_frame f = canlink_frame_make(CANOPEN_COB_TPDO(1, 1), d, 6);
+	canlink_send(&S.peer, &f, 0);
+	S.t_s = 0.030;
+	assert_int_equal(canopen_wait(&M, 0, tpdo1_fresh, &seq0), NBV_OK);
+	assert_true(M.nodes[0].tpdo[0].t_s > 0.0015 && M.nodes[0].tpdo[0].t_s < 0.0025);
+	/* No TPDO at all: the wait times out (the cycle counts as missed). */
+	seq0 = M.nodes[0].tpdo[0].seq;
+	S.t_s = 0.060;
+	assert_int_equal(canopen_wait(&M, 0, tpdo1_fresh, &seq0), NBV_ETIMEDOUT);
+	canbus_destroy(&S.bus);
+}
+
 static void test_emcy(void **state)
 {
 	(void)state;
@@ -372,6 +465,9 @@ int main(void)
 		cmocka_unit_test(test_nmt_sync_rpdo),
 		cmocka_unit_test(test_heartbeat_producer_consumer),
 		cmocka_unit_test(test_emcy),
+		cmocka_unit_test(test_heartbeat_late_controller_not_lost),
+		cmocka_unit_test(test_heartbeat_real_silence_lost),
+		cmocka_unit_test(test_tpdo_freshness_late_controller),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }

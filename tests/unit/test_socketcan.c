@@ -10,6 +10,7 @@
 #include <stddef.h>
 #include <stdint.h>
 #include <string.h>
+#include <time.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -138,6 +139,34 @@ static void test_recv_frames_and_errors(void **state)
 	sv[1] = socket(AF_UNIX, SOCK_SEQPACKET, 0); /* for teardown */
 }
 
+static double mono(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* SO_TIMESTAMP through the socketpair seam: a frame read 100 ms after it arrived carries
+ * its arrival (on CLOCK_MONOTONIC), not the read time. The bounds only use times taken
+ * before the write and at the read, so scheduling delays cannot make it fail; the 50 ms
+ * margin covers a preemption between the two clock reads of the conversion. */
+static void test_receive_stamps(void **state)
+{
+	(void)state;
+	const uint8_t d[1] = {5};
+	double t0 = mono();
+	put_frame(sv[1], 0x701, 1, d);
+	struct timespec nap = {0, 100000000L};
+	nanosleep(&nap, NULL);
+	double t_read = mono();
+	struct canlink_frame g;
+	assert_int_equal(canlink_recv(&L, &g, 100), NBV_OK);
+	assert_int_equal(g.id, 0x701);
+	assert_true(g.t_s > 0.0);
+	assert_true(g.t_s >= t0 - 0.001);
+	assert_true(g.t_s < t_read - 0.05);
+}
+
 static void test_open_without_kernel_can(void **state)
 {
 	(void)state;
@@ -164,6 +193,7 @@ int main(void)
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test_setup_teardown(test_send_layout, setup, teardown),
 		cmocka_unit_test_setup_teardown(test_recv_frames_and_errors, setup, teardown),
+		cmocka_unit_test_setup_teardown(test_receive_stamps, setup, teardown),
 		cmocka_unit_test(test_open_without_kernel_can),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
