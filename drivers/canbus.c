@@ -2,9 +2,11 @@
 #include "drivers/canbus.h"
 
 #include <errno.h>
+#include <fcntl.h>
 #include <stdio.h>
 #include <string.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "core/nbv_err.h"
 
@@ -33,6 +35,14 @@ void canbus_destroy(struct canbus *b)
 {
 	if (!b)
 		return;
+	for (unsigned i = 0; i < b->n_ep; i++) {
+		struct canbus_endpoint *e = &b->ep[i];
+		for (int k = 0; k < 2; k++) {
+			if (e->wake[k] >= 0)
+				close(e->wake[k]);
+			e->wake[k] = -1;
+		}
+	}
 	pthread_mutex_destroy(&b->mu);
 	pthread_cond_destroy(&b->cv);
 }
@@ -51,6 +61,7 @@ int canbus_attach(struct canbus *b, struct canlink *out)
 	memset(e, 0, sizeof *e);
 	e->bus = b;
 	e->index = i;
+	e->wake[0] = e->wake[1] = -1;
 	e->open = true;
 	e->st.state = CANLINK_STATE_ACTIVE;
 	pthread_mutex_unlock(&b->mu);
@@ -91,7 +102,51 @@ static bool enqueue(struct canbus_endpoint *e, const struct canlink_frame *f)
 		return false;
 	e->q[(e->head + e->count) % CANBUS_QUEUE_LEN] = *f;
 	e->count++;
+	if (e->count == 1 && e->wake[1] >= 0) {
+		static const char one = 1;
+		(void)!write(e->wake[1], &one, 1); /* full pipe: it is readable anyway */
+	}
 	return true;
+}
+
+/* The queue ran empty: the wake fd stops being readable (caller holds the lock). */
+static void wake_clear(struct canbus_endpoint *e)
+{
+	if (e->wake[0] < 0)
+		return;
+	char buf[64];
+	for (int i = 0; i < 16 && read(e->wake[0], buf, sizeof buf) > 0; i++) {
+	}
+}
+
+int canbus_wake_fd(const struct canlink *l)
+{
+	if (!l || l->ops != &canbus_ops || !l->ctx)
+		return NBV_EINVAL;
+	struct canbus_endpoint *e = l->ctx;
+	int rc;
+	pthread_mutex_lock(&e->bus->mu);
+	if (e->wake[0] < 0) {
+		int p[2];
+		if (pipe(p) != 0) {
+			pthread_mutex_unlock(&e->bus->mu);
+			return NBV_EIO;
+		}
+		for (int k = 0; k < 2; k++) {
+			int fl = fcntl(p[k], F_GETFL);
+			(void)fcntl(p[k], F_SETFL, fl | O_NONBLOCK);
+			(void)fcntl(p[k], F_SETFD, FD_CLOEXEC);
+		}
+		e->wake[0] = p[0];
+		e->wake[1] = p[1];
+		if (e->count) {
+			static const char one = 1;
+			(void)!write(e->wake[1], &one, 1);
+		}
+	}
+	rc = e->wake[0];
+	pthread_mutex_unlock(&e->bus->mu);
+	return rc;
 }
 
 static struct canlink_frame err_frame(uint32_t cls, uint8_t crtl)
@@ -240,6 +295,8 @@ static int bus_recv(void *ctx, struct canlink_frame *f, uint32_t timeout_ms)
 				enqueue(e, &o);
 				e->overflow_note = false;
 			}
+			if (!e->count)
+				wake_clear(e);
 			e->st.rx_frames++;
 			if (f->err)
 				e->st.err_frames++;

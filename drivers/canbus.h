@@ -49,6 +49,7 @@ struct canbus_endpoint {
 	struct canlink_frame q[CANBUS_QUEUE_LEN];
 	unsigned head, count;
 	struct canlink_status st;
+	int wake[2]; /* optional pipe: readable while frames wait (canbus_wake_fd), else -1 */
 	char err[96];
 };
 
@@ -83,6 +84,12 @@ void canbus_set_tap(struct canbus *b,
 /* Stamp the frames sent from now on with clock(user) (NULL: no stamps, t_s = 0). The
  * clock is called with the bus lock held; it must not use the bus. */
 void canbus_set_clock(struct canbus *b, double (*clock)(void *user), void *user);
+/*
+ * A file descriptor that is readable while frames wait at the endpoint of link l, for a
+ * thread that also waits on other fds (poll). Created on the first call (a pipe, closed
+ * by canbus_destroy). The fd or NBV_EINVAL (not a bus link), NBV_EIO (pipe failed).
+ */
+int canbus_wake_fd(const struct canlink *l);
 /* Fault injection. NBV_OK or NBV_EINVAL (bad endpoint). */
 int canbus_set_busoff(struct canbus *b, unsigned ep, bool busoff);
 int canbus_drop_tx(struct canbus *b, unsigned ep, uint32_t n_frames);

@@ -43,7 +43,7 @@
 /* Serial line rate for the adapter: USB CDC adapters ignore it; UART ones need it. */
 #define SLCAN_DEFAULT_BAUD 115200u
 /* How long open() waits for each command's reply (CANable-style firmware may not send). */
-#define SLCAN_CMD_TIMEOUT_MS 100u
+#define SLCAN_CMD_TIMEOUT_MS 1000u
 
 /* What one received line is. */
 enum slcan_line {

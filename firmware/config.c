@@ -175,6 +175,9 @@ const struct cfg_entry cfg_table[] = {
 	 "angular resolution: 1, 0.5 or 0.25 (0.25 with 100 deg only)", NULL},
 	{"lms_unit", "lms", CFG_ENUM, OFF(lms_unit), "mm", 0, 0, "",
 	 "range unit: mm (8.183 m max) or cm (81.83 m max)", unit_names},
+	{"rt_reader_prio", "lms", CFG_INT, OFF(rt_reader_prio), "0", 0, 99, "",
+	 "SCHED_FIFO priority of the scanner reader thread, 0: normal scheduling (robot: 70)",
+	 NULL},
 	/* [can] */
 	{"can", "can", CFG_STRING, OFF(can), "", 0, 0, "",
 	 "CAN interface of the base (e.g. can0), empty: the simulator", NULL},
@@ -200,6 +203,10 @@ const struct cfg_entry cfg_table[] = {
 	 "+1 or -1: the same for the right wheel (mirrored motor: -1)", NULL},
 	{"can_stale_cycles", "can", CFG_INT, OFF(can_stale_cycles), "5", 1, 1000, "",
 	 "control cycles without drive feedback (TPDOs) before the base is quick-stopped", NULL},
+	{"rt_cycle_prio", "can", CFG_INT, OFF(rt_cycle_prio), "0", 0, 99, "",
+	 "SCHED_FIFO priority of the base's cycle thread (and mlockall), 0: normal "
+	 "scheduling (robot: 80)",
+	 NULL},
 	/* [sim] */
 	{"sim_sigma_m", "sim", CFG_DOUBLE, OFF(sim_sigma_m), "0.01", 0, 0.5, "m",
 	 "simulated LMS range noise (1 sigma), 0: noise-free", NULL},

@@ -148,6 +148,8 @@ struct nbv_config {
 	long can_sign_left;        /* +1 or -1: counts direction for forward motion */
 	long can_sign_right;
 	long can_stale_cycles; /* cycles without drive feedback before a quick stop */
+	long rt_cycle_prio;    /* SCHED_FIFO priority of the base cycle thread, 0 = off */
+	long rt_reader_prio;   /* SCHED_FIFO priority of the LMS reader thread, 0 = off */
 	/* [sim] */
 	double sim_sigma_m;             /* simulated range noise (0: noise-free) */
 	double sim_dropout;             /* probability of a weak-return beam */

@@ -4,6 +4,7 @@
 #include <errno.h>
 #include <math.h>
 #include <pthread.h>
+#include <sched.h>
 #include <signal.h>
 #include <stdarg.h>
 #include <stdatomic.h>
@@ -11,6 +12,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 #include <time.h>
 
 #include "core/nbv_err.h"
@@ -77,6 +79,27 @@ static int spawn(pthread_t *th, void *(*fn)(void *), void *arg)
 	return rc ? NBV_EIO : NBV_OK;
 }
 
+void hwdev_rt_thread(const char *name, int prio)
+{
+	if (prio <= 0)
+		return;
+	static atomic_bool locked;
+	if (!atomic_exchange(&locked, true) && mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
+		fprintf(stderr,
+			"nbvmap: mlockall failed (%s): memory stays pageable (LimitMEMLOCK in "
+			"nbvmap.service)\n",
+			strerror(errno));
+	struct sched_param sp;
+	memset(&sp, 0, sizeof sp);
+	sp.sched_priority = prio;
+	int e = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);
+	if (e != 0)
+		fprintf(stderr,
+			"nbvmap: %s thread: SCHED_FIFO priority %d not permitted (%s); it runs "
+			"at normal priority (LimitRTPRIO in nbvmap.service)\n",
+			name, prio, strerror(e));
+}
+
 /* ==== scanner ========================================================================== */
 
 struct hwdev_lms {
@@ -98,6 +121,7 @@ struct hwdev_lms {
 	int fatal;       /* the error that ended the reader, 0 while it runs */
 	uint32_t watch_ms;
 	uint32_t slice_ms; /* one driver read of the reader thread */
+	int rt_prio;       /* SCHED_FIFO priority of the reader thread, 0 = normal */
 	char err[HWDEV_ERR_LEN];
 	char text[HWDEV_ERR_LEN]; /* last_error() copy for the mission thread */
 };
@@ -111,6 +135,7 @@ static void lms_log(void *ctx, const char *line)
 static void *lms_reader(void *arg)
 {
 	struct hwdev_lms *l = arg;
+	hwdev_rt_thread("scanner reader", l->rt_prio);
 	while (l->run) {
 		int rc = lms_read_scan(&l->dev, &l->tmp, l->slice_ms);
 		double t = mono_s();
@@ -307,6 +332,7 @@ int hwdev_lms_open(const struct nbv_config *c, struct hwdev_lms **out, struct sc
 		errf(err, err_len, "lms: pthread");
 		return NBV_EIO;
 	}
+	l->rt_prio = (int)c->rt_reader_prio;
 	lms_params_default(&l->prm);
 	/* lms_baud 0: keep whatever rate the device is found at (detected first). */
 	l->prm.baud = c->lms_baud ? (unsigned)c->lms_baud : 9600u;
@@ -385,8 +411,12 @@ struct hwdev_base {
 	uint64_t seq;        /* samples published */
 	int pending;         /* first failure since the mission last read, 0 if none */
 	char pending_err[HWDEV_ERR_LEN];
+	struct base_status st; /* the driver's status after the last cycle (cycle thread) */
+	int st_rc;
+	int rt_prio;         /* SCHED_FIFO priority of the cycle thread, 0 = normal */
 	double v_cmd, w_cmd; /* the mission's command */
 	double t_alive_s;    /* the mission's last read_odom / set_velocity (monotonic) */
+	unsigned waiting;    /* mission threads inside read_odom (alive, waiting for us) */
 	bool enabled;        /* drives in operation as of the last cycle */
 	char text[HWDEV_ERR_LEN];
 };
@@ -407,13 +437,27 @@ static void sleep_until(double t_s)
 	}
 }
 
+/* After a failed cycle: wait one period, doubling while the failure persists (bounded). */
+static double fail_backoff_s(double period_s, unsigned streak)
+{
+	double b = period_s;
+	for (unsigned i = 1; i < streak && b < HWDEV_FAIL_BACKOFF_MAX_MS * 1e-3; i++)
+		b *= 2.0;
+	return fmin(b, HWDEV_FAIL_BACKOFF_MAX_MS * 1e-3);
+}
+
 static void *base_cycler(void *arg)
 {
 	struct hwdev_base *hb = arg;
 	struct base b = robuter_base(&hb->r);
-	/* Long enough for the driver's own verdict on missing feedback (stale cycles). */
-	double cycles = (double)hb->r.cfg.stale_cycles + 5.0;
-	uint32_t odom_ms = (uint32_t)ceil(1e3 * hb->sync_period_s * cycles) + 100u;
+	hwdev_rt_thread("base cycle", hb->rt_prio);
+	/* One SYNC cycle per driver call: the driver lock is never held longer than one
+	 * period, the guards below run every cycle even while feedback is missing, and the
+	 * driver's own verdict on missing feedback (stale cycles, kept across calls) still
+	 * comes. A cycle without a complete sample returns NBV_ETIMEDOUT and publishes
+	 * nothing. */
+	uint32_t cycle_ms = (uint32_t)ceil(1e3 * hb->sync_period_s);
+	unsigned streak = 0; /* consecutive failed cycles */
 	while (hb->run) {
 		/* Wake just before the SYNC time: the command set meanwhile goes out with it.
 		 * (enable and stop, in the mission's thread, move the SYNC time too.) */
@@ -422,7 +466,6 @@ static void *base_cycler(void *arg)
 		pthread_mutex_unlock(&hb->rmu);
 		if (wake > mono_s())
 			sleep_until(wake);
-		pthread_mutex_lock(&hb->rmu);
 		pthread_mutex_lock(&hb->mu);
 		/* The driver does not fill the sample on every failure: keep the last one. */
 		struct base_odom od = hb->od;
@@ -430,7 +473,8 @@ static void *base_cycler(void *arg)
 		bool commanded = v != 0.0 || w != 0.0;
 		bool moving = fabs(hb->od.v_mps) >= MOTION_REST_MPS ||
 			      fabs(hb->od.omega_radps) >= MOTION_REST_RADPS;
-		double silent_ms = 1e3 * (mono_s() - hb->t_alive_s);
+		/* A mission waiting in read_odom for this thread's sample is alive. */
+		double silent_ms = hb->waiting ? 0.0 : 1e3 * (mono_s() - hb->t_alive_s);
 		bool enabled = hb->enabled;
 		pthread_mutex_unlock(&hb->mu);
 		char why[HWDEV_ERR_LEN] = "";
@@ -451,32 +495,48 @@ static void *base_cycler(void *arg)
 					 s);
 			}
 		}
+		pthread_mutex_lock(&hb->rmu);
 		if (safety != NBV_OK) {
 			(void)base_quick_stop(&b);
 			v = w = 0.0;
 		}
 		if (enabled)
 			(void)base_set_velocity(&b, v, w);
-		int rc = base_read_odom(&b, &od, odom_ms);
+		int rc = base_read_odom(&b, &od, cycle_ms);
 		bool en = hb->r.enabled;
 		char drv_err[sizeof hb->r.err];
 		snprintf(drv_err, sizeof drv_err, "%s", hb->r.err);
+		struct base_status bs;
+		int st_rc = base_status(&b, &bs);
 		pthread_mutex_unlock(&hb->rmu);
 
+		bool incomplete = rc == NBV_ETIMEDOUT; /* no sample this cycle, no verdict */
 		pthread_mutex_lock(&hb->mu);
 		if (safety != NBV_OK) {
 			hb->v_cmd = hb->w_cmd = 0.0;
 			note_failure(hb, safety, why);
 		}
-		hb->od = od;
-		if (rc != NBV_OK)
-			note_failure(hb, rc, drv_err);
+		hb->st = bs;
+		hb->st_rc = st_rc;
 		hb->enabled = en;
-		hb->seq++;
+		if (!incomplete) {
+			hb->od = od;
+			if (rc != NBV_OK)
+				note_failure(hb, rc, drv_err);
+			hb->seq++;
+		}
 		pthread_cond_broadcast(&hb->cv);
 		pthread_mutex_unlock(&hb->mu);
-		if (rc != NBV_OK && rc != NBV_ESAFETY && rc != NBV_EFAULT)
-			sleep_until(mono_s() + hb->sync_period_s); /* a dead link: do not spin */
+		if (rc == NBV_OK || incomplete) {
+			streak = 0;
+			continue;
+		}
+		/* A failed cycle (bus-off, a dead link, a fault): report it once, keep the
+		 * robot stopped, retry at a bounded, decreasing rate instead of spinning. */
+		if (streak++ == 0)
+			fprintf(stderr, "nbvmap: base: %s (retrying at most every %u ms)\n", drv_err,
+				HWDEV_FAIL_BACKOFF_MAX_MS);
+		sleep_until(mono_s() + fail_backoff_s(hb->sync_period_s, streak));
 	}
 	return NULL;
 }
@@ -499,8 +559,12 @@ static int hb_enable(void *ctx)
 	bool en = hb->r.enabled;
 	if (rc != NBV_OK)
 		snprintf(hb->text, sizeof hb->text, "%s", hb->r.err);
+	struct base_status bs;
+	int st_rc = base_status(&b, &bs);
 	pthread_mutex_unlock(&hb->rmu);
 	pthread_mutex_lock(&hb->mu);
+	hb->st = bs;
+	hb->st_rc = st_rc;
 	hb->enabled = en;
 	hb->v_cmd = hb->w_cmd = 0.0;
 	hb->pending = 0;
@@ -556,6 +620,7 @@ static int hb_read_odom(void *ctx, struct base_odom *out, uint32_t timeout_ms)
 	hb->t_alive_s = mono_s();
 	uint64_t want = hb->seq + 1;
 	int rc = NBV_OK;
+	hb->waiting++;
 	while (hb->seq < want && !hb->pending) {
 		if (pthread_cond_timedwait(&hb->cv, &hb->mu, &dl) == ETIMEDOUT && hb->seq < want &&
 		    !hb->pending) {
@@ -563,6 +628,7 @@ static int hb_read_odom(void *ctx, struct base_odom *out, uint32_t timeout_ms)
 			break;
 		}
 	}
+	hb->waiting--;
 	*out = hb->od;
 	if (hb->pending) {
 		rc = hb->pending;
@@ -591,11 +657,14 @@ static int hb_halt(struct hwdev_base *hb, int (*op)(const struct base *), bool r
 	int rc = op(&b);
 	if (rc != NBV_OK)
 		snprintf(hb->text, sizeof hb->text, "%s", hb->r.err);
-	if (refresh_enabled) {
-		pthread_mutex_lock(&hb->mu);
+	struct base_status bs;
+	int st_rc = base_status(&b, &bs);
+	pthread_mutex_lock(&hb->mu);
+	hb->st = bs;
+	hb->st_rc = st_rc;
+	if (refresh_enabled)
 		hb->enabled = hb->r.enabled;
-		pthread_mutex_unlock(&hb->mu);
-	}
+	pthread_mutex_unlock(&hb->mu);
 	pthread_mutex_unlock(&hb->rmu);
 	return rc;
 }
@@ -613,6 +682,14 @@ static int hb_quick_stop(void *ctx)
 static int hb_status(void *ctx, struct base_status *out)
 {
 	struct hwdev_base *hb = ctx;
+	if (hb->th_started) {
+		/* The cycle thread's copy: no wait for the driver lock. */
+		pthread_mutex_lock(&hb->mu);
+		*out = hb->st;
+		int rc = hb->st_rc;
+		pthread_mutex_unlock(&hb->mu);
+		return rc;
+	}
 	struct base b = robuter_base(&hb->r);
 	pthread_mutex_lock(&hb->rmu);
 	int rc = base_status(&b, out);
@@ -679,6 +756,7 @@ int hwdev_base_open(const struct nbv_config *c, struct hwdev_lms *guard, struct 
 		return NBV_EIO;
 	}
 	hb->guard = guard;
+	hb->rt_prio = (int)c->rt_cycle_prio;
 	hb->sync_period_s = 1.0 / rc.sync_hz;
 	/* A bare interface name means SocketCAN (as `nbvmap base --config`). */
 	char spec[CFG_STR_MAX + 16];

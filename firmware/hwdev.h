@@ -52,6 +52,9 @@
 /* A scanner reader thread late by more than this beyond the watch time counts as a
  * failed scanner (the command watchdog's bound: what a hung mission may have). */
 #define HWDEV_READER_LATE_MS HWDEV_CMD_TIMEOUT_MS
+/* A failing base cycle (bus-off, dead link) is retried after one period, doubling while
+ * it keeps failing, up to this: a bounded retry rate, not a busy loop. */
+#define HWDEV_FAIL_BACKOFF_MAX_MS 1000u
 
 struct hwdev_lms;
 struct hwdev_base;
@@ -76,6 +79,14 @@ void hwdev_lms_close(struct hwdev_lms *l);
 int hwdev_base_open(const struct nbv_config *c, struct hwdev_lms *guard, struct hwdev_base **out,
 		    struct base *b, char *err, size_t err_len);
 void hwdev_base_close(struct hwdev_base *hb);
+
+/*
+ * Real-time scheduling for the calling safety thread: SCHED_FIFO at prio (1..99; 0 =
+ * leave it alone) and, once per process, mlockall. What the system does not permit
+ * (no CAP_SYS_NICE / RLIMIT_RTPRIO, RLIMIT_MEMLOCK) is said in one line on stderr; the
+ * thread then runs at normal priority.
+ */
+void hwdev_rt_thread(const char *name, int prio);
 
 /*
  * The scanner guard's verdict, on explicit times (monotonic seconds; pure, for tests on

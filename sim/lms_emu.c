@@ -13,7 +13,8 @@
 #include "drivers/serlink.h"
 
 #define ROTATION_S  0.01332 /* mirror: 13.32 ms per rotation (TL p.19) */
-#define LOOP_MS     1       /* emulator tick */
+#define LOOP_MS     1       /* emulator tick while bytes go out */
+#define IDLE_MS     20      /* longest sleep on the fd while the line is idle */
 #define RESET_GAP_S 0.010   /* TL p.39: reset ~10 ms after the ACK */
 
 /* TL p.102 Table 7-123: the 77 example (mode 00, unit 01 mm). */
@@ -503,6 +504,24 @@ markers:
 	}
 }
 
+/*
+ * How long the thread may sleep on the fd: LOOP_MS while bytes are paced out (the line
+ * rate), else until the next scan or power-on telegram is due, at most IDLE_MS (a stop
+ * or an injected reset is seen that fast); a host request wakes it at once.
+ */
+static int next_wait_ms(const struct lms_emu *e, double t)
+{
+	if (e->tx_n > 0 || t < e->hold_until_s || e->reset_at || e->switch_at)
+		return LOOP_MS;
+	double next = t + IDLE_MS * 1e-3;
+	if (e->op_mode == LMS_MODE_STREAM && e->next_scan_s < next)
+		next = e->next_scan_s;
+	if (e->power_on_at_s > 0.0 && e->power_on_at_s < next)
+		next = e->power_on_at_s;
+	double ms = ceil((next - t) * 1e3);
+	return ms < LOOP_MS ? LOOP_MS : ms > IDLE_MS ? IDLE_MS : (int)ms;
+}
+
 static void *emu_main(void *arg)
 {
 	struct lms_emu *e = arg;
@@ -516,7 +535,7 @@ static void *emu_main(void *arg)
 	uint8_t buf[512];
 	while (!atomic_load(&e->stop)) {
 		struct pollfd p = {.fd = e->fd, .events = POLLIN};
-		int pr = poll(&p, 1, LOOP_MS);
+		int pr = poll(&p, 1, next_wait_ms(e, now_s()));
 		double t = now_s();
 		double dt = t - e->last_s;
 		e->last_s = t;

@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include "core/nbv_err.h"
+#include "drivers/canbus.h"
 
 /* Bus frames forwarded to the host per poll: a 50 Hz cycle of a two-drive base is ~12. */
 #define BRIDGE_BUS_PER_POLL 64u
@@ -89,8 +90,13 @@ static void host_line(struct slcan_bridge *b, const char *s, size_t n)
 
 int slcan_bridge_poll(struct slcan_bridge *b, uint32_t timeout_ms)
 {
-	struct pollfd p = {.fd = b->fd, .events = POLLIN};
-	int pr = poll(&p, 1, (int)timeout_ms);
+	/* Sleep on both sides: the host's bytes and, on an in-process bus, its frames. */
+	struct pollfd pf[2] = {{.fd = b->fd, .events = POLLIN}, {.fd = -1, .events = POLLIN}};
+	int wfd = canbus_wake_fd(&b->bus);
+	if (wfd >= 0)
+		pf[1].fd = wfd;
+	int pr = poll(pf, 2, (int)timeout_ms);
+	struct pollfd p = pf[0];
 	if (pr > 0 && (p.revents & POLLIN)) {
 		char buf[256];
 		ssize_t k = read(b->fd, buf, sizeof buf);
@@ -106,7 +112,7 @@ int slcan_bridge_poll(struct slcan_bridge *b, uint32_t timeout_ms)
 				b->errors++;
 			}
 		}
-	} else if (pr > 0 && (p.revents & (POLLHUP | POLLERR))) {
+	} else if (pr > 0 && (p.revents & (POLLHUP | POLLERR)) && !(pf[1].revents & POLLIN)) {
 		/* A pty master sees POLLHUP while no slave is open: not fatal, wait. */
 		if (timeout_ms)
 			usleep(1000);
@@ -140,8 +146,11 @@ int slcan_bridge_poll(struct slcan_bridge *b, uint32_t timeout_ms)
 static void *bridge_thread(void *arg)
 {
 	struct slcan_bridge *b = arg;
+	/* Woken by either side; the timeout only bounds how late a stop is seen. A bus
+	 * without a wake fd (another transport) is looked at every millisecond. */
+	uint32_t idle_ms = canbus_wake_fd(&b->bus) >= 0 ? 20u : 1u;
 	while (b->run)
-		(void)slcan_bridge_poll(b, 1);
+		(void)slcan_bridge_poll(b, idle_ms);
 	return NULL;
 }
 

@@ -152,16 +152,24 @@ static int src_read(void *ctx, struct scan *out, uint32_t timeout_ms)
 	const struct sim_base_model *m = sim_base_model(sw->sim);
 	bool rest =
 		fabs(m->v_mps) < SIM_WIRE_REST_MPS && fabs(m->omega_radps) < SIM_WIRE_REST_RADPS;
-	int n;
-	if (rest) {
-		n = sim_scan_codes(sw->sim, codes); /* counts for coverage */
-		sw->scans_at_rest++;
-	} else {
-		n = sim_lms_codes(sw->world, m->truth, &lp, &sw->move_rng, codes, NULL);
-		sw->scans_moving++;
-	}
+	int n = 0;
 	double t = sim_time_s(sw->sim);
+	if (rest) {
+		/* At rest the drive step has nothing to integrate that this ray cast could
+		 * see change; the scan counts for coverage, which lives under the lock. */
+		n = sim_scan_codes(sw->sim, codes);
+		sw->scans_at_rest++;
+	}
+	struct pose2 truth = m->truth;
 	pthread_mutex_unlock(&sw->mu);
+	if (!rest) {
+		/* Moving: ray-cast from a copy of the pose, without the lock the drive step
+		 * needs (the world is read-only, move_rng is this thread's). */
+		n = sim_lms_codes(sw->world, truth, &lp, &sw->move_rng, codes, NULL);
+		pthread_mutex_lock(&sw->mu);
+		sw->scans_moving++;
+		pthread_mutex_unlock(&sw->mu);
+	}
 	if (n < 0)
 		return n;
 	/* Decode at the device's range: the wire carries what the LMS measures; the

@@ -3,8 +3,8 @@
 # (and prints the exact apt-get command otherwise); `install` always installs.
 # The build needs BUILD_PKGS; `make fuzz` and the clang CI build need FUZZ_PKGS.
 BUILD_PKGS="make gcc libc6-dev pkg-config libserialport-dev libcmocka-dev zlib1g-dev"
-# make valgrind (CI)
-CHECK_PKGS="valgrind"
+# make valgrind and the loaded soak (tests/soak.sh) in CI
+CHECK_PKGS="valgrind stress-ng"
 FUZZ_PKGS="clang libclang-rt-14-dev"
 # Optional: tests/vcan/replay.sh uses can-utils' canplayer (it skips without it).
 VCAN_PKGS="can-utils iproute2"

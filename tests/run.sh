@@ -3,12 +3,9 @@
 # if any failed. Each binary prints cmocka's own summary. NBV_TEST_WRAPPER (e.g.
 # "valgrind -q --error-exitcode=9") runs each binary under a tool.
 #
-# The real-time tests (the drivers against the emulators on ptys at line rate, the wire
-# rig) depend on thread scheduling: on a loaded 2-core machine an emulator thread can
-# stall for 100-150 ms, which the safety timeouts rightly treat as lost feedback. They
-# get one rerun after a failure, announced on a RETRY line; failing twice fails.
-REALTIME="test_lms_pty test_lms_cli test_robuter_slcan test_wire_mission test_wire_faults_lms
-test_wire_faults_can test_wire_cli"
+# Every binary runs once: the real-time tests (the drivers against the emulators on ptys
+# at line rate, the wire rig) judge timeouts on arrival times and must pass on a loaded
+# machine too (tests/soak.sh runs them beside CPU hogs; .ci/run does once).
 build=$1; shift
 failed=""
 for t in "$@"; do
@@ -16,13 +13,7 @@ for t in "$@"; do
 	if NBV_BUILD="$build" ${NBV_TEST_WRAPPER:-} "$t"; then
 		continue
 	fi
-	name=$(basename "$t")
-	case " $(echo $REALTIME) " in
-	*" $name "*)
-		echo "RETRY $name: failed once (real-time test; scheduling on a loaded machine?), running it again"
-		NBV_BUILD="$build" ${NBV_TEST_WRAPPER:-} "$t" && continue ;;
-	esac
-	failed="$failed $name"
+	failed="$failed $(basename "$t")"
 done
 if [ -n "$failed" ]; then
 	echo "FAILED test programs:$failed"

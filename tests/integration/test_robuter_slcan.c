@@ -29,10 +29,13 @@ static struct slcan_bridge br;
 static struct serlink_pty pty;
 static struct robuter R;
 
-static void test_drive_over_slcan_pty(void **state)
+/* Start emulator + bridge on a fresh pty; the caller talks to pty.path. */
+static bool served;
+
+static void serve(void)
 {
-	(void)state;
 	assert_int_equal(canbus_init(&bus), NBV_OK);
+	served = true;
 	struct canlink ep_bridge, ep_emu;
 	canbus_attach(&bus, &ep_bridge);
 	canbus_attach(&bus, &ep_emu);
@@ -43,6 +46,32 @@ static void test_drive_over_slcan_pty(void **state)
 	assert_int_equal(slcan_bridge_init(&br, pty.master_fd, ep_bridge), NBV_OK);
 	assert_int_equal(cia402_emu_thread_start(&emu, 1), NBV_OK);
 	assert_int_equal(slcan_bridge_start(&br), NBV_OK);
+}
+
+static void unserve(void)
+{
+	if (!served)
+		return;
+	served = false;
+	slcan_bridge_stop(&br);
+	cia402_emu_thread_stop(&emu);
+	serlink_pty_close(&pty);
+	canbus_destroy(&bus);
+}
+
+/* A failed assertion leaves a test early: its threads must stop before the next test
+ * reuses the bus (a bus re-initialised under a running thread hangs). */
+static int teardown(void **state)
+{
+	(void)state;
+	unserve();
+	return 0;
+}
+
+static void test_drive_over_slcan_pty(void **state)
+{
+	(void)state;
+	serve();
 
 	char spec[200], why[800];
 	snprintf(spec, sizeof spec, "slcan:%s@1000000", pty.path);
@@ -92,34 +121,7 @@ static void test_drive_over_slcan_pty(void **state)
 	assert_true(br.frames_to_bus > 60 && br.errors == 0);
 
 	canlink_free(&l);
-	slcan_bridge_stop(&br);
-	cia402_emu_thread_stop(&emu);
-	serlink_pty_close(&pty);
-	canbus_destroy(&bus);
-}
-
-/* Start emulator + bridge on a fresh pty; the caller talks to pty.path. */
-static void serve(void)
-{
-	assert_int_equal(canbus_init(&bus), NBV_OK);
-	struct canlink ep_bridge, ep_emu;
-	canbus_attach(&bus, &ep_bridge);
-	canbus_attach(&bus, &ep_emu);
-	struct cia402_emu_config ec[2] = {cia402_emu_default_config(1),
-					  cia402_emu_default_config(2)};
-	assert_int_equal(cia402_emu_init(&emu, ep_emu, ec, 2), NBV_OK);
-	assert_int_equal(serlink_pty_open(&pty), NBV_OK);
-	assert_int_equal(slcan_bridge_init(&br, pty.master_fd, ep_bridge), NBV_OK);
-	assert_int_equal(cia402_emu_thread_start(&emu, 1), NBV_OK);
-	assert_int_equal(slcan_bridge_start(&br), NBV_OK);
-}
-
-static void unserve(void)
-{
-	slcan_bridge_stop(&br);
-	cia402_emu_thread_stop(&emu);
-	serlink_pty_close(&pty);
-	canbus_destroy(&bus);
+	unserve();
 }
 
 /* The CLI end to end: status, a recorded test drive, and the replay of that record. */
@@ -191,8 +193,8 @@ static void test_cli_status_drive_record_replay(void **state)
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
-		cmocka_unit_test(test_drive_over_slcan_pty),
-		cmocka_unit_test(test_cli_status_drive_record_replay),
+		cmocka_unit_test_teardown(test_drive_over_slcan_pty, teardown),
+		cmocka_unit_test_teardown(test_cli_status_drive_record_replay, teardown),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
