@@ -100,6 +100,8 @@ void hwdev_rt_thread(const char *name, int prio)
 			name, prio, strerror(e));
 }
 
+static void sleep_until(double t_s);
+
 /* ==== scanner ========================================================================== */
 
 struct hwdev_lms {
@@ -136,8 +138,26 @@ static void *lms_reader(void *arg)
 {
 	struct hwdev_lms *l = arg;
 	hwdev_rt_thread("scanner reader", l->rt_prio);
+	unsigned restarts = 0; /* failed bring-ups in a row */
 	while (l->run) {
 		int rc = lms_read_scan(&l->dev, &l->tmp, l->slice_ms);
+		if (rc == NBV_ESTATE && restarts < HWDEV_LMS_RESTARTS) {
+			/* The driver's bring-up after a reset failed (the device was still
+			 * booting, a garbled reply): try again, a bounded number of times. */
+			restarts++;
+			fprintf(stderr, "nbvmap: lms: bring-up after a reset failed (%s); retry %u of %u\n",
+				lms_last_error(&l->dev), restarts, HWDEV_LMS_RESTARTS);
+			if (lms_bringup(&l->dev) == NBV_OK)
+				restarts = 0;
+			else
+				sleep_until(mono_s() + HWDEV_LMS_RESTART_PAUSE_MS * 1e-3);
+			pthread_mutex_lock(&l->mu);
+			l->polled_s = mono_s();
+			pthread_mutex_unlock(&l->mu);
+			continue;
+		}
+		if (rc == NBV_OK)
+			restarts = 0;
 		double t = mono_s();
 		pthread_mutex_lock(&l->mu);
 		l->polled_s = t;

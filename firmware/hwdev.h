@@ -9,7 +9,8 @@
  * driver would take the silence for a stall). read() returns the first scan completed
  * after the call, i.e. taken where the robot stands now. The driver's own recovery
  * (CRC resync after garbage, a new bring-up after a reset or a stall) runs in that
- * thread; a hang-up or I/O error ends it, and read() then fails with that error.
+ * thread, and a bring-up that fails is retried (HWDEV_LMS_RESTARTS); a hang-up, an I/O
+ * error or the last failed retry ends it, and read() then fails with that error.
  *
  * Base (hwdev_base): the Robuter driver (drivers/robuter.h) cycles in a thread at the
  * SYNC rate (SYNC, RPDOs with the latest command, TPDOs, heartbeat), so the drives'
@@ -55,6 +56,10 @@
 /* A failing base cycle (bus-off, dead link) is retried after one period, doubling while
  * it keeps failing, up to this: a bounded retry rate, not a busy loop. */
 #define HWDEV_FAIL_BACKOFF_MAX_MS 1000u
+/* A failed scanner bring-up after a reset is retried this often, this far apart, before
+ * the scanner counts as lost (the reader thread ends, read() fails). */
+#define HWDEV_LMS_RESTARTS         5u
+#define HWDEV_LMS_RESTART_PAUSE_MS 200u
 
 struct hwdev_lms;
 struct hwdev_base;

@@ -126,6 +126,35 @@ static void q_put(struct lms_emu *e, const uint8_t *b, size_t n)
 		e->tx_n++;
 		e->tx_enq++;
 	}
+	if (e->tx_ends_n < LMS_EMU_ENDS) {
+		e->tx_ends[(e->tx_ends_head + e->tx_ends_n) % LMS_EMU_ENDS] = e->tx_enq;
+		e->tx_ends_n++;
+	}
+}
+
+/*
+ * Bytes that may go out now: whole telegrams only, up to avail (their line time has
+ * passed), so a late emulator thread never leaves a pause inside a telegram (the host's
+ * silence rule would rightly cut it; a real LMS does not pause mid-telegram). A
+ * telegram longer than avail waits for more credit; without boundaries (too many
+ * queued) bytes go out as they are due.
+ */
+static size_t whole_telegrams(struct lms_emu *e, size_t avail)
+{
+	while (e->tx_ends_n && e->tx_ends[e->tx_ends_head] <= e->tx_sent) {
+		e->tx_ends_head = (e->tx_ends_head + 1) % LMS_EMU_ENDS;
+		e->tx_ends_n--;
+	}
+	if (!e->tx_ends_n)
+		return avail;
+	size_t take = 0;
+	for (unsigned i = 0; i < e->tx_ends_n; i++) {
+		uint64_t end = e->tx_ends[(e->tx_ends_head + i) % LMS_EMU_ENDS];
+		if (end - e->tx_sent > avail)
+			break;
+		take = (size_t)(end - e->tx_sent);
+	}
+	return take;
 }
 
 /* Drop what is queued (a request interrupts the LMS; a reset). Counted as consumed so
@@ -135,6 +164,7 @@ static void q_clear(struct lms_emu *e)
 	e->tx_sent += e->tx_n;
 	e->tx_n = 0;
 	e->tx_head = 0;
+	e->tx_ends_n = 0;
 }
 
 static size_t q_room(const struct lms_emu *e)
@@ -438,7 +468,10 @@ static void tx_pump(struct lms_emu *e, long host_baud, double t, double dt)
 {
 	double rate = (double)e->baud / 10.0 * e->prm.speedup; /* bytes per second */
 	e->tx_credit += dt * rate;
-	double cap = rate * 0.004 > 64.0 ? rate * 0.004 : 64.0; /* no catch-up bursts */
+	/* No catch-up bursts beyond 4 ms of line time, but room for one whole telegram. */
+	double cap = rate * 0.004 > (double)LMS_FRAME_MAX + LMS_EMU_BURST
+			     ? rate * 0.004
+			     : (double)LMS_FRAME_MAX + LMS_EMU_BURST;
 	if (e->tx_credit > cap)
 		e->tx_credit = cap;
 	if (t < e->hold_until_s)
@@ -448,7 +481,7 @@ static void tx_pump(struct lms_emu *e, long host_baud, double t, double dt)
 	pthread_mutex_unlock(&e->mu);
 	uint8_t out[4096];
 	size_t k = 0, take = 0;
-	size_t avail = (size_t)e->tx_credit;
+	size_t avail = whole_telegrams(e, (size_t)e->tx_credit);
 	/* stop at a pending switch/reset point so it happens exactly after that byte */
 	uint64_t limit = UINT64_MAX;
 	if (e->switch_at)

@@ -37,6 +37,7 @@
 
 #define LMS_EMU_REC   256u   /* sent B0s kept for comparison (> scans in flight: pty ~4 kB) */
 #define LMS_EMU_TXQ   16384u /* device transmit queue (bytes): > 20 frames */
+#define LMS_EMU_ENDS  128u   /* telegram boundaries remembered in the queue */
 #define LMS_EMU_BURST 64u    /* longest injected garbage burst */
 
 /* Fault injection; all probabilities in [0, 1], zero = off. */
@@ -110,6 +111,10 @@ struct lms_emu {
 	uint8_t txq[LMS_EMU_TXQ];
 	size_t tx_head, tx_n;
 	uint64_t tx_enq, tx_sent; /* byte counters */
+	/* Ends of the queued telegrams (tx_enq after each one): the line writes whole
+	 * telegrams once their line time has passed, never a part and then a pause. */
+	uint64_t tx_ends[LMS_EMU_ENDS];
+	unsigned tx_ends_head, tx_ends_n;
 	uint64_t switch_at;       /* tx_sent value after which to switch baud (0: none) */
 	unsigned switch_to;
 	uint64_t reset_at;    /* tx_sent value after which to reset (0: none) */

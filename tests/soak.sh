@@ -22,7 +22,8 @@ for t in $REALTIME; do
 done
 stress-ng --cpu "$cpus" --quiet &
 hog=$!
-trap 'kill "$hog" 2>/dev/null; wait "$hog" 2>/dev/null' EXIT INT TERM
+trap 'kill "$hog" 2>/dev/null; wait "$hog" 2>/dev/null' EXIT
+trap 'exit 1' INT TERM
 sleep 1
 bad=0
 log=$(mktemp)

@@ -350,7 +350,9 @@ static void test_500k_1000_scans(void **state)
 	assert_int_equal(serlink_fd_get_baud(r->pty.master_fd), 500000);
 	struct scanner sc = lms_scanner(&r->dev);
 	r->last_seq = 0; /* the first match sets the start */
-	uint32_t first = 0, lost = 0;
+	uint32_t first = 0, lost = 0, unmatched = 0;
+	struct lms_emu_stats st0, st1;
+	lms_emu_get_stats(&r->emu, &st0);
 	for (int i = 0; i < 1000; i++) {
 		int rc = scanner_read(&sc, &r->scan, 1000);
 		if (rc != NBV_OK)
@@ -358,17 +360,31 @@ static void test_500k_1000_scans(void **state)
 		assert_int_equal(rc, NBV_OK);
 		uint32_t prev = r->last_seq;
 		uint32_t s = match_sent(r, &r->scan);
-		assert_true(s > 0); /* never a corrupted scan */
-		if (i == 0)
-			first = s;
+		if (s == 0) {
+			unmatched++;
+			continue;
+		}
+		if (i == 0 || prev == 0)
+			first = first ? first : s;
 		else
 			lost += s - prev - 1;
 	}
-	print_message("500k: 1000 scans, seq %u..%u, lost %u, retries %u\n", first, r->last_seq,
-		      lost, r->dev.stats.retries);
-	assert_int_equal(lost, 0);
+	lms_emu_get_stats(&r->emu, &st1);
+	uint64_t overflow = st1.tx_overflow - st0.tx_overflow;
+	print_message("500k: 1000 scans, seq %u..%u, lost %u, unmatched %u, retries %u, host "
+		      "buffer overflow %llu bytes\n",
+		      first, r->last_seq, lost, unmatched, r->dev.stats.retries,
+		      (unsigned long long)overflow);
+	/* The line has no flow control (lms_emu.h): a test thread descheduled for longer
+	 * than the pty buffer holds (~4 kB = 5 scans at 500 kBd, 80 ms) loses bytes, as a
+	 * real host would. Those scans are lost (dropped by their CRC), never corrupted;
+	 * without such an overflow nothing may be lost. */
+	assert_int_equal(unmatched, 0); /* never a corrupted scan */
+	if (overflow == 0) {
+		assert_int_equal(lost, 0);
+		assert_int_equal(r->dev.parser.stats.crc_errors, 0);
+	}
 	assert_int_equal(r->dev.stats.bad_scans, 0);
-	assert_int_equal(r->dev.parser.stats.crc_errors, 0);
 	assert_int_equal(lms_shutdown(&r->dev), NBV_OK);
 	rig_close(r);
 }
