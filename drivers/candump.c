@@ -453,12 +453,13 @@ static int reader_recv(void *ctx, struct canlink_frame *f, uint32_t timeout_ms)
 		r->line_no++;
 		size_t len = strlen(buf);
 		if (len == sizeof buf - 1 && buf[len - 1] != '\n' && !feof(r->fp)) {
-			/* Overlong line: consume the rest; only XL frames are that long. */
+			/* Overlong line: consume all of it (bounded by the file: every pass
+			 * takes a byte), so nothing hidden in its tail passes for a line of
+			 * its own; only XL frames are that long. */
 			int ch;
-			size_t guard = 0;
-			while ((ch = fgetc(r->fp)) != EOF && ch != '\n' && guard++ < (1u << 20))
+			while ((ch = fgetc(r->fp)) != EOF && ch != '\n')
 				;
-			if (r->mode == CANDUMP_STRICT && buf[0] == '(') {
+			if (r->mode == CANDUMP_STRICT) {
 				snprintf(r->err, sizeof r->err,
 					 "candump: line %" PRIu32 " too long", r->line_no);
 				return NBV_EPARSE;

@@ -199,6 +199,15 @@ int carmen_parse_line(const char *line, size_t len, struct carmen_record *out)
 	out->kind = CARMEN_OTHER;
 	if (len > CARMEN_LINE_MAX)
 		return FAIL(out, "line longer than %u bytes", CARMEN_LINE_MAX);
+	/* A CARMEN log is text: a control byte means binary data (an embedded NUL ends the
+	 * line here; a reader that sees one in a file says so, firmware/match.c). */
+	for (size_t i = 0; i < len && line[i]; i++) {
+		unsigned char c = (unsigned char)line[i];
+		if ((c < 0x20 && c != '\t' && c != '\n' && c != '\r' && c != '\v' && c != '\f') ||
+		    c == 0x7F)
+			return FAIL(out, "byte 0x%02X at column %zu: binary data, not a CARMEN log",
+				    c, i + 1);
+	}
 	tokenize(line, len, &t);
 	if (t.n == 0 || t.start[0][0] == '#')
 		return CARMEN_OTHER;

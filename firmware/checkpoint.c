@@ -678,7 +678,8 @@ int ckpt_load(const char *path, struct ckpt_state *st, char *err, size_t err_len
 	static uint8_t buf[CKPT_FILE_MAX + 1];
 	if (!path || !st)
 		return NBV_EINVAL;
-	int fd = open(path, O_RDONLY | O_CLOEXEC);
+	/* O_NONBLOCK: a FIFO (or a device) by that name must not block the open. */
+	int fd = open(path, O_RDONLY | O_CLOEXEC | O_NONBLOCK);
 	if (fd < 0) {
 		int e = errno;
 		snprintf(err, err_len, "%s: %s", path,
@@ -686,6 +687,13 @@ int ckpt_load(const char *path, struct ckpt_state *st, char *err, size_t err_len
 				     : strerror(e));
 		return e == ENOENT ? NBV_ENOENT : NBV_EIO;
 	}
+	struct stat fst;
+	if (fstat(fd, &fst) != 0 || !S_ISREG(fst.st_mode)) {
+		snprintf(err, err_len, "%s: not a regular file (a checkpoint is one)", path);
+		close(fd);
+		return NBV_EPARSE;
+	}
+	(void)fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) & ~O_NONBLOCK);
 	size_t len = 0;
 	for (;;) { /* bounded by CKPT_FILE_MAX + 1 bytes */
 		ssize_t k = read(fd, buf + len, sizeof buf - len);
@@ -744,7 +752,7 @@ int ckpt_reopen_log(struct linelog *l, const char *path, uint64_t size, uint64_t
 {
 	l->fd = -1;
 	l->sys_errno = 0;
-	int fd = open(path, O_WRONLY | O_APPEND | O_CLOEXEC);
+	int fd = open(path, O_WRONLY | O_APPEND | O_CLOEXEC | O_NONBLOCK);
 	if (fd < 0) {
 		l->sys_errno = errno;
 		return NBV_EIO;
@@ -755,6 +763,11 @@ int ckpt_reopen_log(struct linelog *l, const char *path, uint64_t size, uint64_t
 		close(fd);
 		return NBV_EIO;
 	}
+	if (!S_ISREG(stt.st_mode)) {
+		close(fd);
+		return NBV_ESTATE; /* a FIFO or device by that name is not our log */
+	}
+	(void)fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) & ~O_NONBLOCK);
 	if ((uint64_t)stt.st_size < size) {
 		close(fd);
 		return NBV_ESTATE;

@@ -65,9 +65,18 @@ int cmd_lms_decode_stream(FILE *in, FILE *out, FILE *err, uint8_t meas_mode)
 	lms_capture_init(&cap, meas_mode, emit_line, out);
 	unsigned long lineno = 0;
 	/* One line per pass; fgets ends at EOF, so the file bounds the loop. */
+	long pos = ftell(in);
 	while (fgets(line, sizeof(line), in)) {
 		lineno++;
 		size_t len = strlen(line);
+		/* fgets stops at a newline, never at a NUL: bytes read beyond strlen are NULs,
+		 * i.e. binary data, not a hex dump (a pipe cannot tell: ftell fails). */
+		long now = ftell(in);
+		if (pos >= 0 && now >= 0 && (size_t)(now - pos) != len) {
+			fprintf(err, "line %lu: NUL byte: binary data, not a hex dump\n", lineno);
+			return NBV_EPARSE;
+		}
+		pos = now;
 		if (len == sizeof(line) - 1 && line[len - 1] != '\n') {
 			fprintf(err, "line %lu: longer than %u characters\n", lineno, HEX_LINE_MAX);
 			return NBV_EPARSE;

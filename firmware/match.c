@@ -75,9 +75,19 @@ int match_log(struct match_run *run, const char *path)
 	double laser_off_m = 0.0;
 	unsigned lineno = 0;
 	int rc = NBV_OK;
+	z_off_t pos = gztell(gz);
 	while (gzgets(gz, line, (int)sizeof(line))) {
 		lineno++;
 		size_t len = strlen(line);
+		/* gzgets stops at a newline, never at a NUL: bytes beyond strlen are NULs. */
+		z_off_t now = gztell(gz);
+		if (pos >= 0 && now >= 0 && (size_t)(now - pos) != len) {
+			snprintf(run->err, sizeof(run->err),
+				 "%s:%u: NUL byte: binary data, not a CARMEN log", path, lineno);
+			rc = NBV_EPARSE;
+			break;
+		}
+		pos = now;
 		if (len == sizeof(line) - 1 && line[len - 1] != '\n') {
 			snprintf(run->err, sizeof(run->err), "%s:%u: line longer than %u bytes",
 				 path, lineno, CARMEN_LINE_MAX);

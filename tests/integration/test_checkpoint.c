@@ -335,6 +335,20 @@ static void test_corrupt(void **state)
 	assert_int_equal(ckpt_load(bad, &sb, err, sizeof err), NBV_EPARSE);
 	snprintf(bad, sizeof bad, "%s/none.ckpt", dir);
 	assert_int_equal(ckpt_load(bad, &sb, err, sizeof err), NBV_ENOENT);
+	/* a FIFO by the checkpoint's name: refused at once (no writer would block the open
+	 * forever), with the reason; also for --resume on its directory */
+	char fifo_dir[160], fifo[200];
+	snprintf(fifo_dir, sizeof fifo_dir, "%s/fifo_run", dir);
+	assert_int_equal(mkdir(fifo_dir, 0700), 0);
+	snprintf(fifo, sizeof fifo, "%s/%s", fifo_dir, CKPT_NAME);
+	assert_int_equal(mkfifo(fifo, 0600), 0);
+	assert_int_equal(ckpt_load(fifo, &sb, err, sizeof err), NBV_EPARSE);
+	assert_non_null(strstr(err, "not a regular file"));
+	static struct nbv_config rcfg;
+	assert_int_equal(ckpt_resume_config(fifo_dir, &rcfg, err, sizeof err), NBV_EPARSE);
+	assert_non_null(strstr(err, "not a regular file"));
+	remove(fifo);
+	rmdir(fifo_dir);
 	/* a checkpoint whose map cell does not match the configuration */
 	struct mapper_params prm = ma.prm;
 	prm.pmap_cell_m = 0.5;

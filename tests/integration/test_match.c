@@ -67,6 +67,19 @@ static void test_errors_name_file_and_line(void **state)
 	snprintf(want, sizeof(want), "%s:3: FLASER: odom_x missing (2 beams need 13 fields, got 7)",
 		 path);
 	assert_string_equal(run.err, want);
+	/* binary files are not empty CARMEN logs: all NULs, random bytes */
+	for (int kind = 0; kind < 2; kind++) {
+		FILE *fp = fopen(path, "wb");
+		assert_non_null(fp);
+		unsigned x = 777;
+		for (int i = 0; i < 4096; i++) {
+			x = x * 1103515245u + 12345u;
+			fputc(kind ? (int)(x >> 24) : 0, fp);
+		}
+		fclose(fp);
+		assert_int_equal(match_log(&run, path), NBV_EPARSE);
+		assert_non_null(strstr(run.err, "binary data, not a CARMEN log"));
+	}
 	unlink(path);
 }
 

@@ -368,6 +368,36 @@ static void test_reader_malformed(void **state)
 	}
 }
 
+/* A frame hidden after 1 MiB of junk on one line is part of that line, not a line of
+ * its own: strict refuses the line, compat skips all of it. */
+static void test_reader_overlong_junk(void **state)
+{
+	(void)state;
+	for (int m = 0; m < 2; m++) {
+		FILE *fp = tmpfile();
+		fputs("(1.000000) can0 123#11\n", fp);
+		for (unsigned i = 0; i < (1u << 20) + 100u; i++)
+			fputc('x', fp);
+		fputs("(2.000000) can0 7FF#DEADBEEF\n(3.000000) can0 124#22\n", fp);
+		rewind(fp);
+		struct candump_reader r;
+		candump_reader_init_fp(&r, fp, m ? CANDUMP_STRICT : CANDUMP_COMPAT);
+		struct canlink l = candump_reader_link(&r);
+		struct canlink_frame g;
+		assert_int_equal(canlink_recv(&l, &g, 0), NBV_OK);
+		assert_int_equal(g.id, 0x123);
+		int rc = canlink_recv(&l, &g, 0);
+		if (m) {
+			assert_int_equal(rc, NBV_EPARSE);
+			assert_non_null(strstr(canlink_last_error(&l), "line 2 too long"));
+		} else {
+			assert_int_equal(rc, NBV_OK);
+			assert_int_equal(g.id, 0x124); /* the hidden 7FF never came out */
+		}
+		fclose(fp);
+	}
+}
+
 static void test_reader_iface_filter(void **state)
 {
 	(void)state;
@@ -417,6 +447,7 @@ int main(void)
 		cmocka_unit_test(test_reader_malformed),
 		cmocka_unit_test(test_open_spec_errors),
 		cmocka_unit_test(test_reader_iface_filter),
+		cmocka_unit_test(test_reader_overlong_junk),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }

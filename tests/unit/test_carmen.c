@@ -47,6 +47,9 @@ static void test_other_and_errors(void **state)
 	/* an embedded NUL ends the line */
 	const char nul[] = "ODOM 1 2 0.5 0.1 0 0 3.25 pippo 3.25\0garbage";
 	assert_int_equal(carmen_parse_line(nul, sizeof(nul) - 1, &rec), CARMEN_ODOM);
+	/* control bytes: binary data, not a record nor an "other" line */
+	assert_int_equal(parse("\x01\x02\x7F junk"), NBV_EPARSE);
+	assert_non_null(strstr(rec.err, "binary data"));
 }
 
 /* Every refused line says why, naming the first problem in reading order. */

@@ -125,6 +125,25 @@ static void test_decode_command(void **state)
 	assert_non_null(strstr(ebuf, "line 2, column 5"));
 	free(obuf);
 	free(ebuf);
+	/* binary input is not an empty hex dump: all NULs, random bytes */
+	for (int kind = 0; kind < 2; kind++) {
+		FILE *bin = tmpfile();
+		unsigned x = 12345;
+		for (int i = 0; i < 4096; i++) {
+			x = x * 1103515245u + 12345u;
+			fputc(kind ? (int)(x >> 24) : 0, bin);
+		}
+		rewind(bin);
+		out = open_memstream(&obuf, &olen);
+		err = open_memstream(&ebuf, &elen);
+		assert_int_equal(cmd_lms_decode_stream(bin, out, err, 0), NBV_EPARSE);
+		fclose(bin);
+		fclose(out);
+		fclose(err);
+		assert_true(strstr(ebuf, "NUL byte") || strstr(ebuf, "not a hex byte"));
+		free(obuf);
+		free(ebuf);
+	}
 	/* the subcommand's usage errors */
 	char *argv1[] = {(char *)"lms", (char *)"decode", (char *)"--mode", (char *)"0D", NULL};
 	assert_int_equal(cmd_lms(4, argv1), 2);
