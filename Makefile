@@ -158,11 +158,16 @@ $(FUZZ_DIR)/obj/%.o: %.c | $(BUILD)/.deps-ok
 $(FUZZ_DIR)/%: $(FUZZ_DIR)/obj/tests/fuzz/%.o $(FUZZ_LIB_OBJS)
 	@$(if $(Q),echo "  FUZZLD  $@")
 	$(Q)$(FUZZ_CC) -fsanitize=fuzzer,address,undefined -o $@ $^ $(LDLIBS)
+# A checkpoint is ~280 KiB (the raster): the fuzzer must be allowed whole ones (its seed
+# tests/fuzz/corpus/fuzz_checkpoint/mission_office_2steps is a real one).
+FUZZ_CKPT_MAX_LEN ?= 400000
 fuzz: $(FUZZ_BINS)
 	$(Q)for f in $(FUZZ_BINS); do n=$$(basename $$f); c=tests/fuzz/corpus/$$n; \
 		mkdir -p $(FUZZ_DIR)/corpus/$$n; \
 		echo "== fuzz $$n for $(FUZZ_SECONDS) s"; \
-		$$f -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 $(FUZZ_DIR)/corpus/$$n \
+		$$f -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 \
+			$$( [ $$n = fuzz_checkpoint ] && echo -max_len=$(FUZZ_CKPT_MAX_LEN) ) \
+			$(FUZZ_DIR)/corpus/$$n \
 			$$( [ -d $$c ] && echo $$c ) 2>&1 | tail -n 12 || exit 1; done
 
 # ---- portability: the core for a Cortex-M4F (no heap, freestanding; compiled, not run) ---

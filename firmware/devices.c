@@ -3,6 +3,7 @@
 
 #include <errno.h>
 #include <limits.h>
+#include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -11,6 +12,7 @@
 #include <unistd.h>
 
 #include "core/nbv_err.h"
+#include "core/raster.h"
 #include "firmware/hwdev.h"
 #include "sim/metrics.h"
 #include "sim/sim.h"
@@ -158,6 +160,22 @@ static int open_sim(const struct nbv_config *c, struct nbv_devices *d, char *err
 		errf(err, err_len, "world %s: %s", d->world_path,
 		     sim_diag_format(&diag, diag_text, sizeof diag_text));
 		return rc == NBV_EIO ? NBV_EIO : rc;
+	}
+	/* The mapper's free-space raster is fixed (RASTER_DIM cells a side, centred on the
+	 * start): a world that does not fit in it cannot be mapped; say so here rather than
+	 * let the mission fail on a scan that sees nothing. */
+	double wx = d->world->hi.x - d->world->lo.x, wy = d->world->hi.y - d->world->lo.y;
+	if (d->world->grid.w) {
+		wx = fmax(wx, d->world->grid.w * d->world->grid.res_m);
+		wy = fmax(wy, d->world->grid.h * d->world->grid.res_m);
+	}
+	double side = RASTER_DIM * c->raster_cell_m;
+	if (wx > side || wy > side) {
+		errf(err, err_len,
+		     "world %s is %.1f x %.1f m: larger than the map raster (%u cells of %.2f m "
+		     "= %.1f m a side; a larger raster_cell_m covers more)",
+		     d->world_path, wx, wy, RASTER_DIM, c->raster_cell_m, side);
+		return NBV_EPARSE;
 	}
 	struct sim_config sc;
 	dev_sim_config(c, &sc);

@@ -277,6 +277,33 @@ static void test_exit_codes(void **state)
 	assert_int_equal(run(args), NBV_EXIT_USAGE);
 	slurp_in("err.txt");
 	assert_non_null(strstr(buf, "is the start pose inside a wall?"));
+	/* an 8000 x 8000 map world (400 m a side at 5 cm) does not fit the map raster: a
+	 * clear world error, not a failing mapper step */
+	char pgm[200], yaml[200];
+	snprintf(pgm, sizeof pgm, "%s/huge.pgm", dir);
+	snprintf(yaml, sizeof yaml, "%s/huge.yaml", dir);
+	fp = fopen(pgm, "wb");
+	assert_non_null(fp);
+	fprintf(fp, "P5\n8000 8000\n255\n");
+	static uint8_t row[8000];
+	for (unsigned j = 0; j < 8000; j++) {
+		memset(row, j == 0 || j == 7999 ? 0 : 254, sizeof row);
+		row[0] = row[7999] = 0;
+		fwrite(row, 1, sizeof row, fp);
+	}
+	fclose(fp);
+	fp = fopen(yaml, "w");
+	assert_non_null(fp);
+	fputs("image: huge.pgm\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\n"
+	      "occupied_thresh: 0.65\nfree_thresh: 0.196\n",
+	      fp);
+	fclose(fp);
+	snprintf(args, sizeof args, "explore --world '%s' --out '%s/huge'", yaml, dir);
+	assert_int_equal(run(args), NBV_EXIT_USAGE);
+	slurp_in("err.txt");
+	assert_non_null(strstr(buf, "is 400.0 x 400.0 m: larger than the map raster"));
+	remove(pgm);
+	remove(yaml);
 	/* real devices that cannot be opened are a device failure */
 	snprintf(args, sizeof args, "explore --lms /dev/null --can vcan9 --out '%s/x'", dir);
 	assert_int_equal(run(args), NBV_EXIT_DEVICE);

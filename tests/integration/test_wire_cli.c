@@ -45,6 +45,23 @@ static void signal_run(int sig, const char *name)
 	wire_rig_stop(&R);
 }
 
+/* A test that fails leaves its rig running (cmocka leaves by longjmp): the next start
+ * (or the exit) stops it and removes its nbv_wire_* directory. */
+static void test_failed_rig_cleaned_up(void **state)
+{
+	(void)state;
+	wire_rig_start(&R, WIRE_WORLD, NULL);
+	char dir[sizeof R.dir];
+	memcpy(dir, R.dir, sizeof dir);
+	assert_int_equal(access(dir, F_OK), 0);
+	/* no wire_rig_stop: as after a failed assertion */
+	wire_rig_start(&R, WIRE_WORLD, NULL);
+	assert_int_not_equal(access(dir, F_OK), 0);
+	assert_string_not_equal(R.dir, dir);
+	wire_rig_stop(&R);
+	assert_int_equal(R.dir[0], '\0');
+}
+
 static void test_sigterm(void **state)
 {
 	(void)state;
@@ -137,6 +154,7 @@ static void test_nbvmap_sim_serves_the_tools(void **state)
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
+		cmocka_unit_test(test_failed_rig_cleaned_up),
 		cmocka_unit_test(test_sigterm),
 		cmocka_unit_test(test_sigint),
 		cmocka_unit_test(test_nbvmap_sim_serves_the_tools),

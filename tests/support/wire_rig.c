@@ -23,10 +23,27 @@
 #define RIG_POLL_US    2000u
 #define RIG_MAP_POINTS 65536u
 
+/* The rig a failed assertion left running (cmocka leaves the test by longjmp): stopped,
+ * and its temporary directory removed, by the next start or at exit. */
+static struct wire_rig *live;
+
+static void stop_live(void)
+{
+	if (live)
+		wire_rig_stop(live);
+}
+
 void wire_rig_start(struct wire_rig *r, const char *world_path,
 		    void (*tweak)(struct sim_wire_params *p))
 {
+	static bool registered;
+	if (!registered) {
+		registered = true;
+		atexit(stop_live);
+	}
+	stop_live();
 	memset(r, 0, sizeof *r);
+	live = r;
 	r->pid = -1;
 	snprintf(r->dir, sizeof r->dir, "/tmp/nbv_wire_XXXXXX");
 	assert_non_null(mkdtemp(r->dir));
@@ -50,6 +67,10 @@ void wire_rig_start(struct wire_rig *r, const char *world_path,
 
 void wire_rig_stop(struct wire_rig *r)
 {
+	if (live == r)
+		live = NULL;
+	if (!r->dir[0])
+		return; /* stopped already */
 	if (r->th_started || r->pid > 0)
 		(void)wire_rig_join(r);
 	sim_wire_stop(r->sw);
@@ -60,6 +81,7 @@ void wire_rig_stop(struct wire_rig *r)
 	snprintf(cmd, sizeof cmd, "rm -rf '%s'", r->dir);
 	if (system(cmd) != 0)
 		print_error("could not remove %s\n", r->dir);
+	r->dir[0] = '\0';
 }
 
 /* Split "explore --lms .. WIRE_OPTS extra" into r->argv (words separated by spaces). */
@@ -301,7 +323,14 @@ static bool moving_fast(struct wire_rig *r)
 double wire_rig_when_moving(struct wire_rig *r)
 {
 	/* 10000 polls of 2 ms: the first rotation starts ~1 s after the controller. */
-	if (!wire_rig_wait(r, moving_fast, 10000))
+	if (!wire_rig_wait(r, moving_fast, 10000)) {
+		char path[160], *text = NULL;
+		snprintf(path, sizeof path, "%s/err.txt", r->dir);
+		if (r->pid > 0 || access(path, R_OK) == 0) {
+			(void)wire_rig_slurp(path, &text);
+			print_error("controller stderr:\n%s\n", text ? text : "");
+		}
 		fail_msg("the robot never moved (controller exit %d)", r->exit_code);
+	}
 	return wire_rig_emu_time(r);
 }
