@@ -457,8 +457,7 @@ static void sleep_until(double t_s)
 	}
 }
 
-/* After a failed cycle: wait one period, doubling while the failure persists (bounded). */
-static double fail_backoff_s(double period_s, unsigned streak)
+double hwdev_fail_backoff_s(double period_s, unsigned streak)
 {
 	double b = period_s;
 	for (unsigned i = 1; i < streak && b < HWDEV_FAIL_BACKOFF_MAX_MS * 1e-3; i++)
@@ -556,7 +555,7 @@ static void *base_cycler(void *arg)
 		if (streak++ == 0)
 			fprintf(stderr, "nbvmap: base: %s (retrying at most every %u ms)\n", drv_err,
 				HWDEV_FAIL_BACKOFF_MAX_MS);
-		sleep_until(mono_s() + fail_backoff_s(hb->sync_period_s, streak));
+		sleep_until(mono_s() + hwdev_fail_backoff_s(hb->sync_period_s, streak));
 	}
 	return NULL;
 }

@@ -94,6 +94,13 @@ void hwdev_base_close(struct hwdev_base *hb);
 void hwdev_rt_thread(const char *name, int prio);
 
 /*
+ * The pause of the base's cycle thread after its streak-th failed cycle in a row (bus-off,
+ * a dead link, a fault): one SYNC period, doubling, at most HWDEV_FAIL_BACKOFF_MAX_MS.
+ * The robot stays stopped meanwhile (the drives were quick-stopped by the failure).
+ */
+double hwdev_fail_backoff_s(double period_s, unsigned streak);
+
+/*
  * The scanner guard's verdict, on explicit times (monotonic seconds; pure, for tests on
  * a simulated clock): latest_s = arrival of the last scan, polled_s = the reader's last
  * return from the driver. True (stale) when the reader came back with no scan for more

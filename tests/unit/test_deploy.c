@@ -44,6 +44,9 @@ static void test_robot_conf_loads(void **state)
 	assert_int_equal(cfg.can_left_node, 1);
 	assert_int_equal(cfg.can_right_node, 2);
 	assert_string_equal(cfg.out, "/var/lib/nbvmap/run");
+	/* real time on the robot: the cycle thread above the reader, both SCHED_FIFO */
+	assert_int_equal(cfg.rt_cycle_prio, 80);
+	assert_int_equal(cfg.rt_reader_prio, 70);
 }
 
 static void test_service_is_unprivileged(void **state)
@@ -59,6 +62,12 @@ static void test_service_is_unprivileged(void **state)
 	assert_non_null(strstr(s, "\nRestrictAddressFamilies=AF_CAN AF_UNIX AF_NETLINK\n"));
 	assert_null(strstr(s, "AF_INET"));
 	assert_non_null(strstr(s, "ip link set can0 type can bitrate 500000"));
+	/* the limits that let the program raise its safety threads and lock its memory,
+	 * above the priorities robot.conf asks for */
+	assert_non_null(strstr(s, "\nLimitRTPRIO=90\n"));
+	assert_non_null(strstr(s, "\nLimitMEMLOCK=infinity\n"));
+	assert_non_null(strstr(s, "\nCPUSchedulingPolicy=other\n"));
+	assert_non_null(strstr(s, "\nRestrictRealtime=no\n"));
 }
 
 static void test_udev_rule(void **state)

@@ -3,6 +3,7 @@
  * verdict is a pure function of the last scan's arrival, the reader thread's last
  * return from the driver and now, so a late reader and a silent scanner can be told
  * apart without threads or wall-clock time. Watch time 150 ms (HWDEV_SCAN_WATCH_MIN_MS).
+ * And the cycle thread's retry pause after failed cycles (bus-off): bounded, no busy loop.
  */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -50,12 +51,33 @@ static void test_silent_scanner(void **state)
 	assert_false(hwdev_scan_stale(1.000, 1.149, 1.150, W));
 }
 
+/* Bus-off for good: the cycle thread retries at a bounded, falling rate (issue: 35 000
+ * refused frames in 1.4 s before), never spinning; 50 Hz cycle. */
+static void test_failure_backoff(void **state)
+{
+	(void)state;
+	double period = 0.020;
+	assert_true(hwdev_fail_backoff_s(period, 1) == period);
+	assert_true(hwdev_fail_backoff_s(period, 2) == 2 * period);
+	assert_true(hwdev_fail_backoff_s(period, 1000) == HWDEV_FAIL_BACKOFF_MAX_MS * 1e-3);
+	unsigned retries = 0;
+	double t = 0.0;
+	for (unsigned streak = 1; t < 1.4; streak++, retries++)
+		t += hwdev_fail_backoff_s(period, streak);
+	assert_true(retries <= 8);
+	/* and over a minute, about one a second */
+	for (unsigned streak = retries + 1; t < 61.4; streak++, retries++)
+		t += hwdev_fail_backoff_s(period, streak);
+	assert_true(retries <= 8 + 61);
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_fresh_scans),
 		cmocka_unit_test(test_late_reader_not_a_silent_scanner),
 		cmocka_unit_test(test_silent_scanner),
+		cmocka_unit_test(test_failure_backoff),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
