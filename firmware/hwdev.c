@@ -465,6 +465,28 @@ double hwdev_fail_backoff_s(double period_s, unsigned streak)
 	return fmin(b, HWDEV_FAIL_BACKOFF_MAX_MS * 1e-3);
 }
 
+/*
+ * Keep the bus served for d_s without cycling (no SYNC, no RPDO): the controller's
+ * heartbeat goes on, so the drives' consumer does not time out while we back off, and
+ * their frames are taken in. One SYNC period per driver call (the lock is not held
+ * longer); a dead link is not retried faster than that.
+ */
+static void serve_bus(struct hwdev_base *hb, double d_s)
+{
+	double end = mono_s() + d_s;
+	for (unsigned k = 0; k < 100000u && hb->run; k++) {
+		double left = end - mono_s();
+		if (left <= 0)
+			break;
+		double slice = fmin(left, hb->sync_period_s);
+		pthread_mutex_lock(&hb->rmu);
+		int rc = canopen_wait(&hb->r.co, (uint32_t)ceil(slice * 1e3), NULL, NULL);
+		pthread_mutex_unlock(&hb->rmu);
+		if (rc != NBV_OK && rc != NBV_ETIMEDOUT)
+			sleep_until(mono_s() + slice);
+	}
+}
+
 static void *base_cycler(void *arg)
 {
 	struct hwdev_base *hb = arg;
@@ -555,7 +577,7 @@ static void *base_cycler(void *arg)
 		if (streak++ == 0)
 			fprintf(stderr, "nbvmap: base: %s (retrying at most every %u ms)\n", drv_err,
 				HWDEV_FAIL_BACKOFF_MAX_MS);
-		sleep_until(mono_s() + hwdev_fail_backoff_s(hb->sync_period_s, streak));
+		serve_bus(hb, hwdev_fail_backoff_s(hb->sync_period_s, streak));
 	}
 	return NULL;
 }

@@ -96,7 +96,9 @@ void hwdev_rt_thread(const char *name, int prio);
 /*
  * The pause of the base's cycle thread after its streak-th failed cycle in a row (bus-off,
  * a dead link, a fault): one SYNC period, doubling, at most HWDEV_FAIL_BACKOFF_MAX_MS.
- * The robot stays stopped meanwhile (the drives were quick-stopped by the failure).
+ * The robot stays stopped meanwhile (the drives were quick-stopped by the failure); the
+ * bus is still served (the controller's heartbeat goes on, the drives' frames come in),
+ * only the cycles (SYNC, RPDOs) pause.
  */
 double hwdev_fail_backoff_s(double period_s, unsigned streak);
 

@@ -2,11 +2,14 @@
 #include "sim/cia402_emu.h"
 
 #include <math.h>
+#include <poll.h>
 #include <string.h>
 #include <time.h>
 
 #include "core/nbv_err.h"
+#include "drivers/canbus.h"
 #include "drivers/canopen.h"
+#include "sim/emu_thread.h"
 
 /* Frames handled per step at most: a full in-process bus queue. */
 #define EMU_RX_PER_STEP 512u
@@ -757,9 +760,26 @@ static double mono_s(void)
 	return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
 }
 
+/* Sleep until the pump's fd or the bus is readable, or wait_ms passed. */
+static void pump_wait(struct cia402_emu *e, uint32_t wait_ms)
+{
+	struct pollfd p[2] = {{.fd = e->pump_fd, .events = POLLIN}, {.fd = -1, .events = POLLIN}};
+	int wfd = canbus_wake_fd(&e->link);
+	if (wfd >= 0)
+		p[1].fd = wfd;
+	int pr = poll(p, 2, (int)wait_ms);
+	bool hup_only = pr > 0 && !(p[0].revents & POLLIN) && !(p[1].revents & POLLIN);
+	if (hup_only && wait_ms) {
+		/* A pty master without a slave reports POLLHUP at once: sleep instead. */
+		struct timespec ts = {0, (long)wait_ms * 1000000L};
+		nanosleep(&ts, NULL);
+	}
+}
+
 static void *emu_thread(void *arg)
 {
 	struct cia402_emu *e = arg;
+	emu_thread_boost();
 	double last = mono_s();
 	double period = e->th_period_ms * 1e-3;
 	while (e->run) {
@@ -767,18 +787,35 @@ static void *emu_thread(void *arg)
 		double left = last + period - mono_s();
 		uint32_t wait_ms = left > 0 ? (uint32_t)ceil(left * 1e3) : 0u;
 		struct canlink_frame f;
-		int rc = canlink_recv(&e->link, &f, wait_ms);
+		int rc = NBV_ETIMEDOUT;
+		if (e->pump)
+			pump_wait(e, wait_ms);
+		else
+			rc = canlink_recv(&e->link, &f, wait_ms);
 		pthread_mutex_lock(&e->mu);
+		if (e->pump)
+			e->pump(e->pump_user);
 		double now = mono_s();
-		if (rc == NBV_OK || now - last >= period) {
+		if (e->pump || rc == NBV_OK || now - last >= period) {
 			(void)step(e, now - last, rc == NBV_OK ? &f : NULL);
 			last = now;
 		}
+		if (e->pump)
+			e->pump(e->pump_user);
 		pthread_mutex_unlock(&e->mu);
 		if (rc == NBV_ECLOSED)
 			break;
 	}
 	return NULL;
+}
+
+void cia402_emu_set_pump(struct cia402_emu *e, void (*pump)(void *user), int fd, void *user)
+{
+	if (!e || e->th_started)
+		return;
+	e->pump = pump;
+	e->pump_fd = fd;
+	e->pump_user = user;
 }
 
 int cia402_emu_thread_start(struct cia402_emu *e, uint32_t period_ms)

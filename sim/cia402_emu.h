@@ -102,6 +102,11 @@ struct cia402_emu {
 	/* Called after each step with the true wheel motion (for a simulator or a test). */
 	void (*on_step)(void *user, const struct cia402_emu *e, double dt_s);
 	void *on_step_user;
+	/* Optional pump of the transport in front of the bus (an slcan adapter on a pty):
+	 * the thread also sleeps on pump_fd and calls pump() before and after each step. */
+	void (*pump)(void *user);
+	void *pump_user;
+	int pump_fd;
 	/* Real-time thread wrapper. */
 	pthread_t th;
 	pthread_mutex_t mu;
@@ -145,6 +150,15 @@ int cia402_emu_set_silent(struct cia402_emu *e, unsigned i, bool silent);
  * While it runs, use cia402_emu_lock/unlock around accessors.
  */
 int cia402_emu_thread_start(struct cia402_emu *e, uint32_t period_ms);
+/*
+ * Run the transport in front of the bus on the emulator's thread (set before the start):
+ * the thread sleeps on fd (readable: the host wrote), on the bus and on its step time,
+ * and calls pump(user) before every step (what the host wrote reaches the bus before the
+ * drives judge the controller's heartbeat) and after it (replies go out at once). The
+ * emulated adapter, bus and drives are then one piece of hardware that cannot be
+ * scheduled apart: a late thread judges on everything that arrived meanwhile.
+ */
+void cia402_emu_set_pump(struct cia402_emu *e, void (*pump)(void *user), int fd, void *user);
 void cia402_emu_thread_stop(struct cia402_emu *e);
 void cia402_emu_lock(struct cia402_emu *e);
 void cia402_emu_unlock(struct cia402_emu *e);

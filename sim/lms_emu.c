@@ -11,6 +11,7 @@
 
 #include "core/nbv_err.h"
 #include "drivers/serlink.h"
+#include "sim/emu_thread.h"
 
 #define ROTATION_S  0.01332 /* mirror: 13.32 ms per rotation (TL p.19) */
 #define LOOP_MS     1       /* emulator tick while bytes go out */
@@ -558,6 +559,7 @@ static int next_wait_ms(const struct lms_emu *e, double t)
 static void *emu_main(void *arg)
 {
 	struct lms_emu *e = arg;
+	emu_thread_boost();
 	e->last_s = now_s();
 	if (e->prm.send_power_on)
 		e->power_on_at_s = e->last_s +

@@ -8,6 +8,7 @@
 
 #include "core/nbv_err.h"
 #include "drivers/canbus.h"
+#include "sim/emu_thread.h"
 
 /* Bus frames forwarded to the host per poll: a 50 Hz cycle of a two-drive base is ~12. */
 #define BRIDGE_BUS_PER_POLL 64u
@@ -146,6 +147,7 @@ int slcan_bridge_poll(struct slcan_bridge *b, uint32_t timeout_ms)
 static void *bridge_thread(void *arg)
 {
 	struct slcan_bridge *b = arg;
+	emu_thread_boost();
 	/* Woken by either side; the timeout only bounds how late a stop is seen. A bus
 	 * without a wake fd (another transport) is looked at every millisecond. */
 	uint32_t idle_ms = canbus_wake_fd(&b->bus) >= 0 ? 20u : 1u;

@@ -182,6 +182,11 @@ static const struct scanner_ops src_ops = {.read = src_read};
 
 /* ---- life cycle ------------------------------------------------------------------------- */
 
+static void bridge_pump(void *user)
+{
+	(void)slcan_bridge_poll(user, 0);
+}
+
 int sim_wire_start(const struct sim_world *w, const struct sim_wire_params *p,
 		   struct sim_wire **out, char *err, size_t err_len)
 {
@@ -260,16 +265,14 @@ int sim_wire_start(const struct sim_world *w, const struct sim_wire_params *p,
 		errf(err, err_len, "sim_wire: slcan bridge");
 		goto fail;
 	}
+	/* The adapter runs on the drives' thread: what the controller wrote is on the bus
+	 * before the drives judge its heartbeat (cia402_emu_set_pump). */
+	cia402_emu_set_pump(&sw->emu, bridge_pump, sw->can_pty.master_fd, &sw->br);
 	if (cia402_emu_thread_start(&sw->emu, p->can_period_ms) != NBV_OK) {
 		errf(err, err_len, "sim_wire: drive emulator thread");
 		goto fail;
 	}
 	sw->emu_running = true;
-	if (slcan_bridge_start(&sw->br) != NBV_OK) {
-		errf(err, err_len, "sim_wire: slcan bridge thread");
-		goto fail;
-	}
-	sw->br_running = true;
 
 	/* The scanner. */
 	if (serlink_pty_open(&sw->lms_pty) != NBV_OK) {

@@ -27,7 +27,9 @@
  * simulator's coverage; the others are ray-cast without. Coverage is then comparable
  * with an in-process run of the same world.
  *
- * Threads: the LMS emulator, the drive emulator and the bridge each run a thread; the
+ * Threads: the LMS emulator runs a thread, the drive emulator another that also pumps
+ * the slcan bridge (cia402_emu_set_pump: the adapter, bus and drives are one piece of
+ * hardware that a loaded machine cannot schedule apart); the
  * simulator is shared under one mutex (sim_wire_lock / sim_wire_unlock). Lock order:
  * the drive emulator's mutex (cia402_emu_lock) before the simulator's, never the other
  * way round (the emulator's step callback takes the simulator's mutex).

@@ -32,6 +32,11 @@ static struct robuter R;
 /* Start emulator + bridge on a fresh pty; the caller talks to pty.path. */
 static bool served;
 
+static void pump(void *user)
+{
+	(void)slcan_bridge_poll(user, 0);
+}
+
 static void serve(void)
 {
 	assert_int_equal(canbus_init(&bus), NBV_OK);
@@ -44,8 +49,9 @@ static void serve(void)
 	assert_int_equal(cia402_emu_init(&emu, ep_emu, ec, 2), NBV_OK);
 	assert_int_equal(serlink_pty_open(&pty), NBV_OK);
 	assert_int_equal(slcan_bridge_init(&br, pty.master_fd, ep_bridge), NBV_OK);
+	/* The adapter on the drives' thread, as in the wire simulator (cia402_emu.h). */
+	cia402_emu_set_pump(&emu, pump, pty.master_fd, &br);
 	assert_int_equal(cia402_emu_thread_start(&emu, 1), NBV_OK);
-	assert_int_equal(slcan_bridge_start(&br), NBV_OK);
 }
 
 static void unserve(void)
