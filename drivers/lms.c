@@ -178,13 +178,25 @@ static enum lms_event_kind next_event(struct lms_dev *d, struct lms_event *ev, u
 				      int *err)
 {
 	*err = NBV_OK;
+	bool looked = false;
 	for (unsigned g = 0; g < 1000000u; g++) {
 		enum lms_event_kind k = lms_parser_next(&d->parser, ev);
 		if (k != LMS_EV_NONE)
 			return k;
 		uint64_t now = mono_ms();
-		if (now >= deadline)
-			return LMS_EV_NONE;
+		if (now >= deadline) {
+			/* Judged on arrival: bytes that came while this thread was not
+			 * scheduled count; take what is waiting once before giving up. */
+			if (looked)
+				return LMS_EV_NONE;
+			looked = true;
+			int rc = pump(d, 0);
+			if (rc < 0) {
+				*err = rc;
+				return LMS_EV_NONE;
+			}
+			continue;
+		}
 		int rc = pump(d, (uint32_t)(deadline - now));
 		if (rc < 0) {
 			*err = rc;

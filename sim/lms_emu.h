@@ -35,7 +35,7 @@
 #include "drivers/lms_proto.h"
 #include "drivers/scanner.h"
 
-#define LMS_EMU_REC   256u   /* sent B0s kept for comparison (> scans in flight: pty ~4 kB) */
+#define LMS_EMU_REC   1024u  /* sent B0s kept for comparison (> scans in flight, lost ones counted) */
 #define LMS_EMU_TXQ   16384u /* device transmit queue (bytes): > 20 frames */
 #define LMS_EMU_ENDS  128u   /* telegram boundaries remembered in the queue */
 #define LMS_EMU_BURST 64u    /* longest injected garbage burst */
@@ -92,7 +92,7 @@ struct lms_emu_rec {
 	uint8_t payload[2 + 2 * SCAN_MAX_BEAMS + 2];
 };
 
-/* Emulator state: caller-placed (large: ~230 kB with the record ring). */
+/* Emulator state: caller-placed (large: ~0.9 MB with the record ring). */
 struct lms_emu {
 	struct lms_emu_params prm;
 	int fd;

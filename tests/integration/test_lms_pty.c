@@ -451,7 +451,9 @@ static void test_link_faults(void **state)
 	r->last_seq = 0;
 	int good = 0;
 	for (int i = 0; i < 60; i++) {
-		int rc = lms_read_scan(&r->dev, &r->scan, 500);
+		/* Bounded by the driver's stall time (2 s, lms.h): within it a scan must come
+		 * through the faults, however the test thread is scheduled. */
+		int rc = lms_read_scan(&r->dev, &r->scan, 2000);
 		assert_int_equal(rc, NBV_OK);
 		assert_true(match_sent(r, &r->scan) > 0);
 		good++;

@@ -328,8 +328,10 @@ static void test_refusals(void **state)
 	fk.refuse_frames = true;
 	struct canlink_frame f = canlink_frame_make(0x080, NULL, 0), g;
 	assert_int_equal(canlink_send(&l, &f, 100), NBV_OK);
-	/* The BEL arrives on the receive path; the next send reports it. */
-	(void)canlink_recv(&l, &g, 50);
+	/* The BEL arrives on the receive path; the next send reports it. (Wait for it up to
+	 * 2 s: the fake adapter is a thread, on a loaded machine a late one.) */
+	for (int i = 0; i < 40 && !s.nack_pending; i++)
+		(void)canlink_recv(&l, &g, 50);
 	assert_int_equal(canlink_send(&l, &f, 100), NBV_EPROTO);
 	assert_non_null(strstr(canlink_last_error(&l), "refused a frame"));
 	assert_int_equal(open_on_pty(&s, 123456), NBV_EINVAL);
