@@ -490,7 +490,9 @@ static void tx_pump(struct lms_emu *e, long host_baud, double t, double dt)
 	}
 	uint8_t out[4096];
 	size_t k = 0, take = 0;
-	size_t avail = whole_telegrams(e, (size_t)e->tx_credit);
+	/* With a bursting USB adapter in front (faults.burst_ms) the adapter decides when
+	 * the host sees bytes, and it may split a telegram: the line paces bytes as due. */
+	size_t avail = burst_ms ? (size_t)e->tx_credit : whole_telegrams(e, (size_t)e->tx_credit);
 	/* stop at a pending switch/reset point so it happens exactly after that byte */
 	uint64_t limit = UINT64_MAX;
 	if (e->switch_at)
