@@ -193,6 +193,9 @@ const struct cfg_entry cfg_table[] = {
 	{"lms_interbyte_ms", "lms", CFG_INT, OFF(lms_interbyte_ms), "40", 1, 1000, "ms",
 	 "silence that cuts a partial telegram (USB-serial adapters deliver in 16 ms bursts)",
 	 NULL},
+	{"rt_reader_prio", "lms", CFG_INT, OFF(rt_reader_prio), "0", 0, 99, "",
+	 "SCHED_FIFO priority of the scanner reader thread, 0: normal scheduling (robot: 70)",
+	 NULL},
 	/* [can] */
 	{"can", "can", CFG_STRING, OFF(can), "", 0, 0, "",
 	 "CAN interface of the base (e.g. can0), empty: the simulator", NULL},
@@ -224,6 +227,10 @@ const struct cfg_entry cfg_table[] = {
 	 "ms", "the drives quick-stop when the controller is silent this long (0x1016)", NULL},
 	{"can_stale_cycles", "can", CFG_INT, OFF(can_stale_cycles), "5", 1, 1000, "",
 	 "control cycles without drive feedback (TPDOs) before the base is quick-stopped", NULL},
+	{"rt_cycle_prio", "can", CFG_INT, OFF(rt_cycle_prio), "0", 0, 99, "",
+	 "SCHED_FIFO priority of the base's cycle thread (and mlockall), 0: normal "
+	 "scheduling (robot: 80)",
+	 NULL},
 	/* [sim] */
 	{"sim_sigma_m", "sim", CFG_DOUBLE, OFF(sim_sigma_m), "0.01", 0, 0.5, "m",
 	 "simulated LMS range noise (1 sigma), 0: noise-free", NULL},

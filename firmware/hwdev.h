@@ -9,7 +9,8 @@
  * driver would take the silence for a stall). read() returns the first scan completed
  * after the call, i.e. taken where the robot stands now. The driver's own recovery
  * (CRC resync after garbage, a new bring-up after a reset or a stall) runs in that
- * thread; a hang-up or I/O error ends it, and read() then fails with that error.
+ * thread, and a bring-up that fails is retried (HWDEV_LMS_RESTARTS); a hang-up, an I/O
+ * error or the last failed retry ends it, and read() then fails with that error.
  *
  * Base (hwdev_base): the Robuter driver (drivers/robuter.h) cycles in a thread at the
  * SYNC rate (SYNC, RPDOs with the latest command, TPDOs, heartbeat), so the drives'
@@ -24,7 +25,11 @@
  *     so a hung mission cannot keep the robot moving because the thread keeps cycling;
  *   - scanner guard: while the base moves or is commanded to, a scanner that failed
  *     (reader thread ended) or delivered nothing for the watch time (max(150 ms, 4 scan
- *     periods at the configured rate)) -> quick stop, NBV_ESAFETY: never drive blind;
+ *     periods at the configured rate)) -> quick stop, NBV_ESAFETY: never drive blind.
+ *     The silence is judged on arrival times (hwdev_scan_stale): the reader thread
+ *     must have come back from the driver empty-handed for the watch time; a reader
+ *     that was not scheduled is given HWDEV_READER_LATE_MS more before it counts as a
+ *     failed scanner (so a loaded machine does not stop the robot, a hung reader does);
  *   - the driver's own checks (stale TPDOs, heartbeat loss, drive fault, bus-off) quick
  *     stop inside the cycle (robuter.h) and their error is returned as above.
  * Closing the base quick-stops the drives (they are left disabled, not timing out).
@@ -34,6 +39,7 @@
 #ifndef NBV_HWDEV_H
 #define NBV_HWDEV_H
 
+#include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -44,6 +50,16 @@
 #define HWDEV_CMD_TIMEOUT_MS    250u /* = the drives' heartbeat consumer time (robuter.h) */
 #define HWDEV_SCAN_WATCH_MIN_MS 150u /* scanner guard: at least this (> 10 scans at 75 Hz) */
 #define HWDEV_SYNC_LEAD_MS      2u   /* the cycle thread wakes this long before SYNC */
+/* A scanner reader thread late by more than this beyond the watch time counts as a
+ * failed scanner (the command watchdog's bound: what a hung mission may have). */
+#define HWDEV_READER_LATE_MS HWDEV_CMD_TIMEOUT_MS
+/* A failing base cycle (bus-off, dead link) is retried after one period, doubling while
+ * it keeps failing, up to this: a bounded retry rate, not a busy loop. */
+#define HWDEV_FAIL_BACKOFF_MAX_MS 1000u
+/* A failed scanner bring-up after a reset is retried this often, this far apart, before
+ * the scanner counts as lost (the reader thread ends, read() fails). */
+#define HWDEV_LMS_RESTARTS         5u
+#define HWDEV_LMS_RESTART_PAUSE_MS 200u
 
 struct hwdev_lms;
 struct hwdev_base;
@@ -68,5 +84,31 @@ void hwdev_lms_close(struct hwdev_lms *l);
 int hwdev_base_open(const struct nbv_config *c, struct hwdev_lms *guard, struct hwdev_base **out,
 		    struct base *b, char *err, size_t err_len);
 void hwdev_base_close(struct hwdev_base *hb);
+
+/*
+ * Real-time scheduling for the calling safety thread: SCHED_FIFO at prio (1..99; 0 =
+ * leave it alone) and, once per process, mlockall. What the system does not permit
+ * (no CAP_SYS_NICE / RLIMIT_RTPRIO, RLIMIT_MEMLOCK) is said in one line on stderr; the
+ * thread then runs at normal priority.
+ */
+void hwdev_rt_thread(const char *name, int prio);
+
+/*
+ * The pause of the base's cycle thread after its streak-th failed cycle in a row (bus-off,
+ * a dead link, a fault): one SYNC period, doubling, at most HWDEV_FAIL_BACKOFF_MAX_MS.
+ * The robot stays stopped meanwhile (the drives were quick-stopped by the failure); the
+ * bus is still served (the controller's heartbeat goes on, the drives' frames come in),
+ * only the cycles (SYNC, RPDOs) pause.
+ */
+double hwdev_fail_backoff_s(double period_s, unsigned streak);
+
+/*
+ * The scanner guard's verdict, on explicit times (monotonic seconds; pure, for tests on
+ * a simulated clock): latest_s = arrival of the last scan, polled_s = the reader's last
+ * return from the driver. True (stale) when the reader came back with no scan for more
+ * than watch_ms, or has not come back for watch_ms + HWDEV_READER_LATE_MS while the last
+ * scan is older than watch_ms.
+ */
+bool hwdev_scan_stale(double latest_s, double polled_s, double now_s, uint32_t watch_ms);
 
 #endif

@@ -7,7 +7,9 @@
 #include <time.h>
 
 #include "core/nbv_err.h"
+#include "drivers/canbus.h"
 #include "drivers/canopen.h"
+#include "sim/emu_thread.h"
 
 /* Frames handled per step at most: a full in-process bus queue. */
 #define EMU_RX_PER_STEP 512u
@@ -666,17 +668,23 @@ static void timers(struct cia402_emu *e, unsigned i)
 	}
 }
 
-int cia402_emu_step(struct cia402_emu *e, double dt_s)
+static int step(struct cia402_emu *e, double dt_s, const struct canlink_frame *first)
 {
 	if (!e || !(dt_s >= 0))
 		return NBV_EINVAL;
+	/* Time first, then the frames that came during the step, then the timers: a frame
+	 * is handled at the end of the interval it arrived in (its read time), so an
+	 * emulator that was not scheduled for a while does not take the heartbeats waiting
+	 * in its queue for a silent controller. */
+	e->t_s += dt_s;
+	if (first)
+		cia402_emu_handle(e, first);
 	struct canlink_frame f;
 	for (unsigned k = 0; k < EMU_RX_PER_STEP; k++) {
 		if (canlink_recv(&e->link, &f, 0) != NBV_OK)
 			break;
 		cia402_emu_handle(e, &f);
 	}
-	e->t_s += dt_s;
 	for (unsigned i = 0; i < e->n; i++) {
 		dynamics(e, i, dt_s);
 		timers(e, i);
@@ -684,6 +692,11 @@ int cia402_emu_step(struct cia402_emu *e, double dt_s)
 	if (e->on_step)
 		e->on_step(e->on_step_user, e, dt_s);
 	return NBV_OK;
+}
+
+int cia402_emu_step(struct cia402_emu *e, double dt_s)
+{
+	return step(e, dt_s, NULL);
 }
 
 int cia402_emu_wheel(const struct cia402_emu *e, unsigned i, double *pos_counts, double *vel_cps)
@@ -747,22 +760,48 @@ static double mono_s(void)
 	return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
 }
 
+/* Sleep until the pump's fd or the bus is readable, or wait_ms passed. */
+static void pump_wait(struct cia402_emu *e, uint32_t wait_ms)
+{
+	struct pollfd p[2] = {{.fd = e->pump_fd, .events = POLLIN}, {.fd = -1, .events = POLLIN}};
+	int wfd = canbus_wake_fd(&e->link);
+	if (wfd >= 0)
+		p[1].fd = wfd;
+	int pr = poll(p, 2, (int)wait_ms);
+	bool hup_only = pr > 0 && !(p[0].revents & POLLIN) && !(p[1].revents & POLLIN);
+	if (hup_only && wait_ms) {
+		/* A pty master without a slave reports POLLHUP at once: sleep instead. */
+		struct timespec ts = {0, (long)wait_ms * 1000000L};
+		nanosleep(&ts, NULL);
+	}
+}
+
 static void *emu_thread(void *arg)
 {
 	struct cia402_emu *e = arg;
+	emu_thread_boost();
 	double last = mono_s();
 	double period = e->th_period_ms * 1e-3;
 	while (e->run) {
+		/* Sleep on the bus until a frame comes or the next step is due. */
+		double left = last + period - mono_s();
+		uint32_t wait_ms = left > 0 ? (uint32_t)ceil(left * 1e3) : 0u;
 		struct canlink_frame f;
-		int rc = canlink_recv(&e->link, &f, 1);
+		int rc = NBV_ETIMEDOUT;
+		if (e->pump)
+			pump_wait(e, wait_ms);
+		else
+			rc = canlink_recv(&e->link, &f, wait_ms);
 		pthread_mutex_lock(&e->mu);
-		if (rc == NBV_OK)
-			cia402_emu_handle(e, &f);
+		if (e->pump)
+			e->pump(e->pump_user);
 		double now = mono_s();
-		if (now - last >= period) {
-			(void)cia402_emu_step(e, now - last);
+		if (e->pump || rc == NBV_OK || now - last >= period) {
+			(void)step(e, now - last, rc == NBV_OK ? &f : NULL);
 			last = now;
 		}
+		if (e->pump)
+			e->pump(e->pump_user);
 		pthread_mutex_unlock(&e->mu);
 		/* A bus that went away (a kernel interface set down: ENETDOWN) may come back;
 		 * a drive keeps its timers running meanwhile (its heartbeat consumer stops it),
@@ -771,6 +810,15 @@ static void *emu_thread(void *arg)
 			(void)poll(NULL, 0, (int)e->th_period_ms);
 	}
 	return NULL;
+}
+
+void cia402_emu_set_pump(struct cia402_emu *e, void (*pump)(void *user), int fd, void *user)
+{
+	if (!e || e->th_started)
+		return;
+	e->pump = pump;
+	e->pump_fd = fd;
+	e->pump_user = user;
 }
 
 int cia402_emu_thread_start(struct cia402_emu *e, uint32_t period_ms)

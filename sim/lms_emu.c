@@ -11,9 +11,11 @@
 
 #include "core/nbv_err.h"
 #include "drivers/serlink.h"
+#include "sim/emu_thread.h"
 
 #define ROTATION_S  0.01332 /* mirror: 13.32 ms per rotation (TL p.19) */
-#define LOOP_MS     1       /* emulator tick */
+#define LOOP_MS     1       /* emulator tick while bytes go out */
+#define IDLE_MS     20      /* longest sleep on the fd while the line is idle */
 #define RESET_GAP_S 0.010   /* TL p.39: reset ~10 ms after the ACK */
 
 /* TL p.102 Table 7-123: the 77 example (mode 00, unit 01 mm). */
@@ -125,6 +127,35 @@ static void q_put(struct lms_emu *e, const uint8_t *b, size_t n)
 		e->tx_n++;
 		e->tx_enq++;
 	}
+	if (e->tx_ends_n < LMS_EMU_ENDS) {
+		e->tx_ends[(e->tx_ends_head + e->tx_ends_n) % LMS_EMU_ENDS] = e->tx_enq;
+		e->tx_ends_n++;
+	}
+}
+
+/*
+ * Bytes that may go out now: whole telegrams only, up to avail (their line time has
+ * passed), so a late emulator thread never leaves a pause inside a telegram (the host's
+ * silence rule would rightly cut it; a real LMS does not pause mid-telegram). A
+ * telegram longer than avail waits for more credit; without boundaries (too many
+ * queued) bytes go out as they are due.
+ */
+static size_t whole_telegrams(struct lms_emu *e, size_t avail)
+{
+	while (e->tx_ends_n && e->tx_ends[e->tx_ends_head] <= e->tx_sent) {
+		e->tx_ends_head = (e->tx_ends_head + 1) % LMS_EMU_ENDS;
+		e->tx_ends_n--;
+	}
+	if (!e->tx_ends_n)
+		return avail;
+	size_t take = 0;
+	for (unsigned i = 0; i < e->tx_ends_n; i++) {
+		uint64_t end = e->tx_ends[(e->tx_ends_head + i) % LMS_EMU_ENDS];
+		if (end - e->tx_sent > avail)
+			break;
+		take = (size_t)(end - e->tx_sent);
+	}
+	return take;
 }
 
 /* Drop what is queued (a request interrupts the LMS; a reset). Counted as consumed so
@@ -134,6 +165,7 @@ static void q_clear(struct lms_emu *e)
 	e->tx_sent += e->tx_n;
 	e->tx_n = 0;
 	e->tx_head = 0;
+	e->tx_ends_n = 0;
 }
 
 static size_t q_room(const struct lms_emu *e)
@@ -437,7 +469,10 @@ static void tx_pump(struct lms_emu *e, long host_baud, double t, double dt)
 {
 	double rate = (double)e->baud / 10.0 * e->prm.speedup; /* bytes per second */
 	e->tx_credit += dt * rate;
-	double cap = rate * 0.004 > 64.0 ? rate * 0.004 : 64.0; /* no catch-up bursts */
+	/* No catch-up bursts beyond 4 ms of line time, but room for one whole telegram. */
+	double cap = rate * 0.004 > (double)LMS_FRAME_MAX + LMS_EMU_BURST
+			     ? rate * 0.004
+			     : (double)LMS_FRAME_MAX + LMS_EMU_BURST;
 	if (e->tx_credit > cap)
 		e->tx_credit = cap;
 	if (t < e->hold_until_s)
@@ -455,7 +490,9 @@ static void tx_pump(struct lms_emu *e, long host_baud, double t, double dt)
 	}
 	uint8_t out[4096];
 	size_t k = 0, take = 0;
-	size_t avail = (size_t)e->tx_credit;
+	/* With a bursting USB adapter in front (faults.burst_ms) the adapter decides when
+	 * the host sees bytes, and it may split a telegram: the line paces bytes as due. */
+	size_t avail = burst_ms ? (size_t)e->tx_credit : whole_telegrams(e, (size_t)e->tx_credit);
 	/* stop at a pending switch/reset point so it happens exactly after that byte */
 	uint64_t limit = UINT64_MAX;
 	if (e->switch_at)
@@ -518,9 +555,28 @@ markers:
 	}
 }
 
+/*
+ * How long the thread may sleep on the fd: LOOP_MS while bytes are paced out (the line
+ * rate), else until the next scan or power-on telegram is due, at most IDLE_MS (a stop
+ * or an injected reset is seen that fast); a host request wakes it at once.
+ */
+static int next_wait_ms(const struct lms_emu *e, double t)
+{
+	if (e->tx_n > 0 || t < e->hold_until_s || e->reset_at || e->switch_at)
+		return LOOP_MS;
+	double next = t + IDLE_MS * 1e-3;
+	if (e->op_mode == LMS_MODE_STREAM && e->next_scan_s < next)
+		next = e->next_scan_s;
+	if (e->power_on_at_s > 0.0 && e->power_on_at_s < next)
+		next = e->power_on_at_s;
+	double ms = ceil((next - t) * 1e3);
+	return ms < LOOP_MS ? LOOP_MS : ms > IDLE_MS ? IDLE_MS : (int)ms;
+}
+
 static void *emu_main(void *arg)
 {
 	struct lms_emu *e = arg;
+	emu_thread_boost();
 	e->last_s = now_s();
 	if (e->prm.send_power_on)
 		e->power_on_at_s = e->last_s +
@@ -531,7 +587,7 @@ static void *emu_main(void *arg)
 	uint8_t buf[512];
 	while (!atomic_load(&e->stop)) {
 		struct pollfd p = {.fd = e->fd, .events = POLLIN};
-		int pr = poll(&p, 1, LOOP_MS);
+		int pr = poll(&p, 1, next_wait_ms(e, now_s()));
 		double t = now_s();
 		double dt = t - e->last_s;
 		e->last_s = t;

@@ -75,7 +75,7 @@ void sim_wire_params_default(struct sim_wire_params *p)
 	p->sign_left = 1;
 	p->sign_right = -1;
 	p->vel_unit_cps = 1.0;
-	p->can_period_ms = 1;
+	p->can_period_ms = 5;
 }
 
 static bool params_ok(const struct sim_wire_params *p)
@@ -153,16 +153,24 @@ static int src_read(void *ctx, struct scan *out, uint32_t timeout_ms)
 	const struct sim_base_model *m = sim_base_model(sw->sim);
 	bool rest =
 		fabs(m->v_mps) < SIM_WIRE_REST_MPS && fabs(m->omega_radps) < SIM_WIRE_REST_RADPS;
-	int n;
-	if (rest) {
-		n = sim_scan_codes(sw->sim, codes); /* counts for coverage */
-		sw->scans_at_rest++;
-	} else {
-		n = sim_lms_codes(sw->world, m->truth, &lp, &sw->move_rng, codes, NULL);
-		sw->scans_moving++;
-	}
+	int n = 0;
 	double t = sim_time_s(sw->sim);
+	if (rest) {
+		/* At rest the drive step has nothing to integrate that this ray cast could
+		 * see change; the scan counts for coverage, which lives under the lock. */
+		n = sim_scan_codes(sw->sim, codes);
+		sw->scans_at_rest++;
+	}
+	struct pose2 truth = m->truth;
 	pthread_mutex_unlock(&sw->mu);
+	if (!rest) {
+		/* Moving: ray-cast from a copy of the pose, without the lock the drive step
+		 * needs (the world is read-only, move_rng is this thread's). */
+		n = sim_lms_codes(sw->world, truth, &lp, &sw->move_rng, codes, NULL);
+		pthread_mutex_lock(&sw->mu);
+		sw->scans_moving++;
+		pthread_mutex_unlock(&sw->mu);
+	}
 	if (n < 0)
 		return n;
 	/* Decode at the device's range: the wire carries what the LMS measures; the
@@ -205,6 +213,11 @@ static int start_ext_drives(struct sim_wire *sw, const struct sim_wire_params *p
 }
 
 /* ---- life cycle ------------------------------------------------------------------------- */
+
+static void bridge_pump(void *user)
+{
+	(void)slcan_bridge_poll(user, 0);
+}
 
 int sim_wire_start(const struct sim_world *w, const struct sim_wire_params *p,
 		   struct sim_wire **out, char *err, size_t err_len)
@@ -292,16 +305,14 @@ int sim_wire_start(const struct sim_world *w, const struct sim_wire_params *p,
 		errf(err, err_len, "sim_wire: slcan bridge");
 		goto fail;
 	}
+	/* The adapter runs on the drives' thread: what the controller wrote is on the bus
+	 * before the drives judge its heartbeat (cia402_emu_set_pump). */
+	cia402_emu_set_pump(&sw->emu, bridge_pump, sw->can_pty.master_fd, &sw->br);
 	if (cia402_emu_thread_start(&sw->emu, p->can_period_ms) != NBV_OK) {
 		errf(err, err_len, "sim_wire: drive emulator thread");
 		goto fail;
 	}
 	sw->emu_running = true;
-	if (slcan_bridge_start(&sw->br) != NBV_OK) {
-		errf(err, err_len, "sim_wire: slcan bridge thread");
-		goto fail;
-	}
-	sw->br_running = true;
 
 scanner:
 	/* The scanner. */

@@ -4,9 +4,9 @@
 # The build needs BUILD_PKGS; `make fuzz` and the clang CI build need FUZZ_PKGS.
 BUILD_PKGS="make gcc libc6-dev pkg-config libserialport-dev libcmocka-dev zlib1g-dev libyaml-dev
 	libbz2-dev liblz4-dev"
-# make valgrind (CI); test_report drives report.html in headless Chromium (it skips,
-# saying so, without chromium or python3)
-CHECK_PKGS="valgrind chromium python3"
+# make valgrind and the loaded soak (tests/soak.sh: stress-ng) in CI; test_report drives
+# report.html in headless Chromium (it skips, saying so, without chromium or python3)
+CHECK_PKGS="valgrind chromium python3 stress-ng"
 FUZZ_PKGS="clang libclang-rt-14-dev"
 # The ROS bag tests (tests/unit/test_bag.c, tests/integration/test_rosbag.c) check against
 # the real rosbag and genpy classes (/usr/bin/python3); they skip with the reason without.
