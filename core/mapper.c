@@ -505,6 +505,16 @@ int mapper_build_partial(struct mapper *m, const struct scan *const scans[MAPPER
 	return NBV_OK;
 }
 
+int mapper_localize_scan(struct mapper *m, const struct scan *s, struct pose2 guess,
+			 double max_dxy_m, double max_dtheta_rad, struct mapper_match *out)
+{
+	if (!m || !s || !out || !(max_dxy_m > 0.0) || !(max_dtheta_rad > 0.0))
+		return NBV_EINVAL;
+	size_t n = scan_to_points(s, NULL, m->pts, SCAN_MAX_BEAMS, NULL);
+	(void)align(m, &m->global, m->pts, n, guess, max_dxy_m, max_dtheta_rad, out);
+	return out->ok ? NBV_OK : NBV_EDEGEN;
+}
+
 int mapper_localize(struct mapper *m, struct mapper_step_result *res)
 {
 	if (!m || !res)

@@ -258,6 +258,16 @@ int mapper_build_partial(struct mapper *m, const struct scan *const scans[MAPPER
 			 const struct pose2 odom[MAPPER_SCANS], struct mapper_step_result *res);
 /* Phase 2: localize m_k against M_k. NBV_OK or NBV_ESTATE (no partial map). */
 int mapper_localize(struct mapper *m, struct mapper_step_result *res);
+/*
+ * Localize one scan against M_k (between steps: the mission does it while driving): the
+ * scan's sensor pose in the world from the guess, by the same alignment as phase 2
+ * (trimmed or plain, rejected beyond max_dxy_m / max_dtheta_rad from the guess). out
+ * gets the record (out->result: the pose to use, the guess on failure). NBV_OK when the
+ * alignment was used, NBV_EDEGEN when it fell back to the guess, NBV_EINVAL. Uses m's
+ * workspaces (not during a step); changes neither the maps nor m->pose.
+ */
+int mapper_localize_scan(struct mapper *m, const struct scan *s, struct pose2 guess,
+			 double max_dxy_m, double max_dtheta_rad, struct mapper_match *out);
 /* Phase 3: merge m_k into M_k and trace the beams. NBV_OK, NBV_ESTATE, or NBV_EFULL
  * (M_k is full: what fit was merged; res->end = EXPLORE_END_MAP_FULL). */
 int mapper_fuse(struct mapper *m, struct mapper_step_result *res);

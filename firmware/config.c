@@ -166,6 +166,16 @@ const struct cfg_entry cfg_table[] = {
 	{"scan_discard", "motion", CFG_INT, OFF(scan_discard), "0", 0, 10, "",
 	 "extra scans dropped after coming to rest (the robot's scanner reads only fresh ones)",
 	 NULL},
+	{"drive_localize_hz", "motion", CFG_DOUBLE, OFF(drive_localize_hz), "4", 0, 75.0, "Hz",
+	 "while driving: localize the streamed scan against the map this often (0: off)", NULL},
+	{"protect", "motion", CFG_BOOL, OFF(protect), "true", 0, 0, "",
+	 "while driving: protective stop when a point not in the map comes within "
+	 "robot_radius_m + margin_m of the path ahead, then replan",
+	 NULL},
+	{"backoff_m", "motion", CFG_DOUBLE, OFF(backoff_m), "0.4", 0, 5.0, "m",
+	 "recovery: after a blocked move or where the robot cannot turn, back off this far "
+	 "along the travelled path before the scans (0: off)",
+	 NULL},
 	/* [lms] */
 	{"lms", "lms", CFG_STRING, OFF(lms), "", 0, 0, "",
 	 "LMS 2xx serial device (e.g. /dev/ttyUSB0), empty: the simulator", NULL},

@@ -118,18 +118,21 @@ struct nbv_config {
 	double icp_normal_radius_m;    /* PCA normal neighbourhood, 0: r_max/32 */
 	double icp_jump_m;             /* scan neighbours farther apart give no line, 0: r_max/20 */
 	/* [motion] */
-	double v_max_mps;        /* forward speed limit */
-	double omega_max_radps;  /* turn rate limit */
-	double acc_max_mps2;     /* forward acceleration limit */
-	double alpha_max_radps2; /* angular acceleration limit */
-	double pos_tol_m;        /* arrival tolerance of a straight move */
-	double heading_tol_rad;  /* arrival tolerance of a rotation */
-	double move_timeout_s;   /* a single move must finish within this */
-	double stall_s;          /* commanded but not moving this long: blocked, 0: off */
-	int blocked;             /* enum nbv_on_blocked */
-	long odom_timeout_ms;    /* odometry sample deadline per control cycle */
-	long scan_timeout_ms;    /* scan deadline */
-	long scan_discard;       /* scans dropped after coming to rest (stale buffers) */
+	double v_max_mps;         /* forward speed limit */
+	double omega_max_radps;   /* turn rate limit */
+	double acc_max_mps2;      /* forward acceleration limit */
+	double alpha_max_radps2;  /* angular acceleration limit */
+	double pos_tol_m;         /* arrival tolerance of a straight move */
+	double heading_tol_rad;   /* arrival tolerance of a rotation */
+	double move_timeout_s;    /* a single move must finish within this */
+	double stall_s;           /* commanded but not moving this long: blocked, 0: off */
+	int blocked;              /* enum nbv_on_blocked */
+	long odom_timeout_ms;     /* odometry sample deadline per control cycle */
+	long scan_timeout_ms;     /* scan deadline */
+	long scan_discard;        /* scans dropped after coming to rest (stale buffers) */
+	double drive_localize_hz; /* localization rate while driving, 0: off */
+	bool protect;             /* protective stop on new obstacles ahead */
+	double backoff_m;         /* recovery back-off along the travelled path */
 	/* [lms] */
 	char lms[CFG_STR_MAX]; /* scanner device, "" for the simulator */
 	long lms_baud;         /* session rate: 9600, 19200, 38400, 500000 */

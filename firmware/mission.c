@@ -89,6 +89,35 @@ static uint8_t ck_seen[CKPT_SEEN_BYTES];
 static bool ck_warned, ck_resumed_ended;
 static struct pose2 ck_odom; /* the latest odometry pose (note_odom) */
 
+/*
+ * Driving with eyes open (issue 13): the watch over one move (motion_follow_watch). The
+ * scanner streams while the robot drives; every scan is checked against the path ahead
+ * (the protective field) and a few times a second localized against the global map,
+ * which corrects the odometry-to-world transform and so the remaining leg points.
+ */
+struct eyes {
+	struct pose2 o2w;                   /* odometry -> world */
+	struct vec2 goal_w[REACH_MAX_LEGS]; /* the legs' points, world frame */
+	size_t n;
+	double next_loc_s;      /* base clock of the next localization */
+	double field_m;         /* robot_radius + margin */
+	size_t leg;             /* the leg being driven ... */
+	bool driving;           /* ... and whether it is driving (not turning) */
+	struct pose2 leg_start; /* odometry pose where the current straight leg began */
+	double leg_heading;     /* its odometry heading */
+	double leg_travel_m;    /* distance driven along it so far */
+	bool stop;              /* a protective stop was asked */
+	struct vec2 obstacle;   /* the point that asked for it (world) */
+	double obstacle_path_m; /* how far along the path ahead it was */
+};
+static struct eyes E;
+/* Odometry as the mapper gets it: C * raw odometry, where C carries the corrections the
+ * localization while driving found (identity until the first one), so the mapper's guess
+ * for the next step starts from the corrected pose. */
+static struct pose2 odo_corr;
+static struct scan mv_scan;
+static struct vec2 mv_pts[SCAN_MAX_BEAMS];
+
 static double now_s(void)
 {
 	struct timespec ts;
@@ -215,7 +244,7 @@ static int take_scans(void)
 				       rc, motion_detail(&st, b));
 			return rc;
 		}
-		M.odom[i] = st.last.pose;
+		M.odom[i] = pose_compose(odo_corr, st.last.pose);
 		for (long d = 0; d <= M.cfg->scan_discard; d++) {
 			rc = scanner_read(&M.dev->scanner, &scans[i],
 					  (uint32_t)M.cfg->scan_timeout_ms);
@@ -574,7 +603,7 @@ static void save_checkpoint(const struct mapper_step_result *r, bool ended)
 	ck.have_truth = M.have_truth;
 	ck.truth_at_scan = M.truth_at_scan;
 	/* simulated: exactly the odometry the saved simulator state will report */
-	ck.odom_now = M.dev->sim ? sim_odom_pose(M.dev->sim) : ck_odom;
+	ck.odom_now = pose_compose(odo_corr, M.dev->sim ? sim_odom_pose(M.dev->sim) : ck_odom);
 	ck.blocked_run = M.blocked_run;
 	ck.blocked_moves = M.sum->blocked_moves;
 	ck.log_size = runlog.size;
@@ -679,6 +708,340 @@ static void note_step_truth(const struct mapper_step_result *r)
 	}
 }
 
+/* Squared distance from q to the path ahead, from p through goal_w[leg..n), cut at len_m;
+ * *along gets the path distance of the nearest point. */
+static double path_dist2(struct vec2 p, size_t leg, struct vec2 q, double len_m, double *along)
+{
+	double best = INFINITY, run = 0.0;
+	struct vec2 a = p;
+	for (size_t i = leg; i < E.n && run < len_m; i++) {
+		struct vec2 b = E.goal_w[i];
+		double l = vec2_dist(a, b);
+		if (l > len_m - run && l > 0.0) { /* the last piece, cut */
+			double f = (len_m - run) / l;
+			b = (struct vec2){a.x + f * (b.x - a.x), a.y + f * (b.y - a.y)};
+			l = len_m - run;
+		}
+		double d2 = geom_seg_dist2(q, a, b);
+		if (d2 < best) {
+			best = d2;
+			double t =
+				l > 0.0 ? ((q.x - a.x) * (b.x - a.x) + (q.y - a.y) * (b.y - a.y)) /
+						  (l * l)
+					: 0.0;
+			*along = run + l * fmin(1.0, fmax(0.0, t));
+		}
+		run += l;
+		a = b;
+	}
+	return best;
+}
+
+static enum motion_watch_verdict watch(void *ctx, const struct base_odom *od, size_t leg,
+				       bool driving, struct vec2 *pts, size_t n)
+{
+	(void)ctx;
+	const struct nbv_config *c = M.cfg;
+	if (driving && (!E.driving || leg != E.leg)) {
+		E.leg_start = od->pose;
+		E.leg_heading = od->pose.theta;
+	}
+	E.driving = driving;
+	E.leg = leg;
+	E.leg_travel_m =
+		driving ? hypot(od->pose.x - E.leg_start.x, od->pose.y - E.leg_start.y) : 0.0;
+	if (scanner_read(&M.dev->scanner, &mv_scan, 0) != NBV_OK)
+		return MOTION_WATCH_GO; /* no new scan this cycle (or none streamed) */
+	M.sum->drive_scans++;
+	cap_scan(&mv_scan, c->r_max_m);
+	struct pose2 est = pose_compose(E.o2w, od->pose);
+	if (c->drive_localize_hz > 0.0 && od->t_s >= E.next_loc_s && mp.global.n > 0) {
+		E.next_loc_s = od->t_s + 1.0 / c->drive_localize_hz;
+		struct mapper_match mm;
+		if (mapper_localize_scan(&mp, &mv_scan, est, MISSION_DRIVE_MAX_DXY_M,
+					 MISSION_DRIVE_MAX_DTH_RAD, &mm) == NBV_OK) {
+			E.o2w = pose_compose(mm.result, pose_inverse(od->pose));
+			est = mm.result;
+			M.sum->drive_localized++;
+			struct pose2 w2o = pose_inverse(E.o2w);
+			for (size_t i = leg; i < n && i < E.n; i++)
+				pts[i] = pose_apply(w2o, E.goal_w[i]);
+		} else {
+			M.sum->drive_loc_failed++;
+		}
+	}
+	if (!driving || !c->protect)
+		return MOTION_WATCH_GO;
+	/* the protective field: a point the map does not have, within radius + margin of
+	 * the path ahead (braking distance plus MISSION_FIELD_AHEAD_M) */
+	double v = fabs(od->v_mps);
+	double ahead = v * v / (2.0 * c->acc_max_mps2) + E.field_m + MISSION_FIELD_AHEAD_M;
+	size_t np = scan_to_points(&mv_scan, &est, mv_pts, SCAN_MAX_BEAMS, NULL);
+	struct vec2 p = {est.x, est.y};
+	double f2 = E.field_m * E.field_m;
+	for (size_t i = 0; i < np; i++) {
+		double along = 0.0;
+		if (path_dist2(p, leg, mv_pts[i], ahead, &along) >= f2)
+			continue;
+		if (pmap_nearest(&mp.global, mv_pts[i].x, mv_pts[i].y, MISSION_KNOWN_M, PMAP_NIL,
+				 NULL) >= 0)
+			continue;
+		E.stop = true;
+		E.obstacle = mv_pts[i];
+		E.obstacle_path_m = along;
+		return MOTION_WATCH_STOP;
+	}
+	return MOTION_WATCH_GO;
+}
+
+/* ---- the frontiers left (issue 13: the mission ends only when none is reachable) ---- */
+
+static int32_t fr_x[MISSION_FRONTIER_CELLS], fr_y[MISSION_FRONTIER_CELLS];
+static uint32_t fr_label[MISSION_FRONTIER_CELLS], fr_stack[MISSION_FRONTIER_CELLS];
+static struct vec2 tried[MISSION_FRONTIER_GOALS], unplanned[MISSION_FRONTIER_GOALS];
+static uint32_t n_tried, n_unplanned;
+
+/* Index of cell (x, y) in the row-ordered list, or -1 (binary search). */
+static int64_t fr_find(size_t n, int32_t x, int32_t y)
+{
+	size_t lo = 0, hi = n;
+	while (lo < hi) {
+		size_t mid = lo + (hi - lo) / 2;
+		if (fr_y[mid] < y || (fr_y[mid] == y && fr_x[mid] < x))
+			lo = mid + 1;
+		else
+			hi = mid;
+	}
+	return lo < n && fr_x[lo] == x && fr_y[lo] == y ? (int64_t)lo : -1;
+}
+
+static bool near_any(struct vec2 g, const struct vec2 *list, uint32_t n)
+{
+	for (uint32_t i = 0; i < n; i++)
+		if (vec2_dist(g, list[i]) < MISSION_FRONTIER_SEP_M)
+			return true;
+	return false;
+}
+
+static bool was_tried(struct vec2 g)
+{
+	return near_any(g, tried, n_tried) || near_any(g, unplanned, n_unplanned);
+}
+
+/* The coarse planner cell next to frontier cell c with the shortest path (the cell
+ * holding it and its 8 neighbours: a robot there sees across it), its length in *d
+ * (INFINITY: none), its centre in *g. */
+static void fr_goal(struct vec2 c, double *d, struct vec2 *g)
+{
+	*d = INFINITY;
+	int32_t cx, cy;
+	if (!reach_plan_cell(&mp.plan, c, &cx, &cy))
+		return;
+	for (int32_t dy = -1; dy <= 1; dy++)
+		for (int32_t dx = -1; dx <= 1; dx++) {
+			double v = reach_plan_cell_dist(&mp.plan, cx + dx, cy + dy);
+			if (v < *d) {
+				*d = v;
+				*g = reach_plan_centre(&mp.plan, cx + dx, cy + dy);
+			}
+		}
+}
+
+/*
+ * The frontier clusters of the map now, with the robot at p: 8-connected sets of
+ * frontier cells, each judged by the planner (one search from p): reachable (with the
+ * path length to the nearest traversable cell next to it), no_path (inside the planner's
+ * window but no clear way: an opening narrower than robot + margin, or closed off),
+ * outside_window, or tried (the mission drove there already). Fills the summary's list;
+ * *goal gets the nearest reachable untried cluster's goal and the return is true when
+ * there is one.
+ */
+static bool survey_frontiers(struct vec2 p, struct vec2 *goal)
+{
+	struct mission_summary *s = M.sum;
+	s->n_frontiers = s->frontiers_total = 0;
+	size_t n = raster_frontiers(&mp.ras, fr_x, fr_y, MISSION_FRONTIER_CELLS);
+	s->frontier_cells = (uint32_t)n;
+	if (n > MISSION_FRONTIER_CELLS)
+		n = MISSION_FRONTIER_CELLS;
+	reach_plan_from(&mp.plan, &mp.global, &mp.ras, &mp.rprm, p, mp.prm.plan_cell_m, INFINITY);
+	double half = 0.5 * (double)REACH_PLAN_DIM * mp.plan.cell_m;
+	for (size_t i = 0; i < n; i++)
+		fr_label[i] = UINT32_MAX;
+	bool have_goal = false;
+	double goal_d = INFINITY;
+	uint32_t label = 0;
+	for (size_t i = 0; i < n; i++) {
+		if (fr_label[i] != UINT32_MAX)
+			continue;
+		/* flood the cluster (explicit stack: every cell is pushed once) */
+		size_t top = 0, cells = 0;
+		double sx = 0, sy = 0, best_d = INFINITY;
+		struct vec2 best_g = {0, 0};
+		bool inside = false;
+		fr_label[i] = label;
+		fr_stack[top++] = (uint32_t)i;
+		size_t first = i;
+		while (top > 0) {
+			uint32_t k = fr_stack[--top];
+			cells++;
+			struct vec2 c = raster_cell_centre(&mp.ras, fr_x[k], fr_y[k]);
+			sx += c.x;
+			sy += c.y;
+			inside = inside || (fabs(c.x - p.x) < half && fabs(c.y - p.y) < half);
+			double d;
+			struct vec2 g = c;
+			fr_goal(c, &d, &g);
+			if (d < best_d) {
+				best_d = d;
+				best_g = g;
+			}
+			for (int32_t dy = -1; dy <= 1; dy++)
+				for (int32_t dx = -1; dx <= 1; dx++) {
+					int64_t j = fr_find(n, fr_x[k] + dx, fr_y[k] + dy);
+					if (j >= 0 && fr_label[j] == UINT32_MAX) {
+						fr_label[j] = label;
+						fr_stack[top++] = (uint32_t)j;
+					}
+				}
+		}
+		label++;
+		if (cells < MISSION_FRONTIER_MIN)
+			continue;
+		s->frontiers_total++;
+		struct vec2 cen = {sx / (double)cells, sy / (double)cells};
+		/* the member cell nearest the centroid stands for the cluster */
+		struct vec2 at = raster_cell_centre(&mp.ras, fr_x[first], fr_y[first]);
+		for (size_t k = first; k < n; k++)
+			if (fr_label[k] == label - 1) {
+				struct vec2 c = raster_cell_centre(&mp.ras, fr_x[k], fr_y[k]);
+				if (vec2_dist2(c, cen) < vec2_dist2(at, cen))
+					at = c;
+			}
+		const char *verdict = !isfinite(best_d) ? (inside ? "no_path" : "outside_window")
+				      : near_any(best_g, unplanned, n_unplanned) ? "plan_failed"
+				      : near_any(best_g, tried, n_tried)         ? "tried"
+										 : "reachable";
+		if (isfinite(best_d) && !was_tried(best_g) && best_d < goal_d) {
+			goal_d = best_d;
+			*goal = best_g;
+			have_goal = true;
+		}
+		/* keep the largest clusters */
+		uint32_t slot = s->n_frontiers;
+		if (slot == MISSION_FRONTIERS_MAX) {
+			slot = 0;
+			for (uint32_t q = 1; q < MISSION_FRONTIERS_MAX; q++)
+				if (s->frontiers[q].cells < s->frontiers[slot].cells)
+					slot = q;
+			if (s->frontiers[slot].cells >= cells)
+				continue;
+		} else {
+			s->n_frontiers++;
+		}
+		struct mission_frontier *f = &s->frontiers[slot];
+		f->at = at;
+		f->cells = (uint32_t)cells;
+		copy_text(f->verdict, sizeof f->verdict, verdict);
+		f->path_m = isfinite(best_d) ? best_d : -1.0;
+	}
+	/* largest first (insertion sort: at most MISSION_FRONTIERS_MAX) */
+	for (uint32_t a = 1; a < s->n_frontiers; a++)
+		for (uint32_t b = a; b > 0 && s->frontiers[b].cells > s->frontiers[b - 1].cells;
+		     b--) {
+			struct mission_frontier t = s->frontiers[b];
+			s->frontiers[b] = s->frontiers[b - 1];
+			s->frontiers[b - 1] = t;
+		}
+	return have_goal;
+}
+
+/*
+ * The mapper found nothing worth its criterion (low gain, no candidate): if a frontier is
+ * reachable, plan the way there into r (as if the mapper had chosen it) and return true.
+ */
+static bool frontier_goal(struct mapper_step_result *r)
+{
+	struct vec2 p = {mp.pose.x, mp.pose.y}, g = p;
+	if (M.sum->frontier_goals >= MISSION_FRONTIER_GOALS || !survey_frontiers(p, &g))
+		return false;
+	struct vec2 legs[REACH_MAX_LEGS];
+	double len = 0.0;
+	int nl = reach_plan_path(&mp.plan, &mp.global, &mp.ras, &mp.rprm, g, legs, &len);
+	if (nl <= 0) {
+		/* a path the planner cannot pull into REACH_MAX_LEGS legs */
+		unplanned[n_unplanned < MISSION_FRONTIER_GOALS ? n_unplanned++
+							       : MISSION_FRONTIER_GOALS - 1] = g;
+		return false;
+	}
+	tried[n_tried < MISSION_FRONTIER_GOALS ? n_tried++ : MISSION_FRONTIER_GOALS - 1] = g;
+	memset(&r->motion, 0, sizeof r->motion);
+	struct vec2 from = p;
+	double heading = mp.pose.theta;
+	for (int i = 0; i < nl && i < (int)REACH_MAX_LEGS; i++) {
+		struct mapper_leg *l = &r->motion.legs[i];
+		double bearing = atan2(legs[i].y - from.y, legs[i].x - from.x);
+		l->dist_m = vec2_dist(from, legs[i]);
+		l->turn_rad = l->dist_m > 0.0 ? geom_angle_diff(bearing, heading) : 0.0;
+		l->to = legs[i];
+		l->to_odom = mapper_world_to_odom(&mp, legs[i]);
+		if (l->dist_m > 0.0)
+			heading = bearing;
+		from = legs[i];
+		r->motion.length_m += l->dist_m;
+		r->motion.n_legs++;
+	}
+	M.sum->frontier_goals++;
+	if (!M.cfg->quiet)
+		fprintf(stderr,
+			"step %u: %s, but a frontier is reachable: going to (%.2f, %.2f), %.1f m\n",
+			r->step + 1, explore_end_name(r->end), g.x, g.y, len);
+	return true;
+}
+
+/* Set up the watch for the step's plan r. */
+static void eyes_begin(const struct mapper_step_result *r)
+{
+	memset(&E, 0, sizeof E);
+	E.o2w = pose_compose(pose_compose(mp.pose, pose_inverse(mp.odom_last)), odo_corr);
+	for (unsigned i = 0; i < r->motion.n_legs && i < REACH_MAX_LEGS; i++)
+		E.goal_w[i] = r->motion.legs[i].to;
+	E.n = r->motion.n_legs;
+	E.field_m = M.cfg->robot_radius_m + M.cfg->margin_m;
+	E.next_loc_s = -INFINITY;
+}
+
+/*
+ * Recovery: back off along the travelled path. heading is the odometry heading of the
+ * last straight leg, dist how far it went along it: the robot turns to that heading (it
+ * may have turned for the scans since) and drives back min(backoff_m, dist). NBV_OK
+ * (also when there is nothing to back off), or the move's error (summary set).
+ */
+static int back_off(double heading, double *dist, struct motion_stats *mv)
+{
+	const struct base *b = &M.dev->base;
+	double d = fmin(M.cfg->backoff_m, *dist);
+	memset(mv, 0, sizeof *mv);
+	if (!(d > M.lim.pos_tol_m))
+		return NBV_OK;
+	struct motion_stats st;
+	int rc = motion_rotate_to(b, &M.lim, heading, &st);
+	note_odom(&st);
+	if (rc == NBV_OK) {
+		rc = motion_drive(b, &M.lim, -d, mv);
+		note_odom(mv);
+	}
+	if (rc != NBV_OK) {
+		device_failure("backing off", rc, motion_detail(rc == NBV_OK ? mv : &st, b));
+		return rc;
+	}
+	M.sum->recoveries++;
+	*dist -= d;
+	if (!M.cfg->quiet)
+		fprintf(stderr, "recovery: backed off %.2f m along the travelled path\n", d);
+	return NBV_OK;
+}
+
 /* A move that a stall or the move timeout ended (the base is quick-stopped). */
 static bool move_blocked(int move_rc, const struct motion_stats *mv)
 {
@@ -724,6 +1087,10 @@ static int recover_blocked(void)
 static void loop(void)
 {
 	const struct nbv_config *c = M.cfg;
+	/* the last straight leg driven (odometry heading, distance): recovery backs along it */
+	double last_heading = 0.0, last_travel = 0.0;
+	bool have_last = false;
+	uint32_t protect_run = 0, turn_run = 0;
 	for (long k = (long)mp.step; k < c->step_limit; k++) { /* mp.step > 0 on --resume */
 		if (stop_flag) {
 			set_end("interrupted", NBV_ESAFETY, NBV_EXIT_SAFETY,
@@ -772,6 +1139,11 @@ static void loop(void)
 		M.sum->map_points = mp.global.n;
 		M.sum->free_area_m2 = r->free_area_m2;
 		note_step_truth(r);
+		/* the mission ends only when no reachable frontier is left (issue 13) */
+		bool to_frontier = false;
+		if (rc == NBV_OK && r->selected < 0 &&
+		    (r->end == EXPLORE_END_LOW_GAIN || r->end == EXPLORE_END_NO_CANDIDATE))
+			to_frontier = frontier_goal(r);
 		push(obs_pos, &M.n_obs, (struct vec2){r->pose.x, r->pose.y});
 		push(est_path, &M.n_est, (struct vec2){r->pose.x, r->pose.y});
 		progress(r);
@@ -780,14 +1152,26 @@ static void loop(void)
 		memset(&mv, 0, sizeof mv);
 		int move_rc = NBV_OK;
 		bool moved = false;
-		if (r->selected >= 0 && r->motion.n_legs > 0) {
+		if ((r->selected >= 0 || to_frontier) && r->motion.n_legs > 0) {
 			struct vec2 pts[REACH_MAX_LEGS];
+			eyes_begin(r);
+			struct pose2 w2o = pose_inverse(E.o2w); /* world -> raw odometry */
 			for (unsigned i = 0; i < r->motion.n_legs && i < REACH_MAX_LEGS; i++) {
-				pts[i] = r->motion.legs[i].to_odom;
+				pts[i] = pose_apply(w2o, r->motion.legs[i].to);
 				push(est_path, &M.n_est, r->motion.legs[i].to);
 			}
 			t = now_s();
-			move_rc = motion_follow(&M.dev->base, &M.lim, pts, r->motion.n_legs, &mv);
+			struct motion_watch mw = {watch, NULL};
+			move_rc = motion_follow_watch(&M.dev->base, &M.lim, pts, r->motion.n_legs,
+						      &mw, &mv);
+			/* what the localization while driving learnt, for the mapper's next guess
+			 */
+			odo_corr = pose_compose(
+				pose_inverse(pose_compose(mp.pose, pose_inverse(mp.odom_last))),
+				E.o2w);
+			last_heading = E.driving ? E.leg_heading : mv.last.pose.theta;
+			last_travel = E.driving ? E.leg_travel_m : 0.0;
+			have_last = true;
 			tm.move_ms = 1e3 * (now_s() - t);
 			note_odom(&mv);
 			moved = true;
@@ -797,11 +1181,24 @@ static void loop(void)
 		}
 		/* A blocked move continues the mission (blocked = continue) unless too many
 		 * came in a row; any other move failure ends it. */
-		bool blocked = moved && move_blocked(move_rc, &mv);
+		bool protective = moved && move_rc == NBV_ESAFETY && mv.why == MOTION_PROTECTIVE;
+		bool blocked = moved && !protective && move_blocked(move_rc, &mv);
 		bool go_on = blocked && c->blocked == NBV_BLOCKED_CONTINUE &&
 			     M.blocked_run < MISSION_BLOCKED_RUN_MAX;
+		if (protective) {
+			M.sum->protective_stops++;
+			protect_run++;
+			go_on = protect_run <= 2u * MISSION_BLOCKED_RUN_MAX;
+			if (!c->quiet)
+				fprintf(stderr,
+					"step %u: protective stop: new obstacle at (%.2f, %.2f), "
+					"%.2f m ahead on the path; replanning\n",
+					r->step + 1, E.obstacle.x, E.obstacle.y, E.obstacle_path_m);
+		} else if (moved && move_rc == NBV_OK) {
+			protect_run = 0;
+		}
 		rc = record_step(r, &tm, move_rc, &mv, moved,
-				 blocked ? (go_on ? "continue" : "abort") : NULL);
+				 blocked || protective ? (go_on ? "continue" : "abort") : NULL);
 		if (rc != NBV_OK) {
 			(void)base_quick_stop(&M.dev->base);
 			char msg[256];
@@ -810,7 +1207,7 @@ static void loop(void)
 			set_end("error", rc, NBV_EXIT_ERROR, msg);
 			return;
 		}
-		bool ended = r->selected < 0 && r->end != EXPLORE_END_ERROR;
+		bool ended = r->selected < 0 && !to_frontier && r->end != EXPLORE_END_ERROR;
 		if (move_rc != NBV_OK && !go_on) {
 			save_checkpoint(r, ended);
 			device_failure(blocked && c->blocked == NBV_BLOCKED_CONTINUE
@@ -819,20 +1216,35 @@ static void loop(void)
 				       move_rc, motion_detail(&mv, &M.dev->base));
 			return;
 		}
-		if (go_on) {
+		if (go_on && blocked) {
 			if (recover_blocked() != NBV_OK)
 				return;
 			M.blocked_run++;
 			M.sum->blocked_moves++;
 			if (!c->quiet)
-				fprintf(stderr,
-					"step %u: move blocked (%s), continuing from here\n",
+				fprintf(stderr, "step %u: move blocked (%s), backing off\n",
 					r->step + 1, motion_why_name(mv.why));
-		} else if (moved) {
+			struct motion_stats bo;
+			if (back_off(last_heading, &last_travel, &bo) != NBV_OK)
+				return;
+		} else if (moved && !protective) {
 			M.blocked_run = 0;
 		}
+		/* the robot disc is not clear where it stands (a map point inside it): back off
+		 * along the last leg and look again, instead of ending the mission */
+		if (r->end == EXPLORE_END_CANNOT_TURN && have_last && c->backoff_m > 0.0 &&
+		    turn_run < MISSION_BLOCKED_RUN_MAX && k + 1 < c->step_limit) {
+			turn_run++;
+			struct motion_stats bo;
+			if (back_off(last_heading, &last_travel, &bo) != NBV_OK)
+				return;
+			save_checkpoint(r, false);
+			continue;
+		}
+		if (r->selected >= 0 || to_frontier)
+			turn_run = 0;
 		save_checkpoint(r, ended);
-		if (r->selected < 0) {
+		if (r->selected < 0 && !to_frontier) {
 			const char *end = explore_end_name(r->end);
 			if (r->end == EXPLORE_END_ERROR) {
 				char msg[128];
@@ -880,6 +1292,31 @@ static int write_summary(void)
 	jw_num(&w, "free_area_m2", s->free_area_m2);
 	jw_int(&w, "blocked_moves", s->blocked_moves);
 	jw_int(&w, "icp_fallbacks", s->icp_fallbacks);
+	jw_int(&w, "protective_stops", s->protective_stops);
+	jw_int(&w, "recoveries", s->recoveries);
+	jw_int(&w, "frontier_goals", s->frontier_goals);
+	jw_obj(&w, "frontiers");
+	jw_int(&w, "cells", s->frontier_cells);
+	jw_int(&w, "clusters", s->frontiers_total);
+	jw_arr(&w, "largest");
+	for (uint32_t i = 0; i < s->n_frontiers; i++) {
+		const struct mission_frontier *f = &s->frontiers[i];
+		jw_obj(&w, NULL);
+		jw_fixed(&w, "x", f->at.x, 3);
+		jw_fixed(&w, "y", f->at.y, 3);
+		jw_int(&w, "cells", f->cells);
+		jw_str(&w, "verdict", f->verdict);
+		if (f->path_m >= 0.0)
+			jw_num(&w, "path_m", f->path_m);
+		jw_end(&w);
+	}
+	jw_end(&w);
+	jw_end(&w);
+	jw_obj(&w, "drive_scans");
+	jw_int(&w, "streamed", s->drive_scans);
+	jw_int(&w, "localized", s->drive_localized);
+	jw_int(&w, "localize_failed", s->drive_loc_failed);
+	jw_end(&w);
 	jw_str(&w, "devices", M.dev->desc);
 	if (s->truth) {
 		jw_obj(&w, "truth");
@@ -929,6 +1366,10 @@ static void finish(void)
 	if (motion_wait_rest(b, &M.lim, MISSION_REST_WAIT_S, &st) == NBV_OK)
 		note_odom(&st);
 	(void)scanner_stop(&M.dev->scanner);
+	if (M.mapper_ready && mp.step > 0) {
+		struct vec2 g;
+		(void)survey_frontiers((struct vec2){mp.pose.x, mp.pose.y}, &g);
+	}
 	s->mission_s = M.have_t ? M.t_last_s - M.t_first_s : 0.0;
 	s->wall_s = now_s() - M.wall0_s;
 	s->map_points = M.mapper_ready ? mp.global.n : 0;
@@ -983,6 +1424,8 @@ int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mi
 	runlog.fd = -1;
 	ck_warned = false;
 	ck_resumed_ended = false;
+	odo_corr = pose_identity();
+	n_tried = n_unplanned = 0;
 	set_end("error", NBV_EINVAL, NBV_EXIT_ERROR, "not started");
 
 	motion_limits_default(&M.lim);

@@ -39,6 +39,14 @@
 /* blocked = continue: this many blocked moves in a row end the mission anyway (exit 4):
  * the mapper keeps choosing a goal the robot cannot reach, so it is not learning. */
 #define MISSION_BLOCKED_RUN_MAX 3u
+/* Driving with eyes open: a localized correction farther than these from odometry is
+ * refused (between two localizations at a few Hz odometry cannot be that wrong). */
+#define MISSION_DRIVE_MAX_DXY_M   0.05
+#define MISSION_DRIVE_MAX_DTH_RAD 0.03
+/* A streamed point within this of a map point is known (the plan accounts for it). */
+#define MISSION_KNOWN_M 0.15
+/* The protective field looks this far beyond the braking distance along the path. */
+#define MISSION_FIELD_AHEAD_M 1.0
 
 #define MISSION_TRACE_CAP 1024u /* steps whose (distance, coverage) the summary keeps */
 #define MISSION_COV_MARKS 2u    /* coverage marks whose first crossing is recorded */
@@ -49,6 +57,22 @@ extern const double mission_cov_marks[MISSION_COV_MARKS];
 struct mission_trace_pt {
 	double distance_m; /* true distance travelled before the scans */
 	double coverage;   /* ground-truth coverage after them */
+};
+
+#define MISSION_FRONTIER_CELLS 16384u /* frontier cells examined at the end */
+#define MISSION_FRONTIERS_MAX  32u    /* clusters listed in the summary (largest first) */
+#define MISSION_FRONTIER_MIN   3u     /* cells: smaller clusters are noise, not listed */
+#define MISSION_FRONTIER_GOALS 32u    /* frontier goals the mission drives to itself */
+#define MISSION_FRONTIER_SEP_M 1.0    /* a goal this close to a tried one is not retried */
+
+/* A connected set of frontier cells (free next to unknown) left at the end. */
+struct mission_frontier {
+	struct vec2 at;   /* the cell nearest the cluster's centroid (world) */
+	uint32_t cells;   /* raster cells in the cluster */
+	char verdict[24]; /* "reachable", "no_path" (no clear way in the planner's window),
+			     "outside_window", "tried" (driven to, still a frontier),
+			     "plan_failed" (a way exists, not in REACH_MAX_LEGS legs) */
+	double path_m;    /* planned path length when reachable, else -1 */
 };
 
 /* How the mission went; filled in whatever the outcome. */
@@ -71,12 +95,23 @@ struct mission_summary {
 	double pose_err_rad;    /* final heading error */
 	uint32_t blocked_moves; /* moves stopped at an obstacle that the mission continued after */
 	uint32_t icp_fallbacks; /* global alignments that failed (the odometry pose was kept) */
+	uint32_t protective_stops; /* moves stopped because a new obstacle came near the path */
+	uint32_t recoveries;       /* back-offs after a blocked move or where it could not turn */
+	uint32_t drive_scans;      /* scans streamed while moving */
+	uint32_t drive_localized;  /* of which localized against the map (pose corrected) */
+	uint32_t drive_loc_failed; /* localization attempts that kept the odometry */
 	/* simulated runs: */
 	double true_distance_m;                  /* true path length */
 	double dist_to_cov_m[MISSION_COV_MARKS]; /* true distance when coverage first reached
 						    mission_cov_marks[i], -1: never */
 	double max_pose_err_m;                   /* largest position error at any step */
-	uint32_t n_trace;                        /* trace[0..n_trace): the first steps */
+	uint32_t frontier_goals;                 /* frontier goals driven to after the mapper
+						    found nothing worth its criterion */
+	uint32_t frontier_cells;                 /* frontier cells in the map at the end */
+	uint32_t n_frontiers;                    /* frontiers[0..n): clusters, largest first */
+	uint32_t frontiers_total;                /* clusters of >= MISSION_FRONTIER_MIN cells */
+	struct mission_frontier frontiers[MISSION_FRONTIERS_MAX];
+	uint32_t n_trace; /* trace[0..n_trace): the first steps */
 	struct mission_trace_pt trace[MISSION_TRACE_CAP];
 };
 

@@ -19,6 +19,12 @@ struct mctx {
 	double dt_s;          /* last measured cycle period */
 	uint32_t cycle_cap;   /* iteration bound derived from the timeout */
 	double stall_since_s; /* base clock when the current stall began, < 0: none */
+	/* motion_follow_watch: */
+	const struct motion_watch *watch;
+	struct vec2 *pts;
+	size_t n, leg;
+	bool driving;
+	bool protect; /* the watch asked for a protective stop */
 };
 
 const char *motion_why_name(enum motion_why w)
@@ -30,6 +36,7 @@ const char *motion_why_name(enum motion_why w)
 	case MOTION_STOP_REQUEST: return "stop_request";
 	case MOTION_BASE_ERROR: return "base_error";
 	case MOTION_BAD_ARGS: return "bad_args";
+	case MOTION_PROTECTIVE: return "protective_stop";
 	default: return "unknown";
 	}
 }
@@ -130,6 +137,9 @@ static int sample(struct mctx *m)
 		return abort_move(m, NBV_ESAFETY, MOTION_TIMEOUT);
 	if (stalled(m))
 		return abort_move(m, NBV_ESAFETY, MOTION_STALLED);
+	if (m->watch && m->watch->fn && !m->protect &&
+	    m->watch->fn(m->watch->ctx, &od, m->leg, m->driving, m->pts, m->n) == MOTION_WATCH_STOP)
+		m->protect = true;
 	return NBV_OK;
 }
 
@@ -164,10 +174,27 @@ static bool at_rest(const struct mctx *m)
 	       m->v_cmd == 0.0 && m->w_cmd == 0.0;
 }
 
+static int begin_w(struct mctx *m, const struct base *b, const struct motion_limits *lim,
+		   struct motion_stats *st, const struct mctx *w);
+
 static int begin(struct mctx *m, const struct base *b, const struct motion_limits *lim,
 		 struct motion_stats *st)
 {
+	return begin_w(m, b, lim, st, NULL);
+}
+
+/* begin, carrying the watch fields of w (NULL: no watch). */
+static int begin_w(struct mctx *m, const struct base *b, const struct motion_limits *lim,
+		   struct motion_stats *st, const struct mctx *w)
+{
 	memset(m, 0, sizeof *m);
+	if (w) {
+		m->watch = w->watch;
+		m->pts = w->pts;
+		m->n = w->n;
+		m->leg = w->leg;
+		m->driving = w->driving;
+	}
 	memset(st, 0, sizeof *st);
 	m->b = b;
 	m->lim = lim;
@@ -274,6 +301,95 @@ int motion_drive(const struct base *b, const struct motion_limits *lim, double d
 	}
 }
 
+/* The watch saw something: brake within the limits to rest (the base stays enabled). */
+static int protective_stop(struct mctx *m)
+{
+	int rc;
+	const struct motion_watch *w = m->watch;
+	m->watch = NULL; /* braking is not watched: nothing would change it */
+	for (;;) {
+		if (at_rest(m)) {
+			m->st->stopped_by = NBV_ESAFETY;
+			m->st->why = MOTION_PROTECTIVE;
+			m->watch = w;
+			return NBV_ESAFETY;
+		}
+		if ((rc = command(m, 0.0, 0.0)) != NBV_OK)
+			return rc;
+		if ((rc = sample(m)) != NBV_OK)
+			return rc;
+	}
+}
+
+/* Rotate in place to the odometry heading, watched (turning). */
+static int rotate_watched(const struct base *b, const struct motion_limits *lim, double heading_rad,
+			  const struct mctx *w, struct motion_stats *st)
+{
+	struct mctx m;
+	struct mctx wc = *w;
+	wc.driving = false;
+	int rc = begin_w(&m, b, lim, st, &wc);
+	if (rc != NBV_OK)
+		return rc;
+	double target_u = m.heading_u + geom_angle_diff(heading_rad, m.od.pose.theta);
+	for (;;) {
+		if (m.protect)
+			return protective_stop(&m);
+		double err = target_u - m.heading_u;
+		double v_w = 0.0;
+		if (fabs(err) > lim->heading_tol_rad)
+			v_w = profile(err, lim->omega_max_radps, lim->alpha_max_radps2,
+				      MOTION_KP_ANG);
+		else if (at_rest(&m))
+			return NBV_OK;
+		if ((rc = command(&m, 0.0, v_w)) != NBV_OK)
+			return rc;
+		if ((rc = sample(&m)) != NBV_OK)
+			return rc;
+	}
+}
+
+/*
+ * Drive along the line from where the leg starts to pts[leg], re-read every cycle (the
+ * watch may move it), holding the line as motion_drive does.
+ */
+static int drive_leg(const struct base *b, const struct motion_limits *lim, const struct mctx *w,
+		     struct motion_stats *st)
+{
+	struct mctx m;
+	struct mctx wc = *w;
+	wc.driving = true;
+	int rc = begin_w(&m, b, lim, st, &wc);
+	if (rc != NBV_OK)
+		return rc;
+	const struct pose2 p0 = m.od.pose;
+	for (;;) {
+		if (m.protect)
+			return protective_stop(&m);
+		struct vec2 t = m.pts[m.leg];
+		double lx = t.x - p0.x, ly = t.y - p0.y, len = hypot(lx, ly);
+		double ux = len > 1e-9 ? lx / len : cos(p0.theta);
+		double uy = len > 1e-9 ? ly / len : sin(p0.theta);
+		double dx = m.od.pose.x - p0.x, dy = m.od.pose.y - p0.y;
+		double along = dx * ux + dy * uy;
+		double lateral = -dx * uy + dy * ux; /* left of the line is positive */
+		double rem = len - along;
+		double v = 0.0, v_w = 0.0;
+		if (fabs(rem) > lim->pos_tol_m) {
+			v = profile(rem, lim->v_max_mps, lim->acc_max_mps2, MOTION_KP_LIN);
+			double sgn = v >= 0 ? 1.0 : -1.0;
+			v_w = MOTION_K_HEADING * geom_angle_diff(atan2(uy, ux), m.od.pose.theta) -
+			      MOTION_K_LATERAL * lateral * sgn;
+		} else if (at_rest(&m)) {
+			return NBV_OK;
+		}
+		if ((rc = command(&m, v, v_w)) != NBV_OK)
+			return rc;
+		if ((rc = sample(&m)) != NBV_OK)
+			return rc;
+	}
+}
+
 /* Accumulate a sub-move's stats into the whole move's. */
 static void add_stats(struct motion_stats *sum, const struct motion_stats *part, bool first)
 {
@@ -292,6 +408,52 @@ int motion_goto(const struct base *b, const struct motion_limits *lim, struct ve
 		struct motion_stats *st)
 {
 	return motion_follow(b, lim, &target, 1, st);
+}
+
+int motion_follow_watch(const struct base *b, const struct motion_limits *lim, struct vec2 *pts,
+			size_t n, const struct motion_watch *w, struct motion_stats *st)
+{
+	if (!w)
+		return motion_follow(b, lim, pts, n, st);
+	struct motion_stats local, part;
+	if (!st)
+		st = &local;
+	memset(st, 0, sizeof *st);
+	if (!b || !limits_ok(lim) || (!pts && n) || n > MOTION_MAX_LEGS || !w->fn)
+		return NBV_EINVAL;
+	struct mctx wc;
+	memset(&wc, 0, sizeof wc);
+	wc.watch = w;
+	wc.pts = pts;
+	wc.n = n;
+	bool first = true;
+	for (size_t i = 0; i < n; i++) {
+		if (!isfinite(pts[i].x) || !isfinite(pts[i].y))
+			return NBV_EINVAL;
+		wc.leg = i;
+		struct base_odom od;
+		int rc = base_read_odom(b, &od, lim->odom_timeout_ms);
+		if (rc != NBV_OK) {
+			if (base_quick_stop(b) != NBV_OK)
+				(void)base_set_velocity(b, 0.0, 0.0);
+			st->stopped_by = rc;
+			st->why = MOTION_BASE_ERROR;
+			return rc;
+		}
+		double dx = pts[i].x - od.pose.x, dy = pts[i].y - od.pose.y;
+		if (hypot(dx, dy) <= lim->pos_tol_m)
+			continue;
+		rc = rotate_watched(b, lim, atan2(dy, dx), &wc, &part);
+		add_stats(st, &part, first);
+		first = false;
+		if (rc != NBV_OK)
+			return rc;
+		rc = drive_leg(b, lim, &wc, &part);
+		add_stats(st, &part, false);
+		if (rc != NBV_OK)
+			return rc;
+	}
+	return NBV_OK;
 }
 
 int motion_follow(const struct base *b, const struct motion_limits *lim, const struct vec2 *pts,

@@ -57,9 +57,12 @@ enum motion_why {
 	MOTION_STOP_REQUEST = 3, /* stop_request set (NBV_ESAFETY) */
 	MOTION_BASE_ERROR = 4,   /* the base or its odometry failed (its error) */
 	MOTION_BAD_ARGS = 5,     /* NBV_EINVAL before anything moved */
+	MOTION_PROTECTIVE = 6,   /* the watch saw an obstacle ahead: controlled stop (NBV_ESAFETY),
+				    base enabled */
 };
 
-/* "done", "timeout", "stalled", "stop_request", "base_error", "bad_args". */
+/* "done", "timeout", "stalled", "stop_request", "base_error", "bad_args",
+ * "protective_stop". */
 const char *motion_why_name(enum motion_why w);
 
 /* What a move did; valid after success and after failure alike. */
@@ -104,6 +107,35 @@ int motion_goto(const struct base *b, const struct motion_limits *lim, struct ve
 /* motion_goto through each of n points in turn (n <= MOTION_MAX_LEGS, else NBV_EINVAL). */
 int motion_follow(const struct base *b, const struct motion_limits *lim, const struct vec2 *pts,
 		  size_t n, struct motion_stats *st);
+
+/* What a watch tells the move after a control cycle. */
+enum motion_watch_verdict {
+	MOTION_WATCH_GO = 0,   /* carry on */
+	MOTION_WATCH_STOP = 1, /* protective stop: brake at the limits to rest, NBV_ESAFETY */
+};
+
+/*
+ * A watch on a move (the mission's eyes while driving): fn runs after every odometry
+ * sample of motion_follow_watch with the sample, the index of the point being turned to
+ * or driven to, whether the robot is driving (false: turning in place), and the points
+ * (odometry frame). It may move points leg..n-1 (a better pose estimate: the straight
+ * leg then steers onto the line to the moved point) and returns a verdict. It must not
+ * command the base.
+ */
+struct motion_watch {
+	enum motion_watch_verdict (*fn)(void *ctx, const struct base_odom *od, size_t leg,
+					bool driving, struct vec2 *pts, size_t n);
+	void *ctx;
+};
+
+/*
+ * motion_follow with a watch (may be NULL: then exactly motion_follow). Each straight
+ * leg drives along the line from where it started to the (possibly moving) point.
+ * Returns as motion_follow, or NBV_ESAFETY after a protective stop (the base at rest and
+ * still enabled, st->why MOTION_PROTECTIVE).
+ */
+int motion_follow_watch(const struct base *b, const struct motion_limits *lim, struct vec2 *pts,
+			size_t n, const struct motion_watch *w, struct motion_stats *st);
 
 /*
  * Command zero and wait (within lim->timeout_s) until the base is at rest. NBV_OK, or an

@@ -9,8 +9,9 @@
 #include "core/rng.h"
 
 /* Stream offsets: the scanner and the base draw from independent generators. */
-#define SEED_SCAN 0x5ca9ull
-#define SEED_BASE 0xba5eull
+#define SEED_SCAN   0x5ca9ull
+#define SEED_BASE   0xba5eull
+#define SEED_STREAM 0x57eaull /* streamed scans: one generator per 75 Hz slot */
 
 struct sim {
 	const struct sim_world *w;
@@ -22,6 +23,8 @@ struct sim {
 	/* scanner state */
 	bool scan_started;
 	unsigned scans;
+	int64_t stream_slot; /* 75 Hz slot of the last streamed scan, -1: none */
+	unsigned streamed;   /* streamed scans delivered */
 	unsigned scan_fail_n;
 	int scan_fail_err;
 	/* base state */
@@ -58,6 +61,7 @@ int sim_create(const struct sim_world *w, const struct sim_config *c, struct sim
 		return NBV_EIO;
 	s->w = w;
 	s->cfg = *c;
+	s->stream_slot = -1;
 	rng_seed(&s->scan_rng, c->seed ^ (SEED_SCAN << 48));
 	int rc = sim_base_model_init(&s->base, &c->base, c->seed ^ (SEED_BASE << 48), start);
 	if (!rc && c->coverage) {
@@ -172,6 +176,21 @@ void sim_step(struct sim *s)
 	sim_base_model_step(&s->base, s->w, decel);
 }
 
+int sim_set_world(struct sim *s, const struct sim_world *w)
+{
+	if (!s || !w || w->grid.w != s->w->grid.w || w->grid.h != s->w->grid.h ||
+	    w->grid.res_m != s->w->grid.res_m || w->grid.ox_m != s->w->grid.ox_m ||
+	    w->grid.oy_m != s->w->grid.oy_m)
+		return NBV_EINVAL;
+	s->w = w;
+	return NBV_OK;
+}
+
+unsigned sim_scans_streamed(const struct sim *s)
+{
+	return s->streamed;
+}
+
 int sim_set_true_pose(struct sim *s, struct pose2 p)
 {
 	struct vec2 v = {p.x, p.y};
@@ -251,7 +270,24 @@ static int sc_read(void *ctx, struct scan *out, uint32_t timeout_ms)
 		return s->scan_fail_err;
 	}
 	uint16_t codes[SCAN_MAX_BEAMS];
-	int n = sim_scan_codes(s, codes);
+	int n;
+	if (timeout_ms == 0) {
+		/* streaming: the scan of the current 75 Hz slot of the virtual clock, once */
+		int64_t slot = (int64_t)floor(s->base.t_s * SIM_SCAN_RATE_HZ);
+		if (slot == s->stream_slot) {
+			snprintf(s->scan_err, sizeof(s->scan_err), "sim-lms: no new scan yet");
+			return NBV_ETIMEDOUT;
+		}
+		s->stream_slot = slot;
+		struct rng r;
+		rng_seed(&r, s->cfg.seed ^ (SEED_STREAM << 48) ^ (uint64_t)slot);
+		double true_m[SCAN_MAX_BEAMS];
+		n = sim_lms_codes(s->w, s->base.truth, &s->cfg.lms, &r, codes, true_m);
+		if (n >= 0)
+			s->streamed++;
+	} else {
+		n = sim_scan_codes(s, codes);
+	}
 	if (n < 0)
 		return n;
 	return sim_lms_decode(&s->cfg.lms, codes, (unsigned)n, s->base.t_s, out);

@@ -6,9 +6,15 @@
  * Time: base read_odom() advances the world by one cycle (base dt, default 20 ms) and
  * returns the noisy odometry at the new virtual time. Scanner read() returns a scan
  * from the TRUE pose (with noise) at the current virtual time, without advancing it,
- * and adds its footprint to the coverage. Nothing waits on a wall clock, so a mission
- * runs as fast as the CPU allows and identically for a given seed (the base and the
- * scanner draw from separate streams derived from the seed, so the number of scans
+ * and adds its footprint to the coverage. Streaming: a read with timeout 0 (a poll, as
+ * the mission does every control cycle while driving) returns the scan of the current
+ * slot of the LMS's 75 Hz rotation on the virtual clock, once per slot (NBV_ETIMEDOUT
+ * when the slot's scan was already delivered): the scanner streams at 75 Hz as the real
+ * one does. Streamed scans draw their noise from a generator of their own per slot (so
+ * streaming does not change the noise of the scans at rest) and do not count for
+ * coverage: coverage measures what the mapper was given, the four scans at rest. Nothing waits on a
+ * wall clock, so a mission runs as fast as the CPU allows and identically for a given seed (the
+ * base and the scanner draw from separate streams derived from the seed, so the number of scans
  * taken does not change the odometry noise and vice versa).
  *
  * Faults for safety tests: sim_fail_scanner()/sim_fail_odom() make the next n reads
@@ -104,6 +110,14 @@ int sim_set_coverage_seen(struct sim *s, const uint8_t *seen, size_t n);
 
 /* Advance one cycle, as read_odom does. */
 void sim_step(struct sim *s);
+/*
+ * Replace the world (tests: an obstacle appears). w must have the same raster geometry
+ * (an edited copy of the world: coverage and reachability stay those of the first).
+ * Borrowed like the first. NBV_OK or NBV_EINVAL.
+ */
+int sim_set_world(struct sim *s, const struct sim_world *w);
+/* Streamed scans delivered (reads with timeout 0). */
+unsigned sim_scans_streamed(const struct sim *s);
 /* Move the true robot (tests). NBV_OK or NBV_EINVAL when p is in a solid cell. */
 int sim_set_true_pose(struct sim *s, struct pose2 p);
 

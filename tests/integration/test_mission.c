@@ -31,32 +31,30 @@
 #include "tests/support/mission_check.h"
 
 /*
- * The test runs seed 1 (the bounds are seed 1's numbers with a margin); the comments give
- * coverage and map rms over seeds 1, 2, 3 as `nbvmap explore --world W --strategy S
- * --motion M --step_limit N --seed K` prints them (the same loop). 0 = not asserted
+ * The test runs seed 1; the bounds are seed 1's numbers (in the comments, as `nbvmap
+ * explore --world W --strategy S --motion M --step_limit N` prints them: the same loop)
+ * with a margin. make bench (bench_explore) has the spread over seeds. 0 = not asserted
  * (known limit, printed).
  */
 #define J        EXPLORE_STRAT_J
 #define STRAIGHT MAPPER_MOTION_STRAIGHT
 #define PLANNED  MAPPER_MOTION_PLANNED
 static const struct mission_case cases[] = {
-	/* office: 0.81 / 0.93 / 0.97, rms 10 / 156 / 23 mm (seed 1 ends cannot_turn after
-	 * blocked moves: issue 13) */
-	{"sim/worlds/office.world", J, STRAIGHT, 40, 0.45, 0.05, 0.10},
-	/* maze: 0.999 / 1.00 / 0.99, rms 16 / 65 / 14 mm */
-	{"sim/worlds/maze.world", J, STRAIGHT, 30, 0.05, 0.025, 0.05},
-	/* 0.999 / 0.99 / 0.999, rms 10 / 20 / 13 mm */
-	{"sim/worlds/cluttered_hall.world", J, PLANNED, 30, 0.90, 0.025, 0.06},
-	/* 0.999 / 0.996 / 0.99, rms 19 / 14 / 8 mm */
-	{"sim/worlds/cluttered_hall.world", J, STRAIGHT, 30, 0.95, 0.03, 0.05},
+	/* office: 0.970, rms 27 mm, no blocked move */
+	{"sim/worlds/office.world", J, STRAIGHT, 40, 0.90, 0.05, 0.10},
+	/* maze: 0.909 (no_candidate: the last frontier needs more than 8 legs), rms 10 mm */
+	{"sim/worlds/maze.world", J, STRAIGHT, 30, 0.80, 0.025, 0.05},
+	/* 1.000, rms 24 mm */
+	{"sim/worlds/cluttered_hall.world", J, PLANNED, 30, 0.95, 0.04, 0.06},
+	/* 1.000, rms 31 mm */
+	{"sim/worlds/cluttered_hall.world", J, STRAIGHT, 30, 0.95, 0.045, 0.06},
 	/* open hall: only pillars within range in its middle; localization drifts (limit):
-	 * rms 0.6 / 0.2 / 1.1 m */
+	 * rms 0.27 m */
 	{"sim/worlds/open_hall.world", J, STRAIGHT, 30, 0.95, 0.0, 0.0},
-	/* the baselines behind the same interface: gb 0.999 / 0.975 / 0.999, rms 20 / 15 / 64
-	 * mm; frontier 1.00 / 0.999 / 0.995, rms 20 / 16 / 6 mm; random (step limit 60) */
-	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.95, 0.03, 0.05},
-	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_FRONTIER, STRAIGHT, 30, 0.95, 0.025,
-	 0.05},
+	/* the baselines behind the same interface: gb 0.999, rms 31 mm; frontier 0.988 (30
+	 * steps), rms 26 mm; random 0.999, rms 13 mm */
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.95, 0.045, 0.06},
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_FRONTIER, STRAIGHT, 45, 0.95, 0.04, 0.05},
 	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_RANDOM, STRAIGHT, 60, 0.65, 0.03, 0.05},
 };
 

@@ -24,28 +24,28 @@
 #include "tests/support/mission_check.h"
 
 /*
- * The test runs seed 1 (the bounds are seed 1's numbers with a margin); the comments give
- * coverage and map rms over seeds 1, 2, 3 as `nbvmap explore` prints them (the same
- * loop). 0 = not asserted (known limit, printed).
+ * The test runs seed 1; the bounds are seed 1's numbers (in the comments, as `nbvmap
+ * explore` prints them: the same loop) with a margin. 0 = not asserted (known limit,
+ * printed).
  */
 #define J        EXPLORE_STRAT_J
 #define STRAIGHT MAPPER_MOTION_STRAIGHT
 #define PLANNED  MAPPER_MOTION_PLANNED
 static const struct mission_case cases[] = {
-	/* the cave: >= 0.997 coverage, rms 5 .. 13 mm over the seeds and strategies */
-	{"sim/worlds/stage_cave.yaml", J, STRAIGHT, 30, 0.98, 0.02, 0.03},
-	{"sim/worlds/stage_cave.yaml", J, PLANNED, 30, 0.98, 0.02, 0.03},
-	{"sim/worlds/stage_cave.yaml", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.98, 0.02, 0.03},
-	{"sim/worlds/stage_cave.yaml", EXPLORE_STRAT_FRONTIER, STRAIGHT, 30, 0.98, 0.02, 0.03},
-	{"sim/worlds/stage_cave.yaml", EXPLORE_STRAT_RANDOM, STRAIGHT, 30, 0.98, 0.02, 0.03},
-	/* autolab: 0.96 / 0.98 / 0.99; map error 74 .. 170 mm (limit) */
-	{"sim/worlds/stage_autolab.yaml", J, STRAIGHT, 30, 0.70, 0.0, 0.0},
-	/* corridor: rms 166 / 644 / 136 mm (long walls, few features: drift, limit) */
-	{"sim/worlds/explorebench_corridor.yaml", J, STRAIGHT, 30, 0.95, 0.0, 0.0},
-	/* the loop's long featureless corridors: rms 154 / 379 / 202 mm (limit) */
+	/* the cave: >= 0.996 coverage, rms 7 mm for every strategy */
+	{"sim/worlds/stage_cave.yaml", J, STRAIGHT, 30, 0.98, 0.015, 0.03},
+	{"sim/worlds/stage_cave.yaml", J, PLANNED, 30, 0.98, 0.015, 0.03},
+	{"sim/worlds/stage_cave.yaml", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.98, 0.015, 0.03},
+	{"sim/worlds/stage_cave.yaml", EXPLORE_STRAT_FRONTIER, STRAIGHT, 30, 0.98, 0.015, 0.03},
+	{"sim/worlds/stage_cave.yaml", EXPLORE_STRAT_RANDOM, STRAIGHT, 30, 0.98, 0.015, 0.03},
+	/* autolab: 0.986, rms 63 mm */
+	{"sim/worlds/stage_autolab.yaml", J, STRAIGHT, 30, 0.90, 0.10, 0.0},
+	/* corridor: 1.000, rms 33 mm (was 166 mm before localization while driving) */
+	{"sim/worlds/explorebench_corridor.yaml", J, STRAIGHT, 30, 0.95, 0.06, 0.06},
+	/* the loop's long featureless corridors: rms 0.35 m, drift (limit) */
 	{"sim/worlds/explorebench_loop.yaml", J, STRAIGHT, 30, 0.95, 0.0, 0.0},
-	/* the room's long bare walls: 0.94 / 0.90 / 0.93, rms 187 / 229 / 131 mm */
-	{"sim/worlds/explorebench_room_with_corner.yaml", J, STRAIGHT, 30, 0.70, 0.30, 0.0},
+	/* the room's long bare walls: 0.946 (30 steps), rms 158 mm */
+	{"sim/worlds/explorebench_room_with_corner.yaml", J, STRAIGHT, 45, 0.85, 0.30, 0.0},
 	/* the hospital's doors are narrower than robot + margin: the start wing only */
 	{"sim/worlds/stage_hospital_section.yaml", J, STRAIGHT, 30, 0.04, 0.035, 0.05},
 };
