@@ -76,6 +76,7 @@ void explore_params_default(struct explore_params *p)
 	p->k_theta_radpm = 0.02;
 	p->k_xy_mpm = 0.02;
 	p->lambda_perm = 0.2;
+	p->a_max_m = 0.0;
 	p->gain_min_nats = 10.0;
 	p->gb_area_min_m2 = 1.0;
 	p->view_rays = 180;
@@ -157,6 +158,8 @@ int explore_eval_j(const struct pmap *map, const struct raster *ras,
 	c->gain_new_nats = c->n_new * fmax(c->h_nats, 0.0);
 	c->gain_nats = c->gain_new_nats + c->gain_seen_nats;
 	c->a_m = fmax(sit->a_m, prm->r_max_m);
+	if (prm->a_max_m > 0.0 && c->a_m > prm->a_max_m)
+		c->a_m = prm->a_max_m; /* departure from SPEC when set: README */
 	c->j = -c->gain_nats / (1.0 + c->c_m / c->a_m);
 	return NBV_OK;
 }

@@ -76,13 +76,14 @@ int explore_generator_parse(const char *name, enum explore_generator *out);
 int explore_nmodel_parse(const char *name, enum explore_nmodel *out);
 
 struct explore_params {
-	double r_max_m;              /* sensor range cap r_max (m), default 8 */
-	double sigma_m;              /* sensor accuracy sigma (m), default 0.01 */
-	double p_m;                  /* map length P of the uniform prior (m), default 100 */
-	double k_theta_radpm;        /* rotational pose error growth (rad/m), default 0.02 */
-	double k_xy_mpm;             /* translational pose error growth (m/m), default 0.02 */
-	double lambda_perm;          /* gb: path length weight lambda (1/m), default 0.2 */
-	double gain_min_nats;        /* j: end when the best E[dH] is below (nats), default 10 */
+	double r_max_m;       /* sensor range cap r_max (m), default 8 */
+	double sigma_m;       /* sensor accuracy sigma (m), default 0.01 */
+	double p_m;           /* map length P of the uniform prior (m), default 100 */
+	double k_theta_radpm; /* rotational pose error growth (rad/m), default 0.02 */
+	double k_xy_mpm;      /* translational pose error growth (m/m), default 0.02 */
+	double lambda_perm;   /* gb: path length weight lambda (1/m), default 0.2 */
+	double a_max_m;       /* j: cap of the path-cost length a (m), 0: none (SPEC: a >= r_max) */
+	double gain_min_nats; /* j: end when the best E[dH] is below (nats), default 10 */
 	double gb_area_min_m2;       /* gb: end when the best A_u is below (m^2), default 1 */
 	uint32_t view_rays;          /* rays of the raster view per candidate, default 180 */
 	enum explore_nmodel n_model; /* N(q) estimate, default EXPLORE_N_COUNT */

@@ -161,6 +161,7 @@ int mapper_init(struct mapper *m, const struct mapper_params *prm, struct pose2 
 	x->k_theta_radpm = prm->k_theta_radpm;
 	x->k_xy_mpm = prm->k_xy_mpm;
 	x->lambda_perm = prm->lambda_perm;
+	x->a_max_m = prm->j_a_max_m;
 	x->gain_min_nats = prm->gain_min_nats;
 	x->gb_area_min_m2 = prm->gb_area_min_m2;
 	x->view_rays = prm->view_rays;

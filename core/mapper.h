@@ -118,6 +118,7 @@ struct mapper_params {
 	double v0_theta_rad;   /* "v0_theta": floor of the current rotational pose error (rad), 0 */
 	double v0_xy_m;        /* "v0_xy": floor of the current translational pose error (m), 0 */
 	double lambda_perm;    /* "gb_lambda": gb path length weight (1/m), 0.2 */
+	double j_a_max_m;      /* j: cap of the path-cost length a (m), 0: none (SPEC) */
 	double gain_min_nats;  /* "gain_min": j ends below this best E[dH] (nats), 10 */
 	double gb_area_min_m2; /* "gb_area_min": gb ends below this A_u (m^2), 1 */
 	uint32_t view_rays;    /* "view_rays": rays of a candidate's raster view, 180 */

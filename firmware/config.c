@@ -79,6 +79,10 @@ const struct cfg_entry cfg_table[] = {
 	 "floor of the current rotational pose error", NULL},
 	{"v0_xy_m", "mission", CFG_DOUBLE, OFF(v0_xy_m), "0", 0, 9.99, "m",
 	 "floor of the current translational pose error", NULL},
+	{"j_a_max_m", "mission", CFG_DOUBLE, OFF(j_a_max_m), "0", 0, 1000.0, "m",
+	 "j: cap of a, the length that prices the path in J = -E[dH] / (1 + C/a) (0: SPEC, "
+	 "a >= r_max, no cap)",
+	 NULL},
 	{"gb_lambda_perm", "mission", CFG_DOUBLE, OFF(gb_lambda_perm), "0.2", 0, 100.0, "1/m",
 	 "lambda of the gb strategy, A_u * exp(-lambda * L)", NULL},
 	{"gain_min_nats", "mission", CFG_DOUBLE, OFF(gain_min_nats), "10", -1e9, 1e9, "nat",
@@ -1240,6 +1244,7 @@ int cfg_mapper_params(const struct nbv_config *c, struct mapper_params *p, char 
 	p->v0_theta_rad = c->v0_theta_rad;
 	p->v0_xy_m = c->v0_xy_m;
 	p->lambda_perm = c->gb_lambda_perm;
+	p->j_a_max_m = c->j_a_max_m;
 	p->gain_min_nats = c->gain_min_nats;
 	p->gb_area_min_m2 = c->gb_area_min_m2;
 	p->view_rays = (uint32_t)c->view_rays;

@@ -88,6 +88,7 @@ struct nbv_config {
 	double v0_theta_rad;     /* floor of the current rotational pose error */
 	double v0_xy_m;          /* floor of the current translational pose error */
 	double gb_lambda_perm;   /* lambda of the gb strategy */
+	double j_a_max_m;        /* j: cap of the path-cost length a, 0: none */
 	double gain_min_nats;    /* j: stop when the best E[dH] is below this */
 	double gb_area_min_m2;   /* gb: stop when the best A_u is below this */
 	long view_rays;          /* rays of a candidate's raster view */

@@ -24,6 +24,7 @@
  *
  * Environment: NBV_BENCH_SEEDS (default 10, 1..50), NBV_BENCH_RMAX (default "8,4"),
  * NBV_BENCH_WORLDS (comma-separated substrings of the world names, default all),
+ * NBV_BENCH_STRATS (comma-separated strategies, default all),
  * NBV_BENCH_SET (extra "key=value,key=value" parameters for every run, e.g.
  * "generator=rim"), NBV_PLOT_DIR. Progress goes to stderr. Run from the repository root
  * (make bench does).
@@ -364,6 +365,22 @@ static bool world_selected(const char *name)
 	return false;
 }
 
+/* NBV_BENCH_STRATS: comma-separated strategy names (default all); the others are not run
+ * (their rows and the comparisons with them are left out). */
+static bool strat_selected(int st)
+{
+	const char *e = getenv("NBV_BENCH_STRATS");
+	if (!e || !*e)
+		return true;
+	char buf[128];
+	snprintf(buf, sizeof buf, "%s", e);
+	for (char *save = NULL, *tok = strtok_r(buf, ",", &save); tok;
+	     tok = strtok_r(NULL, ",", &save))
+		if (strcmp(tok, explore_strategy_name((enum explore_strategy)st)) == 0)
+			return true;
+	return false;
+}
+
 static int cmp_str(const void *a, const void *b)
 {
 	return strcmp(*(const char *const *)a, *(const char *const *)b);
@@ -434,6 +451,8 @@ int main(void)
 		for (unsigned ri = 0; ri < n_rmax; ri++) {
 			for (int st = 0; st < NS; st++) {
 				struct run *r = runs[wi][ri][st];
+				if (!strat_selected(st))
+					continue;
 				for (unsigned k = 0; k < n_seeds; k++) {
 					struct trace *tr = k == 0 && ri == 0 ? &traces[st] : NULL;
 					if (one_run(worlds[wi], extra, rmax[ri], st, k + 1u, tr,
@@ -522,7 +541,8 @@ int main(void)
 				med[st] = quantile(v, n_seeds, 0.5);
 			}
 			for (int st = 0; st < NS; st++) {
-				if (st == EXPLORE_STRAT_J)
+				if (st == EXPLORE_STRAT_J || !strat_selected(st) ||
+				    !strat_selected(EXPLORE_STRAT_J))
 					continue;
 				double p[MARKS];
 				unsigned w[MARKS], l[MARKS];

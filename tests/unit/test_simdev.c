@@ -107,7 +107,7 @@ static void test_scan_is_truth(void **state)
 	struct scanner sc = sim_scanner(s);
 	scanner_start(&sc);
 	struct scan a, b;
-	assert_int_equal(scanner_read(&sc, &a, 0), NBV_OK);
+	assert_int_equal(scanner_read(&sc, &a, 100), NBV_OK);
 	assert_int_equal(sim_lms_scan(w, c.start, &c.lms, NULL, 0.0, &b), NBV_OK);
 	assert_int_equal(a.n_beams, 361);
 	assert_memory_equal(a.range_m, b.range_m, sizeof(a.range_m));
@@ -115,7 +115,7 @@ static void test_scan_is_truth(void **state)
 	/* moving the truth changes what is seen */
 	assert_int_equal(sim_set_true_pose(s, pose_make(3.0, 5.0, 0.0)), NBV_OK);
 	assert_int_equal(sim_set_true_pose(s, pose_make(-3.0, 5.0, 0.0)), NBV_EINVAL);
-	assert_int_equal(scanner_read(&sc, &b, 0), NBV_OK);
+	assert_int_equal(scanner_read(&sc, &b, 100), NBV_OK);
 	assert_memory_not_equal(a.range_m, b.range_m, sizeof(a.range_m));
 	/* bad starts */
 	sim_destroy(s);
@@ -160,6 +160,46 @@ static void scripted(const struct sim_world *w, uint64_t seed, struct trace *tr)
 	sim_destroy(s);
 }
 
+/* Polls (timeout 0) get the scanner's stream: one scan per 75 Hz slot of the virtual
+ * clock, not counted for coverage, without touching the noise of the scans at rest. */
+static void test_streaming(void **state)
+{
+	(void)state;
+	struct sim_world *w = office();
+	struct sim_config c;
+	sim_config_default(&c);
+	struct sim *s, *s2;
+	assert_int_equal(sim_create(w, &c, &s), NBV_OK);
+	assert_int_equal(sim_create(w, &c, &s2), NBV_OK);
+	struct scanner sc = sim_scanner(s), sc2 = sim_scanner(s2);
+	struct base b = sim_base(s), b2 = sim_base(s2);
+	assert_int_equal(scanner_start(&sc), NBV_OK);
+	assert_int_equal(scanner_start(&sc2), NBV_OK);
+	struct scan scan, scan2;
+	struct base_odom od;
+	/* 2 s of virtual time at 50 Hz control cycles: 150 slots of the 75 Hz rotation */
+	unsigned got = 0;
+	assert_int_equal(scanner_read(&sc, &scan, 0), NBV_OK);        /* slot 0 */
+	assert_int_equal(scanner_read(&sc, &scan, 0), NBV_ETIMEDOUT); /* same slot: nothing new */
+	for (int k = 0; k < 100; k++) {
+		assert_int_equal(base_read_odom(&b, &od, 100), NBV_OK);
+		assert_int_equal(base_read_odom(&b2, &od, 100), NBV_OK);
+		got += scanner_read(&sc, &scan, 0) == NBV_OK;
+	}
+	assert_int_equal(got, 100); /* one per cycle: every cycle enters a new slot */
+	assert_int_equal(sim_scans_streamed(s), 101);
+	assert_int_equal(sim_scans_taken(s), 0); /* the stream is not coverage */
+	assert_true(sim_coverage_fraction(s) == 0.0);
+	/* a blocking read after streaming is the same scan as without streaming */
+	assert_int_equal(scanner_read(&sc, &scan, 100), NBV_OK);
+	assert_int_equal(scanner_read(&sc2, &scan2, 100), NBV_OK);
+	assert_memory_equal(scan.range_m, scan2.range_m, sizeof scan.range_m);
+	assert_true(sim_coverage_fraction(s) > 0.0);
+	sim_destroy(s);
+	sim_destroy(s2);
+	sim_world_free(w);
+}
+
 static void test_determinism(void **state)
 {
 	(void)state;
@@ -188,18 +228,18 @@ static void test_coverage_and_faults(void **state)
 	scanner_start(&sc);
 	assert_true(sim_coverage_fraction(s) == 0.0);
 	struct scan scan;
-	scanner_read(&sc, &scan, 0);
+	scanner_read(&sc, &scan, 100);
 	double c1 = sim_coverage_fraction(s);
 	assert_true(c1 > 0.0);
 	/* turning round and scanning again sees more */
 	sim_set_true_pose(s, pose_make(w->start.x, w->start.y, GEOM_PI));
-	scanner_read(&sc, &scan, 0);
+	scanner_read(&sc, &scan, 100);
 	assert_true(sim_coverage_fraction(s) > c1);
 	/* injected faults: exactly n failures, then normal */
 	sim_fail_scanner(s, 2, NBV_ETIMEDOUT);
-	assert_int_equal(scanner_read(&sc, &scan, 0), NBV_ETIMEDOUT);
-	assert_int_equal(scanner_read(&sc, &scan, 0), NBV_ETIMEDOUT);
-	assert_int_equal(scanner_read(&sc, &scan, 0), NBV_OK);
+	assert_int_equal(scanner_read(&sc, &scan, 100), NBV_ETIMEDOUT);
+	assert_int_equal(scanner_read(&sc, &scan, 100), NBV_ETIMEDOUT);
+	assert_int_equal(scanner_read(&sc, &scan, 100), NBV_OK);
 	struct base_odom od;
 	sim_fail_odom(s, 3, NBV_ETIMEDOUT);
 	double t0 = sim_time_s(s);
@@ -229,7 +269,7 @@ static void test_coverage_and_faults(void **state)
 	lp.res_deg = 0.25;
 	assert_int_equal(sim_set_lms_params(s, &lp), NBV_OK);
 	assert_int_equal(sim_scan_codes(s, codes), 401);
-	assert_int_equal(scanner_read(&sc, &scan, 0), NBV_OK);
+	assert_int_equal(scanner_read(&sc, &scan, 100), NBV_OK);
 	assert_int_equal(scan.n_beams, 401);
 	lp.res_deg = 0.3;
 	assert_int_equal(sim_set_lms_params(s, &lp), NBV_EINVAL);
@@ -241,9 +281,8 @@ static void test_coverage_and_faults(void **state)
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
-		cmocka_unit_test(test_interfaces),
-		cmocka_unit_test(test_scan_is_truth),
-		cmocka_unit_test(test_determinism),
+		cmocka_unit_test(test_interfaces),          cmocka_unit_test(test_scan_is_truth),
+		cmocka_unit_test(test_streaming),           cmocka_unit_test(test_determinism),
 		cmocka_unit_test(test_coverage_and_faults),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
