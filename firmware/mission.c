@@ -14,8 +14,10 @@
 #include "core/nbv_err.h"
 #include "core/reach.h"
 #include "firmware/atomic.h"
+#include "firmware/bag_rec.h"
 #include "firmware/checkpoint.h"
 #include "firmware/cmd.h"
+#include "firmware/gridmap.h"
 #include "firmware/jsonw.h"
 #include "firmware/motion.h"
 #include "firmware/outputs.h"
@@ -553,7 +555,8 @@ static int write_snapshot(uint32_t step)
 	if (rc != NBV_OK)
 		return rc;
 	build_scene();
-	return out_svg(&af, M.path_svg, &scene);
+	rc = out_svg(&af, M.path_svg, &scene);
+	return rc != NBV_OK ? rc : gridmap_save_mapper(&af, M.cfg->out, &mp);
 }
 
 static void progress(const struct mapper_step_result *r)
@@ -1240,6 +1243,7 @@ static void loop(void)
 			set_end("error", rc, NBV_EXIT_ERROR, msg);
 			return;
 		}
+		bagrec_mission_step(&mp, r, sp, M.odom); /* --bag: warns once on failure */
 		bool ended = r->selected < 0 && !to_frontier && r->end != EXPLORE_END_ERROR;
 		if (move_rc != NBV_OK && !go_on) {
 			save_checkpoint(r, ended);
@@ -1434,6 +1438,10 @@ static void finish(void)
 	int rc2 = M.mapper_ready ? write_snapshot(s->steps) : NBV_OK;
 	int rc3 = write_summary();
 	(void)linelog_close(&runlog);
+	if (bagrec_close() != NBV_OK && s->exit_code == NBV_EXIT_OK) {
+		s->exit_code = NBV_EXIT_ERROR;
+		snprintf(s->message, sizeof s->message, "%.250s", bagrec_error());
+	}
 	int rc4 = M.cfg->outputs ? report_write(&af, M.cfg->out) : NBV_OK;
 	if (rc4 != NBV_OK && rc4 != NBV_ENOENT)
 		fprintf(stderr, "nbvmap explore: warning: cannot write %s/report.html: %s\n",
@@ -1524,6 +1532,11 @@ int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mi
 	    (!cfg->resume && cfg->outputs && M.dev->simulated &&
 	     (rc = report_log_world(&runlog, wall_a, wall_b, M.n_walls)) != NBV_OK)) {
 		set_end("error", rc, NBV_EXIT_ERROR, "cannot write run.jsonl");
+		finish();
+		return out->exit_code;
+	}
+	if ((rc = bagrec_mission_open(cfg, &dev->scanner)) != NBV_OK) {
+		set_end("error", rc, NBV_EXIT_ERROR, bagrec_error());
 		finish();
 		return out->exit_code;
 	}
