@@ -129,8 +129,10 @@ static void test_roundtrip(void **state)
 		100.0 * again / na, 100.0 * on_office / nb, nb);
 	assert_true(nb > 300);
 	/* the export closes the unexplored rest with solid pixels, so the second mission
-	 * sees less: measured 62.7 % and 76.3 % (office, seed 1) */
-	assert_true((double)again / na > 0.55);
+	 * sees less: measured 62.7 % and 76.3 % (office, seed 1); 47.6 % and 85.1 % since the
+	 * mission drives with eyes open (issue 13: the first mission maps 1289 points of the
+	 * office, the second ends no_candidate at the 0.9 m doors of the export) */
+	assert_true((double)again / na > 0.40);
 	assert_true((double)on_office / nb > 0.70);
 	sim_world_free(mw);
 	sim_world_free(office);
