@@ -82,7 +82,9 @@ void mapper_params_default(struct mapper_params *p)
 	p->margin_m = 0.10;
 	p->free_halfwidth_m = 0.20;
 	p->motion = MAPPER_MOTION_STRAIGHT;
-	p->plan_cell_m = 0.2;
+	p->plan_cell_m = 0.05;
+	p->plan_clear_weight = 2.0;
+	p->plan_clear_decay_m = 0.3;
 	p->far_k = 16;
 	p->far_sep_m = 2.0;
 	p->step_limit = 200;
@@ -141,7 +143,9 @@ int mapper_params_check(const struct mapper_params *p, const char **bad_name)
 	CHECK(p->margin_m >= 0.0 && p->margin_m < 5.0, "margin");
 	CHECK(p->free_halfwidth_m >= 0.0 && p->free_halfwidth_m < 5.0, "free_halfwidth");
 	CHECK((unsigned)p->motion < 2u, "motion");
-	CHECK(p->plan_cell_m >= p->raster_cell_m && p->plan_cell_m <= 1.0, "plan_cell");
+	CHECK(p->plan_cell_m >= 0.01 && p->plan_cell_m <= 1.0, "plan_cell");
+	CHECK(p->plan_clear_weight >= 0.0 && p->plan_clear_weight <= 100.0, "plan_clear_weight");
+	CHECK(p->plan_clear_decay_m >= 0.01 && p->plan_clear_decay_m <= 10.0, "plan_clear_decay");
 	CHECK(p->step_limit >= 1, "step_limit");
 	CHECK(p->far_k <= EXPLORE_MAX_CANDS / 2u, "far_k");
 	CHECK(p->far_sep_m >= 0.0, "far_sep");
@@ -176,6 +180,11 @@ int mapper_init(struct mapper *m, const struct mapper_params *prm, struct pose2 
 	m->rprm.robot_radius_m = prm->robot_radius_m;
 	m->rprm.margin_m = prm->margin_m;
 	m->rprm.free_halfwidth_m = prm->free_halfwidth_m;
+	cspace_params_default(&m->cprm);
+	m->cprm.cell_m = prm->plan_cell_m;
+	m->cprm.clear_weight = prm->plan_clear_weight;
+	m->cprm.clear_decay_m = prm->plan_clear_decay_m;
+	m->planned_ok = false;
 	pmap_init(&m->global, prm->pmap_cell_m);
 	pmap_init(&m->partial, prm->pmap_cell_m);
 	raster_init(&m->ras, prm->raster_cell_m, start.x, start.y);
@@ -629,87 +638,88 @@ static void plan_motion(const struct mapper *m, const struct explore_cand *c,
 }
 
 /*
- * Far-frontier goals: the candidates of SPEC 2.7 all lie within r_max/2 of the robot, so
- * once its neighbourhood is explored the mission would end (low gain or no candidate)
- * with unexplored space elsewhere in the map. This fallback looks at every frontier
- * cell, keeps those the planner reaches (a traversable coarse cell next to it), and
- * adds up to far_k of them, nearest by path first and at least far_sep_m apart, as
- * candidates with planned paths; they are then scored by the same criterion.
+ * Flood limits, in cost (m): the local candidates' paths up to two sensor ranges, far goals
+ * up to three (farther ones wait for a later step). A step costs its length times 1 + the
+ * clearance penalty, at most 1 + w next to a wall and about 1 + w/2 in a corridor or door,
+ * so the limits allow for half the weight.
  */
-static uint32_t add_far_goals(struct mapper *m, struct vec2 p, uint32_t first)
+static double flood_limit(const struct mapper *m, double ranges)
 {
-	/* goals up to three sensor ranges of path away: farther ones wait for a later step */
-	reach_plan_from(&m->plan, &m->global, &m->ras, &m->rprm, p, m->prm.plan_cell_m,
-			3.0 * m->prm.r_max_m);
-	/* frontiers inside the planner's window only: nothing else can be reached anyway */
+	return ranges * m->prm.r_max_m * (1.0 + 0.5 * m->prm.plan_clear_weight);
+}
+
+/* Goal cells stand within this of a frontier cell (the known-free corridor keeps them a
+ * little inside; tuning: free_halfwidth + a raster cell + slack). */
+#define MAPPER_FAR_REACH_M 0.5
+
+/*
+ * The step's one flood, begun on first need: the configuration space around p, and (when
+ * the far-frontier search is on) every frontier cell in the window marked as a goal, so
+ * the same flood serves the local candidates and the far goals, whichever comes first.
+ */
+static void ensure_flood(struct mapper *m, struct vec2 p)
+{
+	if (m->planned_ok)
+		return;
+	m->planned_ok = true;
+	if (cspace_begin(&m->plan, &m->global, &m->ras, &m->rprm, &m->cprm, p) != NBV_OK ||
+	    m->prm.far_k == 0)
+		return;
 	int32_t x0, y0, x1, y1;
-	double half = 0.5 * (double)REACH_PLAN_DIM * m->plan.cell_m;
+	double half = 0.5 * (double)CSPACE_DIM * m->plan.cell_m;
 	raster_cell_of(&m->ras, p.x - half, p.y - half, &x0, &y0);
 	raster_cell_of(&m->ras, p.x + half, p.y + half, &x1, &y1);
 	size_t nf =
 		raster_frontiers_in(&m->ras, x0, y0, x1, y1, m->fx, m->fy, MAPPER_MAX_FRONTIERS);
 	if (nf > MAPPER_MAX_FRONTIERS)
 		nf = MAPPER_MAX_FRONTIERS;
-	size_t k = 0;
-	for (size_t i = 0; i < nf; i++) {
-		struct vec2 c = raster_cell_centre(&m->ras, m->fx[i], m->fy[i]);
-		int32_t cx, cy;
-		if (!reach_plan_cell(&m->plan, c, &cx, &cy))
-			continue;
-		/* the best traversable coarse cell within 2 cells of the frontier */
-		double best = INFINITY;
-		int32_t bx = 0, by = 0;
-		for (int32_t dy = -2; dy <= 2; dy++)
-			for (int32_t dx = -2; dx <= 2; dx++) {
-				double d = reach_plan_cell_dist(&m->plan, cx + dx, cy + dy);
-				if (d < best) {
-					best = d;
-					bx = cx + dx;
-					by = cy + dy;
-				}
-			}
-		if (!isfinite(best))
-			continue;
-		m->fx[k] = bx; /* reuse: now the goal's coarse cell */
-		m->fy[k] = by;
-		m->fdist[k] = best;
-		m->forder[k] = (uint32_t)k;
-		k++;
-	}
-	sort_by_key(m->fdist, m->forder, k);
+	/* sampled about a raster cell apart */
+	int32_t stride = (int32_t)fmax(1.0, floor(m->ras.cell_m / m->plan.cell_m + 0.5));
+	for (size_t i = 0; i < nf; i++)
+		cspace_mark_goal(&m->plan, raster_cell_centre(&m->ras, m->fx[i], m->fy[i]),
+				 MAPPER_FAR_REACH_M, stride);
+}
+
+/*
+ * Far-frontier goals: the candidates of SPEC 2.7 all lie within r_max/2 of the robot, so
+ * once its neighbourhood is explored the mission would end (low gain or no candidate)
+ * with unexplored space elsewhere in the map. This fallback goes on with the step's flood
+ * until it has settled enough goal cells (next to frontiers, at least far_sep_m apart,
+ * cheapest first) and adds up to far_k of them whose paths pull into safe legs, as
+ * candidates; they are then scored by the same criterion.
+ */
+static uint32_t add_far_goals(struct mapper *m, struct vec2 p, uint32_t first)
+{
+	ensure_flood(m, p);
+	if (m->plan.n_goal_cells == 0)
+		return 0; /* no frontier in the window: nothing to flood for */
+	/* The flood goes on only until it has settled the goals it needs: one more each time
+	 * the goals so far are used up, at most four tries a wanted goal (a goal whose path
+	 * cannot be pulled into legs is skipped). */
+	uint32_t budget = 4u * m->prm.far_k + 2u;
+	if (budget > CSPACE_MAX_GOALS)
+		budget = CSPACE_MAX_GOALS;
+	double limit = flood_limit(m, 3.0);
 	uint32_t n = first;
 	double sep2 = m->prm.far_sep_m * m->prm.far_sep_m;
-	/* bounded attempts: a goal whose path cannot be pulled into legs costs a few segment
-	 * checks; stop trying after four per wanted goal */
-	uint32_t tries = 0;
-	/* goals whose path failed: their neighbourhood is not tried again (the budget goes to
-	 * other frontiers) */
-	struct vec2 failed[4u * EXPLORE_MAX_CANDS];
-	uint32_t n_failed = 0;
-	for (size_t j = 0; j < k && n < EXPLORE_MAX_CANDS && n - first < m->prm.far_k &&
-			   tries < 4u * m->prm.far_k;
-	     j++) {
-		uint32_t i = m->forder[j];
-		struct vec2 g = reach_plan_centre(&m->plan, m->fx[i], m->fy[i]);
-		bool near = vec2_dist2(g, p) < sep2;
-		for (uint32_t c = first; c < n && !near; c++)
-			near = vec2_dist2(g, m->cands[c].q) < sep2;
-		for (uint32_t f = 0; f < n_failed && !near; f++)
-			near = vec2_dist2(g, failed[f]) < 0.25 * sep2;
-		if (near)
+	for (uint32_t j = 0; j < budget && n < EXPLORE_MAX_CANDS && n - first < m->prm.far_k; j++) {
+		if (j >= m->plan.n_goals &&
+		    cspace_flood(&m->plan, limit, j + 1u, m->prm.far_sep_m) <= j)
+			break; /* no goal left within the limit */
+		struct vec2 g = cspace_centre(&m->plan, m->plan.goals[j].cx, m->plan.goals[j].cy);
+		/* a goal where the robot stands is no goal; one a little off still is (the local
+		 * candidates stand r_max/2 away and may all be in unknown space) */
+		if (vec2_dist2(g, p) < 0.25 * sep2)
 			continue;
 		struct explore_cand *c = &m->cands[n];
 		memset(c, 0, sizeof(*c));
 		c->q = g;
 		c->far = true;
 		double len = 0.0;
-		tries++;
-		int nl = reach_plan_path(&m->plan, &m->global, &m->ras, &m->rprm, g, c->legs, &len);
-		if (nl <= 0) {
-			if (n_failed < 4u * EXPLORE_MAX_CANDS)
-				failed[n_failed++] = g;
+		int nl = cspace_path(&m->plan, &m->global, &m->ras, &m->rprm, g, c->legs,
+				     REACH_MAX_LEGS, &len);
+		if (nl <= 0)
 			continue; /* not a usable goal: try the next one */
-		}
 		c->verdict = REACH_OK;
 		c->reachable = true;
 		c->n_legs = (uint8_t)nl;
@@ -743,9 +753,7 @@ int mapper_score(struct mapper *m, struct mapper_step_result *res)
 	m->n_cands = (uint32_t)explore_candidates(m->prm.generator, k, m->prm.r_max_m, p, &m->rng,
 						  m->cands, EXPLORE_MAX_CANDS);
 	bool planned = m->prm.motion == MAPPER_MOTION_PLANNED;
-	if (planned)
-		reach_plan_from(&m->plan, &m->global, &m->ras, &m->rprm, p, m->prm.plan_cell_m,
-				2.0 * m->prm.r_max_m);
+	m->planned_ok = false;
 	for (uint32_t i = 0; i < m->n_cands; i++) {
 		struct explore_cand *c = &m->cands[i];
 		c->verdict = reach_segment(&m->global, &m->ras, &m->rprm, p, c->q);
@@ -755,8 +763,12 @@ int mapper_score(struct mapper *m, struct mapper_step_result *res)
 		if (planned && c->verdict != REACH_OK && c->verdict != REACH_TARGET_OUTSIDE &&
 		    c->verdict != REACH_TARGET_UNKNOWN && c->verdict != REACH_TARGET_BLOCKED) {
 			double len = 0.0;
-			int nl = reach_plan_path(&m->plan, &m->global, &m->ras, &m->rprm, c->q,
-						 c->legs, &len);
+			ensure_flood(m, p);
+			/* the flood goes only as far as this candidate needs */
+			m->plan.goal_sep_m = m->prm.far_sep_m;
+			(void)cspace_settle(&m->plan, c->q, flood_limit(m, 2.0));
+			int nl = cspace_path(&m->plan, &m->global, &m->ras, &m->rprm, c->q, c->legs,
+					     REACH_MAX_LEGS, &len);
 			if (nl > 0) {
 				c->verdict = REACH_OK;
 				c->n_legs = (uint8_t)nl;

@@ -819,6 +819,8 @@ static enum motion_watch_verdict watch(void *ctx, const struct base_odom *od, si
 
 /* ---- the frontiers left (issue 13: the mission ends only when none is reachable) ---- */
 
+/* planner cells around a frontier cell where a robot sees across it (0.2 m at 0.05 m) */
+#define MISSION_FRONTIER_NEAR 4
 static int32_t fr_x[MISSION_FRONTIER_CELLS], fr_y[MISSION_FRONTIER_CELLS];
 static uint32_t fr_label[MISSION_FRONTIER_CELLS], fr_stack[MISSION_FRONTIER_CELLS];
 static struct vec2 tried[MISSION_FRONTIER_GOALS], unplanned[MISSION_FRONTIER_GOALS];
@@ -858,14 +860,14 @@ static void fr_goal(struct vec2 c, double *d, struct vec2 *g)
 {
 	*d = INFINITY;
 	int32_t cx, cy;
-	if (!reach_plan_cell(&mp.plan, c, &cx, &cy))
+	if (!cspace_cell(&mp.plan, c, &cx, &cy))
 		return;
-	for (int32_t dy = -1; dy <= 1; dy++)
-		for (int32_t dx = -1; dx <= 1; dx++) {
-			double v = reach_plan_cell_dist(&mp.plan, cx + dx, cy + dy);
+	for (int32_t dy = -MISSION_FRONTIER_NEAR; dy <= MISSION_FRONTIER_NEAR; dy++)
+		for (int32_t dx = -MISSION_FRONTIER_NEAR; dx <= MISSION_FRONTIER_NEAR; dx++) {
+			double v = cspace_cell_cost(&mp.plan, cx + dx, cy + dy);
 			if (v < *d) {
 				*d = v;
-				*g = reach_plan_centre(&mp.plan, cx + dx, cy + dy);
+				*g = cspace_centre(&mp.plan, cx + dx, cy + dy);
 			}
 		}
 }
@@ -887,8 +889,9 @@ static bool survey_frontiers(struct vec2 p, struct vec2 *goal)
 	s->frontier_cells = (uint32_t)n;
 	if (n > MISSION_FRONTIER_CELLS)
 		n = MISSION_FRONTIER_CELLS;
-	reach_plan_from(&mp.plan, &mp.global, &mp.ras, &mp.rprm, p, mp.prm.plan_cell_m, INFINITY);
-	double half = 0.5 * (double)REACH_PLAN_DIM * mp.plan.cell_m;
+	(void)cspace_plan(&mp.plan, &mp.global, &mp.ras, &mp.rprm, &mp.cprm, p, INFINITY);
+	mp.planned_ok = false; /* the flood is the survey's now, not the step's */
+	double half = 0.5 * (double)CSPACE_DIM * mp.plan.cell_m;
 	for (size_t i = 0; i < n; i++)
 		fr_label[i] = UINT32_MAX;
 	bool have_goal = false;
@@ -990,7 +993,8 @@ static bool frontier_goal(struct mapper_step_result *r)
 		return false;
 	struct vec2 legs[REACH_MAX_LEGS];
 	double len = 0.0;
-	int nl = reach_plan_path(&mp.plan, &mp.global, &mp.ras, &mp.rprm, g, legs, &len);
+	int nl =
+		cspace_path(&mp.plan, &mp.global, &mp.ras, &mp.rprm, g, legs, REACH_MAX_LEGS, &len);
 	if (nl <= 0) {
 		/* a path the planner cannot pull into REACH_MAX_LEGS legs */
 		unplanned[n_unplanned < MISSION_FRONTIER_GOALS ? n_unplanned++
