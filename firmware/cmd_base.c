@@ -24,7 +24,8 @@
 #define BASE_DRIVE_MAX_MPS   0.5
 #define BASE_DRIVE_MAX_RADPS 1.0
 #define BASE_DRIVE_MAX_S     30.0
-#define BASE_REPLAY_IDLE_MS  1000u /* live replay ends after this long without a cycle */
+#define BASE_REPLAY_IDLE_MS  1000u  /* live replay ends after this long without a cycle */
+#define BASE_REPLAY_START_MS 30000u /* ... and waits this long for the first (canplayer) */
 
 static volatile sig_atomic_t stop_requested;
 
@@ -119,6 +120,10 @@ static int apply_config_file(struct base_opts *o, const char *path)
 	o->rc.wheel_radius_m = c.wheel_radius_m;
 	o->rc.track_m = c.track_m;
 	o->rc.sync_hz = (double)c.sync_hz;
+	o->rc.stale_cycles = (unsigned)c.can_stale_cycles;
+	o->rc.sdo_timeout_ms = (uint32_t)c.can_sdo_timeout_ms;
+	o->rc.controller_consumer_ms = (uint32_t)c.can_hb_timeout_ms;
+	o->rc.drive_consumer_ms = (uint32_t)c.can_drive_hb_timeout_ms;
 	return NBV_OK;
 }
 
@@ -514,7 +519,7 @@ static int cmd_replay(struct base_opts *o)
 	for (;;) {
 		if (stop_requested)
 			break;
-		rc = base_read_odom(&b, &od, idle);
+		rc = base_read_odom(&b, &od, n || from_log ? idle : BASE_REPLAY_START_MS);
 		if (rc)
 			break;
 		if (n == 0)

@@ -147,6 +147,11 @@ struct nbv_config {
 	int lms_unit;          /* enum nbv_range_unit */
 	long lms_interbyte_ms; /* silence that cuts a partial telegram (USB adapters: bursts) */
 	/* [can] */
+	/* CANopen timeouts (ms): a drive's SDO answer, the drives' heartbeat (our consumer),
+	 * and the drives' consumer time on our heartbeat (written to their 0x1016) */
+	long can_sdo_timeout_ms;
+	long can_hb_timeout_ms;
+	long can_drive_hb_timeout_ms;
 	char can[CFG_STR_MAX];     /* CAN interface, "" for the simulator */
 	long can_left_node;        /* CiA 402 node id of the left drive */
 	long can_right_node;       /* node id of the right drive */

@@ -44,6 +44,7 @@ struct sim_wire {
 	bool emu_ok, emu_running;
 	struct slcan_bridge br;
 	bool br_running;
+	struct canlink ext; /* the drives' own transport (can_spec), else unused */
 	char lms_path[SIM_WIRE_PATH_LEN], can_path[SIM_WIRE_PATH_LEN];
 };
 
@@ -172,6 +173,37 @@ static int src_read(void *ctx, struct scan *out, uint32_t timeout_ms)
 
 static const struct scanner_ops src_ops = {.read = src_read};
 
+/*
+ * The drives directly on the transport p->can_spec (a kernel CAN interface, no adapter):
+ * the emulator on its own link, its thread running. NBV_OK or the error (why in err).
+ */
+static int start_ext_drives(struct sim_wire *sw, const struct sim_wire_params *p, char *err,
+			    size_t err_len)
+{
+	char why[200];
+	int rc = canlink_open_spec(&sw->ext, p->can_spec, why, sizeof why);
+	if (rc != NBV_OK) {
+		errf(err, err_len, "sim_wire: drives on %s: %s", p->can_spec, why);
+		return rc;
+	}
+	struct cia402_emu_config ec[2] = {cia402_emu_default_config(p->node_left),
+					  cia402_emu_default_config(p->node_right)};
+	ec[0].vel_unit_cps = ec[1].vel_unit_cps = p->vel_unit_cps;
+	if (cia402_emu_init(&sw->emu, sw->ext, ec, 2)) {
+		errf(err, err_len, "sim_wire: drive emulator");
+		return NBV_EIO;
+	}
+	sw->emu_ok = true;
+	sw->emu.on_step = on_drive_step;
+	sw->emu.on_step_user = sw;
+	if (cia402_emu_thread_start(&sw->emu, p->can_period_ms) != NBV_OK) {
+		errf(err, err_len, "sim_wire: drive emulator thread");
+		return NBV_EIO;
+	}
+	sw->emu_running = true;
+	return NBV_OK;
+}
+
 /* ---- life cycle ------------------------------------------------------------------------- */
 
 int sim_wire_start(const struct sim_world *w, const struct sim_wire_params *p,
@@ -223,6 +255,14 @@ int sim_wire_start(const struct sim_world *w, const struct sim_wire_params *p,
 	struct scanner ss = sim_scanner(sw->sim);
 	(void)scanner_start(&ss);
 
+	/* The base on a kernel CAN interface (can_spec): the drives alone, on it. */
+	if (p->can_spec) {
+		rc = start_ext_drives(sw, p, err, err_len);
+		if (rc != NBV_OK)
+			goto fail;
+		rc = NBV_EIO;
+		goto scanner;
+	}
 	/* The base: bus, drives, adapter on a pty. */
 	rc = NBV_EIO;
 	if (canbus_init(&sw->bus) != NBV_OK) {
@@ -263,6 +303,7 @@ int sim_wire_start(const struct sim_world *w, const struct sim_wire_params *p,
 	}
 	sw->br_running = true;
 
+scanner:
 	/* The scanner. */
 	if (serlink_pty_open(&sw->lms_pty) != NBV_OK) {
 		errf(err, err_len, "sim_wire: cannot create the LMS pty");
@@ -321,6 +362,7 @@ void sim_wire_stop(struct sim_wire *sw)
 		pthread_mutex_destroy(&sw->emu.mu);
 	if (sw->bus_ok)
 		canbus_destroy(&sw->bus);
+	canlink_free(&sw->ext);
 	if (sw->sim)
 		sim_destroy(sw->sim);
 	if (sw->mu_ok)

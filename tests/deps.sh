@@ -12,8 +12,8 @@ FUZZ_PKGS="clang libclang-rt-14-dev"
 # the real rosbag and genpy classes (/usr/bin/python3); they skip with the reason without.
 ROS_PKGS="python3-rosbag python3-roslz4 python3-genpy python3-sensor-msgs python3-nav-msgs
 	python3-tf2-msgs python3-visualization-msgs python3-geometry-msgs"
-# Optional: tests/vcan/replay.sh uses can-utils' canplayer (it skips without it).
-VCAN_PKGS="can-utils iproute2"
+# make test-vcan (tests/vcan/vm.sh): qemu boots Debian's kernel with busybox, can-utils, tc.
+VCAN_PKGS="can-utils iproute2 qemu-system-x86 busybox-static cpio xz-utils"
 PKGS="$BUILD_PKGS"
 [ "${NBV_DEPS_FUZZ:-0}" = 1 ] && PKGS="$PKGS $FUZZ_PKGS $CHECK_PKGS"
 [ "${NBV_DEPS_ROS:-0}" = 1 ] && PKGS="$PKGS $ROS_PKGS"
