@@ -41,7 +41,7 @@
 #define CFG_LINE_MAX 1024u  /* longest accepted configuration line */
 #define CFG_FILE_MAX 65536u /* largest configuration file: ~40 keys with comments fit 50x */
 #define CFG_ERR_MAX  512u   /* error text: file:line plus reason plus a value */
-#define CFG_MAX_KEYS 96u    /* capacity of the per-key origin records (> table size) */
+#define CFG_MAX_KEYS 160u   /* capacity of the per-key origin records (> table size) */
 
 enum cfg_type {
 	CFG_DOUBLE, /* double, finite, in [min, max] */
