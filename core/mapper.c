@@ -165,6 +165,7 @@ int mapper_init(struct mapper *m, const struct mapper_params *prm, struct pose2 
 	x->k_theta_radpm = prm->k_theta_radpm;
 	x->k_xy_mpm = prm->k_xy_mpm;
 	x->lambda_perm = prm->lambda_perm;
+	x->a_max_m = prm->j_a_max_m;
 	x->gain_min_nats = prm->gain_min_nats;
 	x->gb_area_min_m2 = prm->gb_area_min_m2;
 	x->view_rays = prm->view_rays;
@@ -512,6 +513,16 @@ int mapper_build_partial(struct mapper *m, const struct scan *const scans[MAPPER
 	res->a_m = m->a_m;
 	m->have_partial = true;
 	return NBV_OK;
+}
+
+int mapper_localize_scan(struct mapper *m, const struct scan *s, struct pose2 guess,
+			 double max_dxy_m, double max_dtheta_rad, struct mapper_match *out)
+{
+	if (!m || !s || !out || !(max_dxy_m > 0.0) || !(max_dtheta_rad > 0.0))
+		return NBV_EINVAL;
+	size_t n = scan_to_points(s, NULL, m->pts, SCAN_MAX_BEAMS, NULL);
+	(void)align(m, &m->global, m->pts, n, guess, max_dxy_m, max_dtheta_rad, out);
+	return out->ok ? NBV_OK : NBV_EDEGEN;
 }
 
 int mapper_localize(struct mapper *m, struct mapper_step_result *res)

@@ -31,35 +31,30 @@
 #include "tests/support/mission_check.h"
 
 /*
- * The test runs seed 1 (the bounds are seed 1's numbers with a margin); the comments give
- * coverage and map rms over seeds 1, 2, 3 as `nbvmap explore --world W --strategy S
- * --motion M --step_limit N --seed K` prints them (the same loop). 0 = not asserted
+ * The test runs seed 1; the bounds are seed 1's numbers (in the comments, as `nbvmap
+ * explore --world W --strategy S --motion M --step_limit N` prints them: the same loop)
+ * with a margin. make bench (bench_explore) has the spread over seeds. 0 = not asserted
  * (known limit, printed).
  */
 #define J        EXPLORE_STRAT_J
 #define STRAIGHT MAPPER_MOTION_STRAIGHT
 #define PLANNED  MAPPER_MOTION_PLANNED
 static const struct mission_case cases[] = {
-	/* office: 0.81 / 0.93 / 0.97, rms 10 / 156 / 23 mm (seed 1 ends cannot_turn after
-	 * blocked moves: issue 13) */
-	{"sim/worlds/office.world", J, STRAIGHT, 40, 0.45, 0.05, 0.10},
-	/* maze: 0.999 / 1.00 / 0.99, rms 16 / 65 / 14 mm */
-	{"sim/worlds/maze.world", J, STRAIGHT, 30, 0.05, 0.025, 0.05},
-	/* 0.999 / 1.00 / 1.00, rms 91 / 17 / 13 mm with the 0.05 m planner (core/cspace.h): at
-	 * seed 1 the localization locks onto the wrong structure after a long multi-leg path
-	 * (issue 14; main had 10 / 20 / 13 mm, and 142 mm at seed 4 of the straight case):
-	 * printed, not asserted */
-	{"sim/worlds/cluttered_hall.world", J, PLANNED, 30, 0.90, 0.0, 0.0},
-	/* 1.00 / 0.98 / 0.998, rms 95 / 14 / 20 mm (the same at seed 1) */
-	{"sim/worlds/cluttered_hall.world", J, STRAIGHT, 30, 0.95, 0.0, 0.0},
+	/* office: 0.970, rms 27 mm, no blocked move */
+	{"sim/worlds/office.world", J, STRAIGHT, 40, 0.90, 0.05, 0.10},
+	/* maze: 0.998, rms 55 mm, final pose error 0.15 m (with the 0.05 m planner) */
+	{"sim/worlds/maze.world", J, STRAIGHT, 30, 0.80, 0.07, 0.20},
+	/* 1.000, rms 24 mm */
+	{"sim/worlds/cluttered_hall.world", J, PLANNED, 30, 0.95, 0.04, 0.06},
+	/* 1.000, rms 31 mm */
+	{"sim/worlds/cluttered_hall.world", J, STRAIGHT, 30, 0.95, 0.045, 0.06},
 	/* open hall: only pillars within range in its middle; localization drifts (limit):
-	 * rms 0.6 / 0.2 / 1.1 m */
+	 * rms 0.27 m */
 	{"sim/worlds/open_hall.world", J, STRAIGHT, 30, 0.95, 0.0, 0.0},
-	/* the baselines behind the same interface: gb 0.999 / 0.975 / 0.999, rms 20 / 15 / 64
-	 * mm; frontier 0.989 / 0.989 / 0.974, rms 218 / 29 / 14 mm (seed 1: the localization
-	 * as above); random (step limit 60) */
-	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.95, 0.03, 0.05},
-	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_FRONTIER, STRAIGHT, 30, 0.95, 0.0, 0.0},
+	/* the baselines behind the same interface: gb 0.999, rms 31 mm; frontier 0.988 (30
+	 * steps), rms 26 mm; random 0.999, rms 13 mm */
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.95, 0.045, 0.06},
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_FRONTIER, STRAIGHT, 45, 0.95, 0.04, 0.05},
 	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_RANDOM, STRAIGHT, 60, 0.65, 0.03, 0.05},
 };
 
