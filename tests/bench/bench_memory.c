@@ -26,7 +26,9 @@
 #include <string.h>
 
 #include "core/explore.h"
+#include "core/corr.h"
 #include "core/fuse.h"
+#include "core/graph.h"
 #include "core/icp.h"
 #include "core/mapper.h"
 #include "core/nbv_err.h"
@@ -268,6 +270,8 @@ int main(void)
 	SZ("icp_workspace", sizeof(struct icp_workspace));
 	SZ("icp_scan_workspace", sizeof(struct icp_scan_workspace));
 	SZ("fuse_workspace", sizeof(struct fuse_workspace));
+	SZ("corr_workspace (correlative matcher)", sizeof(struct corr_workspace));
+	SZ("graph (1024 nodes, 4096 edges)", sizeof(struct graph));
 	SZ("reach_plan", sizeof(struct reach_plan));
 	SZ("explore_cand x EXPLORE_MAX_CANDS", sizeof(struct explore_cand) * EXPLORE_MAX_CANDS);
 	SZ("mapper_step_result", sizeof(struct mapper_step_result));
