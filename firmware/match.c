@@ -33,13 +33,6 @@ static double now_us(void)
 	return (double)ts.tv_sec * 1e6 + (double)ts.tv_nsec / 1e3;
 }
 
-/* Odometry motion of the robot expressed as motion of a laser mounted at (off, 0). */
-static struct pose2 laser_motion(struct pose2 robot_rel, double off_m)
-{
-	struct pose2 l = pose_make(off_m, 0.0, 0.0);
-	return pose_compose(pose_inverse(l), pose_compose(robot_rel, l));
-}
-
 static void match_one(struct match_run *run, struct pose2 guess, struct pose2 ref)
 {
 	struct match_pair *mp = &run->pair[run->n_pairs];
@@ -57,88 +50,125 @@ static void match_one(struct match_run *run, struct pose2 guess, struct pose2 re
 	run->n_pairs++;
 }
 
-int match_log(struct match_run *run, const char *path)
+int match_reader_open(struct match_reader *r, const char *path, double max_range_m, double r_max_m)
 {
-	static struct carmen_record rec;
-	static char line[CARMEN_LINE_MAX + 2];
-	run->n_pairs = 0;
-	run->n_scans = 0;
-	run->err[0] = '\0';
-	gzFile gz = gzopen(path, "rb");
-	if (!gz) {
-		snprintf(run->err, sizeof(run->err), "%s: cannot open", path);
+	r->path = path;
+	r->lineno = 0;
+	r->odom = pose_identity();
+	r->have_odom = false;
+	r->laser_off_m = 0.0;
+	r->max_range_m = max_range_m;
+	r->r_max_m = r_max_m;
+	r->err[0] = '\0';
+	r->gz = gzopen(path, "rb");
+	if (!r->gz) {
+		snprintf(r->err, sizeof(r->err), "%s: cannot open", path);
 		return NBV_ENOENT;
 	}
-	struct pose2 odom = pose_identity(), odom_prev = pose_identity();
-	struct pose2 ref_prev = pose_identity();
-	bool have_odom = false;
-	double laser_off_m = 0.0;
-	unsigned lineno = 0;
-	int rc = NBV_OK;
-	while (gzgets(gz, line, (int)sizeof(line))) {
-		lineno++;
+	return NBV_OK;
+}
+
+void match_reader_close(struct match_reader *r)
+{
+	if (r->gz)
+		gzclose((gzFile)r->gz);
+	r->gz = NULL;
+}
+
+int match_reader_next(struct match_reader *r, struct scan *s, struct pose2 *odom, struct pose2 *ref,
+		      double *t_s)
+{
+	char *line = r->line;
+	while (gzgets((gzFile)r->gz, line, (int)sizeof(r->line))) {
+		r->lineno++;
 		size_t len = strlen(line);
-		if (len == sizeof(line) - 1 && line[len - 1] != '\n') {
-			snprintf(run->err, sizeof(run->err), "%s:%u: line longer than %u bytes",
-				 path, lineno, CARMEN_LINE_MAX);
-			rc = NBV_EPARSE;
-			break;
+		if (len == sizeof(r->line) - 1 && line[len - 1] != '\n') {
+			snprintf(r->err, sizeof(r->err), "%s:%u: line longer than %u bytes",
+				 r->path, r->lineno, CARMEN_LINE_MAX);
+			return NBV_EPARSE;
 		}
 		if (strncmp(line, "PARAM robot_frontlaser_offset ", 30) == 0) {
-			laser_off_m = strtod(line + 30, NULL);
-			if (!isfinite(laser_off_m))
-				laser_off_m = 0.0;
+			r->laser_off_m = strtod(line + 30, NULL);
+			if (!isfinite(r->laser_off_m))
+				r->laser_off_m = 0.0;
 			continue;
 		}
-		int k = carmen_parse_line(line, len, &rec);
+		int k = carmen_parse_line(line, len, &r->rec);
 		if (k < 0) {
-			snprintf(run->err, sizeof(run->err), "%s:%u: %s", path, lineno, rec.err);
-			rc = NBV_EPARSE;
-			break;
+			snprintf(r->err, sizeof(r->err), "%s:%u: %s", r->path, r->lineno,
+				 r->rec.err);
+			return NBV_EPARSE;
 		}
 		if (k == CARMEN_ODOM) {
-			odom = rec.u.odom.pose;
-			have_odom = true;
+			r->odom = r->rec.u.odom.pose;
+			r->have_odom = true;
 			continue;
 		}
 		if (k != CARMEN_FLASER)
 			continue;
-		struct pose2 odom_now = have_odom ? odom : rec.u.laser.odom_pose;
+		const struct carmen_laser *l = &r->rec.u.laser;
+		if (carmen_laser_to_scan(l, r->max_range_m, r->r_max_m, s) != NBV_OK) {
+			snprintf(r->err, sizeof(r->err), "%s:%u: FLASER with %u beams", r->path,
+				 r->lineno, l->n_beams);
+			return NBV_EPARSE;
+		}
+		struct pose2 o = r->have_odom ? r->odom : l->odom_pose;
+		*odom = pose_compose(o, pose_make(r->laser_off_m, 0.0, 0.0));
+		*ref = l->pose;
+		*t_s = l->logger_t_s;
+		return 1;
+	}
+	return 0;
+}
+
+int match_log(struct match_run *run, const char *path)
+{
+	static struct match_reader rd;
+	run->n_pairs = 0;
+	run->n_scans = 0;
+	run->err[0] = '\0';
+	int rc = match_reader_open(&rd, path, run->p.max_range_m, run->p.r_max_m);
+	if (rc != NBV_OK) {
+		snprintf(run->err, sizeof(run->err), "%s", rd.err);
+		return rc;
+	}
+	struct pose2 odom_prev = pose_identity(), ref_prev = pose_identity();
+	for (;;) {
+		struct pose2 odom_now, ref;
+		double t_s;
 		struct scan *dst = run->n_scans == 0 ? &run->prev : &run->cur;
-		if (carmen_laser_to_scan(&rec.u.laser, run->p.max_range_m, run->p.r_max_m, dst) !=
-		    NBV_OK) {
-			snprintf(run->err, sizeof(run->err), "%s:%u: FLASER with %u beams", path,
-				 lineno, rec.u.laser.n_beams);
-			rc = NBV_EPARSE;
+		int k = match_reader_next(&rd, dst, &odom_now, &ref, &t_s);
+		if (k <= 0) {
+			rc = k;
+			if (k < 0)
+				snprintf(run->err, sizeof(run->err), "%s", rd.err);
 			break;
 		}
 		if (run->n_scans > 0) {
 			if (run->n_pairs >= MATCH_MAX_PAIRS) {
 				snprintf(run->err, sizeof(run->err),
 					 "%s:%u: more than %u scan pairs; the rest is ignored",
-					 path, lineno, MATCH_MAX_PAIRS);
+					 path, rd.lineno, MATCH_MAX_PAIRS);
 				rc = NBV_EFULL;
 				break;
 			}
-			struct pose2 guess =
-				laser_motion(pose_between(odom_prev, odom_now), laser_off_m);
-			struct pose2 ref = pose_between(ref_prev, rec.u.laser.pose);
-			match_one(run, guess, ref);
+			match_one(run, pose_between(odom_prev, odom_now),
+				  pose_between(ref_prev, ref));
 			unsigned k1 = run->n_pairs;
 			run->traj[k1] = pose_compose(run->traj[k1 - 1], run->pair[k1 - 1].icp);
-			run->traj_t[k1] = rec.u.laser.logger_t_s;
+			run->traj_t[k1] = t_s;
 			run->prev = run->cur;
 		} else {
-			run->traj[0] = rec.u.laser.pose;
-			run->traj_t[0] = rec.u.laser.logger_t_s;
+			run->traj[0] = ref;
+			run->traj_t[0] = t_s;
 		}
 		run->n_scans++;
 		odom_prev = odom_now;
-		ref_prev = rec.u.laser.pose;
+		ref_prev = ref;
 		if (run->p.limit && run->n_pairs >= run->p.limit)
 			break;
 	}
-	gzclose(gz);
+	match_reader_close(&rd);
 	return rc;
 }
 

@@ -19,6 +19,8 @@
 
 #include "core/geom.h"
 #include "core/icp.h"
+#include "core/scan.h"
+#include "drivers/carmen.h"
 
 #define MATCH_MAX_PAIRS 20000u /* scan pairs per log kept for statistics (Radish logs: < 1000) */
 
@@ -62,6 +64,35 @@ struct match_run {
 	struct scan prev, cur;
 	char err[256]; /* reason of a failed run: file:line and why */
 };
+
+/*
+ * One pass over a CARMEN log (plain or gzip), one FLASER scan at a time with its raw
+ * odometry (rebuilt as described above, moved to the laser) and the log's laser pose. The
+ * one reader of logs for `nbvmap match` and `nbvmap slam`.
+ */
+struct match_reader {
+	void *gz; /* gzFile */
+	const char *path;
+	unsigned lineno;
+	struct pose2 odom; /* last ODOM pose */
+	bool have_odom;
+	double laser_off_m; /* PARAM robot_frontlaser_offset */
+	double max_range_m, r_max_m;
+	struct carmen_record rec;
+	char line[CARMEN_LINE_MAX + 2];
+	char err[256]; /* reason of a failure: file:line and why */
+};
+
+/* Open path; NBV_OK or NBV_ENOENT (r->err says why). */
+int match_reader_open(struct match_reader *r, const char *path, double max_range_m, double r_max_m);
+/*
+ * Next laser scan into *s, with the raw odometry pose of the laser (*odom), the log's
+ * laser pose (*ref) and the logger timestamp (*t_s). Returns 1 (a scan), 0 (end of the
+ * log) or NBV_EPARSE (r->err says file:line: why).
+ */
+int match_reader_next(struct match_reader *r, struct scan *s, struct pose2 *odom, struct pose2 *ref,
+		      double *t_s);
+void match_reader_close(struct match_reader *r);
 
 /* Defaults for real logs: point-to-line ICP, r_max 40 m, no echo at >= 80 m, sigma 0.01. */
 void match_params_default(struct match_params *p);
