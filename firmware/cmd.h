@@ -19,5 +19,6 @@ int nbv_exit_code(int err);
 
 int cmd_explore(int argc, char **argv);
 int cmd_match(int argc, char **argv);
+int cmd_slam(int argc, char **argv);
 
 #endif

@@ -24,6 +24,7 @@ static const struct nbv_cmd {
 	{"explore", cmd_explore, "run the mapping mission (simulator or robot)"},
 	{"base", cmd_base, "CAN base: status, guarded test drive, replay a candump log"},
 	{"match", cmd_match, "scan-match a recorded CARMEN log against its reference poses"},
+	{"slam", cmd_slam, "pose-graph SLAM with loop closure over a recorded CARMEN log"},
 	{"lms", cmd_lms, "SICK LMS 2xx: decode a hex capture; probe, info, stream, emulate"},
 	{"sim", cmd_sim, "serve a simulated LMS (pty) and CAN base (slcan pty) for a world"},
 	{"help", cmd_help, "list the subcommands, or `help CMD` for one"},

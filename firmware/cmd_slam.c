@@ -1,0 +1,155 @@
+/*
+ * nbvmap slam: the pose graph with loop closure over a recorded CARMEN log
+ * (firmware/slam.h); with --truth, trajectory errors against the log's poses.
+ */
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "core/nbv_err.h"
+#include "firmware/cmd.h"
+#include "firmware/slam.h"
+
+static struct slam_run run; /* ~30 MB: static, not on the stack */
+
+static void slam_usage(FILE *fp)
+{
+	fprintf(fp, "usage: nbvmap slam --carmen FILE[.gz] [--out DIR] [--truth] [options]\n"
+		    "  Builds a pose graph over a CARMEN log (FLASER/ODOM): a node every 0.5 m or\n"
+		    "  15 deg of travel, odometry and scan-matching edges, loop closures\n"
+		    "  (correlative search, then ICP; robust kernel), optimized.\n"
+		    "  --carmen FILE     log to read (plain or gzip)\n"
+		    "  --out DIR         write map.txt, map.svg, traj.txt, summary.json\n"
+		    "  --truth           compare with the log's (corrected) poses: ATE, RPE\n"
+		    "  --no-loops        odometry and scan matching only\n"
+		    "  --node-dist M     travel between nodes (default 0.5)\n"
+		    "  --loop-radius M   loop candidates within M metres (default 4)\n"
+		    "  --r-max M         ignore ranges above M metres (default 40)\n"
+		    "  --max-range M     ranges >= M are 'no echo' (default 80)\n"
+		    "  --limit N         only the first N scans\n"
+		    "  --quiet           print only the summary line\n");
+}
+
+static int num_arg(const char *opt, const char *v, double lo, double hi, double *out)
+{
+	char *end = NULL;
+	errno = 0;
+	double d = v ? strtod(v, &end) : 0.0;
+	if (!v || end == v || *end != '\0' || errno != 0 || !(d >= lo && d <= hi)) {
+		fprintf(stderr, "nbvmap slam: %s needs a number in [%g, %g], got '%s'\n", opt, lo,
+			hi, v ? v : "");
+		return 0;
+	}
+	*out = d;
+	return 1;
+}
+
+int cmd_slam(int argc, char **argv)
+{
+	const char *log = NULL, *out = NULL;
+	int quiet = 0, truth = 0;
+	slam_params_default(&run.p);
+	for (int i = 1; i < argc; i++) {
+		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+		double d;
+		if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
+			slam_usage(stdout);
+			return NBV_EXIT_OK;
+		} else if (strcmp(a, "--quiet") == 0) {
+			quiet = 1;
+			continue;
+		} else if (strcmp(a, "--truth") == 0) {
+			truth = 1;
+			continue;
+		} else if (strcmp(a, "--no-loops") == 0) {
+			run.p.loops = false;
+			continue;
+		} else if (!v) {
+			fprintf(stderr, "nbvmap slam: %s needs a value\n", a);
+			return NBV_EXIT_USAGE;
+		}
+		i++;
+		if (strcmp(a, "--carmen") == 0) {
+			log = v;
+		} else if (strcmp(a, "--out") == 0) {
+			out = v;
+		} else if (strcmp(a, "--node-dist") == 0) {
+			if (!num_arg(a, v, 0.01, 100, &run.p.node_dist_m))
+				return NBV_EXIT_USAGE;
+		} else if (strcmp(a, "--loop-radius") == 0) {
+			if (!num_arg(a, v, 0.1, 100, &run.p.loop_radius_m))
+				return NBV_EXIT_USAGE;
+		} else if (strcmp(a, "--r-max") == 0) {
+			if (!num_arg(a, v, 0.1, 1000, &run.p.r_max_m))
+				return NBV_EXIT_USAGE;
+		} else if (strcmp(a, "--max-range") == 0) {
+			if (!num_arg(a, v, 0.1, 1000, &run.p.max_range_m))
+				return NBV_EXIT_USAGE;
+		} else if (strcmp(a, "--limit") == 0) {
+			if (!num_arg(a, v, 0, 1e9, &d))
+				return NBV_EXIT_USAGE;
+			run.p.limit = (unsigned)d;
+		} else {
+			fprintf(stderr, "nbvmap slam: unknown option '%s'\n", a);
+			slam_usage(stderr);
+			return NBV_EXIT_USAGE;
+		}
+	}
+	if (!log) {
+		fprintf(stderr, "nbvmap slam: --carmen FILE is required\n");
+		slam_usage(stderr);
+		return NBV_EXIT_USAGE;
+	}
+	int rc = slam_log(&run, log);
+	if (rc == NBV_ENOENT || rc == NBV_EPARSE) {
+		fprintf(stderr, "nbvmap slam: %s\n", run.err);
+		return rc == NBV_ENOENT ? NBV_EXIT_USAGE : NBV_EXIT_ERROR;
+	}
+	if (rc == NBV_EFULL)
+		fprintf(stderr, "nbvmap slam: warning: %s\n", run.err);
+	if (truth)
+		slam_truth(&run);
+	const struct slam_stats *st = &run.st;
+	if (!quiet) {
+		printf("log %s: %u scans, %u nodes, %u edges\n", log, st->scans, st->nodes,
+		       st->edges);
+		printf("localization: %u ICP, %u correlative + ICP, %u odometry only (%u failed "
+		       "the chi-square gate)\n",
+		       st->icp_ok, st->corr_ok, st->odo_only, st->gate_fail);
+		printf("loop closures: %u tried, %u ambiguous, %u added, %u down-weighted (and %u "
+		       "odometry edges); %u optimizations, max %.1f ms, total %.1f ms; run %.2f "
+		       "s\n",
+		       st->loops_tried, st->loops_ambiguous, st->loops_added,
+		       st->loops_downweighted, st->odo_downweighted, st->optimizations,
+		       st->opt_ms_max, st->opt_ms_total, st->run_s);
+		if (truth)
+			printf("ATE %.4f m (max %.4f m; raw odometry %.4f m)  RPE 1 m: %.4f m %.3f "
+			       "deg (odometry %.4f m)  RPE 10 m: %.4f m %.3f deg (odometry %.4f "
+			       "m)\n",
+			       st->ate_m, st->ate_max_m, st->ate_odo_m, st->rpe1_m, st->rpe1_deg,
+			       st->rpe1_odo_m, st->rpe10_m, st->rpe10_deg, st->rpe10_odo_m);
+	} else if (truth) {
+		printf("%u nodes, %u loops: ATE %.4f m, RPE 1 m %.4f m, RPE 10 m %.4f m\n",
+		       st->nodes, st->loops_added, st->ate_m, st->rpe1_m, st->rpe10_m);
+	} else {
+		printf("%u nodes, %u edges, %u loops\n", st->nodes, st->edges, st->loops_added);
+	}
+	if (out) {
+		if (mkdir(out, 0755) != 0 && errno != EEXIST) {
+			fprintf(stderr, "nbvmap slam: cannot create %s: %s\n", out,
+				strerror(errno));
+			return NBV_EXIT_ERROR;
+		}
+		rc = slam_write_outputs(&run, out, truth);
+		if (rc != NBV_OK) {
+			fprintf(stderr, "nbvmap slam: writing %s: %s\n", out, nbv_strerror(rc));
+			return NBV_EXIT_ERROR;
+		}
+		if (!quiet)
+			printf("wrote %s/map.txt, map.svg, traj.txt, summary.json\n", out);
+	}
+	return NBV_EXIT_OK;
+}
