@@ -259,9 +259,33 @@ static bool inv3(double m[3][3], double out[3][3])
 	return true;
 }
 
+/*
+ * Preconditioner: the block-tridiagonal part of H + lambda diag(H) (the chain of
+ * consecutive nodes: odometry and localization edges), factored exactly by the block
+ * Thomas recursion S_n = D_n - C_{n-1}^T S_{n-1}^-1 C_{n-1}. It is positive definite (a
+ * sum of whole chain-edge blocks and of the diagonal blocks of the other edges), and it
+ * leaves CG only the loop closures to resolve. pre[n] = S_n^-1, sub[n] = C_n (rows n,
+ * columns n + 1); fixed nodes are decoupled and get 0.
+ */
 static bool precondition(struct graph *g, double lambda)
 {
-	for (uint32_t n = 0; n < g->n_nodes; n++) {
+	uint32_t nn = g->n_nodes;
+	memset(g->sub, 0, sizeof(g->sub[0]) * nn);
+	for (uint32_t k = 0; k < g->n_edges; k++) {
+		const struct graph_edge *e = &g->edge[k];
+		if (g->node[e->i].fixed || g->node[e->j].fixed)
+			continue;
+		if (e->j == e->i + 1) {
+			for (int a = 0; a < 3; a++)
+				for (int c = 0; c < 3; c++)
+					g->sub[e->i][a][c] += g->he[k][a][c];
+		} else if (e->i == e->j + 1) {
+			for (int a = 0; a < 3; a++)
+				for (int c = 0; c < 3; c++)
+					g->sub[e->j][a][c] += g->he[k][c][a];
+		}
+	}
+	for (uint32_t n = 0; n < nn; n++) {
 		if (g->node[n].fixed) {
 			memset(g->pre[n], 0, sizeof(g->pre[n]));
 			continue;
@@ -270,19 +294,59 @@ static bool precondition(struct graph *g, double lambda)
 		memcpy(m, g->hd[n], sizeof(m));
 		for (int a = 0; a < 3; a++)
 			m[a][a] *= 1.0 + lambda;
+		if (n > 0 && !g->node[n - 1].fixed) {
+			/* m -= C^T P C with C = sub[n-1], P = pre[n-1] */
+			double pc[3][3];
+			for (int a = 0; a < 3; a++)
+				for (int c = 0; c < 3; c++)
+					pc[a][c] = g->pre[n - 1][a][0] * g->sub[n - 1][0][c] +
+						   g->pre[n - 1][a][1] * g->sub[n - 1][1][c] +
+						   g->pre[n - 1][a][2] * g->sub[n - 1][2][c];
+			for (int a = 0; a < 3; a++)
+				for (int c = 0; c < 3; c++)
+					m[a][c] -= g->sub[n - 1][0][a] * pc[0][c] +
+						   g->sub[n - 1][1][a] * pc[1][c] +
+						   g->sub[n - 1][2][a] * pc[2][c];
+		}
 		if (!inv3(m, g->pre[n]))
 			return false;
 	}
 	return true;
 }
 
+static void mul3(const double m[3][3], const double *v, double *out)
+{
+	for (int a = 0; a < 3; a++)
+		out[a] = m[a][0] * v[0] + m[a][1] * v[1] + m[a][2] * v[2];
+}
+
+/* z = M^-1 r (forward and back substitution of the block Thomas factorization). */
 static void apply_pre(const struct graph *g, const double *r, double *z)
 {
-	for (uint32_t n = 0; n < g->n_nodes; n++)
-		for (int a = 0; a < 3; a++)
-			z[3 * n + (unsigned)a] = g->pre[n][a][0] * r[3 * n] +
-						 g->pre[n][a][1] * r[3 * n + 1] +
-						 g->pre[n][a][2] * r[3 * n + 2];
+	uint32_t nn = g->n_nodes;
+	for (uint32_t n = 0; n < nn; n++) {
+		double *y = z + 3 * n;
+		y[0] = r[3 * n];
+		y[1] = r[3 * n + 1];
+		y[2] = r[3 * n + 2];
+		if (n > 0 && !g->node[n].fixed && !g->node[n - 1].fixed) {
+			double w[3];
+			mul3(g->pre[n - 1], z + 3 * (n - 1), w);
+			for (int a = 0; a < 3; a++)
+				y[a] -= g->sub[n - 1][0][a] * w[0] + g->sub[n - 1][1][a] * w[1] +
+					g->sub[n - 1][2][a] * w[2];
+		}
+	}
+	for (uint32_t n = nn; n-- > 0;) {
+		double t[3] = {z[3 * n], z[3 * n + 1], z[3 * n + 2]};
+		if (n + 1 < nn && !g->node[n].fixed && !g->node[n + 1].fixed) {
+			double c[3];
+			mul3(g->sub[n], z + 3 * (n + 1), c);
+			for (int a = 0; a < 3; a++)
+				t[a] -= c[a];
+		}
+		mul3(g->pre[n], t, z + 3 * n);
+	}
 }
 
 static double dot(const double *a, const double *b, size_t n)
@@ -348,8 +412,13 @@ int graph_optimize(struct graph *g, const struct graph_params *p, struct graph_r
 	if (free_nodes == 0 || g->n_edges == 0)
 		return NBV_EDEGEN;
 	const unsigned lm_trials = 10; /* damping increases per iteration, cap */
-	double phi = p->dcs_phi_start;
 	res->chi2_start = total_cost(g, p->dcs_phi);
+	/* start where every robust edge has its full weight (least squares), at least at
+	 * dcs_phi_start */
+	double phi = p->dcs_phi_start;
+	for (uint32_t k = 0; k < g->n_edges; k++)
+		if (g->edge[k].robust)
+			phi = fmax(phi, g->edge[k].chi2);
 	double lambda = p->lambda0, cost = 0;
 	unsigned it = 0;
 	for (uint32_t n = 0; n < g->n_nodes; n++)

@@ -6,22 +6,24 @@
  *   e = ( R(z)^T (R(i)^T (t_j - t_i) - t_z),  theta_j - theta_i - theta_z ),
  * the normal equations (J^T W J + lambda D) dx = -J^T W e are assembled block-wise (one
  * 3 x 3 block per node and per edge, so memory is linear in nodes and edges, no fill-in)
- * and solved by conjugate gradients with a block-Jacobi preconditioner; the update is
+ * and solved by conjugate gradients, preconditioned by the exact factorization of the
+ * block-tridiagonal part (the chain of consecutive nodes; graph.c); the update is
  * additive on (x, y, theta). Node 0 (and any node marked fixed) holds the gauge.
  *
  * Robust kernel: edges added with robust set get dynamic covariance scaling (Agarwal et
  * al., ICRA 2013): at each iteration their information is scaled by s^2 with
  * s = min(1, 2 phi / (phi + chi2)), chi2 = e^T W e, so that a loop closure the rest of the
- * graph contradicts loses its weight instead of bending the map. phi starts large and
- * shrinks per iteration to its final value (graduated non-convexity): from a drifted
- * start a correct closure has a large chi2 too, and plain DCS would ignore it.
+ * graph contradicts loses its weight instead of bending the map. phi starts at the largest
+ * robust chi2 (at least dcs_phi_start) and shrinks per iteration to its final value (graduated
+ * non-convexity): from a drifted start a correct closure has a large chi2 too, and plain DCS would
+ * ignore it.
  *
  * Marginal covariance of a node: the 3 x 3 block of the inverse of the final J^T W J
  * (gauge fixed), from three preconditioned CG solves.
  *
- * Memory: all in struct graph, no heap: 416 B a node (pose, normal-equation and
+ * Memory: all in struct graph, no heap: 488 B a node (pose, normal-equation and
  * preconditioner blocks, eight solver vectors) and 200 B an edge (measurement,
- * information, its off-diagonal block): 1.22 MB at 1024 nodes / 4096 edges (bench_memory
+ * information, its off-diagonal block): 1.29 MB at 1024 nodes / 4096 edges (bench_memory
  * prints sizeof).
  */
 #ifndef NBV_GRAPH_H
@@ -68,7 +70,8 @@ struct graph_params {
 	double lambda0;       /* initial damping, relative to the diagonal (1e-4) */
 	double eps_dx;        /* stop: largest update component below this (1e-6) */
 	double dcs_phi;       /* DCS phi (1: Agarwal's value, chi2 units) */
-	double dcs_phi_start; /* phi of the first iteration (1e4) ... */
+	double dcs_phi_start; /* phi of the first iteration (1e4, or the largest robust
+			       * edge's chi2 if larger: least squares first) ... */
 	double dcs_shrink;    /* ... times this per iteration down to dcs_phi (0.3) */
 };
 
@@ -91,7 +94,8 @@ struct graph {
 	 * edge), right-hand side, CG vectors, preconditioner */
 	double hd[GRAPH_MAX_NODES][3][3];
 	double he[GRAPH_MAX_EDGES][3][3];
-	double pre[GRAPH_MAX_NODES][3][3];
+	double pre[GRAPH_MAX_NODES][3][3]; /* inverse pivots of the chain preconditioner */
+	double sub[GRAPH_MAX_NODES][3][3]; /* its off-diagonal blocks (n, n + 1) */
 	double b[GRAPH_DIM], x[GRAPH_DIM], r[GRAPH_DIM], z[GRAPH_DIM], p[GRAPH_DIM], q[GRAPH_DIM];
 	double rhs[GRAPH_DIM];
 	struct pose2 saved[GRAPH_MAX_NODES]; /* poses before a trial step */
