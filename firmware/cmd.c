@@ -1,7 +1,25 @@
 /* Exit codes of the subcommands (cmd.h). */
 #include "firmware/cmd.h"
 
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+
 #include "core/nbv_err.h"
+
+int cmd_num_arg(const char *cmd, const char *opt, const char *v, double lo, double hi, double *out)
+{
+	char *end = NULL;
+	errno = 0;
+	double d = v ? strtod(v, &end) : 0.0;
+	if (!v || end == v || *end != '\0' || errno != 0 || !(d >= lo && d <= hi)) {
+		fprintf(stderr, "nbvmap %s: %s needs a number in [%g, %g], got '%s'\n", cmd, opt,
+			lo, hi, v ? v : "");
+		return 0;
+	}
+	*out = d;
+	return 1;
+}
 
 int nbv_exit_code(int err)
 {

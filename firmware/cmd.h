@@ -17,6 +17,12 @@ enum nbv_exit {
 /* Map an enum nbv_err from the device / mission layer to an exit code. */
 int nbv_exit_code(int err);
 
+/*
+ * Parse option opt's value v as a number in [lo, hi] into *out: 1, or 0 after printing
+ * "nbvmap CMD: OPT needs a number in [lo, hi], got 'v'" to stderr.
+ */
+int cmd_num_arg(const char *cmd, const char *opt, const char *v, double lo, double hi, double *out);
+
 int cmd_explore(int argc, char **argv);
 int cmd_match(int argc, char **argv);
 int cmd_slam(int argc, char **argv);

@@ -32,16 +32,7 @@ static void match_usage(FILE *fp)
 
 static int num_arg(const char *opt, const char *v, double lo, double hi, double *out)
 {
-	char *end = NULL;
-	errno = 0;
-	double d = v ? strtod(v, &end) : 0.0;
-	if (!v || end == v || *end != '\0' || errno != 0 || !(d >= lo && d <= hi)) {
-		fprintf(stderr, "nbvmap match: %s needs a number in [%g, %g], got '%s'\n", opt, lo,
-			hi, v ? v : "");
-		return 0;
-	}
-	*out = d;
-	return 1;
+	return cmd_num_arg("match", opt, v, lo, hi, out);
 }
 
 int cmd_match(int argc, char **argv)

@@ -35,16 +35,7 @@ static void slam_usage(FILE *fp)
 
 static int num_arg(const char *opt, const char *v, double lo, double hi, double *out)
 {
-	char *end = NULL;
-	errno = 0;
-	double d = v ? strtod(v, &end) : 0.0;
-	if (!v || end == v || *end != '\0' || errno != 0 || !(d >= lo && d <= hi)) {
-		fprintf(stderr, "nbvmap slam: %s needs a number in [%g, %g], got '%s'\n", opt, lo,
-			hi, v ? v : "");
-		return 0;
-	}
-	*out = d;
-	return 1;
+	return cmd_num_arg("slam", opt, v, lo, hi, out);
 }
 
 int cmd_slam(int argc, char **argv)

@@ -55,17 +55,21 @@ static void world_pillars(struct synth_world *w)
 	synth_clear(w);
 	synth_box(w, -8.0, -5.0, 8.0, 5.0);
 	for (int i = 0; i < 60; i++) {
-		double x = rng_range(&g, -7.5, 7.5), y = rng_range(&g, -4.5, 4.5);
+		/* one draw a statement: the order of evaluation of arguments and initializers
+		 * is unspecified in C (gcc and clang differ) */
+		double x = rng_range(&g, -7.5, 7.5);
+		double y = rng_range(&g, -4.5, 4.5);
+		double rad = rng_range(&g, 0.05, 0.2);
+		double phase = rng_range(&g, 0.0, 1.0);
 		if (fabs(x) < 2.5 && fabs(y) < 1.5)
 			continue; /* keep the robot's spot free */
-		synth_ngon(w, x, y, rng_range(&g, 0.05, 0.2), 4 + (unsigned)(i % 3),
-			   rng_range(&g, 0.0, 1.0));
+		synth_ngon(w, x, y, rad, 4 + (unsigned)(i % 3), phase);
 	}
 }
 
 /*
  * A 0.4 m / 12 degree error in every direction, in the pillar hall: ICP alone from the
- * identity guess falls into wrong minima in some of them (shown here), the correlative
+ * identity guess falls into wrong minima in 11 of them (shown here: at least 4), the correlative
  * search followed by ICP recovers every one.
  */
 static void test_recovers_large_error(void **state)
@@ -80,8 +84,10 @@ static void test_recovers_large_error(void **state)
 	corr_params_default(&cp);
 	unsigned icp_fail = 0;
 	for (int k = 0; k < TRIALS; k++) {
-		struct pose2 a = {rng_range(&r, -2.0, 2.0), rng_range(&r, -0.8, 0.8),
-				  rng_range(&r, -GEOM_PI, GEOM_PI)};
+		struct pose2 a;
+		a.x = rng_range(&r, -2.0, 2.0);
+		a.y = rng_range(&r, -0.8, 0.8);
+		a.theta = rng_range(&r, -GEOM_PI, GEOM_PI);
 		double ang = 2.0 * GEOM_PI * (double)k / TRIALS;
 		double sgn = (k % 2) ? 1.0 : -1.0;
 		struct pose2 d = {0.4 * cos(ang), 0.4 * sin(ang), sgn * geom_deg2rad(12.0)};
@@ -96,11 +102,6 @@ static void test_recovers_large_error(void **state)
 		assert_int_equal(corr_set_reference(&cws, ra, na, &cp), NBV_OK);
 		struct corr_result cr;
 		assert_int_equal(corr_match(&cws, rb, nb, pose_identity(), &cp, &cr), NBV_OK);
-		assert_true(cr.valid);
-		assert_false(cr.ambiguous);
-		/* the search lands within a few cells and rotation steps of the truth */
-		assert_true(err_m(cr.t, d) < 0.05);
-		assert_true(err_deg(cr.t, d) < 1.0);
 		struct pose2 t_ref;
 		bool refined = icp_ok(cr.t, d, &t_ref);
 		if (getenv("NBV_VERBOSE"))
@@ -109,6 +110,11 @@ static void test_recovers_large_error(void **state)
 			       k, alone, err_m(t_icp, d), err_deg(t_icp, d), err_m(cr.t, d),
 			       err_deg(cr.t, d), cr.score, cr.second, cr.expanded, err_m(t_ref, d),
 			       err_deg(t_ref, d));
+		assert_true(cr.valid);
+		assert_false(cr.ambiguous);
+		/* the search lands within a few cells and rotation steps of the truth */
+		assert_true(err_m(cr.t, d) < 0.05);
+		assert_true(err_deg(cr.t, d) < 1.0);
 		assert_true(refined);
 	}
 	if (getenv("NBV_VERBOSE"))
