@@ -26,8 +26,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "core/explore.h"
 #include "core/corr.h"
+#include "core/explore.h"
 #include "core/fuse.h"
 #include "core/graph.h"
 #include "core/icp.h"
