@@ -127,10 +127,12 @@ test: check-core $(TEST_BINS) $(PROG_BINS)
 
 # Integration tests under valgrind memcheck. The real-time link tests (LMS on a pty at
 # line rate, slcan, the wire rig's fault tests) are left out: valgrind's 20-50x slowdown
-# changes the timing they test, and ASan+UBSan already covers their memory.
+# changes the timing they test, and ASan+UBSan already covers their memory. test_slam runs
+# the graph over the whole ACES log three times (tens of minutes under valgrind; ASan+UBSan
+# covers it too).
 VALGRIND ?= valgrind
 VALGRIND_SKIP := test_lms_pty test_lms_cli test_robuter_slcan test_wire_cli \
-	test_wire_faults_can test_wire_faults_lms test_wire_mission
+	test_wire_faults_can test_wire_faults_lms test_wire_mission test_slam
 VALGRIND_BINS := $(filter-out $(addprefix $(BUILD)/tests/integration/,$(VALGRIND_SKIP)), \
 	$(patsubst tests/%.c,$(BUILD)/tests/%,$(INTEG_SRCS)))
 valgrind: $(VALGRIND_BINS) $(PROG_BINS)
