@@ -21,7 +21,6 @@ void graph_init(struct graph *g)
 {
 	g->n_nodes = 0;
 	g->n_edges = 0;
-	g->have_h = false;
 }
 
 int32_t graph_add_node(struct graph *g, struct pose2 pose)
@@ -33,7 +32,6 @@ int32_t graph_add_node(struct graph *g, struct pose2 pose)
 	struct graph_node *n = &g->node[g->n_nodes];
 	n->pose = pose_make(pose.x, pose.y, geom_angle_norm(pose.theta));
 	n->fixed = g->n_nodes == 0;
-	g->have_h = false;
 	return (int32_t)g->n_nodes++;
 }
 
@@ -68,7 +66,6 @@ int32_t graph_add_edge(struct graph *g, uint32_t i, uint32_t j, struct pose2 z,
 	e->kind = (uint8_t)kind;
 	e->scale = 1.0;
 	e->chi2 = 0.0;
-	g->have_h = false;
 	return (int32_t)g->n_edges++;
 }
 
@@ -201,7 +198,6 @@ static void linearize(struct graph *g)
 			}
 		}
 	}
-	g->have_h = true;
 }
 
 /* y = (H + lambda diag(H)) x over the free nodes (fixed nodes' entries are 0). */
@@ -469,7 +465,6 @@ int graph_optimize(struct graph *g, const struct graph_params *p, struct graph_r
 		phi = fmax(p->dcs_phi, phi * p->dcs_shrink);
 	}
 	cost = total_cost(g, p->dcs_phi);
-	g->have_h = false;
 	res->iterations = it;
 	res->chi2_end = cost;
 	for (uint32_t n = 0; n < g->n_nodes; n++)

@@ -100,7 +100,6 @@ struct graph {
 	double rhs[GRAPH_DIM];
 	struct pose2 saved[GRAPH_MAX_NODES]; /* poses before a trial step */
 	struct pose2 entry[GRAPH_MAX_NODES]; /* poses on entry to graph_optimize() */
-	bool have_h;                         /* hd/he hold J^T W J of the current poses */
 };
 
 void graph_params_default(struct graph_params *p);

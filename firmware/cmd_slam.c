@@ -26,6 +26,7 @@ static void slam_usage(FILE *fp)
 		    "  --truth           compare with the log's (corrected) poses: ATE, RPE\n"
 		    "  --no-loops        odometry and scan matching only\n"
 		    "  --node-dist M     travel between nodes (default 0.5)\n"
+		    "  --local-nodes N   nodes of the local map a scan is matched to (default 5)\n"
 		    "  --loop-radius M   loop candidates within M metres (default 4)\n"
 		    "  --r-max M         ignore ranges above M metres (default 40)\n"
 		    "  --max-range M     ranges >= M are 'no echo' (default 80)\n"
@@ -70,6 +71,10 @@ int cmd_slam(int argc, char **argv)
 		} else if (strcmp(a, "--node-dist") == 0) {
 			if (!num_arg(a, v, 0.01, 100, &run.p.node_dist_m))
 				return NBV_EXIT_USAGE;
+		} else if (strcmp(a, "--local-nodes") == 0) {
+			if (!num_arg(a, v, 1, 64, &d))
+				return NBV_EXIT_USAGE;
+			run.p.local_nodes = (unsigned)d;
 		} else if (strcmp(a, "--loop-radius") == 0) {
 			if (!num_arg(a, v, 0.1, 100, &run.p.loop_radius_m))
 				return NBV_EXIT_USAGE;
