@@ -73,11 +73,16 @@ static void row(const char *name, unsigned fov, double res, unsigned copies, int
 	int n = 0, amb = 0;
 	size_t npts = 0;
 	for (int k = 0; k < pairs; k++) {
-		struct pose2 a = {rng_range(&r, -1.0, 1.0), rng_range(&r, -1.0, 1.0),
-				  rng_range(&r, -GEOM_PI, GEOM_PI)};
-		double ang = rng_range(&r, 0, 2 * GEOM_PI), len = rng_range(&r, 0.0, 0.4);
-		struct pose2 d = {len * cos(ang), len * sin(ang),
-				  geom_deg2rad(rng_range(&r, -12.0, 12.0))};
+		/* one draw a statement (argument and initializer order is unspecified) */
+		struct pose2 a, d;
+		a.x = rng_range(&r, -1.0, 1.0);
+		a.y = rng_range(&r, -1.0, 1.0);
+		a.theta = rng_range(&r, -GEOM_PI, GEOM_PI);
+		double ang = rng_range(&r, 0, 2 * GEOM_PI);
+		double len = rng_range(&r, 0.0, 0.4);
+		d.x = len * cos(ang);
+		d.y = len * sin(ang);
+		d.theta = geom_deg2rad(rng_range(&r, -12.0, 12.0));
 		size_t nr = gather(&r, a, copies, &sref, rpts);
 		size_t nd = gather(&r, pose_compose(a, d), copies, &sdat, dpts);
 		npts = nd;
