@@ -409,12 +409,10 @@ int graph_optimize(struct graph *g, const struct graph_params *p, struct graph_r
 		return NBV_EDEGEN;
 	const unsigned lm_trials = 10; /* damping increases per iteration, cap */
 	res->chi2_start = total_cost(g, p->dcs_phi);
-	/* start where every robust edge has its full weight (least squares), at least at
-	 * dcs_phi_start */
+	/* a fixed start, not the largest chi2: starting from least squares lets one wrong,
+	 * confident closure bend a weak chain so far that the right ones look wrong (the
+	 * ring test in tests/integration/test_slam.c moved by 7 m) */
 	double phi = p->dcs_phi_start;
-	for (uint32_t k = 0; k < g->n_edges; k++)
-		if (g->edge[k].robust)
-			phi = fmax(phi, g->edge[k].chi2);
 	double lambda = p->lambda0, cost = 0;
 	unsigned it = 0;
 	for (uint32_t n = 0; n < g->n_nodes; n++)

@@ -13,8 +13,8 @@
  * Robust kernel: edges added with robust set get dynamic covariance scaling (Agarwal et
  * al., ICRA 2013): at each iteration their information is scaled by s^2 with
  * s = min(1, 2 phi / (phi + chi2)), chi2 = e^T W e, so that a loop closure the rest of the
- * graph contradicts loses its weight instead of bending the map. phi starts at the largest
- * robust chi2 (at least dcs_phi_start) and shrinks per iteration to its final value (graduated
+ * graph contradicts loses its weight instead of bending the map. phi starts large
+ * (dcs_phi_start) and shrinks per iteration to its final value (graduated
  * non-convexity): from a drifted start a correct closure has a large chi2 too, and plain DCS would
  * ignore it.
  *
@@ -70,8 +70,7 @@ struct graph_params {
 	double lambda0;       /* initial damping, relative to the diagonal (1e-4) */
 	double eps_dx;        /* stop: largest update component below this (1e-6) */
 	double dcs_phi;       /* DCS phi (1: Agarwal's value, chi2 units) */
-	double dcs_phi_start; /* phi of the first iteration (1e4, or the largest robust
-			       * edge's chi2 if larger: least squares first) ... */
+	double dcs_phi_start; /* phi of the first iteration (1e4) ... */
 	double dcs_shrink;    /* ... times this per iteration down to dcs_phi (0.3) */
 };
 

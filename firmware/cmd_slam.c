@@ -26,7 +26,7 @@ static void slam_usage(FILE *fp)
 		    "  --truth           compare with the log's (corrected) poses: ATE, RPE\n"
 		    "  --no-loops        odometry and scan matching only\n"
 		    "  --node-dist M     travel between nodes (default 0.5)\n"
-		    "  --local-nodes N   nodes of the local map a scan is matched to (default 5)\n"
+		    "  --local-nodes N   nodes of the local map a scan is matched to (default 10)\n"
 		    "  --loop-radius M   loop candidates within M metres (default 4)\n"
 		    "  --r-max M         ignore ranges above M metres (default 40)\n"
 		    "  --max-range M     ranges >= M are 'no echo' (default 80)\n"

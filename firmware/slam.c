@@ -18,7 +18,7 @@ void slam_params_default(struct slam_params *p)
 	p->r_max_m = 40.0;
 	p->node_dist_m = 0.5;
 	p->node_angle_rad = geom_deg2rad(15.0);
-	p->local_nodes = 5;
+	p->local_nodes = 10;
 	p->odo_xy_per_m = 0.1;
 	p->odo_th_per_m = 0.02;
 	p->odo_th_per_rad = 0.05;

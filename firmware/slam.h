@@ -44,7 +44,7 @@ struct slam_params {
 	double max_range_m, r_max_m; /* as match_params */
 	double node_dist_m;          /* new node after this much travel (0.5) ... */
 	double node_angle_rad;       /* ... or this much turning (15 deg) */
-	unsigned local_nodes;        /* nodes of the local map a scan is matched to (5) */
+	unsigned local_nodes;        /* nodes of the local map a scan is matched to (10) */
 	double odo_xy_per_m;         /* odometry sigma growth: m per m travelled (0.1) */
 	double odo_th_per_m;         /* rad per m travelled (0.02) */
 	double odo_th_per_rad;       /* rad per rad turned (0.05) */

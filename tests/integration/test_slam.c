@@ -11,11 +11,17 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include <cmocka.h>
 
 #include "core/nbv_err.h"
+#include "core/rng.h"
+#include "drivers/carmen.h"
 #include "firmware/slam.h"
+#include "sim/lms_model.h"
+#include "sim/metrics.h"
+#include "sim/world.h"
 
 #define LOG "tests/data/carmen/aces-corrected.log.gz"
 /* Measured 0.116 m (README); the target is 0.05 m, not reached yet. */
@@ -56,6 +62,175 @@ static void test_aces_loops_close(void **state)
 		assert_memory_equal(&first[k], &run.g.node[k].pose, sizeof(struct pose2));
 }
 
+/* ---- the ring corridor, simulated ------------------------------------------------- */
+
+#define RING_WORLD "sim/worlds/ring_corridor.world"
+#define RING_MAX   1200
+
+static struct pose2 ring_true[RING_MAX], ring_odo[RING_MAX];
+static struct vec2 ring_pts[GRAPH_MAX_NODES * 64];
+static struct graph ring_graph;
+
+/* A lap and a quarter along the corridor's centre line (0.25 m steps, turns in place in
+ * 15 degree steps), clockwise from the west side. Returns the number of poses. */
+static unsigned ring_path(void)
+{
+	static const struct vec2 corner[4] = {{0.9, 11.1}, {19.1, 11.1}, {19.1, 0.9}, {0.9, 0.9}};
+	struct pose2 p = pose_make(0.9, 6.0, GEOM_PI / 2);
+	unsigned n = 0;
+	ring_true[n++] = p;
+	for (unsigned leg = 0; leg < 6 && n < RING_MAX; leg++) {
+		struct vec2 c = corner[leg % 4];
+		double len = hypot(c.x - p.x, c.y - p.y);
+		if (leg == 5)
+			len = 6.0; /* past the start again, up the west side */
+		for (double s = 0.25; s <= len + 1e-9 && n < RING_MAX; s += 0.25) {
+			ring_true[n++] =
+				pose_make(p.x + s * cos(p.theta), p.y + s * sin(p.theta), p.theta);
+		}
+		p = ring_true[n - 1];
+		for (int k = 0; k < 6 && n < RING_MAX; k++) {
+			p.theta = geom_angle_norm(p.theta - GEOM_PI / 12);
+			ring_true[n++] = p;
+		}
+	}
+	return n;
+}
+
+/* Odometry with a 2 % distance and 1.5 % turn scale error and noise. */
+static void ring_odometry(unsigned n, struct rng *r)
+{
+	ring_odo[0] = ring_true[0];
+	for (unsigned k = 1; k < n; k++) {
+		struct pose2 d = pose_between(ring_true[k - 1], ring_true[k]);
+		d.x = d.x * 1.02 + 0.003 * rng_gauss(r);
+		d.y += 0.003 * rng_gauss(r);
+		d.theta = d.theta * 1.015 + 0.002 * rng_gauss(r);
+		ring_odo[k] = pose_compose(ring_odo[k - 1], d);
+	}
+}
+
+/* Write the simulated run as a CARMEN log (FLASER lines, the odometry in their field). */
+static void ring_log(const char *path, const struct sim_world *w, unsigned n, struct rng *r)
+{
+	static struct scan sc;
+	static char line[CARMEN_LINE_MAX + 1];
+	struct sim_lms_params lp;
+	sim_lms_params_default(&lp);
+	FILE *f = fopen(path, "w");
+	assert_non_null(f);
+	for (unsigned k = 0; k < n; k++) {
+		assert_int_equal(sim_lms_scan(w, ring_true[k], &lp, r, 0.1 * k, &sc), NBV_OK);
+		int len = carmen_format_flaser(&sc, ring_true[k], ring_odo[k], 0.1 * k,
+					       SIM_LMS_MAX_MM_M, "sim", line, sizeof(line));
+		assert_true(len > 0);
+		fputs(line, f);
+	}
+	fclose(f);
+}
+
+/* Map error of the nodes' points at their optimized poses (at most 64 a node). */
+static struct sim_map_error ring_map_error(const struct sim_world *w)
+{
+	size_t m = 0;
+	for (uint32_t k = 0; k < run.g.n_nodes; k++) {
+		const struct slam_node *nd = &run.node[k];
+		for (uint32_t i = 0; i < nd->npts; i += 1 + nd->npts / 64)
+			ring_pts[m++] = pose_apply(run.g.node[k].pose, run.pts[nd->pt0 + i]);
+	}
+	struct sim_map_error e;
+	assert_int_equal(sim_map_error(w, ring_pts, m, &e), NBV_OK);
+	return e;
+}
+
+static void ring_params(struct slam_params *p)
+{
+	slam_params_default(p);
+	p->max_range_m = SIM_LMS_MAX_MM_M;
+	p->r_max_m = 8.0;
+}
+
+/*
+ * The ring corridor (56.8 m loop, long straight runs where the scans fix nothing along
+ * the axis): odometry alone is off by more than 0.5 m when the loop closes; after the
+ * closures the map RMS against the true walls is <= 2 cm, and a wrong loop closure
+ * added to the graph leaves the map within 1 cm.
+ */
+static void test_ring_loop_closes(void **state)
+{
+	(void)state;
+	struct sim_world *w = NULL;
+	struct sim_diag diag;
+	assert_int_equal(sim_world_load(RING_WORLD, &w, &diag), NBV_OK);
+	struct rng r;
+	rng_seed(&r, 14);
+	unsigned n = ring_path();
+	ring_odometry(n, &r);
+	/* the odometry's error where the lap closes (the start position, again) */
+	unsigned lap = 0;
+	for (unsigned k = n / 2; k < n; k++)
+		if (hypot(ring_true[k].x - ring_true[0].x, ring_true[k].y - ring_true[0].y) < 0.2) {
+			lap = k;
+			break;
+		}
+	assert_true(lap > 0);
+	double odo_err =
+		hypot(ring_odo[lap].x - ring_true[lap].x, ring_odo[lap].y - ring_true[lap].y);
+	char path[] = "/tmp/nbv_slam_ring_XXXXXX";
+	int fd = mkstemp(path);
+	assert_true(fd >= 0);
+	close(fd);
+	ring_log(path, w, n, &r);
+	if (getenv("NBV_KEEP"))
+		printf("ring log kept: %s\n", path);
+
+	ring_params(&run.p);
+	run.p.loops = false;
+	assert_int_equal(slam_log(&run, path), NBV_OK);
+	struct sim_map_error open = ring_map_error(w);
+	ring_params(&run.p);
+	assert_int_equal(slam_log(&run, path), NBV_OK);
+	slam_truth(&run);
+	struct sim_map_error closed = ring_map_error(w);
+	printf("ring: %u scans, odometry off by %.3f m at the loop; %u nodes, %u closures; map "
+	       "RMS %.4f m max %.3f m (without closures %.4f / %.3f m); ATE %.4f m\n",
+	       n, odo_err, run.st.nodes, run.st.loops_added, closed.rms_m, closed.max_m, open.rms_m,
+	       open.max_m, run.st.ate_m);
+	if (!getenv("NBV_KEEP"))
+		unlink(path);
+	assert_true(odo_err > 0.5);
+	assert_true(run.st.loops_added > 0);
+	assert_true(closed.rms_m <= 0.02);
+	assert_true(open.rms_m > 2.0 * closed.rms_m);
+
+	/* a wrong closure, the last node claimed 1 m beside the first: with the robust kernel
+	 * the map stays put; without it, it bends (so this can fail) */
+	for (uint32_t k = 0; k < run.g.n_nodes; k++)
+		first[k] = run.g.node[k].pose;
+	ring_graph = run.g;
+	double info[9] = {1e4, 0, 0, 0, 1e4, 0, 0, 0, 1e5};
+	for (int robust = 1; robust >= 0; robust--) {
+		run.g = ring_graph;
+		assert_true(graph_add_edge(&run.g, 0, run.g.n_nodes - 1, pose_make(1.0, 0.0, 0.2),
+					   info, GRAPH_EDGE_LOOP, robust) >= 0);
+		struct graph_result gr;
+		assert_int_equal(graph_optimize(&run.g, &run.p.graph, &gr), NBV_OK);
+		double moved = 0;
+		for (uint32_t k = 0; k < run.g.n_nodes; k++)
+			moved = fmax(moved, hypot(run.g.node[k].pose.x - first[k].x,
+						  run.g.node[k].pose.y - first[k].y));
+		struct sim_map_error wrong = ring_map_error(w);
+		printf("ring: a wrong closure (%s): nodes moved by %.4f m at most, map RMS %.4f "
+		       "m\n",
+		       robust ? "robust" : "plain", moved, wrong.rms_m);
+		if (robust)
+			assert_true(moved < 0.01);
+		else
+			assert_true(moved > 0.05);
+	}
+	sim_world_free(w);
+}
+
 static void test_missing_log(void **state)
 {
 	(void)state;
@@ -68,6 +243,7 @@ int main(void)
 {
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_aces_loops_close),
+		cmocka_unit_test(test_ring_loop_closes),
 		cmocka_unit_test(test_missing_log),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
