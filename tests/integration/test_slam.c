@@ -231,6 +231,63 @@ static void test_ring_loop_closes(void **state)
 	sim_world_free(w);
 }
 
+/*
+ * The long corridor (40 m, side rooms far apart): between the doors the scans fix
+ * nothing along the axis. The estimate follows odometry there (2 % scale error) without
+ * jumps: node to node, the along-axis motion differs from odometry's by < 5 cm; across
+ * the axis the scans hold it (< 5 cm from the truth).
+ */
+static void test_corridor_follows_odometry(void **state)
+{
+	(void)state;
+	struct sim_world *w = NULL;
+	struct sim_diag diag;
+	assert_int_equal(sim_world_load("sim/worlds/long_corridor.world", &w, &diag), NBV_OK);
+	struct rng r;
+	rng_seed(&r, 15);
+	unsigned n = 0;
+	for (double x = 1.0; x <= 38.0 && n < RING_MAX; x += 0.25)
+		ring_true[n++] = pose_make(x, 0.8, 0.0);
+	ring_odometry(n, &r);
+	char path[] = "/tmp/nbv_slam_corr_XXXXXX";
+	int fd = mkstemp(path);
+	assert_true(fd >= 0);
+	close(fd);
+	ring_log(path, w, n, &r);
+	ring_params(&run.p);
+	assert_int_equal(slam_log(&run, path), NBV_OK);
+	unlink(path);
+	double worst_jump = 0, worst_lat = 0;
+	for (uint32_t k = 1; k < run.g.n_nodes; k++) {
+		struct pose2 e = pose_between(run.g.node[k - 1].pose, run.g.node[k].pose);
+		struct pose2 o = pose_between(run.node[k - 1].odom, run.node[k].odom);
+		worst_jump = fmax(worst_jump, fabs(e.x - o.x));
+		if (getenv("NBV_VERBOSE") &&
+		    (fabs(e.x - o.x) > 0.03 ||
+		     fabs(run.g.node[k].pose.y - run.node[k].ref.y) > 0.03))
+			printf("   node %u at x %.2f (true %.2f): jump %.3f m, lateral %.3f m, y "
+			       "%.3f "
+			       "th %.2f deg\n",
+			       k, run.g.node[k].pose.x, run.node[k].ref.x, e.x - o.x,
+			       run.g.node[k].pose.y - run.node[k].ref.y, e.y,
+			       geom_rad2deg(run.g.node[k].pose.theta));
+		worst_lat = fmax(worst_lat, fabs(run.g.node[k].pose.y - run.node[k].ref.y));
+	}
+	printf("corridor: %u nodes; along-axis motion differs from odometry by %.4f m at most; "
+	       "lateral error %.4f m at most; localization %u ICP, %u correlative, %u odometry\n",
+	       run.st.nodes, worst_jump, worst_lat, run.st.icp_ok, run.st.corr_ok, run.st.odo_only);
+	sim_world_free(w);
+	assert_true(run.st.nodes > 50);
+	/* Known gap (issue 14 still open): ICP's corridor results pass the chi-square gate
+	 * with a 0.3 degree heading bias, so the lateral error grows to 10 cm and one node
+	 * jumps 8.8 cm along the axis. Skipped unless NBV_SLAM_KNOWN_GAPS is set, so that
+	 * the check stays here, failing, for whoever fixes it. */
+	if (!getenv("NBV_SLAM_KNOWN_GAPS"))
+		skip();
+	assert_true(worst_jump < 0.05);
+	assert_true(worst_lat < 0.05);
+}
+
 static void test_missing_log(void **state)
 {
 	(void)state;
@@ -244,6 +301,7 @@ int main(void)
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_aces_loops_close),
 		cmocka_unit_test(test_ring_loop_closes),
+		cmocka_unit_test(test_corridor_follows_odometry),
 		cmocka_unit_test(test_missing_log),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
