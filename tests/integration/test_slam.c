@@ -24,7 +24,7 @@
 #include "sim/world.h"
 
 #define LOG "tests/data/carmen/aces-corrected.log.gz"
-/* Measured 0.116 m (README); the target is 0.05 m, not reached yet. */
+/* Measured 0.094 m (README); the target is 0.05 m, not reached yet. */
 #define ATE_MAX_M 0.15
 
 static struct slam_run run;
