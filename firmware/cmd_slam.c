@@ -24,12 +24,14 @@ static void slam_usage(FILE *fp)
 		    "  --carmen FILE     log to read (plain or gzip)\n"
 		    "  --out DIR         write map.txt, map.svg, traj.txt, summary.json\n"
 		    "  --truth           compare with the log's (corrected) poses: ATE, RPE\n"
-		    "  --no-loops        odometry and scan matching only\n"
-		    "  --node-dist M     travel between nodes (default 0.5)\n"
-		    "  --local-nodes N   nodes of the local map a scan is matched to (default 10)\n"
-		    "  --loop-radius M   loop candidates within M metres (default 4)\n"
-		    "  --r-max M         ignore ranges above M metres (default 40)\n"
-		    "  --max-range M     ranges >= M are 'no echo' (default 80)\n"
+		    "  --no_loops        odometry and scan matching only\n"
+		    "  --node_dist_m M   travel between nodes (default 0.5)\n"
+		    "  --local_nodes N   nodes of the local map a scan is matched to (default 10)\n"
+		    "  --loop_radius_m M loop candidates within M metres (default 4)\n"
+		    "  --r_max_m M       ignore ranges above M metres (default 40)\n"
+		    "  --max_range_m M   ranges >= M are 'no echo' (default 80)\n"
+		    "  (dashes and underscores alike; --r-max, --max-range, --node-dist,\n"
+		    "  --loop-radius are accepted too)\n"
 		    "  --limit N         only the first N scans\n"
 		    "  --quiet           print only the summary line\n");
 }
@@ -50,13 +52,13 @@ int cmd_slam(int argc, char **argv)
 		if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
 			slam_usage(stdout);
 			return NBV_EXIT_OK;
-		} else if (strcmp(a, "--quiet") == 0) {
+		} else if (cmd_opt(a, "quiet", NULL)) {
 			quiet = 1;
 			continue;
-		} else if (strcmp(a, "--truth") == 0) {
+		} else if (cmd_opt(a, "truth", NULL)) {
 			truth = 1;
 			continue;
-		} else if (strcmp(a, "--no-loops") == 0) {
+		} else if (cmd_opt(a, "no_loops", NULL)) {
 			run.p.loops = false;
 			continue;
 		} else if (!v) {
@@ -64,27 +66,27 @@ int cmd_slam(int argc, char **argv)
 			return NBV_EXIT_USAGE;
 		}
 		i++;
-		if (strcmp(a, "--carmen") == 0) {
+		if (cmd_opt(a, "carmen", NULL)) {
 			log = v;
-		} else if (strcmp(a, "--out") == 0) {
+		} else if (cmd_opt(a, "out", NULL)) {
 			out = v;
-		} else if (strcmp(a, "--node-dist") == 0) {
+		} else if (cmd_opt(a, "node_dist_m", "node_dist")) {
 			if (!num_arg(a, v, 0.01, 100, &run.p.node_dist_m))
 				return NBV_EXIT_USAGE;
-		} else if (strcmp(a, "--local-nodes") == 0) {
+		} else if (cmd_opt(a, "local_nodes", NULL)) {
 			if (!num_arg(a, v, 1, 64, &d))
 				return NBV_EXIT_USAGE;
 			run.p.local_nodes = (unsigned)d;
-		} else if (strcmp(a, "--loop-radius") == 0) {
+		} else if (cmd_opt(a, "loop_radius_m", "loop_radius")) {
 			if (!num_arg(a, v, 0.1, 100, &run.p.loop_radius_m))
 				return NBV_EXIT_USAGE;
-		} else if (strcmp(a, "--r-max") == 0) {
+		} else if (cmd_opt(a, "r_max_m", "r_max")) {
 			if (!num_arg(a, v, 0.1, 1000, &run.p.r_max_m))
 				return NBV_EXIT_USAGE;
-		} else if (strcmp(a, "--max-range") == 0) {
+		} else if (cmd_opt(a, "max_range_m", "max_range")) {
 			if (!num_arg(a, v, 0.1, 1000, &run.p.max_range_m))
 				return NBV_EXIT_USAGE;
-		} else if (strcmp(a, "--limit") == 0) {
+		} else if (cmd_opt(a, "limit", NULL)) {
 			if (!num_arg(a, v, 0, 1e9, &d))
 				return NBV_EXIT_USAGE;
 			run.p.limit = (unsigned)d;
