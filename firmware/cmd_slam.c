@@ -33,7 +33,9 @@ static void slam_usage(FILE *fp)
 		    "  (dashes and underscores alike; --r-max, --max-range, --node-dist,\n"
 		    "  --loop-radius are accepted too)\n"
 		    "  --limit N         only the first N scans\n"
-		    "  --quiet           print only the summary line\n");
+		    "  --quiet           print only the summary line\n"
+		    "exit codes: 0 done, 1 outputs not written, 2 usage or missing / corrupt\n"
+		    "  input (a bad line, a broken or cut gzip stream)\n");
 }
 
 static int num_arg(const char *opt, const char *v, double lo, double hi, double *out)
@@ -104,7 +106,7 @@ int cmd_slam(int argc, char **argv)
 	int rc = slam_log(&run, log);
 	if (rc == NBV_ENOENT || rc == NBV_EPARSE) {
 		fprintf(stderr, "nbvmap slam: %s\n", run.err);
-		return rc == NBV_ENOENT ? NBV_EXIT_USAGE : NBV_EXIT_ERROR;
+		return NBV_EXIT_USAGE; /* missing or corrupt input */
 	}
 	if (rc == NBV_EFULL)
 		fprintf(stderr, "nbvmap slam: warning: %s\n", run.err);

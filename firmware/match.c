@@ -123,6 +123,14 @@ int match_reader_next(struct match_reader *r, struct scan *s, struct pose2 *odom
 		*t_s = l->logger_t_s;
 		return 1;
 	}
+	/* the end, or a broken / cut gzip stream: never a silent partial log */
+	int zerr = Z_OK;
+	const char *msg = gzerror((gzFile)r->gz, &zerr);
+	if (zerr != Z_OK && zerr != Z_STREAM_END) {
+		snprintf(r->err, sizeof(r->err), "%s:%u: corrupt gzip stream: %s", r->path,
+			 r->lineno, msg && msg[0] ? msg : "read error");
+		return NBV_EPARSE;
+	}
 	return 0;
 }
 

@@ -89,7 +89,8 @@ int match_reader_open(struct match_reader *r, const char *path, double max_range
 /*
  * Next laser scan into *s, with the raw odometry pose of the laser (*odom), the log's
  * laser pose (*ref) and the logger timestamp (*t_s). Returns 1 (a scan), 0 (end of the
- * log) or NBV_EPARSE (r->err says file:line: why).
+ * log) or NBV_EPARSE (a bad line or a broken / cut gzip stream; r->err says file:line:
+ * why).
  */
 int match_reader_next(struct match_reader *r, struct scan *s, struct pose2 *odom, struct pose2 *ref,
 		      double *t_s);

@@ -294,6 +294,21 @@ static void test_missing_log(void **state)
 	slam_params_default(&run.p);
 	assert_int_equal(slam_log(&run, "tests/data/carmen/no-such.log"), NBV_ENOENT);
 	assert_non_null(strstr(run.err, "no-such.log"));
+	/* a cut gzip stream is an error, never a shorter log */
+	static char buf[100000];
+	FILE *f = fopen(LOG, "rb");
+	assert_non_null(f);
+	size_t n = fread(buf, 1, sizeof buf, f);
+	fclose(f);
+	assert_true(n == sizeof buf);
+	char path[] = "/tmp/nbv_slam_cut_XXXXXX";
+	int fd = mkstemp(path);
+	assert_true(fd >= 0);
+	assert_true(write(fd, buf, n) == (ssize_t)n);
+	close(fd);
+	assert_int_equal(slam_log(&run, path), NBV_EPARSE);
+	assert_non_null(strstr(run.err, path));
+	unlink(path);
 }
 
 int main(void)
