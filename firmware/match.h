@@ -87,6 +87,12 @@ struct match_reader {
 /* Open path; NBV_OK or NBV_ENOENT (r->err says why). */
 int match_reader_open(struct match_reader *r, const char *path, double max_range_m, double r_max_m);
 /*
+ * Next ODOM or FLASER record into r->rec (ODOM also updates r->odom; PARAM
+ * robot_frontlaser_offset sets r->laser_off_m). Returns CARMEN_ODOM, CARMEN_FLASER, 0 at
+ * the end, or NBV_EPARSE as match_reader_next().
+ */
+int match_reader_record(struct match_reader *r);
+/*
  * Next laser scan into *s, with the raw odometry pose of the laser (*odom), the log's
  * laser pose (*ref) and the logger timestamp (*t_s). Returns 1 (a scan), 0 (end of the
  * log) or NBV_EPARSE (a bad line or a broken / cut gzip stream; r->err says file:line:
@@ -106,6 +112,23 @@ void match_params_default(struct match_params *p);
  * kept and matched, run->err says so).
  */
 int match_log(struct match_run *run, const char *path);
+
+/* The topics `match --bag` reads. */
+struct match_topics {
+	const char *scan; /* sensor_msgs/LaserScan, "/scan" */
+	const char *odom; /* nav_msgs/Odometry (or PoseStamped), "/odom"; without it the
+			     odom -> base_link transforms of /tf */
+	const char *ref;  /* reference poses (Odometry or PoseStamped), e.g. Stage's
+			     "/base_pose_ground_truth"; without them the odometry */
+};
+
+/*
+ * The same on a ROS bag (drivers/rosbag.h; uncompressed, bz2 or lz4 chunks), in the
+ * bag's order: the latest odometry and reference message before each scan are its
+ * odometry and reference pose, a base_link -> laser transform on any tf topic its laser
+ * offset. Errors as match_log ("bag: message N on /topic: why", or the reader's).
+ */
+int match_bag(struct match_run *run, const char *path, const struct match_topics *tp);
 
 /* Statistics of the pairs matched so far. */
 void match_stats(struct match_run *run, struct match_stats *st);
