@@ -19,6 +19,12 @@ enum nbv_exit {
 /* Map an enum nbv_err from the device / mission layer to an exit code. */
 int nbv_exit_code(int err);
 
+/*
+ * Parse option opt's value v as a number in [lo, hi] into *out: 1, or 0 after printing
+ * "nbvmap CMD: OPT needs a number in [lo, hi], got 'v'" to stderr.
+ */
+int cmd_num_arg(const char *cmd, const char *opt, const char *v, double lo, double hi, double *out);
+
 /* True if any of argv[1..argc) is --help or -h (every subcommand takes --help, exit 0). */
 bool cmd_wants_help(int argc, char **argv);
 
@@ -33,5 +39,6 @@ int cmd_explore(int argc, char **argv);
 int cmd_match(int argc, char **argv);
 int cmd_export(int argc, char **argv);
 int cmd_report(int argc, char **argv);
+int cmd_slam(int argc, char **argv);
 
 #endif

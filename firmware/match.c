@@ -133,65 +133,136 @@ static int feed_laser(struct match_run *run, struct match_feed *f, const struct 
 	return run->p.limit && run->n_pairs >= run->p.limit ? 1 : NBV_OK;
 }
 
-int match_log(struct match_run *run, const char *path)
+int match_reader_open(struct match_reader *r, const char *path, double max_range_m, double r_max_m)
 {
-	static struct carmen_record rec;
-	static char line[CARMEN_LINE_MAX + 2];
-	struct match_feed f;
-	feed_init(run, &f);
-	gzFile gz = gzopen(path, "rb");
-	if (!gz) {
-		snprintf(run->err, sizeof(run->err), "%s: cannot open", path);
+	r->path = path;
+	r->lineno = 0;
+	r->odom = pose_identity();
+	r->have_odom = false;
+	r->laser_off_m = 0.0;
+	r->max_range_m = max_range_m;
+	r->r_max_m = r_max_m;
+	r->err[0] = '\0';
+	r->gz = gzopen(path, "rb");
+	if (!r->gz) {
+		snprintf(r->err, sizeof(r->err), "%s: cannot open", path);
 		return NBV_ENOENT;
 	}
-	unsigned lineno = 0;
-	int rc = NBV_OK;
-	z_off_t pos = gztell(gz);
-	while (gzgets(gz, line, (int)sizeof(line))) {
-		lineno++;
+	r->pos = (long)gztell((gzFile)r->gz);
+	return NBV_OK;
+}
+
+void match_reader_close(struct match_reader *r)
+{
+	if (r->gz)
+		gzclose((gzFile)r->gz);
+	r->gz = NULL;
+}
+
+int match_reader_record(struct match_reader *r)
+{
+	char *line = r->line;
+	while (gzgets((gzFile)r->gz, line, (int)sizeof(r->line))) {
+		r->lineno++;
 		size_t len = strlen(line);
 		/* gzgets stops at a newline, never at a NUL: bytes beyond strlen are NULs. */
-		z_off_t now = gztell(gz);
-		if (pos >= 0 && now >= 0 && (size_t)(now - pos) != len) {
-			snprintf(run->err, sizeof(run->err),
-				 "%s:%u: NUL byte: binary data, not a CARMEN log", path, lineno);
-			rc = NBV_EPARSE;
-			break;
+		long now = (long)gztell((gzFile)r->gz);
+		if (r->pos >= 0 && now >= 0 && (size_t)(now - r->pos) != len) {
+			snprintf(r->err, sizeof(r->err),
+				 "%s:%u: NUL byte: binary data, not a CARMEN log", r->path, r->lineno);
+			return NBV_EPARSE;
 		}
-		pos = now;
-		if (len == sizeof(line) - 1 && line[len - 1] != '\n') {
-			snprintf(run->err, sizeof(run->err), "%s:%u: line longer than %u bytes",
-				 path, lineno, CARMEN_LINE_MAX);
-			rc = NBV_EPARSE;
-			break;
+		r->pos = now;
+		if (len == sizeof(r->line) - 1 && line[len - 1] != '\n') {
+			snprintf(r->err, sizeof(r->err), "%s:%u: line longer than %u bytes",
+				 r->path, r->lineno, CARMEN_LINE_MAX);
+			return NBV_EPARSE;
 		}
 		if (strncmp(line, "PARAM robot_frontlaser_offset ", 30) == 0) {
-			f.laser_off_m = strtod(line + 30, NULL);
-			if (!isfinite(f.laser_off_m))
-				f.laser_off_m = 0.0;
+			r->laser_off_m = strtod(line + 30, NULL);
+			if (!isfinite(r->laser_off_m))
+				r->laser_off_m = 0.0;
 			continue;
 		}
-		int k = carmen_parse_line(line, len, &rec);
+		int k = carmen_parse_line(line, len, &r->rec);
 		if (k < 0) {
-			snprintf(run->err, sizeof(run->err), "%s:%u: %s", path, lineno, rec.err);
-			rc = NBV_EPARSE;
+			snprintf(r->err, sizeof(r->err), "%s:%u: %s", r->path, r->lineno,
+				 r->rec.err);
+			return NBV_EPARSE;
+		}
+		if (k == CARMEN_ODOM) {
+			r->odom = r->rec.u.odom.pose;
+			r->have_odom = true;
+		}
+		if (k == CARMEN_ODOM || k == CARMEN_FLASER)
+			return k;
+	}
+	/* the end, or a broken / cut gzip stream: never a silent partial log */
+	int zerr = Z_OK;
+	const char *msg = gzerror((gzFile)r->gz, &zerr);
+	if (zerr != Z_OK && zerr != Z_STREAM_END) {
+		snprintf(r->err, sizeof(r->err), "%s:%u: corrupt gzip stream: %s", r->path,
+			 r->lineno, msg && msg[0] ? msg : "read error");
+		return NBV_EPARSE;
+	}
+	return 0;
+}
+
+int match_reader_next(struct match_reader *r, struct scan *s, struct pose2 *odom, struct pose2 *ref,
+		      double *t_s)
+{
+	for (;;) {
+		int k = match_reader_record(r);
+		if (k <= 0)
+			return k;
+		if (k != CARMEN_FLASER)
+			continue;
+		const struct carmen_laser *l = &r->rec.u.laser;
+		if (carmen_laser_to_scan(l, r->max_range_m, r->r_max_m, s) != NBV_OK) {
+			snprintf(r->err, sizeof(r->err), "%s:%u: FLASER with %u beams", r->path,
+				 r->lineno, l->n_beams);
+			return NBV_EPARSE;
+		}
+		struct pose2 o = r->have_odom ? r->odom : l->odom_pose;
+		*odom = pose_compose(o, pose_make(r->laser_off_m, 0.0, 0.0));
+		*ref = l->pose;
+		*t_s = l->logger_t_s;
+		return 1;
+	}
+}
+
+int match_log(struct match_run *run, const char *path)
+{
+	static struct match_reader rd;
+	struct match_feed f;
+	feed_init(run, &f);
+	int rc = match_reader_open(&rd, path, run->p.max_range_m, run->p.r_max_m);
+	if (rc != NBV_OK) {
+		snprintf(run->err, sizeof(run->err), "%s", rd.err);
+		return rc;
+	}
+	for (;;) {
+		int k = match_reader_record(&rd);
+		if (k <= 0) {
+			rc = k;
+			if (k < 0)
+				snprintf(run->err, sizeof(run->err), "%s", rd.err);
 			break;
 		}
 		if (k == CARMEN_ODOM) {
-			feed_odom(&f, rec.u.odom.pose);
+			feed_odom(&f, rd.rec.u.odom.pose);
 			continue;
 		}
-		if (k != CARMEN_FLASER)
-			continue;
+		f.laser_off_m = rd.laser_off_m;
 		char where[200];
-		snprintf(where, sizeof where, "%.180s:%u", path, lineno);
-		rc = feed_laser(run, &f, &rec.u.laser, NULL, where);
+		snprintf(where, sizeof where, "%.180s:%u", path, rd.lineno);
+		rc = feed_laser(run, &f, &rd.rec.u.laser, NULL, where);
 		if (rc != NBV_OK) {
 			rc = rc == 1 ? NBV_OK : rc;
 			break;
 		}
 	}
-	gzclose(gz);
+	match_reader_close(&rd);
 	return rc;
 }
 

@@ -26,8 +26,10 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/corr.h"
 #include "core/explore.h"
 #include "core/fuse.h"
+#include "core/graph.h"
 #include "core/icp.h"
 #include "core/mapper.h"
 #include "core/nbv_err.h"
@@ -257,6 +259,8 @@ int main(void)
 	SZ("icp_workspace", sizeof(struct icp_workspace));
 	SZ("icp_scan_workspace", sizeof(struct icp_scan_workspace));
 	SZ("fuse_workspace", sizeof(struct fuse_workspace));
+	SZ("corr_workspace (correlative matcher)", sizeof(struct corr_workspace));
+	SZ("graph (1024 nodes, 4096 edges)", sizeof(struct graph));
 	SZ("cspace (planner)", sizeof(struct cspace));
 	SZ("explore_cand x EXPLORE_MAX_CANDS", sizeof(struct explore_cand) * EXPLORE_MAX_CANDS);
 	SZ("mapper_step_result", sizeof(struct mapper_step_result));
