@@ -263,9 +263,15 @@ static struct pose2 align(struct mapper *m, const struct pmap *ref, const struct
 	memset(out, 0, sizeof(*out));
 	out->guess = guess;
 	out->result = guess;
-	if (!m->prm.icp_enable || n == 0 || ref->n == 0)
+	if (!m->prm.icp_enable || ref->n == 0)
 		return guess;
 	out->ran = true;
+	if (n == 0) {
+		/* nothing seen (no echo within r_max): an alignment failure like any other,
+		 * the caller keeps the guess (SPEC 2.3) */
+		out->status = (uint8_t)ICP_EMPTY;
+		return guess;
+	}
 	struct icp_result r;
 	struct icp_params ip = m->prm.icp;
 	ip.max_corr_xy_m = fmin(ip.max_corr_xy_m, max_dxy);
@@ -469,12 +475,10 @@ int mapper_build_partial(struct mapper *m, const struct scan *const scans[MAPPER
 	m->have_partial = false;
 	m->localized = false;
 	pmap_clear(&m->partial);
-	unsigned total = 0;
 	for (unsigned i = 0; i < MAPPER_SCANS; i++) {
 		m->scans[i] = scans[i];
 		m->odom[i] = odom[i];
 		size_t n = scan_to_points(scans[i], NULL, m->pts, SCAN_MAX_BEAMS, NULL);
-		total += (unsigned)n;
 		struct pose2 guess = pose_between(odom[0], odom[i]);
 		struct pose2 rel = guess;
 		if (i > 0) {
@@ -501,8 +505,9 @@ int mapper_build_partial(struct mapper *m, const struct scan *const scans[MAPPER
 			(void)pmap_add(&m->partial, p.x, p.y, m->prm.sigma_m);
 		}
 	}
-	if (total == 0)
-		return NBV_EDEGEN;
+	/* no echo at all within r_max (a big empty hall) is an honest observation, not an
+	 * error: m_k is empty, phase 2 falls back to odometry (recorded in res->global) and
+	 * phase 3 still frees the beams without echo up to noecho_free_m */
 	/* SPEC 2.2: the aligned points are fused into m_k (2.4) */
 	struct fuse_stats fst;
 	(void)fuse_map(&m->partial, &m->fprm, &fst);

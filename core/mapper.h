@@ -257,8 +257,9 @@ int mapper_init(struct mapper *m, const struct mapper_params *prm, struct pose2 
 
 /*
  * Phase 1: build m_k from four scans with their odometry poses (odometry frame).
- * The scans must stay valid until mapper_fuse() returns. NBV_OK, NBV_EINVAL, or
- * NBV_EDEGEN when the scans hold no valid beam at all.
+ * The scans must stay valid until mapper_fuse() returns. NBV_OK or NBV_EINVAL. Scans
+ * without a single echo within r_max give an empty m_k (NBV_OK): phase 2 then keeps the
+ * odometry guess (res->global.ran, status ICP_EMPTY) and phase 3 still traces the beams.
  */
 int mapper_build_partial(struct mapper *m, const struct scan *const scans[MAPPER_SCANS],
 			 const struct pose2 odom[MAPPER_SCANS], struct mapper_step_result *res);

@@ -132,13 +132,35 @@ static void test_same_loop_as_explore(void **state)
 	assert_int_equal(system(cmd), 0);
 }
 
+/*
+ * A big hall at r_max 4 m: from its middle the scanner sees no wall at all. That is an
+ * observation (free space up to noecho_free_m, the alignment falls back to odometry), not
+ * an internal error: the mission goes on, seeds 1-3.
+ */
+static void test_empty_hall_short_range(void **state)
+{
+	(void)state;
+	const struct mission_case e = {"sim/worlds/open_hall.world", J, STRAIGHT, 30, 0, 0, 0};
+	static struct nbv_config c;
+	static struct mission_summary s;
+	for (uint64_t seed = 1; seed <= 3; seed++) {
+		mission_case_config(&e, seed, NULL, &c);
+		c.r_max_m = 4.0;
+		assert_int_equal(mission_case_run_config(&c, &s), NBV_EXIT_OK);
+		assert_string_not_equal(s.end, "error");
+		assert_true(s.steps > 2);
+	}
+}
+
 int main(void)
 {
 	enum { N = sizeof(cases) / sizeof(cases[0]) };
 	static char names[N][96];
-	struct CMUnitTest tests[N + 1];
+	struct CMUnitTest tests[N + 2];
 	mission_case_tests(cases, N, tests, names);
 	tests[N] = (struct CMUnitTest){"same_loop_as_explore", test_same_loop_as_explore, NULL,
 				       NULL, NULL};
+	tests[N + 1] = (struct CMUnitTest){"empty_hall_short_range", test_empty_hall_short_range,
+					   NULL, NULL, NULL};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }

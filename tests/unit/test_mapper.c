@@ -444,6 +444,56 @@ static void test_step_limit_and_turn(void **state)
 	assert_string_equal(explore_end_name(res.end), "cannot_turn");
 }
 
+/*
+ * Nothing within r_max (the middle of a big hall): an honest observation, never an
+ * error. The first step gives an empty map with free space from the beams without echo;
+ * a later one falls back to odometry for the alignment (recorded as a failed ICP run),
+ * still frees space and still scores candidates.
+ */
+static void test_no_echo_at_all(void **state)
+{
+	(void)state;
+	static const struct seg nothing[1] = {{{100, 100}, {101, 100}}};
+	struct mapper_params p = base_params();
+	p.icp_enable = true;
+	struct pose2 odom[MAPPER_SCANS];
+	struct mapper_step_result res;
+	/* first step in the void */
+	setup_world(nothing, 1);
+	assert_int_equal(mapper_init(&mp, &p, pose_identity()), NBV_OK);
+	observe(pose_identity(), pose_identity(), odom);
+	assert_int_equal(mapper_step(&mp, scan_ptrs, odom, &res), NBV_OK);
+	assert_int_equal(res.status, NBV_OK);
+	assert_int_not_equal(res.end, EXPLORE_END_ERROR);
+	assert_int_equal(res.partial_points, 0);
+	assert_int_equal(res.map_points, 0);
+	assert_true(res.free_area_m2 > 0.0);
+	/* a step with walls, then one more in the void 1 m on */
+	setup_world(room, sizeof(room) / sizeof(room[0]));
+	assert_int_equal(mapper_init(&mp, &p, pose_identity()), NBV_OK);
+	observe(pose_identity(), pose_identity(), odom);
+	assert_int_equal(mapper_step(&mp, scan_ptrs, odom, &res), NBV_OK);
+	uint32_t points = res.map_points;
+	double free_m2 = res.free_area_m2;
+	assert_true(points > 0);
+	setup_world(nothing, 1);
+	observe(pose_make(0.5, 0.5, 0.3), pose_identity(), odom);
+	assert_int_equal(mapper_step(&mp, scan_ptrs, odom, &res), NBV_OK);
+	assert_int_equal(res.status, NBV_OK);
+	assert_int_not_equal(res.end, EXPLORE_END_ERROR);
+	assert_int_equal(res.partial_points, 0);
+	assert_true(res.global.ran);
+	assert_false(res.global.ok);
+	assert_int_equal(res.global.status, ICP_EMPTY);
+	assert_true(res.global.result.x == res.global.guess.x &&
+		    res.global.result.y == res.global.guess.y &&
+		    res.global.result.theta == res.global.guess.theta);
+	assert_true(fabs(res.pose.x - 0.5) < 1e-9 && fabs(res.pose.y - 0.5) < 1e-9);
+	assert_int_equal(res.map_points, points);
+	assert_true(res.free_area_m2 >= free_m2);
+	assert_true(res.n_cands > 0);
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
@@ -456,6 +506,7 @@ int main(void)
 		cmocka_unit_test(test_partial_heading_in_corridor),
 		cmocka_unit_test(test_far_frontiers),
 		cmocka_unit_test(test_step_limit_and_turn),
+		cmocka_unit_test(test_no_echo_at_all),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
