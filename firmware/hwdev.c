@@ -118,6 +118,7 @@ struct hwdev_lms {
 	pthread_cond_t cv;
 	struct scan latest;
 	uint64_t seq;    /* scans delivered by the driver */
+	uint64_t handed; /* the number of the last scan read() handed out */
 	double latest_s; /* when the last one arrived (monotonic: its read time) */
 	double polled_s; /* when the reader last came back from the driver (any result) */
 	int fatal;       /* the error that ended the reader, 0 while it runs */
@@ -219,6 +220,13 @@ static int lsc_start(void *ctx)
 	return NBV_OK;
 }
 
+uint64_t hwdev_scan_want(uint64_t seq, uint64_t handed, uint32_t timeout_ms)
+{
+	if (timeout_ms == 0)
+		return handed < seq ? seq : seq + 1; /* the latest one, if not handed out yet */
+	return seq + 1;
+}
+
 static int lsc_read(void *ctx, struct scan *out, uint32_t timeout_ms)
 {
 	struct hwdev_lms *l = ctx;
@@ -231,22 +239,24 @@ static int lsc_read(void *ctx, struct scan *out, uint32_t timeout_ms)
 	double deadline = mono_s() + timeout_ms * 1e-3;
 	struct timespec dl = abs_time(deadline);
 	pthread_mutex_lock(&l->mu);
-	uint64_t want = l->seq + 1; /* the first scan completed after this call */
+	uint64_t want = hwdev_scan_want(l->seq, l->handed, timeout_ms);
 	int rc = NBV_OK;
-	while (l->seq < want && !l->fatal) {
+	while (timeout_ms > 0 && l->seq < want && !l->fatal) {
 		int w = pthread_cond_timedwait(&l->cv, &l->mu, &dl);
-		if (w == ETIMEDOUT && l->seq < want && !l->fatal) {
-			rc = NBV_ETIMEDOUT;
+		if (w == ETIMEDOUT && l->seq < want && !l->fatal)
 			break;
-		}
 	}
 	if (l->seq >= want) {
 		*out = l->latest;
-		rc = NBV_OK;
+		l->handed = l->seq;
 	} else if (l->fatal) {
 		rc = l->fatal;
 		snprintf(l->text, sizeof l->text, "%s", l->err);
+	} else if (timeout_ms == 0) {
+		rc = NBV_ETIMEDOUT;
+		snprintf(l->text, sizeof l->text, "lms: no new scan yet");
 	} else {
+		rc = NBV_ETIMEDOUT;
 		snprintf(l->text, sizeof l->text, "lms: no scan within %u ms%s%.500s", timeout_ms,
 			 l->err[0] ? ": " : "", l->err);
 	}

@@ -6,8 +6,10 @@
  * Scanner (hwdev_lms): the driver (drivers/lms.h) streams; a reader thread takes every
  * scan off the line as it comes, so the line never backs up while the mission drives
  * (a stream left unread would hand the mission a scan taken seconds earlier, and the
- * driver would take the silence for a stall). read() returns the first scan completed
- * after the call, i.e. taken where the robot stands now. The driver's own recovery
+ * driver would take the silence for a stall). read() with a timeout returns the first
+ * scan completed after the call, i.e. taken where the robot stands now; read() with a
+ * zero timeout (the mission's poll while driving) returns at once the latest scan not
+ * yet handed out, or NBV_ETIMEDOUT when there is none (hwdev_scan_want). The driver's own recovery
  * (CRC resync after garbage, a new bring-up after a reset or a stall) runs in that
  * thread, and a bring-up that fails is retried (HWDEV_LMS_RESTARTS); a hang-up, an I/O
  * error or the last failed retry ends it, and read() then fails with that error.
@@ -110,5 +112,14 @@ double hwdev_fail_backoff_s(double period_s, unsigned streak);
  * scan is older than watch_ms.
  */
 bool hwdev_scan_stale(double latest_s, double polled_s, double now_s, uint32_t watch_ms);
+
+/*
+ * The scanner read()'s rule (pure, for tests): the lowest scan number a read may hand
+ * out, from seq = scans delivered by the driver so far (numbered 1..seq) and handed =
+ * the number of the last one handed out. A zero-timeout read takes the latest scan not
+ * yet handed out (handed + 1 .. seq; none when handed == seq); a waiting read takes the
+ * first scan completed after the call (seq + 1).
+ */
+uint64_t hwdev_scan_want(uint64_t seq, uint64_t handed, uint32_t timeout_ms);
 
 #endif

@@ -89,6 +89,13 @@ static void test_wire_mission_matches_in_process(void **state)
 	assert_memory_equal(truth, "null", 4);
 	double dist = wire_rig_json_num(text, n, "distance_m");
 	assert_true(dist > 0.5);
+	/* Eyes open on the real LMS path: the move watch's zero-timeout reads get the
+	 * hwdev reader's latest scan (not only one completed after the call, which a poll
+	 * almost never sees: 4 of ~300 polls before). At <= 1 m/s the 50 Hz cycle polls
+	 * >= 50 times a metre, each finding a new 75 Hz scan: at least half of that. */
+	double streamed = wire_rig_json_num(text, n, "drive_scans.streamed");
+	print_message("scans streamed to the move watch: %.0f over %.2f m\n", streamed, dist);
+	assert_true(streamed >= 25.0 * dist);
 
 	struct sim_wire_truth t;
 	sim_wire_truth(R.sw, &t);

@@ -71,6 +71,58 @@ static void test_failure_backoff(void **state)
 	assert_true(retries <= 8 + 61);
 }
 
+/*
+ * Eyes-open driving: the mission polls the scanner with a zero timeout at its 50 Hz
+ * cycle while the reader thread delivers at 75 Hz (simulated clock). Every poll that
+ * follows a new scan gets the latest one, none twice; a poll with nothing new gets
+ * nothing (NBV_ETIMEDOUT). Before, a zero-timeout read wanted a scan completed after
+ * the call, which a poll never sees: the move watch drove without a single scan.
+ */
+static void test_poll_takes_latest_scan(void **state)
+{
+	(void)state;
+	/* the reader has delivered 3 scans, none read: a poll takes the latest (3) */
+	assert_int_equal(hwdev_scan_want(3, 0, 0), 3);
+	/* all handed out: nothing for a poll (want > seq), a waiting read wants scan 4 */
+	assert_true(hwdev_scan_want(3, 3, 0) > 3);
+	assert_int_equal(hwdev_scan_want(3, 3, 200), 4);
+	/* a waiting read never takes an old scan, handed out or not */
+	assert_int_equal(hwdev_scan_want(3, 0, 200), 4);
+	/* nothing delivered yet */
+	assert_true(hwdev_scan_want(0, 0, 0) > 0);
+
+	uint64_t seq = 0, handed = 0;
+	unsigned got = 0, polls = 0;
+	const double scan_dt = 1.0 / 75.0, poll_dt = 1.0 / 50.0;
+	double next_scan = scan_dt;
+	for (double t = poll_dt; t < 2.0; t += poll_dt, polls++) {
+		while (next_scan <= t) {
+			seq++;
+			next_scan += scan_dt;
+		}
+		uint64_t want = hwdev_scan_want(seq, handed, 0);
+		if (seq >= want) {
+			assert_true(seq > handed); /* never the same scan twice */
+			handed = seq;
+			got++;
+		}
+	}
+	/* 75 Hz scans, 50 Hz polls: a new scan before every poll */
+	assert_int_equal(got, polls);
+	/* polls faster than scans (a 200 Hz cycle): one scan per scan period, no repeats */
+	seq = handed = 0;
+	got = 0;
+	for (unsigned k = 1; k <= 400; k++) {
+		if (k % 3 == 0)
+			seq++; /* a scan every 3rd poll */
+		if (seq >= hwdev_scan_want(seq, handed, 0)) {
+			handed = seq;
+			got++;
+		}
+	}
+	assert_int_equal(got, 133);
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
@@ -78,6 +130,7 @@ int main(void)
 		cmocka_unit_test(test_late_reader_not_a_silent_scanner),
 		cmocka_unit_test(test_silent_scanner),
 		cmocka_unit_test(test_failure_backoff),
+		cmocka_unit_test(test_poll_takes_latest_scan),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
