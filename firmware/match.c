@@ -169,7 +169,8 @@ int match_reader_record(struct match_reader *r)
 		long now = (long)gztell((gzFile)r->gz);
 		if (r->pos >= 0 && now >= 0 && (size_t)(now - r->pos) != len) {
 			snprintf(r->err, sizeof(r->err),
-				 "%s:%u: NUL byte: binary data, not a CARMEN log", r->path, r->lineno);
+				 "%s:%u: NUL byte: binary data, not a CARMEN log", r->path,
+				 r->lineno);
 			return NBV_EPARSE;
 		}
 		r->pos = now;
