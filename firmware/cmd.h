@@ -14,6 +14,10 @@ enum nbv_exit {
 	NBV_EXIT_USAGE = 2,  /* bad usage or configuration */
 	NBV_EXIT_DEVICE = 3, /* scanner or base failure (open, I/O, timeout, fault) */
 	NBV_EXIT_SAFETY = 4, /* mission aborted for safety (base stopped) */
+	/* stopped on request (SIGINT/SIGTERM): base stopped, outputs and checkpoint written;
+	 * apart from 4 so that systemd can count an operator stop as success and a safety
+	 * abort as a failure (the unit's SuccessExitStatus=5) */
+	NBV_EXIT_STOPPED = 5,
 };
 
 /* Map an enum nbv_err from the device / mission layer to an exit code. */

@@ -382,7 +382,7 @@ static int cmd_drive(struct base_opts *o)
 		/* Keep the cycle (and heartbeat) alive briefly so the drives see the command. */
 		for (int i = 0; i < 10; i++)
 			(void)base_read_odom(&b, &od, 100);
-		exit_code = rc ? nbv_exit_code(rc) : NBV_EXIT_SAFETY;
+		exit_code = rc ? nbv_exit_code(rc) : NBV_EXIT_STOPPED;
 	} else {
 		rc = base_stop(&b);
 		if (rc) {

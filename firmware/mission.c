@@ -212,7 +212,8 @@ static void device_failure(const char *what, int rc, const char *detail)
 	snprintf(msg, sizeof msg, "%s: %s%s%s", what, nbv_strerror(rc),
 		 detail && detail[0] ? ": " : "", detail ? detail : "");
 	if (rc == NBV_ESAFETY)
-		set_end(stop_flag ? "interrupted" : "safety_stop", rc, NBV_EXIT_SAFETY, msg);
+		set_end(stop_flag ? "interrupted" : "safety_stop", rc,
+			stop_flag ? NBV_EXIT_STOPPED : NBV_EXIT_SAFETY, msg);
 	else
 		set_end("device_failure", rc, NBV_EXIT_DEVICE, msg);
 }
@@ -1120,7 +1121,7 @@ static void loop(void)
 	uint32_t protect_run = 0, turn_run = 0;
 	for (long k = (long)mp.step; k < c->step_limit; k++) { /* mp.step > 0 on --resume */
 		if (stop_flag) {
-			set_end("interrupted", NBV_ESAFETY, NBV_EXIT_SAFETY,
+			set_end("interrupted", NBV_ESAFETY, NBV_EXIT_STOPPED,
 				"interrupted by a signal: base stopped");
 			return;
 		}

@@ -112,9 +112,11 @@ static void print_man(FILE *fp)
 		    ".TP\n1\noutputs could not be written, internal error.\n"
 		    ".TP\n2\nusage, configuration or corrupt input.\n"
 		    ".TP\n3\nscanner or base failure.\n"
-		    ".TP\n4\naborted for safety (base stopped), also a stop by SIGINT or SIGTERM.\n"
+		    ".TP\n4\naborted for safety (base stopped).\n"
+		    ".TP\n5\nstopped by SIGINT or SIGTERM (base stopped, outputs written).\n"
 		    ".SH SIGNALS\nSIGINT and SIGTERM stop the base, write the outputs and the "
-		    "checkpoint, and exit 4 (the systemd unit counts that as success).\n"
+		    "checkpoint, and exit 5 (the systemd unit counts that as success, a safety "
+		    "abort, 4, as a failure).\n"
 		    ".SH SEE ALSO\n/usr/share/doc/nbvmap/README.md\n");
 }
 

@@ -488,7 +488,7 @@ static void test_interrupted(void **state)
 	*mission_stop_flag() = 1;
 	int code = mission_run(&cfg, &dev, &sum);
 	*mission_stop_flag() = 0;
-	assert_int_equal(code, NBV_EXIT_SAFETY);
+	assert_int_equal(code, NBV_EXIT_STOPPED);
 	assert_string_equal(sum.end, "interrupted");
 	dev_close(&dev);
 	size_t n = slurp_in("intr/summary.json");

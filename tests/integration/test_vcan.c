@@ -9,7 +9,8 @@
  *
  * Checked: classic, extended and RTR frames, acceptance filters, interface filtering,
  * error frames through CAN_RAW_ERR_FILTER (injected from a raw socket, as a controller's
- * driver delivers them) and the bus state they set, a full transmit queue (ENOBUFS), the
+ * driver delivers them) and the bus state they set, receive stamps (SO_TIMESTAMP: the
+ * arrival time, not the read time), a full transmit queue (ENOBUFS), the
  * Robuter driver against the CiA 402 emulator on kernel CAN: bus-off is a safety stop,
  * the interface going down mid-run a device error after which the drives stop.
  */
@@ -306,6 +307,36 @@ static void test_error_frames_and_bus_state(void **state)
 	canlink_close(&l);
 }
 
+static double mono_now_s(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static void test_receive_timestamps(void **state)
+{
+	(void)state;
+	need_vcan();
+	struct canlink_socketcan sa, sb;
+	struct canlink a = open_on(&sa, IFACE), b = open_on(&sb, IFACE);
+	uint8_t d[1] = {0x5A};
+	struct canlink_frame f = canlink_frame_make(0x705, d, 1), g;
+	double t0 = mono_now_s();
+	assert_int_equal(canlink_send(&a, &f, 100), NBV_OK);
+	/* The frame waits in the receiver's socket; the kernel stamped its arrival. */
+	sleep_ms(300);
+	assert_int_equal(canlink_recv(&b, &g, 5000), NBV_OK);
+	double t1 = mono_now_s();
+	print_message("timestamp: frame read %.3f s after its SO_TIMESTAMP stamp\n", t1 - g.t_s);
+	assert_true(canlink_frame_equal(&f, &g));
+	assert_true(g.t_s > 0.0);
+	assert_true(g.t_s >= t0 - 0.005 && g.t_s <= t1);
+	assert_true(t1 - g.t_s >= 0.25);
+	canlink_close(&a);
+	canlink_close(&b);
+}
+
 static void test_full_tx_queue(void **state)
 {
 	(void)state;
@@ -463,6 +494,7 @@ int main(void)
 		cmocka_unit_test(test_replay_log_over_vcan),
 		cmocka_unit_test(test_interface_filtering),
 		cmocka_unit_test(test_error_frames_and_bus_state),
+		cmocka_unit_test(test_receive_timestamps),
 		cmocka_unit_test(test_full_tx_queue),
 		cmocka_unit_test(test_robuter_busoff_is_safety_stop),
 		cmocka_unit_test(test_robuter_interface_down),

@@ -1,7 +1,7 @@
 /*
  * The programs on the wire: `nbvmap explore --lms PTY --can slcan:PTY` as a child
  * process stopped by SIGTERM / SIGINT while the robot turns (base stopped within 10
- * cycles, exit 4, outputs whole and flushed), and `nbvmap sim` serving a world to the
+ * cycles, exit 5, outputs whole and flushed), and `nbvmap sim` serving a world to the
  * `nbvmap lms` and `nbvmap base` tools until its stdin closes.
  */
 #include <math.h>
@@ -33,15 +33,15 @@ static void signal_run(int sig, const char *name)
 	wire_rig_explore_child(&R, name, "--step_limit 1");
 	double t0 = wire_rig_when_moving(&R);
 	assert_int_equal(kill(R.pid, sig), 0);
-	assert_int_equal(wire_rig_join(&R), NBV_EXIT_SAFETY);
+	assert_int_equal(wire_rig_join(&R), NBV_EXIT_STOPPED);
 	double cyc = wire_rig_stop_cycles(&R, t0);
 	print_message("%s: base at standstill %.1f cycles after the signal\n", name, cyc);
 	assert_true(cyc <= SIGNAL_MAX_CYCLES);
-	(void)wire_rig_check_outputs(&R, name, NBV_EXIT_SAFETY, "interrupted");
+	(void)wire_rig_check_outputs(&R, name, NBV_EXIT_STOPPED, "interrupted");
 	char path[160], *text;
 	snprintf(path, sizeof path, "%s/err.txt", R.dir);
 	(void)wire_rig_slurp(path, &text);
-	assert_non_null(strstr(text, "(exit 4)"));
+	assert_non_null(strstr(text, "(exit 5)"));
 	wire_rig_stop(&R);
 }
 

@@ -57,6 +57,8 @@ static void test_service_is_unprivileged(void **state)
 	assert_non_null(strstr(s, "\nSupplementaryGroups=dialout\n"));
 	assert_non_null(strstr(s, "explore --config /etc/nbvmap/robot.conf"));
 	assert_non_null(strstr(s, "\nKillSignal=SIGTERM\n"));
+	/* an operator stop (exit 5) is clean, a safety abort (exit 4) is not */
+	assert_non_null(strstr(s, "\nSuccessExitStatus=5\n"));
 	assert_non_null(strstr(s, "\nRestart=no\n"));
 	/* no IP sockets: the controller listens on no network port */
 	assert_non_null(strstr(s, "\nRestrictAddressFamilies=AF_CAN AF_UNIX AF_NETLINK\n"));
