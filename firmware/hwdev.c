@@ -79,12 +79,30 @@ static int spawn(pthread_t *th, void *(*fn)(void *), void *arg)
 	return rc ? NBV_EIO : NBV_OK;
 }
 
+/*
+ * A sanitizer build reserves terabytes of shadow address space: mlockall(MCL_CURRENT)
+ * there would try to fault it all in (fails or takes minutes, and eats the machine's
+ * memory). Sanitizer builds are test builds, not deployments: they skip the lock.
+ */
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define HWDEV_SANITIZED 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) ||                       \
+	__has_feature(memory_sanitizer)
+#define HWDEV_SANITIZED 1
+#endif
+#endif
+#ifndef HWDEV_SANITIZED
+#define HWDEV_SANITIZED 0
+#endif
+
 void hwdev_rt_thread(const char *name, int prio)
 {
 	if (prio <= 0)
 		return;
 	static atomic_bool locked;
-	if (!atomic_exchange(&locked, true) && mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
+	if (!atomic_exchange(&locked, true) && !HWDEV_SANITIZED &&
+	    mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
 		fprintf(stderr,
 			"nbvmap: mlockall failed (%s): memory stays pageable (LimitMEMLOCK in "
 			"nbvmap.service)\n",

@@ -596,6 +596,14 @@ static void *emu_main(void *arg)
 			ssize_t r = read(e->fd, buf, sizeof(buf));
 			if (r > 0)
 				rx_bytes(e, buf, (size_t)r, host_baud, t);
+			else
+				pr = -1; /* readable but nothing read (EIO: no slave) */
+		}
+		if (pr < 0 || (pr > 0 && !(p.revents & POLLIN))) {
+			/* A pty master without a slave polls POLLHUP (or EIO) at once: sleep a
+			 * tick, or this thread (SCHED_FIFO, sim/emu_thread.h) would spin. */
+			struct timespec ts = {0, LOOP_MS * 1000000L};
+			nanosleep(&ts, NULL);
 		}
 		pthread_mutex_lock(&e->mu);
 		int inj = e->inject_reset;

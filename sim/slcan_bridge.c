@@ -101,6 +101,8 @@ int slcan_bridge_poll(struct slcan_bridge *b, uint32_t timeout_ms)
 	if (pr > 0 && (p.revents & POLLIN)) {
 		char buf[256];
 		ssize_t k = read(b->fd, buf, sizeof buf);
+		if (k <= 0 && timeout_ms)
+			usleep(1000); /* readable but nothing read (EIO: no slave): no spin */
 		for (ssize_t i = 0; i < k; i++) {
 			char c = buf[i];
 			if (c == '\r') {

@@ -31,12 +31,16 @@
  * thread on a shared machine, and stalls of 150 ms (and once > 200 ms) of that thread
  * were measured on an idle 2-core VM (sim_wire_stats_text: "longest drive step"); the
  * mission's odometry deadline is above those 25 cycles (500 ms) so that the driver's
- * verdict, not the deadline, reports missing feedback.
+ * verdict, not the deadline, reports missing feedback. The cycle and scanner reader
+ * threads run with the robot's real-time priorities (firmware/deploy/robot.conf), as
+ * the emulators run SCHED_FIFO (sim/emu_thread.h); where that is not permitted the
+ * controller says so on stderr and runs them at normal priority.
  */
 #define WIRE_OPTS                                                                                  \
 	"--r_max_m 4 --step_limit 2 --v_max_mps 1.0 --omega_max_radps 3 --acc_max_mps2 2 "         \
 	"--alpha_max_radps2 6 --heading_tol_rad 0.02 --pos_tol_m 0.02 --lms_baud 500000 "          \
-	"--can_stale_cycles 25 --odom_timeout_ms 800 --seed 1 --quiet"
+	"--can_stale_cycles 25 --odom_timeout_ms 800 --rt_cycle_prio 80 --rt_reader_prio 70 "   \
+	"--seed 1 --quiet"
 
 #define WIRE_SYNC_HZ 50.0 /* the controller's cycle (the [can] sync_hz default) */
 
