@@ -87,8 +87,9 @@ static int spawn(pthread_t *th, void *(*fn)(void *), void *arg)
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
 #define HWDEV_SANITIZED 1
 #elif defined(__has_feature)
-#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) ||                       \
-	__has_feature(memory_sanitizer)
+#if __has_feature(address_sanitizer) || __has_feature(memory_sanitizer)
+#define HWDEV_SANITIZED 1
+#elif __has_feature(thread_sanitizer)
 #define HWDEV_SANITIZED 1
 #endif
 #endif

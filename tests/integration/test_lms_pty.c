@@ -27,6 +27,7 @@
 #include "drivers/lms_proto.h"
 #include "drivers/scanner.h"
 #include "drivers/serlink.h"
+#include "firmware/hwdev.h"
 #include "sim/lms_emu.h"
 
 /* ---- synthetic scan source: a 6 m x 4 m room, different every scan ------------------- */
@@ -580,8 +581,17 @@ static void test_unsolicited_reset(void **state)
 	rig_close(r);
 }
 
+/*
+ * The test thread is the host's scanner reader: it runs with the robot's reader priority
+ * (firmware/deploy/robot.conf: rt_reader_prio = 70) as the emulator runs SCHED_FIFO
+ * (sim/emu_thread.h), so a CPU hog cannot starve it past the pty buffer (80 ms at 500 kBd,
+ * see test_500k_1000_scans). Where that is not permitted it says so and runs as before.
+ */
+#define TEST_READER_PRIO 70
+
 int main(void)
 {
+	hwdev_rt_thread("test scanner reader", TEST_READER_PRIO);
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test_setup_teardown(test_9600_power_on_polled, setup, teardown),
 		cmocka_unit_test_setup_teardown(test_38400_variant_units, setup, teardown),

@@ -39,7 +39,7 @@
 #define WIRE_OPTS                                                                                  \
 	"--r_max_m 4 --step_limit 2 --v_max_mps 1.0 --omega_max_radps 3 --acc_max_mps2 2 "         \
 	"--alpha_max_radps2 6 --heading_tol_rad 0.02 --pos_tol_m 0.02 --lms_baud 500000 "          \
-	"--can_stale_cycles 25 --odom_timeout_ms 800 --rt_cycle_prio 80 --rt_reader_prio 70 "   \
+	"--can_stale_cycles 25 --odom_timeout_ms 800 --rt_cycle_prio 80 --rt_reader_prio 70 "      \
 	"--seed 1 --quiet"
 
 #define WIRE_SYNC_HZ 50.0 /* the controller's cycle (the [can] sync_hz default) */
