@@ -14,10 +14,20 @@ enum nbv_exit {
 	NBV_EXIT_USAGE = 2,  /* bad usage or configuration */
 	NBV_EXIT_DEVICE = 3, /* scanner or base failure (open, I/O, timeout, fault) */
 	NBV_EXIT_SAFETY = 4, /* mission aborted for safety (base stopped) */
+	/* stopped on request (SIGINT/SIGTERM): base stopped, outputs and checkpoint written;
+	 * apart from 4 so that systemd can count an operator stop as success and a safety
+	 * abort as a failure (the unit's SuccessExitStatus=5) */
+	NBV_EXIT_STOPPED = 5,
 };
 
 /* Map an enum nbv_err from the device / mission layer to an exit code. */
 int nbv_exit_code(int err);
+
+/*
+ * Parse option opt's value v as a number in [lo, hi] into *out: 1, or 0 after printing
+ * "nbvmap CMD: OPT needs a number in [lo, hi], got 'v'" to stderr.
+ */
+int cmd_num_arg(const char *cmd, const char *opt, const char *v, double lo, double hi, double *out);
 
 /* True if any of argv[1..argc) is --help or -h (every subcommand takes --help, exit 0). */
 bool cmd_wants_help(int argc, char **argv);
@@ -33,5 +43,6 @@ int cmd_explore(int argc, char **argv);
 int cmd_match(int argc, char **argv);
 int cmd_export(int argc, char **argv);
 int cmd_report(int argc, char **argv);
+int cmd_slam(int argc, char **argv);
 
 #endif

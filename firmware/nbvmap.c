@@ -26,6 +26,7 @@ static const struct nbv_cmd {
 	{"base", cmd_base, "CAN base: status, guarded test drive, replay a candump log"},
 	{"match", cmd_match, "scan-match a CARMEN log or ROS bag against its reference poses"},
 	{"export", cmd_export, "map_server map.pgm + map.yaml of a run (its checkpoint)"},
+	{"slam", cmd_slam, "pose-graph SLAM with loop closure over a recorded CARMEN log"},
 	{"lms", cmd_lms, "SICK LMS 2xx: decode a hex capture; probe, info, stream, emulate"},
 	{"report", cmd_report, "rebuild DIR/report.html (the mission report) from DIR/run.jsonl"},
 	{"sim", cmd_sim, "serve a simulated LMS (pty) and CAN base (slcan pty) for a world"},
@@ -111,9 +112,11 @@ static void print_man(FILE *fp)
 		    ".TP\n1\noutputs could not be written, internal error.\n"
 		    ".TP\n2\nusage, configuration or corrupt input.\n"
 		    ".TP\n3\nscanner or base failure.\n"
-		    ".TP\n4\naborted for safety (base stopped), also a stop by SIGINT or SIGTERM.\n"
+		    ".TP\n4\naborted for safety (base stopped).\n"
+		    ".TP\n5\nstopped by SIGINT or SIGTERM (base stopped, outputs written).\n"
 		    ".SH SIGNALS\nSIGINT and SIGTERM stop the base, write the outputs and the "
-		    "checkpoint, and exit 4 (the systemd unit counts that as success).\n"
+		    "checkpoint, and exit 5 (the systemd unit counts that as success, a safety "
+		    "abort, 4, as a failure).\n"
 		    ".SH SEE ALSO\n/usr/share/doc/nbvmap/README.md\n");
 }
 
