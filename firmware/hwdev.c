@@ -165,7 +165,8 @@ static void *lms_reader(void *arg)
 			/* The driver's bring-up after a reset failed (the device was still
 			 * booting, a garbled reply): try again, a bounded number of times. */
 			restarts++;
-			fprintf(stderr, "nbvmap: lms: bring-up after a reset failed (%s); retry %u of %u\n",
+			fprintf(stderr,
+				"nbvmap: lms: bring-up after a reset failed (%s); retry %u of %u\n",
 				lms_last_error(&l->dev), restarts, HWDEV_LMS_RESTARTS);
 			if (lms_bringup(&l->dev) == NBV_OK)
 				restarts = 0;
@@ -605,8 +606,8 @@ static void *base_cycler(void *arg)
 		/* A failed cycle (bus-off, a dead link, a fault): report it once, keep the
 		 * robot stopped, retry at a bounded, decreasing rate instead of spinning. */
 		if (streak++ == 0)
-			fprintf(stderr, "nbvmap: base: %s (retrying at most every %u ms)\n", drv_err,
-				HWDEV_FAIL_BACKOFF_MAX_MS);
+			fprintf(stderr, "nbvmap: base: %s (retrying at most every %u ms)\n",
+				drv_err, HWDEV_FAIL_BACKOFF_MAX_MS);
 		serve_bus(hb, hwdev_fail_backoff_s(hb->sync_period_s, streak));
 	}
 	return NULL;

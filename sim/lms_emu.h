@@ -35,7 +35,8 @@
 #include "drivers/lms_proto.h"
 #include "drivers/scanner.h"
 
-#define LMS_EMU_REC   1024u  /* sent B0s kept for comparison (> scans in flight, lost ones counted) */
+#define LMS_EMU_REC 1024u /* sent B0s kept for comparison (> scans in flight, lost ones counted)   \
+			   */
 #define LMS_EMU_TXQ   16384u /* device transmit queue (bytes): > 20 frames */
 #define LMS_EMU_ENDS  128u   /* telegram boundaries remembered in the queue */
 #define LMS_EMU_BURST 64u    /* longest injected garbage burst */
@@ -117,7 +118,7 @@ struct lms_emu {
 	 * telegrams once their line time has passed, never a part and then a pause. */
 	uint64_t tx_ends[LMS_EMU_ENDS];
 	unsigned tx_ends_head, tx_ends_n;
-	uint64_t switch_at;       /* tx_sent value after which to switch baud (0: none) */
+	uint64_t switch_at; /* tx_sent value after which to switch baud (0: none) */
 	unsigned switch_to;
 	uint64_t reset_at;    /* tx_sent value after which to reset (0: none) */
 	double tx_credit;     /* bytes the line may send now */

@@ -64,8 +64,8 @@
  * 0.60 m, 8024 counts per revolution, gear 1, signs +1 / -1, 1 count/s per unit).
  */
 struct sim_wire_params {
-	struct sim_config sim;     /* world simulation: seed, start, LMS noise, odometry error;
-				      the base's dt and limits are overridden (see above) */
+	struct sim_config sim; /* world simulation: seed, start, LMS noise, odometry error;
+				  the base's dt and limits are overridden (see above) */
 	/* NULL: the drives behind the slcan adapter on a pty (above). Else the drives on
 	 * this CAN transport instead (canlink_open_spec, e.g. "socketcan:vcan0"): the host
 	 * opens the same bus; no adapter, no pty (sim_wire_can_path() is ""). */
