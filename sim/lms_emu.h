@@ -35,8 +35,8 @@
 #include "drivers/lms_proto.h"
 #include "drivers/scanner.h"
 
-#define LMS_EMU_REC 1024u /* sent B0s kept for comparison (> scans in flight, lost ones counted)   \
-			   */
+/* sent B0s kept for comparison (> scans in flight, lost ones counted) */
+#define LMS_EMU_REC 1024u
 #define LMS_EMU_TXQ   16384u /* device transmit queue (bytes): > 20 frames */
 #define LMS_EMU_ENDS  128u   /* telegram boundaries remembered in the queue */
 #define LMS_EMU_BURST 64u    /* longest injected garbage burst */
