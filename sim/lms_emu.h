@@ -36,7 +36,7 @@
 #include "drivers/scanner.h"
 
 /* sent B0s kept for comparison (> scans in flight, lost ones counted) */
-#define LMS_EMU_REC 1024u
+#define LMS_EMU_REC   1024u
 #define LMS_EMU_TXQ   16384u /* device transmit queue (bytes): > 20 frames */
 #define LMS_EMU_ENDS  128u   /* telegram boundaries remembered in the queue */
 #define LMS_EMU_BURST 64u    /* longest injected garbage burst */
