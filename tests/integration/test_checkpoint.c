@@ -521,8 +521,8 @@ static void test_kill_resume(void **state)
 		bool have = access(f, F_OK) == 0;
 		if (have)
 			snprintf(args, sizeof args, "--resume '%s' --quiet", out);
-		else
-			snprintf(args, sizeof args, "%s --out '%s'", MISSION_ARGS, out);
+		else /* a run killed before its first checkpoint left run.jsonl: replace it */
+			snprintf(args, sizeof args, "%s --overwrite --out '%s'", MISSION_ARGS, out);
 		long lines = 1 + (long)rng_below(&r, 8);
 		long delay = (long)rng_below(&r, 120000);
 		bool killed = run_kill(out, args, attempt % 2 ? lines : 1000,
@@ -549,8 +549,8 @@ static void test_kill_resume(void **state)
 	snprintf(f, sizeof f, "%s/checkpoint", out);
 	if (access(f, F_OK) == 0)
 		snprintf(args, sizeof args, "--resume '%s' --quiet", out);
-	else
-		snprintf(args, sizeof args, "%s --out '%s'", MISSION_ARGS, out);
+	else /* killed before the first checkpoint: the directory is refused without --overwrite */
+		snprintf(args, sizeof args, "%s --overwrite --out '%s'", MISSION_ARGS, out);
 	assert_int_equal(run_wait(args), NBV_EXIT_OK);
 	snprintf(f, sizeof f, "%s/summary.json", out);
 	double cov = json_num(f, "coverage"), rms = json_num(f, "map_err_rms_m");
