@@ -11,6 +11,7 @@ enum { CS_UNSEEN = 0, CS_BLOCKED = 1, CS_OPEN = 2, CS_CLOSED = 3 };
 #define CS_GOAL      4u  /* a goal cell (cspace_mark_goal) */
 #define CS_SOFT      8u  /* blocked only by the clearance to map points */
 #define CS_ESCAPE    16u /* entered by the escape from the start */
+#define CS_TIGHT     32u /* clear by tight_need_m only (cspace_params.tight_share) */
 
 static const int8_t ddx[8] = {1, -1, 0, 0, 1, 1, -1, -1};
 static const int8_t ddy[8] = {0, 0, 1, -1, 1, -1, 1, -1};
@@ -20,13 +21,15 @@ void cspace_params_default(struct cspace_params *p)
 	p->cell_m = 0.05;
 	p->clear_weight = 2.0;
 	p->clear_decay_m = 0.3;
+	p->tight_share = 1.0;
 }
 
 int cspace_params_check(const struct cspace_params *p)
 {
 	if (!p || !(p->cell_m >= 0.01 && p->cell_m <= 1.0) ||
 	    !(p->clear_weight >= 0.0 && p->clear_weight <= 100.0) ||
-	    !(p->clear_decay_m >= 0.01 && p->clear_decay_m <= 10.0))
+	    !(p->clear_decay_m >= 0.01 && p->clear_decay_m <= 10.0) ||
+	    !(p->tight_share >= 0.0 && p->tight_share <= 1.0))
 		return NBV_EINVAL;
 	return NBV_OK;
 }
@@ -219,6 +222,20 @@ static bool cell_free(struct cspace *cs, uint32_t idx, struct vec2 c)
 		cs->exact_checks++;
 		clear = reach_disc_clear(cs->map, c, need);
 	}
+	if (!clear && cs->tight_need_m < cs->need_m) {
+		/* the same exact test at the tight clearance: a way through, at a price */
+		double tn = cs->tight_need_m + diag * diag / (8.0 * cs->tight_need_m);
+		bool tight = d + h >= tn;
+		if (tight && d - h < tn) {
+			cs->exact_checks++;
+			tight = reach_disc_clear(cs->map, c, tn);
+		}
+		if (tight) {
+			cs->pen[idx] = (float)(cs->cp.clear_weight + CSPACE_TIGHT_PEN);
+			cs->state[idx] |= CS_TIGHT;
+			return true;
+		}
+	}
 	if (!clear) {
 		/* too near a map point, otherwise fine: a robot that stands this near may
 		 * still back out through such cells (the flood's escape) */
@@ -305,6 +322,9 @@ int cspace_begin(struct cspace *cs, const struct pmap *map, const struct raster 
 	cs->cp = *cp;
 	cs->cell_m = cp->cell_m;
 	cs->need_m = rp->robot_radius_m + rp->margin_m;
+	cs->tight_need_m = rp->robot_radius_m + cp->tight_share * rp->margin_m;
+	if (!(cs->tight_need_m > 0.0))
+		cs->tight_need_m = cs->need_m;
 	cs->keep_m = cp->clear_decay_m;
 	/* the robot stands on its cell's centre, so the first leg starts exactly at it */
 	cs->origin.x = start.x - ((double)(D / 2u) + 0.5) * cs->cell_m;
@@ -406,7 +426,7 @@ uint32_t cspace_flood(struct cspace *cs, double max_cost_m, uint32_t want_goals,
 		q_unlink(cs, u);
 		cs->state[u] = (uint8_t)((cs->state[u] & ~3u) | CS_CLOSED);
 		cs->expanded++;
-		if (cs->state[u] & CS_GOAL)
+		if ((cs->state[u] & (CS_GOAL | CS_TIGHT)) == CS_GOAL)
 			collect_goal(cs, u, sep_m);
 		int32_t ux = (int32_t)(u % D), uy = (int32_t)(u / D);
 		/* the box's edge cells are blocked (the rim), so neighbours stay inside; the
@@ -488,8 +508,10 @@ double cspace_cell_cost(const struct cspace *cs, int32_t cx, int32_t cy)
 	if (cx < 0 || cy < 0 || cx >= (int32_t)CSPACE_DIM || cy >= (int32_t)CSPACE_DIM)
 		return INFINITY;
 	uint32_t i = (uint32_t)cy * CSPACE_DIM + (uint32_t)cx;
-	/* only settled cells carry their final cost */
-	return CS_STATE(cs->state[i]) == CS_CLOSED ? (double)cs->cost[i] : INFINITY;
+	/* only settled cells carry their final cost; tight cells are no place to stop */
+	return CS_STATE(cs->state[i]) == CS_CLOSED && !(cs->state[i] & CS_TIGHT)
+		       ? (double)cs->cost[i]
+		       : INFINITY;
 }
 
 double cspace_cost(const struct cspace *cs, struct vec2 p)
@@ -574,7 +596,7 @@ int cspace_path(struct cspace *cs, const struct pmap *map, const struct raster *
 	if (max_legs > REACH_MAX_LEGS)
 		max_legs = REACH_MAX_LEGS;
 	uint32_t g = (uint32_t)gy * D + (uint32_t)gx;
-	if (CS_STATE(cs->state[g]) != CS_CLOSED)
+	if (CS_STATE(cs->state[g]) != CS_CLOSED || (cs->state[g] & CS_TIGHT))
 		return -(int)REACH_NO_PATH;
 	struct vec2 start = centre_of(cs, cs->start_cx, cs->start_cy);
 	uint32_t s0 = (uint32_t)cs->start_cy * D + (uint32_t)cs->start_cx;

@@ -63,11 +63,15 @@ struct cspace_params {
 	double clear_weight;  /* w: extra cost per metre at the clearance limit, default 2 */
 	double clear_decay_m; /* lambda: the extra cost falls by e every lambda of clearance
 				 beyond need (m), default 0.3 (also what taut legs keep) */
+	double tight_share;   /* tight cells: a cell clear of the map points by r + tight_share
+				 x m but not by r + m may be passed (at CSPACE_TIGHT_PEN extra
+				 cost a metre), never stopped in: a goal, a collected goal and
+				 cspace_cell_cost() take only full cells. 1 (default): none */
 };
 
 void cspace_params_default(struct cspace_params *p);
 /* NBV_OK, or NBV_EINVAL when a value is out of range (cell 0.01..1 m, w 0..100,
- * lambda 0.01..10 m). */
+ * lambda 0.01..10 m, tight_share 0..1). */
 int cspace_params_check(const struct cspace_params *p);
 
 #define CSPACE_BUCKETS   256u /* bucket queue ring: > (1 + w) sqrt 2 + 1 steps for w <= 100 */
@@ -75,6 +79,9 @@ int cspace_params_check(const struct cspace_params *p);
 /* Clearance penalties tabled by squared distance (cells^2): 7 decay lengths beyond need at
  * the defaults (0.4 + 7 x 0.3 = 2.5 m, 50 cells), where w exp(-7) < 1e-3 w; beyond: 0. */
 #define CSPACE_PEN_TABLE 4096u
+/* Extra cost a metre through a tight cell (on top of w): a path spends as little of its
+ * length as it can below the full margin, a door's width and no more. */
+#define CSPACE_TIGHT_PEN 20.0
 
 /* A goal the flood settled: a cell marked by cspace_mark_goal, in the order of cost. */
 struct cspace_goal {
@@ -93,6 +100,7 @@ struct cspace {
 	int32_t start_cx, start_cy; /* the robot's cell (the window's middle) */
 	int32_t bx0, by0, bx1, by1; /* box the transforms cover (inclusive), empty: bx0 > bx1 */
 	double need_m;              /* r + m of the last flood (m) */
+	double tight_need_m;        /* r + tight_share x m (m), need_m when tight cells are off */
 	double keep_m;              /* clearance beyond need that legs keep (lambda, m) */
 	const struct pmap *map;     /* the maps of this flood (caller-owned) */
 	const struct raster *ras;
@@ -106,7 +114,8 @@ struct cspace {
 	float cost[CSPACE_CELLS];        /* flood cost from the start (m), INFINITY if unreached */
 	uint8_t dir[CSPACE_CELLS];       /* step into the cell from its parent (0..7), 255 none */
 	uint8_t state[CSPACE_CELLS];     /* low bits: 0 unseen, 1 blocked, 2 open, 3 closed;
-					    bit 2: a goal cell (cspace_mark_goal) */
+					    bit 2: a goal cell (cspace_mark_goal); bits
+					    3-5 internal (clearance, escape, tight) */
 	/* bucket queue (Dial): open cells in doubly linked lists by floor(cost / cell_m);
 	 * exact because every step costs at least one cell_m */
 	int32_t q_next[CSPACE_CELLS], q_prev[CSPACE_CELLS];
@@ -165,7 +174,8 @@ int cspace_plan(struct cspace *cs, const struct pmap *map, const struct raster *
 bool cspace_cell(const struct cspace *cs, struct vec2 p, int32_t *cx, int32_t *cy);
 /* Centre of cell (cx, cy). */
 struct vec2 cspace_centre(const struct cspace *cs, int32_t cx, int32_t cy);
-/* Flood cost of cell (cx, cy) / of the cell holding p (m); INFINITY when unreached. */
+/* Flood cost of cell (cx, cy) / of the cell holding p (m); INFINITY when unreached or a
+ * tight cell (a way through, not a place to stop). */
 double cspace_cell_cost(const struct cspace *cs, int32_t cx, int32_t cy);
 double cspace_cost(const struct cspace *cs, struct vec2 p);
 /* Clearance of the cell holding p from the transform (m, within cell_m / sqrt 2 of the

@@ -74,6 +74,8 @@ enum reach_verdict reach_segment(const struct pmap *map, const struct raster *ra
 bool reach_seg_blocked(const struct pmap *map, struct vec2 a, struct vec2 b, double r_m,
 		       double step_m);
 
-#define REACH_MAX_LEGS 16u /* straight legs of a planned path (tuning: rooms off corridors) */
+/* straight legs of a planned path: the taut legs keep the clearance of the cell chain, so a
+ * path along a corridor and through two doors takes 10-20 (16 ended missions plan_failed) */
+#define REACH_MAX_LEGS 32u
 
 #endif

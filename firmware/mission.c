@@ -820,8 +820,9 @@ static enum motion_watch_verdict watch(void *ctx, const struct base_odom *od, si
 
 /* ---- the frontiers left (issue 13: the mission ends only when none is reachable) ---- */
 
-/* planner cells around a frontier cell where a robot sees across it (0.2 m at 0.05 m) */
-#define MISSION_FRONTIER_NEAR 4
+/* planner cells around a frontier cell where a robot sees across it (0.5 m at 0.05 m, as the
+ * mapper's far goals: a cell next to unknown space is not entered, see free_halfwidth) */
+#define MISSION_FRONTIER_NEAR 10
 static int32_t fr_x[MISSION_FRONTIER_CELLS], fr_y[MISSION_FRONTIER_CELLS];
 static uint32_t fr_label[MISSION_FRONTIER_CELLS], fr_stack[MISSION_FRONTIER_CELLS];
 static struct vec2 tried[MISSION_FRONTIER_GOALS], unplanned[MISSION_FRONTIER_GOALS];
@@ -882,7 +883,8 @@ static void fr_goal(struct vec2 c, double *d, struct vec2 *g)
  * *goal gets the nearest reachable untried cluster's goal and the return is true when
  * there is one.
  */
-static bool survey_frontiers(struct vec2 p, struct vec2 *goal)
+static bool survey_frontiers(struct vec2 p, const struct reach_params *rp,
+			     const struct cspace_params *cp, struct vec2 *goal, uint32_t *n_no_path)
 {
 	struct mission_summary *s = M.sum;
 	s->n_frontiers = s->frontiers_total = 0;
@@ -890,7 +892,7 @@ static bool survey_frontiers(struct vec2 p, struct vec2 *goal)
 	s->frontier_cells = (uint32_t)n;
 	if (n > MISSION_FRONTIER_CELLS)
 		n = MISSION_FRONTIER_CELLS;
-	(void)cspace_plan(&mp.plan, &mp.global, &mp.ras, &mp.rprm, &mp.cprm, p, INFINITY);
+	(void)cspace_plan(&mp.plan, &mp.global, &mp.ras, rp, cp, p, INFINITY);
 	mp.planned_ok = false; /* the flood is the survey's now, not the step's */
 	double half = 0.5 * (double)CSPACE_DIM * mp.plan.cell_m;
 	for (size_t i = 0; i < n; i++)
@@ -945,11 +947,20 @@ static bool survey_frontiers(struct vec2 p, struct vec2 *goal)
 				if (vec2_dist2(c, cen) < vec2_dist2(at, cen))
 					at = c;
 			}
+		/* a goal only when the frontier is as long as the opening the robot passes
+		 * (2 (r + m)): shorter clusters are pockets in clutter and gaps a scan did not
+		 * close, seen but not behind (measured: at full coverage the mission went on
+		 * to 3-7 cell clusters in the cluttered hall) */
+		bool small =
+			(double)cells * mp.ras.cell_m < 2.0 * (rp->robot_radius_m + rp->margin_m);
 		const char *verdict = !isfinite(best_d) ? (inside ? "no_path" : "outside_window")
+				      : small           ? "small"
 				      : near_any(best_g, unplanned, n_unplanned) ? "plan_failed"
 				      : near_any(best_g, tried, n_tried)         ? "tried"
 										 : "reachable";
-		if (isfinite(best_d) && !was_tried(best_g) && best_d < goal_d) {
+		if (n_no_path && !isfinite(best_d) && inside && !small)
+			(*n_no_path)++;
+		if (isfinite(best_d) && !small && !was_tried(best_g) && best_d < goal_d) {
 			goal_d = best_d;
 			*goal = best_g;
 			have_goal = true;
@@ -986,22 +997,51 @@ static bool survey_frontiers(struct vec2 p, struct vec2 *goal)
 /*
  * The mapper found nothing worth its criterion (low gain, no candidate): if a frontier is
  * reachable, plan the way there into r (as if the mapper had chosen it) and return true.
+ *
+ * Tight pass: a door the robot came through can close in the map behind it. A wall end
+ * seen once from a badly localized pose (along a corridor, ICP is weak along its axis)
+ * leaves a point a few cm inside the opening, and a 0.9 m door, 0.1 m wider than 2 (r +
+ * m), is then narrower than the planner passes (measured in the office at r_max 4: points
+ * 6-8 cm inside a jamb, sigma 1 cm, i.e. seen once and never fused again). When no
+ * frontier is reachable with the full margin but some inside the window have no path,
+ * the survey is repeated with tight cells (cspace_params.tight_share): cells clear by r +
+ * MISSION_TIGHT_MARGIN x m may be passed at a high cost a metre, but every goal is a full
+ * cell, so a path spends only a door's width below the full margin. The summary counts
+ * such goals (tight_goals).
  */
 static bool frontier_goal(struct mapper_step_result *r)
 {
 	struct vec2 p = {mp.pose.x, mp.pose.y}, g = p;
-	if (M.sum->frontier_goals >= MISSION_FRONTIER_GOALS || !survey_frontiers(p, &g))
-		return false;
 	struct vec2 legs[REACH_MAX_LEGS];
 	double len = 0.0;
-	int nl =
-		cspace_path(&mp.plan, &mp.global, &mp.ras, &mp.rprm, g, legs, REACH_MAX_LEGS, &len);
-	if (nl <= 0) {
-		/* a path the planner cannot pull into REACH_MAX_LEGS legs */
-		unplanned[n_unplanned < MISSION_FRONTIER_GOALS ? n_unplanned++
-							       : MISSION_FRONTIER_GOALS - 1] = g;
-		return false;
+	int nl = 0;
+	struct reach_params tight_rp = mp.rprm;
+	tight_rp.margin_m *= MISSION_TIGHT_MARGIN;
+	struct cspace_params tight_cp = mp.cprm;
+	tight_cp.tight_share = MISSION_TIGHT_MARGIN;
+	bool tight = false;
+	/* a goal whose path cannot be pulled into legs is no reason to end: the next nearest
+	 * reachable cluster is tried (each survey leaves the failed goals out) */
+	for (unsigned tries = 0; nl <= 0; tries++) {
+		uint32_t no_path = 0;
+		if (tries >= MISSION_FRONTIER_TRIES ||
+		    M.sum->frontier_goals >= MISSION_FRONTIER_GOALS)
+			return false;
+		if (!survey_frontiers(p, &mp.rprm, tight ? &tight_cp : &mp.cprm, &g, &no_path)) {
+			if (tight || no_path == 0 || !(mp.rprm.margin_m > 0.0))
+				return false;
+			tight = true; /* nothing with the full margin: the tight pass */
+			continue;
+		}
+		nl = cspace_path(&mp.plan, &mp.global, &mp.ras, tight ? &tight_rp : &mp.rprm, g,
+				 legs, REACH_MAX_LEGS, &len);
+		if (nl <= 0) /* a path the planner cannot pull into REACH_MAX_LEGS legs */
+			unplanned[n_unplanned < MISSION_FRONTIER_GOALS
+					  ? n_unplanned++
+					  : MISSION_FRONTIER_GOALS - 1] = g;
 	}
+	if (tight)
+		M.sum->tight_goals++;
 	tried[n_tried < MISSION_FRONTIER_GOALS ? n_tried++ : MISSION_FRONTIER_GOALS - 1] = g;
 	memset(&r->motion, 0, sizeof r->motion);
 	struct vec2 from = p;
@@ -1022,8 +1062,10 @@ static bool frontier_goal(struct mapper_step_result *r)
 	M.sum->frontier_goals++;
 	if (!M.cfg->quiet)
 		fprintf(stderr,
-			"step %u: %s, but a frontier is reachable: going to (%.2f, %.2f), %.1f m\n",
-			r->step + 1, explore_end_name(r->end), g.x, g.y, len);
+			"step %u: %s, but a frontier is reachable: going to (%.2f, %.2f), %.1f "
+			"m%s\n",
+			r->step + 1, explore_end_name(r->end), g.x, g.y, len,
+			tight ? " (tight door)" : "");
 	return true;
 }
 
@@ -1337,6 +1379,7 @@ static int write_summary(void)
 	jw_int(&w, "protective_stops", s->protective_stops);
 	jw_int(&w, "recoveries", s->recoveries);
 	jw_int(&w, "frontier_goals", s->frontier_goals);
+	jw_int(&w, "tight_goals", s->tight_goals);
 	jw_obj(&w, "frontiers");
 	jw_int(&w, "cells", s->frontier_cells);
 	jw_int(&w, "clusters", s->frontiers_total);
@@ -1410,7 +1453,8 @@ static void finish(void)
 	(void)scanner_stop(&M.dev->scanner);
 	if (M.mapper_ready && mp.step > 0) {
 		struct vec2 g;
-		(void)survey_frontiers((struct vec2){mp.pose.x, mp.pose.y}, &g);
+		(void)survey_frontiers((struct vec2){mp.pose.x, mp.pose.y}, &mp.rprm, &mp.cprm, &g,
+				       NULL);
 	}
 	s->mission_s = M.have_t ? M.t_last_s - M.t_first_s : 0.0;
 	s->wall_s = now_s() - M.wall0_s;

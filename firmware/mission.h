@@ -65,6 +65,10 @@ struct mission_trace_pt {
 #define MISSION_FRONTIER_MIN   3u     /* cells: smaller clusters are noise, not listed */
 #define MISSION_FRONTIER_GOALS 32u    /* frontier goals the mission drives to itself */
 #define MISSION_FRONTIER_SEP_M 1.0    /* a goal this close to a tried one is not retried */
+#define MISSION_FRONTIER_TRIES 4u     /* clusters tried a step when paths fail to pull into legs */
+#define MISSION_TIGHT_MARGIN                                                                       \
+	0.75 /* share of the margin kept when only a narrowed door leads on                        \
+	      */
 
 /* A connected set of frontier cells (free next to unknown) left at the end. */
 struct mission_frontier {
@@ -72,7 +76,8 @@ struct mission_frontier {
 	uint32_t cells;   /* raster cells in the cluster */
 	char verdict[24]; /* "reachable", "no_path" (no clear way in the planner's window),
 			     "outside_window", "tried" (driven to, still a frontier),
-			     "plan_failed" (a way exists, not in REACH_MAX_LEGS legs) */
+			     "plan_failed" (a way exists, not in REACH_MAX_LEGS legs),
+			     "small" (reachable, shorter than 2 (r + m): no goal) */
 	double path_m;    /* planned path length when reachable, else -1 */
 };
 
@@ -108,6 +113,8 @@ struct mission_summary {
 	double max_pose_err_m;                   /* largest position error at any step */
 	uint32_t frontier_goals;                 /* frontier goals driven to after the mapper
 						    found nothing worth its criterion */
+	uint32_t tight_goals;                    /* of them, reached only with half the margin
+						    (a door the map narrowed) */
 	uint32_t frontier_cells;                 /* frontier cells in the map at the end */
 	uint32_t n_frontiers;                    /* frontiers[0..n): clusters, largest first */
 	uint32_t frontiers_total;                /* clusters of >= MISSION_FRONTIER_MIN cells */

@@ -44,17 +44,18 @@ static const struct mission_case cases[] = {
 	{"sim/worlds/office.world", J, STRAIGHT, 40, 0.90, 0.05, 0.10},
 	/* maze: 0.998, rms 55 mm, final pose error 0.15 m (with the 0.05 m planner) */
 	{"sim/worlds/maze.world", J, STRAIGHT, 30, 0.80, 0.07, 0.20},
-	/* 1.000, rms 24 mm */
-	{"sim/worlds/cluttered_hall.world", J, PLANNED, 30, 0.95, 0.04, 0.06},
-	/* 1.000, rms 31 mm */
-	{"sim/worlds/cluttered_hall.world", J, STRAIGHT, 30, 0.95, 0.045, 0.06},
+	/* 0.998, rms 10 mm, pose error 4 mm (the bounds of before the 0.05 m planner again) */
+	{"sim/worlds/cluttered_hall.world", J, PLANNED, 30, 0.95, 0.025, 0.06},
+	/* 1.000, rms 18 mm, pose error 15 mm */
+	{"sim/worlds/cluttered_hall.world", J, STRAIGHT, 30, 0.95, 0.03, 0.05},
 	/* open hall: only pillars within range in its middle; localization drifts (limit):
 	 * rms 0.27 m */
 	{"sim/worlds/open_hall.world", J, STRAIGHT, 30, 0.95, 0.0, 0.0},
-	/* the baselines behind the same interface: gb 0.999, rms 31 mm; frontier 0.988 (30
-	 * steps), rms 26 mm; random 0.999, rms 13 mm */
-	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.95, 0.045, 0.06},
-	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_FRONTIER, STRAIGHT, 45, 0.95, 0.04, 0.05},
+	/* the baselines behind the same interface: gb 0.998, rms 15 mm; frontier 1.000 (32
+	 * steps), rms 16 mm; random 1.000, rms 11 mm */
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.95, 0.03, 0.05},
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_FRONTIER, STRAIGHT, 45, 0.95, 0.025,
+	 0.05},
 	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_RANDOM, STRAIGHT, 60, 0.65, 0.03, 0.05},
 };
 

@@ -171,6 +171,59 @@ static void test_doors(void **state)
 	assert_int_equal(door_path(0.79, 0.0, legs, &len), -(int)REACH_NO_PATH);
 }
 
+/* Tight cells (cspace_params.tight_share): a door the map narrowed below 2 (r + m) is
+ * passed with r + share x m, only as far as the door needs, and no goal is a tight cell. */
+static void test_tight_door(void **state)
+{
+	(void)state;
+	struct reach_params p = params(), tp = params();
+	struct cspace_params cp;
+	cspace_params_default(&cp);
+	struct vec2 legs[REACH_MAX_LEGS], P0 = {0.0, 0.0}, G = {3.0, 0.0};
+	double len = 0.0;
+	tp.margin_m = 0.05; /* share 0.5 of m 0.1 */
+	for (int k = 0; k < 4; k++) {
+		/* 0.80 m: closed to the full margin (< 2 (r + m) + 2 s), open to the tight
+		 * one (2 x 0.35 + cell + 2 s = 0.754 m), at every offset within a cell */
+		double yc = 0.0125 * k;
+		setup_free();
+		wall((struct vec2){1.5, yc + 0.40}, (struct vec2){1.5, 6.0});
+		wall((struct vec2){1.5, yc - 0.40}, (struct vec2){1.5, -6.0});
+		cp.tight_share = 1.0;
+		assert_int_equal(plan_to(&p, &cp, P0, G, legs, &len), -(int)REACH_NO_PATH);
+		cp.tight_share = 0.5;
+		assert_int_equal(cspace_plan(&cs, &map, &ras, &p, &cp, P0, 50.0), NBV_OK);
+		int n = cspace_path(&cs, &map, &ras, &tp, G, legs, REACH_MAX_LEGS, &len);
+		assert_true(n >= 1);
+		assert_true(legs_clearance(P0, legs, n) >= 0.35);
+		assert_true(cspace_check_legs(&map, &ras, &tp, P0, legs, (unsigned)n, NULL) ==
+			    REACH_OK);
+		/* the door's middle is a way through, not a place to stop */
+		assert_true(isinf(cspace_cost(&cs, (struct vec2){1.5, yc})));
+		n = cspace_path(&cs, &map, &ras, &tp, (struct vec2){1.5, yc}, legs, REACH_MAX_LEGS,
+				&len);
+		assert_int_equal(n, -(int)REACH_NO_PATH);
+		/* beyond the door, full cells again: cost is finite and the path short */
+		assert_true(isfinite(cspace_cost(&cs, G)));
+		assert_true(len < 3.5);
+		/* 0.68 m < 2 x 0.35: closed to the tight margin too */
+		setup_free();
+		wall((struct vec2){1.5, yc + 0.34}, (struct vec2){1.5, 6.0});
+		wall((struct vec2){1.5, yc - 0.34}, (struct vec2){1.5, -6.0});
+		assert_int_equal(plan_to(&p, &cp, P0, G, legs, &len), -(int)REACH_NO_PATH);
+	}
+	/* full cells only where tight ones are not needed: in the open, the same flood */
+	setup_free();
+	cp.tight_share = 1.0;
+	assert_int_equal(cspace_plan(&cs, &map, &ras, &p, &cp, P0, 50.0), NBV_OK);
+	cp.tight_share = 0.75;
+	assert_int_equal(cspace_plan(&cs2, &map, &ras, &p, &cp, P0, 50.0), NBV_OK);
+	assert_int_equal(cs.expanded, cs2.expanded);
+	assert_true(cspace_cost(&cs, G) == cspace_cost(&cs2, G));
+	cp.tight_share = 1.5;
+	assert_int_equal(cspace_params_check(&cp), NBV_EINVAL);
+}
+
 /* Property: on random cluttered maps, every leg of every plan keeps r + m from every map
  * point (exact brute force over all points), and every leg passes the re-check. */
 static void test_clearance_property(void **state)
@@ -397,15 +450,11 @@ static void test_params(void **state)
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
-		cmocka_unit_test(test_around_wall),
-		cmocka_unit_test(test_doors),
-		cmocka_unit_test(test_clearance_property),
-		cmocka_unit_test(test_transform_exact),
-		cmocka_unit_test(test_recheck),
-		cmocka_unit_test(test_one_flood),
-		cmocka_unit_test(test_prefers_clearance),
-		cmocka_unit_test(test_escape),
-		cmocka_unit_test(test_params),
+		cmocka_unit_test(test_around_wall),     cmocka_unit_test(test_doors),
+		cmocka_unit_test(test_tight_door),      cmocka_unit_test(test_clearance_property),
+		cmocka_unit_test(test_transform_exact), cmocka_unit_test(test_recheck),
+		cmocka_unit_test(test_one_flood),       cmocka_unit_test(test_prefers_clearance),
+		cmocka_unit_test(test_escape),          cmocka_unit_test(test_params),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
