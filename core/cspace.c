@@ -80,11 +80,14 @@ static void edt_1d(struct cspace *cs, const float *f, float *d, int32_t n)
 
 /*
  * In place: g holds 0 at obstacle cells and INFINITY elsewhere over the box; afterwards
- * the squared distance (cells^2) from each cell centre to the nearest obstacle centre.
- * Columns first: for a binary image the nearest obstacle in the column is two sweeps,
- * done row by row (all columns at once, in memory order); then the rows' lower envelopes.
+ * the squared distance (cells^2) from each cell centre to the nearest obstacle centre,
+ * exact below cap2 and at least cap2 (or INFINITY) beyond. Columns first: for a binary
+ * image the nearest obstacle in the column is two sweeps, done row by row (all columns at
+ * once, in memory order); then the rows' lower envelopes, of the columns nearer than
+ * sqrt(cap2) only: a farther column adds at least cap2 to any distance through it, so
+ * the result is unchanged below cap2 and the envelopes of open space stay short.
  */
-static void edt_2d(struct cspace *cs, float *g)
+static void edt_2d(struct cspace *cs, float *g, float cap2)
 {
 	const int32_t D = (int32_t)CSPACE_DIM;
 	int32_t w = cs->bx1 - cs->bx0 + 1;
@@ -102,9 +105,18 @@ static void edt_2d(struct cspace *cs, float *g)
 	}
 	for (int32_t y = cs->by0; y <= cs->by1; y++) {
 		float *row = &g[y * D + cs->bx0];
-		for (int32_t x = 0; x < w; x++)
-			cs->row_f[x] = row[x] * row[x];
-		edt_1d(cs, cs->row_f, row, w);
+		bool any = false;
+		for (int32_t x = 0; x < w; x++) {
+			float f2 = row[x] * row[x];
+			cs->row_f[x] = f2 < cap2 ? f2 : INFINITY;
+			any = any || f2 < cap2;
+		}
+		if (any) {
+			edt_1d(cs, cs->row_f, row, w);
+		} else {
+			for (int32_t x = 0; x < w; x++)
+				row[x] = INFINITY;
+		}
 	}
 }
 
@@ -356,8 +368,15 @@ int cspace_begin(struct cspace *cs, const struct pmap *map, const struct raster 
 	    cs->start_cx > cs->bx1 || cs->start_cy < cs->by0 || cs->start_cy > cs->by1)
 		return NBV_OK; /* nothing known around the start: nothing reachable */
 	mark_obstacles(cs, map, ras);
-	edt_2d(cs, cs->obs_d2);
-	edt_2d(cs, cs->unk_d2);
+	/* exact as far as anything reads them: the penalty table (beyond it the penalty is
+	 * 0 and the cell clear) and the known-free corridor's test in cell_free */
+	edt_2d(cs, cs->obs_d2, (float)CSPACE_PEN_TABLE);
+	if (rp->free_halfwidth_m > 0.0) {
+		double diag = cs->cell_m * 1.4142135623730951;
+		double wn = rp->free_halfwidth_m + 0.5 * diag;
+		edt_2d(cs, cs->unk_d2,
+		       (float)((wn * wn + 0.25 * diag * diag) / (cs->cell_m * cs->cell_m) + 1.0));
+	}
 	/* only cells of the box are ever read: initialise those */
 	for (int32_t y = cs->by0; y <= cs->by1; y++) {
 		uint32_t row = (uint32_t)y * D;

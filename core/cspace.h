@@ -106,10 +106,13 @@ struct cspace {
 	const struct raster *ras;
 	struct reach_params rp;
 	struct cspace_params cp;
-	float obs_d2[CSPACE_CELLS]; /* squared distance to the nearest map point's cell
-				       (cells^2), INFINITY when none in the box */
-	float unk_d2[CSPACE_CELLS]; /* squared distance to the nearest unknown cell (cells^2) */
-	float pen[CSPACE_CELLS];    /* clearance penalty of an entered cell: w exp(..) */
+	float obs_d2[CSPACE_CELLS];      /* squared distance to the nearest map point's cell
+					    (cells^2), exact below CSPACE_PEN_TABLE, beyond at least
+					    that or INFINITY */
+	float unk_d2[CSPACE_CELLS];      /* squared distance to the nearest unknown cell (cells^2),
+					    exact up to the known-free corridor's test, beyond at
+					    least that (unset when free_halfwidth_m is 0) */
+	float pen[CSPACE_CELLS];         /* clearance penalty of an entered cell: w exp(..) */
 	float pen_tab[CSPACE_PEN_TABLE]; /* the penalty by squared distance (cells^2) */
 	float cost[CSPACE_CELLS];        /* flood cost from the start (m), INFINITY if unreached */
 	uint8_t dir[CSPACE_CELLS];       /* step into the cell from its parent (0..7), 255 none */
@@ -179,7 +182,8 @@ struct vec2 cspace_centre(const struct cspace *cs, int32_t cx, int32_t cy);
 double cspace_cell_cost(const struct cspace *cs, int32_t cx, int32_t cy);
 double cspace_cost(const struct cspace *cs, struct vec2 p);
 /* Clearance of the cell holding p from the transform (m, within cell_m / sqrt 2 of the
- * exact distance to the nearest map point); INFINITY when none in the box. */
+ * exact distance to the nearest map point) when below sqrt(CSPACE_PEN_TABLE) cells (3.2 m
+ * at 0.05 m); beyond, at least that or INFINITY. */
 double cspace_clearance(const struct cspace *cs, struct vec2 p);
 
 /*

@@ -121,7 +121,9 @@ static size_t dda(const struct raster *r, struct vec2 a, struct vec2 b, dda_fn f
 	/* |ex-cx| + |ey-cy| + 1 cells at most; RASTER_MAX_TRACE bounds it for any input */
 	while (n < RASTER_MAX_TRACE) {
 		bool last = cx == ex && cy == ey;
-		double tn = last ? 1.0 : fmin(fmin(tmx, tmy), 1.0);
+		/* fmin(fmin(tmx, tmy), 1.0) without the calls (NaN as fmin treats it) */
+		double m = isnan(tmy) || tmx < tmy ? tmx : tmy;
+		double tn = last || !(m < 1.0) ? 1.0 : m;
 		n++;
 		if (fn && fn(ctx, cx, cy, t, tn))
 			break;

@@ -282,9 +282,11 @@ static void test_transform_exact(void **state)
 	struct rng r;
 	rng_seed(&r, 7);
 	setup_free();
+	/* 25 points in [-4, 4] x [-4, 0]: the north half is farther than the cap (3.2 m) */
 	for (unsigned i = 0; i < 25; i++)
-		assert_true(pmap_add(&map, urand(&r, -4, 4), urand(&r, -4, 4), 0.01) >= 0);
+		assert_true(pmap_add(&map, urand(&r, -4, 4), urand(&r, -4, 0), 0.01) >= 0);
 	assert_int_equal(cspace_plan(&cs, &map, &ras, &p, &cp, (struct vec2){0, 0}, 1.0), NBV_OK);
+	unsigned far = 0;
 	for (unsigned t = 0; t < 400; t++) {
 		struct vec2 q = {urand(&r, -4.9, 4.9), urand(&r, -4.9, 4.9)};
 		int32_t cx, cy;
@@ -298,8 +300,14 @@ static void test_transform_exact(void **state)
 			struct vec2 pc = cspace_centre(&cs, px, py);
 			best = fmin(best, vec2_dist(c, pc));
 		}
-		assert_true(fabs(cspace_clearance(&cs, q) - best) < 1e-6);
+		double cap = sqrt((double)CSPACE_PEN_TABLE) * cs.cell_m;
+		if (best < cap)
+			assert_true(fabs(cspace_clearance(&cs, q) - best) < 1e-6);
+		else
+			assert_true(cspace_clearance(&cs, q) >= cap);
+		far += best >= cap;
 	}
+	assert_true(far > 0 && far < 400); /* both sides of the cap were exercised */
 }
 
 /* The re-check sees an obstacle that appears on the path after planning. */
