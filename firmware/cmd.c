@@ -65,3 +65,49 @@ bool cmd_opt(const char *arg, const char *name, const char *alias)
 		return false;
 	return same_name(arg + 2, name) || (alias && same_name(arg + 2, alias));
 }
+
+int cmd_parse(const char *cmd, int argc, char **argv, const struct cmd_optdef *defs, size_t n,
+	      const char **positional, void (*usage)(FILE *))
+{
+	for (int i = 1; i < argc; i++) {
+		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+		if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
+			usage(stdout);
+			return NBV_EXIT_OK;
+		}
+		const struct cmd_optdef *d = NULL;
+		for (size_t k = 0; k < n && !d; k++)
+			if (cmd_opt(a, defs[k].name, defs[k].alias))
+				d = &defs[k];
+		if (!d && positional && !*positional && a[0] != '-') {
+			*positional = a;
+			continue;
+		}
+		if (!d) {
+			fprintf(stderr, "nbvmap %s: unknown %s '%s'\n", cmd,
+				a[0] == '-' ? "option" : "argument", a);
+			usage(stderr);
+			return NBV_EXIT_USAGE;
+		}
+		if (d->kind == CMD_SET || d->kind == CMD_CLEAR) {
+			*(bool *)d->dst = d->kind == CMD_SET;
+			continue;
+		}
+		if (!v) {
+			fprintf(stderr, "nbvmap %s: %s needs a value\n", cmd, a);
+			return NBV_EXIT_USAGE;
+		}
+		i++;
+		double x;
+		if (d->kind == CMD_STR) {
+			*(const char **)d->dst = v;
+		} else if (!cmd_num_arg(cmd, a, v, d->lo, d->hi, &x)) {
+			return NBV_EXIT_USAGE;
+		} else if (d->kind == CMD_NUM) {
+			*(double *)d->dst = x;
+		} else {
+			*(unsigned *)d->dst = (unsigned)x;
+		}
+	}
+	return -1;
+}

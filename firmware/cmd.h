@@ -7,6 +7,8 @@
 #define NBV_CMD_H
 
 #include <stdbool.h>
+#include <stddef.h>
+#include <stdio.h>
 
 enum nbv_exit {
 	NBV_EXIT_OK = 0,     /* done (the mission ended normally, whatever the reason) */
@@ -38,6 +40,35 @@ bool cmd_wants_help(int argc, char **argv);
  * NULL). "--r-max" and "--r_max_m" both match cmd_opt(arg, "r_max_m", "r_max").
  */
 bool cmd_opt(const char *arg, const char *name, const char *alias);
+
+/*
+ * A subcommand's options as a table, parsed by cmd_parse(): one grammar (cmd_opt's
+ * spellings), one set of messages. A flag takes no value; the others take the next
+ * argument, numbers checked against [lo, hi] (cmd_num_arg).
+ */
+enum cmd_kind {
+	CMD_SET,   /* flag: *(bool *)dst = true */
+	CMD_CLEAR, /* flag: *(bool *)dst = false */
+	CMD_STR,   /* *(const char **)dst = the value */
+	CMD_NUM,   /* *(double *)dst = the value in [lo, hi] */
+	CMD_UINT,  /* *(unsigned *)dst = the value in [lo, hi] (truncated) */
+};
+struct cmd_optdef {
+	const char *name, *alias; /* cmd_opt() */
+	enum cmd_kind kind;
+	void *dst;
+	double lo, hi;
+};
+
+/*
+ * Parse argv[1..argc) against the n options of defs; with positional non-NULL one
+ * argument that is not an option may stand anywhere and lands in *positional. Returns -1
+ * when every argument was taken; otherwise the exit code the subcommand returns now:
+ * NBV_EXIT_OK after --help / -h (usage(stdout)), NBV_EXIT_USAGE after a message (an
+ * unknown option or argument, a missing or bad value; usage(stderr) for an unknown one).
+ */
+int cmd_parse(const char *cmd, int argc, char **argv, const struct cmd_optdef *defs, size_t n,
+	      const char **positional, void (*usage)(FILE *));
 
 int cmd_explore(int argc, char **argv);
 int cmd_match(int argc, char **argv);

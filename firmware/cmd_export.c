@@ -38,39 +38,14 @@ int cmd_export(int argc, char **argv)
 {
 	const char *src = NULL, *out = NULL;
 	double res_m = GRIDMAP_DEFAULT_RES_M;
-	for (int i = 1; i < argc; i++) {
-		const char *a = argv[i];
-		if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
-			export_usage(stdout);
-			return NBV_EXIT_OK;
-		}
-		if (strcmp(a, "--out") == 0 || strcmp(a, "--res") == 0) {
-			if (i + 1 >= argc) {
-				fprintf(stderr, "nbvmap export: %s needs a value\n", a);
-				return NBV_EXIT_USAGE;
-			}
-			const char *v = argv[++i];
-			if (a[2] == 'o') {
-				out = v;
-				continue;
-			}
-			char *end;
-			res_m = strtod(v, &end);
-			if (end == v || *end || !(res_m >= 0.005 && res_m <= 10.0)) {
-				fprintf(stderr,
-					"nbvmap export: --res needs metres in [0.005, 10], "
-					"got '%s'\n",
-					v);
-				return NBV_EXIT_USAGE;
-			}
-		} else if (a[0] == '-' || src) {
-			fprintf(stderr, "nbvmap export: unexpected argument '%s'\n", a);
-			export_usage(stderr);
-			return NBV_EXIT_USAGE;
-		} else {
-			src = a;
-		}
-	}
+	const struct cmd_optdef opts[] = {
+		{"out", NULL, CMD_STR, &out, 0, 0},
+		{"res", "res_m", CMD_NUM, &res_m, 0.005, 10.0},
+	};
+	int pr = cmd_parse("export", argc, argv, opts, sizeof opts / sizeof opts[0], &src,
+			   export_usage);
+	if (pr >= 0)
+		return pr;
 	if (!src) {
 		export_usage(stderr);
 		return NBV_EXIT_USAGE;

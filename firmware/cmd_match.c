@@ -77,82 +77,40 @@ static int gzip_intact(const char *path)
 	return ok;
 }
 
-static int num_arg(const char *opt, const char *v, double lo, double hi, double *out)
-{
-	return cmd_num_arg("match", opt, v, lo, hi, out);
-}
-
 int cmd_match(int argc, char **argv)
 {
-	const char *log = NULL, *out = NULL, *bag = NULL;
+	const char *log = NULL, *out = NULL, *bag = NULL, *metric = "pl";
 	struct match_topics tp = {"/scan", "/odom", "/base_pose_ground_truth"};
-	int quiet = 0;
+	bool quiet = false;
 	match_params_default(&run.p);
-	for (int i = 1; i < argc; i++) {
-		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
-		double d;
-		if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
-			match_usage(stdout);
-			return NBV_EXIT_OK;
-		} else if (cmd_opt(a, "quiet", NULL)) {
-			quiet = 1;
-			continue;
-		} else if (!v) {
-			fprintf(stderr, "nbvmap match: %s needs a value\n", a);
-			return NBV_EXIT_USAGE;
-		}
-		i++;
-		if (cmd_opt(a, "carmen", NULL)) {
-			log = v;
-		} else if (cmd_opt(a, "bag", NULL)) {
-			bag = v;
-		} else if (cmd_opt(a, "scan_topic", NULL)) {
-			tp.scan = v;
-		} else if (cmd_opt(a, "odom_topic", NULL)) {
-			tp.odom = v;
-		} else if (cmd_opt(a, "ref_topic", NULL)) {
-			tp.ref = v;
-		} else if (cmd_opt(a, "out", NULL)) {
-			out = v;
-		} else if (cmd_opt(a, "icp_metric", "metric")) {
-			if (strcmp(v, "pl") == 0)
-				run.p.icp.metric = ICP_POINT_TO_LINE;
-			else if (strcmp(v, "pp") == 0)
-				run.p.icp.metric = ICP_POINT_TO_POINT;
-			else {
-				fprintf(stderr, "nbvmap match: --metric is pl or pp, got '%s'\n",
-					v);
-				return NBV_EXIT_USAGE;
-			}
-		} else if (cmd_opt(a, "r_max_m", "r_max")) {
-			if (!num_arg(a, v, 0.1, 1000, &run.p.r_max_m))
-				return NBV_EXIT_USAGE;
-		} else if (cmd_opt(a, "max_range_m", "max_range")) {
-			if (!num_arg(a, v, 0.1, 1000, &run.p.max_range_m))
-				return NBV_EXIT_USAGE;
-		} else if (cmd_opt(a, "icp_d_max_m", "d_max")) {
-			if (!num_arg(a, v, 0.01, 100, &run.p.icp.d_max_m))
-				return NBV_EXIT_USAGE;
-		} else if (cmd_opt(a, "icp_max_fit_m", "max_fit")) {
-			if (!num_arg(a, v, 0.001, 10, &run.p.icp.max_fit_m))
-				return NBV_EXIT_USAGE;
-		} else if (cmd_opt(a, "icp_max_iter", "iter")) {
-			if (!num_arg(a, v, 1, 1000, &d))
-				return NBV_EXIT_USAGE;
-			run.p.icp.max_iter = (unsigned)d;
-		} else if (cmd_opt(a, "limit", NULL)) {
-			if (!num_arg(a, v, 0, 1e9, &d))
-				return NBV_EXIT_USAGE;
-			run.p.limit = (unsigned)d;
-		} else if (cmd_opt(a, "reps", NULL)) {
-			if (!num_arg(a, v, 1, 1000, &d))
-				return NBV_EXIT_USAGE;
-			run.p.reps = (unsigned)d;
-		} else {
-			fprintf(stderr, "nbvmap match: unknown option '%s'\n", a);
-			match_usage(stderr);
-			return NBV_EXIT_USAGE;
-		}
+	const struct cmd_optdef opts[] = {
+		{"quiet", NULL, CMD_SET, &quiet, 0, 0},
+		{"carmen", NULL, CMD_STR, &log, 0, 0},
+		{"bag", NULL, CMD_STR, &bag, 0, 0},
+		{"scan_topic", NULL, CMD_STR, &tp.scan, 0, 0},
+		{"odom_topic", NULL, CMD_STR, &tp.odom, 0, 0},
+		{"ref_topic", NULL, CMD_STR, &tp.ref, 0, 0},
+		{"out", NULL, CMD_STR, &out, 0, 0},
+		{"icp_metric", "metric", CMD_STR, &metric, 0, 0},
+		{"r_max_m", "r_max", CMD_NUM, &run.p.r_max_m, 0.1, 1000},
+		{"max_range_m", "max_range", CMD_NUM, &run.p.max_range_m, 0.1, 1000},
+		{"icp_d_max_m", "d_max", CMD_NUM, &run.p.icp.d_max_m, 0.01, 100},
+		{"icp_max_fit_m", "max_fit", CMD_NUM, &run.p.icp.max_fit_m, 0.001, 10},
+		{"icp_max_iter", "iter", CMD_UINT, &run.p.icp.max_iter, 1, 1000},
+		{"limit", NULL, CMD_UINT, &run.p.limit, 0, 1e9},
+		{"reps", NULL, CMD_UINT, &run.p.reps, 1, 1000},
+	};
+	int pr = cmd_parse("match", argc, argv, opts, sizeof opts / sizeof opts[0], NULL,
+			   match_usage);
+	if (pr >= 0)
+		return pr;
+	if (strcmp(metric, "pl") == 0) {
+		run.p.icp.metric = ICP_POINT_TO_LINE;
+	} else if (strcmp(metric, "pp") == 0) {
+		run.p.icp.metric = ICP_POINT_TO_POINT;
+	} else {
+		fprintf(stderr, "nbvmap match: --metric is pl or pp, got '%s'\n", metric);
+		return NBV_EXIT_USAGE;
 	}
 	if (!log == !bag) {
 		fprintf(stderr, "nbvmap match: one of --carmen FILE and --bag FILE is required\n");

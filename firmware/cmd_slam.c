@@ -38,66 +38,28 @@ static void slam_usage(FILE *fp)
 		    "  input (a bad line, a broken or cut gzip stream)\n");
 }
 
-static int num_arg(const char *opt, const char *v, double lo, double hi, double *out)
-{
-	return cmd_num_arg("slam", opt, v, lo, hi, out);
-}
-
 int cmd_slam(int argc, char **argv)
 {
 	const char *log = NULL, *out = NULL;
-	int quiet = 0, truth = 0;
+	bool quiet = false, truth = false;
 	slam_params_default(&run.p);
-	for (int i = 1; i < argc; i++) {
-		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
-		double d;
-		if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
-			slam_usage(stdout);
-			return NBV_EXIT_OK;
-		} else if (cmd_opt(a, "quiet", NULL)) {
-			quiet = 1;
-			continue;
-		} else if (cmd_opt(a, "truth", NULL)) {
-			truth = 1;
-			continue;
-		} else if (cmd_opt(a, "no_loops", NULL)) {
-			run.p.loops = false;
-			continue;
-		} else if (!v) {
-			fprintf(stderr, "nbvmap slam: %s needs a value\n", a);
-			return NBV_EXIT_USAGE;
-		}
-		i++;
-		if (cmd_opt(a, "carmen", NULL)) {
-			log = v;
-		} else if (cmd_opt(a, "out", NULL)) {
-			out = v;
-		} else if (cmd_opt(a, "node_dist_m", "node_dist")) {
-			if (!num_arg(a, v, 0.01, 100, &run.p.node_dist_m))
-				return NBV_EXIT_USAGE;
-		} else if (cmd_opt(a, "local_nodes", NULL)) {
-			if (!num_arg(a, v, 1, 64, &d))
-				return NBV_EXIT_USAGE;
-			run.p.local_nodes = (unsigned)d;
-		} else if (cmd_opt(a, "loop_radius_m", "loop_radius")) {
-			if (!num_arg(a, v, 0.1, 100, &run.p.loop_radius_m))
-				return NBV_EXIT_USAGE;
-		} else if (cmd_opt(a, "r_max_m", "r_max")) {
-			if (!num_arg(a, v, 0.1, 1000, &run.p.r_max_m))
-				return NBV_EXIT_USAGE;
-		} else if (cmd_opt(a, "max_range_m", "max_range")) {
-			if (!num_arg(a, v, 0.1, 1000, &run.p.max_range_m))
-				return NBV_EXIT_USAGE;
-		} else if (cmd_opt(a, "limit", NULL)) {
-			if (!num_arg(a, v, 0, 1e9, &d))
-				return NBV_EXIT_USAGE;
-			run.p.limit = (unsigned)d;
-		} else {
-			fprintf(stderr, "nbvmap slam: unknown option '%s'\n", a);
-			slam_usage(stderr);
-			return NBV_EXIT_USAGE;
-		}
-	}
+	const struct cmd_optdef opts[] = {
+		{"quiet", NULL, CMD_SET, &quiet, 0, 0},
+		{"truth", NULL, CMD_SET, &truth, 0, 0},
+		{"no_loops", NULL, CMD_CLEAR, &run.p.loops, 0, 0},
+		{"carmen", NULL, CMD_STR, &log, 0, 0},
+		{"out", NULL, CMD_STR, &out, 0, 0},
+		{"node_dist_m", "node_dist", CMD_NUM, &run.p.node_dist_m, 0.01, 100},
+		{"local_nodes", NULL, CMD_UINT, &run.p.local_nodes, 1, 64},
+		{"loop_radius_m", "loop_radius", CMD_NUM, &run.p.loop_radius_m, 0.1, 100},
+		{"r_max_m", "r_max", CMD_NUM, &run.p.r_max_m, 0.1, 1000},
+		{"max_range_m", "max_range", CMD_NUM, &run.p.max_range_m, 0.1, 1000},
+		{"limit", NULL, CMD_UINT, &run.p.limit, 0, 1e9},
+	};
+	int pr =
+		cmd_parse("slam", argc, argv, opts, sizeof opts / sizeof opts[0], NULL, slam_usage);
+	if (pr >= 0)
+		return pr;
 	if (!log) {
 		fprintf(stderr, "nbvmap slam: --carmen FILE is required\n");
 		slam_usage(stderr);

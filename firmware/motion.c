@@ -209,6 +209,51 @@ static int begin_w(struct mctx *m, const struct base *b, const struct motion_lim
 	return sample(m);
 }
 
+/* The watch saw something: brake within the limits to rest (the base stays enabled). */
+static int protective_stop(struct mctx *m)
+{
+	int rc;
+	const struct motion_watch *w = m->watch;
+	m->watch = NULL; /* braking is not watched: nothing would change it */
+	for (;;) {
+		if (at_rest(m)) {
+			m->st->stopped_by = NBV_ESAFETY;
+			m->st->why = MOTION_PROTECTIVE;
+			m->watch = w;
+			return NBV_ESAFETY;
+		}
+		if ((rc = command(m, 0.0, 0.0)) != NBV_OK)
+			return rc;
+		if ((rc = sample(m)) != NBV_OK)
+			return rc;
+	}
+}
+
+/*
+ * Turn in place to the unwrapped heading target_u. Bounded by sample(): the move
+ * timeout and the cycle cap end it. A watched move brakes when its watch asks.
+ */
+static int rotate_loop(struct mctx *m, double target_u)
+{
+	const struct motion_limits *lim = m->lim;
+	int rc;
+	for (;;) {
+		if (m->protect)
+			return protective_stop(m);
+		double err = target_u - m->heading_u;
+		double w = 0.0;
+		if (fabs(err) > lim->heading_tol_rad)
+			w = profile(err, lim->omega_max_radps, lim->alpha_max_radps2,
+				    MOTION_KP_ANG);
+		else if (at_rest(m))
+			return NBV_OK;
+		if ((rc = command(m, 0.0, w)) != NBV_OK)
+			return rc;
+		if ((rc = sample(m)) != NBV_OK)
+			return rc;
+	}
+}
+
 int motion_rotate_by(const struct base *b, const struct motion_limits *lim, double delta_rad,
 		     struct motion_stats *st)
 {
@@ -223,21 +268,7 @@ int motion_rotate_by(const struct base *b, const struct motion_limits *lim, doub
 	int rc = begin(&m, b, lim, st);
 	if (rc != NBV_OK)
 		return rc;
-	double target_u = m.heading_u + delta_rad;
-	/* Bounded by sample(): the move timeout and the cycle cap end it. */
-	for (;;) {
-		double err = target_u - m.heading_u;
-		double w = 0.0;
-		if (fabs(err) > lim->heading_tol_rad)
-			w = profile(err, lim->omega_max_radps, lim->alpha_max_radps2,
-				    MOTION_KP_ANG);
-		else if (at_rest(&m))
-			return NBV_OK;
-		if ((rc = command(&m, 0.0, w)) != NBV_OK)
-			return rc;
-		if ((rc = sample(&m)) != NBV_OK)
-			return rc;
-	}
+	return rotate_loop(&m, m.heading_u + delta_rad);
 }
 
 int motion_rotate_to(const struct base *b, const struct motion_limits *lim, double heading_rad,
@@ -301,26 +332,6 @@ int motion_drive(const struct base *b, const struct motion_limits *lim, double d
 	}
 }
 
-/* The watch saw something: brake within the limits to rest (the base stays enabled). */
-static int protective_stop(struct mctx *m)
-{
-	int rc;
-	const struct motion_watch *w = m->watch;
-	m->watch = NULL; /* braking is not watched: nothing would change it */
-	for (;;) {
-		if (at_rest(m)) {
-			m->st->stopped_by = NBV_ESAFETY;
-			m->st->why = MOTION_PROTECTIVE;
-			m->watch = w;
-			return NBV_ESAFETY;
-		}
-		if ((rc = command(m, 0.0, 0.0)) != NBV_OK)
-			return rc;
-		if ((rc = sample(m)) != NBV_OK)
-			return rc;
-	}
-}
-
 /* Rotate in place to the odometry heading, watched (turning). */
 static int rotate_watched(const struct base *b, const struct motion_limits *lim, double heading_rad,
 			  const struct mctx *w, struct motion_stats *st)
@@ -331,22 +342,7 @@ static int rotate_watched(const struct base *b, const struct motion_limits *lim,
 	int rc = begin_w(&m, b, lim, st, &wc);
 	if (rc != NBV_OK)
 		return rc;
-	double target_u = m.heading_u + geom_angle_diff(heading_rad, m.od.pose.theta);
-	for (;;) {
-		if (m.protect)
-			return protective_stop(&m);
-		double err = target_u - m.heading_u;
-		double v_w = 0.0;
-		if (fabs(err) > lim->heading_tol_rad)
-			v_w = profile(err, lim->omega_max_radps, lim->alpha_max_radps2,
-				      MOTION_KP_ANG);
-		else if (at_rest(&m))
-			return NBV_OK;
-		if ((rc = command(&m, 0.0, v_w)) != NBV_OK)
-			return rc;
-		if ((rc = sample(&m)) != NBV_OK)
-			return rc;
-	}
+	return rotate_loop(&m, m.heading_u + geom_angle_diff(heading_rad, m.od.pose.theta));
 }
 
 /*
