@@ -5,6 +5,7 @@
 #include <stdio.h>
 #include <string.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "core/explore.h"
 #include "core/nbv_err.h"
@@ -270,11 +271,46 @@ int bagrec_step(const struct mapper *mp, const struct mapper_step_result *r,
 
 static int step_err; /* first failure of a mission step */
 
+/*
+ * --resume records into a new bag; the one recorded before the stop is kept beside it as
+ * STEM.N.bag (the first free N; killed, it is unindexed: `rosbag reindex` repairs it),
+ * never replaced. Fails (the mission does not start) when it cannot be kept.
+ */
+static int keep_previous(const char *bag)
+{
+	static char kept[sizeof path_ + 16];
+	size_t n = strlen(bag);
+	int stem = n > 4 && strcmp(bag + n - 4, ".bag") == 0 ? (int)(n - 4) : (int)n;
+	for (unsigned k = 1; k < 1000; k++) {
+		snprintf(kept, sizeof kept, "%.*s.%u.bag", stem, bag, k);
+		if (access(kept, F_OK) == 0)
+			continue;
+		if (rename(bag, kept) != 0) {
+			snprintf(err, sizeof err, "%.400s: cannot keep the bag recorded so far: %s",
+				 bag, strerror(errno));
+			return NBV_EIO;
+		}
+		fprintf(stderr,
+			"nbvmap explore: --resume: the bag recorded so far is kept as %s; "
+			"recording goes on in %s\n",
+			kept, bag);
+		return NBV_OK;
+	}
+	snprintf(err, sizeof err, "%.400s: cannot keep the bag recorded so far: 999 kept already",
+		 bag);
+	return NBV_EIO;
+}
+
 int bagrec_mission_open(const struct nbv_config *cfg, const struct scanner *sc)
 {
 	step_err = NBV_OK;
 	if (!cfg->bag[0])
 		return NBV_OK;
+	if (cfg->resume && access(cfg->bag, F_OK) == 0) {
+		int rc = keep_previous(cfg->bag);
+		if (rc != NBV_OK)
+			return rc;
+	}
 	struct scanner_info si;
 	return bagrec_open(cfg->bag, scanner_info(sc, &si) == NBV_OK ? &si : NULL);
 }

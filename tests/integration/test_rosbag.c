@@ -82,6 +82,31 @@ static void test_mission_bag(void **state)
 	assert_int_equal(run("grep -q 'x.bag: cannot create' %s/err.txt", dir), 0);
 }
 
+/* --resume records a new bag and keeps the one recorded before it, byte for byte. */
+static void test_resume_keeps_bag(void **state)
+{
+	(void)state;
+	assert_int_equal(run("%s explore --world office --step_limit 2 --out %s/r --bag %s/r.bag "
+			     "--quiet 2>/dev/null && cp %s/r.bag %s/first.bag",
+			     prog, dir, dir, dir, dir),
+			 0);
+	assert_int_equal(run("%s explore --resume %s/r --quiet 2>%s/resume.txt", prog, dir, dir),
+			 0);
+	assert_int_equal(run("cmp %s/first.bag %s/r.1.bag", dir, dir), 0);
+	assert_int_equal(run("grep -q 'kept as %s/r.1.bag' %s/resume.txt", dir, dir), 0);
+	assert_int_equal(run("test -s %s/r.bag", dir), 0);
+	/* a second resume keeps the second bag as r.2.bag; r.1.bag stays */
+	assert_int_equal(run("%s explore --resume %s/r --quiet 2>/dev/null && test -s %s/r.2.bag "
+			     "&& cmp %s/first.bag %s/r.1.bag",
+			     prog, dir, dir, dir, dir),
+			 0);
+	skip_without_rosbag();
+	assert_int_equal(run("%s match --bag %s/r.1.bag --quiet >/dev/null 2>&1 || %s -c 'import "
+			     "rosbag; rosbag.Bag(\"%s/r.1.bag\").close()'",
+			     prog, dir, python, dir),
+			 0);
+}
+
 /* A mission killed with SIGKILL while recording: whatever its bag holds is whole steps,
  * readable after `rosbag reindex` (when the kill came before the end). */
 static void test_killed_mission(void **state)
@@ -204,9 +229,8 @@ static void test_bad_bags(void **state)
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
-		cmocka_unit_test(test_mission_bag),
-		cmocka_unit_test(test_carmen_bag_match),
-		cmocka_unit_test(test_bad_bags),
+		cmocka_unit_test(test_mission_bag),      cmocka_unit_test(test_resume_keeps_bag),
+		cmocka_unit_test(test_carmen_bag_match), cmocka_unit_test(test_bad_bags),
 		cmocka_unit_test(test_killed_mission),
 	};
 	return cmocka_run_group_tests(tests, setup, teardown);
