@@ -2,6 +2,7 @@
 #include "firmware/cmd.h"
 
 #include <errno.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -101,12 +102,22 @@ int cmd_parse(const char *cmd, int argc, char **argv, const struct cmd_optdef *d
 		double x;
 		if (d->kind == CMD_STR) {
 			*(const char **)d->dst = v;
-		} else if (!cmd_num_arg(cmd, a, v, d->lo, d->hi, &x)) {
+			continue;
+		}
+		if (!cmd_num_arg(cmd, a, v, d->lo, d->hi, &x))
 			return NBV_EXIT_USAGE;
-		} else if (d->kind == CMD_NUM) {
-			*(double *)d->dst = x;
-		} else {
-			*(unsigned *)d->dst = (unsigned)x;
+		if (d->kind != CMD_NUM && x != floor(x)) {
+			fprintf(stderr, "nbvmap %s: %s needs an integer in [%g, %g], got '%s'\n",
+				cmd, a, d->lo, d->hi, v);
+			return NBV_EXIT_USAGE;
+		}
+		switch (d->kind) {
+		case CMD_NUM: *(double *)d->dst = x; break;
+		case CMD_UINT: *(unsigned *)d->dst = (unsigned)x; break;
+		case CMD_INT: *(int *)d->dst = (int)x; break;
+		case CMD_U8: *(uint8_t *)d->dst = (uint8_t)x; break;
+		case CMD_U32: *(uint32_t *)d->dst = (uint32_t)x; break;
+		default: break;
 		}
 	}
 	return -1;

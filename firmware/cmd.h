@@ -8,6 +8,7 @@
 
 #include <stdbool.h>
 #include <stddef.h>
+#include <stdint.h>
 #include <stdio.h>
 
 enum nbv_exit {
@@ -51,7 +52,10 @@ enum cmd_kind {
 	CMD_CLEAR, /* flag: *(bool *)dst = false */
 	CMD_STR,   /* *(const char **)dst = the value */
 	CMD_NUM,   /* *(double *)dst = the value in [lo, hi] */
-	CMD_UINT,  /* *(unsigned *)dst = the value in [lo, hi] (truncated) */
+	CMD_UINT,  /* *(unsigned *)dst = the value, an integer in [lo, hi] */
+	CMD_INT,   /* *(int *)dst = the value, an integer in [lo, hi] */
+	CMD_U8,    /* *(uint8_t *)dst = the value, an integer in [lo, hi] within 0..255 */
+	CMD_U32,   /* *(uint32_t *)dst = the value, an integer in [lo, hi] */
 };
 struct cmd_optdef {
 	const char *name, *alias; /* cmd_opt() */

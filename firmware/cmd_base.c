@@ -71,7 +71,14 @@ static void usage(FILE *fp)
 		"  --left-node N --right-node N --controller-node N      (1, 2, 5)\n"
 		"  --wheel-radius M --track M --cpr COUNTS --gear RATIO  (0.12, 0.60, 8024, 1)\n"
 		"  --sign-left S --sign-right S --vel-unit CPS           (+1, -1, 1)\n"
-		"  --sync-hz HZ --stale-cycles N --no-pdo-config         (50, 5)\n",
+		"  --sync-hz HZ --stale-cycles N --no-pdo-config         (50, 5)\n"
+		"  --sdo-timeout-ms MS --hb-timeout-ms MS                (100, 300: a drive\n"
+		"                      silent this long quick-stops the base)\n"
+		"  --drive-hb-timeout-ms MS  the drives quick-stop when the controller is silent\n"
+		"                      this long (0x1016; 250)\n"
+		"  Every option also takes its configuration key's name, dashes or underscores\n"
+		"  (--can_left_node, --wheel_radius_m, ...); the command line overrides "
+		"--config.\n",
 		BASE_DRIVE_MAX_MPS, BASE_DRIVE_MAX_RADPS, BASE_DRIVE_MAX_S);
 }
 
@@ -82,21 +89,10 @@ struct base_opts {
 	const char *out;
 	const char *iface;
 	bool strict;
-	long print_every;
+	unsigned print_every;
 	double v, omega, duration_s;
 	struct robuter_config rc;
 };
-
-static int num(const char *s, double *out)
-{
-	char *end;
-	errno = 0;
-	double v = strtod(s, &end);
-	if (errno || end == s || *end || !isfinite(v))
-		return NBV_EPARSE;
-	*out = v;
-	return NBV_OK;
-}
 
 static int apply_config_file(struct base_opts *o, const char *path)
 {
@@ -127,90 +123,56 @@ static int apply_config_file(struct base_opts *o, const char *path)
 	return NBV_OK;
 }
 
+/*
+ * The options: the configuration keys' names ([can] section; dashes and underscores
+ * alike) with the older short spellings as aliases. --config FILE is read first,
+ * wherever it stands: options on the command line override the file.
+ */
 static int parse(struct base_opts *o, int argc, char **argv)
 {
-	for (int i = 0; i < argc; i++) {
-		const char *a = argv[i];
-		const char *val = i + 1 < argc ? argv[i + 1] : NULL;
-		double d = 0;
-		int need = 1;
-#define IS(name) (strcmp(a, name) == 0)
-		if (IS("--strict")) {
-			o->strict = true;
-			need = 0;
-		} else if (IS("--no-pdo-config")) {
-			o->rc.configure_pdos = false;
-			need = 0;
-		} else if (IS("--help") || IS("-h")) {
-			usage(stdout);
-			return 1;
-		}
-		if (!need)
-			continue;
-		if (!val) {
-			fprintf(stderr, "nbvmap base: %s needs a value (or is unknown)\n", a);
-			return NBV_EPARSE;
-		}
-		i++;
-		if (IS("--can"))
-			o->can = val;
-		else if (IS("--record"))
-			o->record = val;
-		else if (IS("--candump"))
-			o->candump = val;
-		else if (IS("--out"))
-			o->out = val;
-		else if (IS("--iface"))
-			o->iface = val;
-		else if (IS("--config")) {
-			if (apply_config_file(o, val))
-				return NBV_EPARSE;
-		} else {
-			if (num(val, &d)) {
-				fprintf(stderr, "nbvmap base: %s: '%s' is not a number\n", a, val);
-				return NBV_EPARSE;
-			}
-			bool is_int = d == floor(d);
-			if (IS("--print-every") && is_int && d >= 0)
-				o->print_every = (long)d;
-			else if (IS("--v"))
-				o->v = d;
-			else if (IS("--omega"))
-				o->omega = d;
-			else if (IS("--duration"))
-				o->duration_s = d;
-			else if (IS("--left-node") && is_int && d >= 1 && d <= 127)
-				o->rc.node_left = (uint8_t)d;
-			else if (IS("--right-node") && is_int && d >= 1 && d <= 127)
-				o->rc.node_right = (uint8_t)d;
-			else if (IS("--controller-node") && is_int && d >= 1 && d <= 127)
-				o->rc.controller_node = (uint8_t)d;
-			else if (IS("--wheel-radius"))
-				o->rc.wheel_radius_m = d;
-			else if (IS("--track"))
-				o->rc.track_m = d;
-			else if (IS("--cpr"))
-				o->rc.counts_per_rev = d;
-			else if (IS("--gear"))
-				o->rc.gear_ratio = d;
-			else if (IS("--sign-left") && (d == 1 || d == -1))
-				o->rc.sign_left = (int)d;
-			else if (IS("--sign-right") && (d == 1 || d == -1))
-				o->rc.sign_right = (int)d;
-			else if (IS("--vel-unit"))
-				o->rc.vel_unit_cps = d;
-			else if (IS("--sync-hz"))
-				o->rc.sync_hz = d;
-			else if (IS("--stale-cycles") && is_int && d >= 1)
-				o->rc.stale_cycles = (unsigned)d;
-			else {
-				fprintf(stderr, "nbvmap base: unknown option or bad value: %s %s\n",
-					a, val);
-				return NBV_EPARSE;
-			}
-		}
-#undef IS
-	}
+	const char *config = NULL;
+	for (int i = 1; i + 1 < argc; i++)
+		if (cmd_opt(argv[i], "config", NULL))
+			config = argv[++i];
+	if (config && apply_config_file(o, config))
+		return NBV_EPARSE;
+	struct robuter_config *rc = &o->rc;
+	const struct cmd_optdef opts[] = {
+		{"strict", NULL, CMD_SET, &o->strict, 0, 0},
+		{"no_pdo_config", NULL, CMD_CLEAR, &rc->configure_pdos, 0, 0},
+		{"can", NULL, CMD_STR, &o->can, 0, 0},
+		{"record", NULL, CMD_STR, &o->record, 0, 0},
+		{"candump", NULL, CMD_STR, &o->candump, 0, 0},
+		{"out", NULL, CMD_STR, &o->out, 0, 0},
+		{"iface", NULL, CMD_STR, &o->iface, 0, 0},
+		{"config", NULL, CMD_STR, &config, 0, 0},
+		{"print_every", NULL, CMD_UINT, &o->print_every, 0, 1e9},
+		{"v", NULL, CMD_NUM, &o->v, -10, 10},
+		{"omega", NULL, CMD_NUM, &o->omega, -10, 10},
+		{"duration", NULL, CMD_NUM, &o->duration_s, 0, 3600},
+		{"can_left_node", "left_node", CMD_U8, &rc->node_left, 1, 127},
+		{"can_right_node", "right_node", CMD_U8, &rc->node_right, 1, 127},
+		{"can_controller_node", "controller_node", CMD_U8, &rc->controller_node, 1, 127},
+		{"wheel_radius_m", "wheel_radius", CMD_NUM, &rc->wheel_radius_m, 0.01, 1.0},
+		{"track_m", "track", CMD_NUM, &rc->track_m, 0.05, 5.0},
+		{"can_counts_per_rev", "cpr", CMD_NUM, &rc->counts_per_rev, 1, 1e7},
+		{"can_gear_ratio", "gear", CMD_NUM, &rc->gear_ratio, 0.001, 1000},
+		{"can_sign_left", "sign_left", CMD_INT, &rc->sign_left, -1, 1},
+		{"can_sign_right", "sign_right", CMD_INT, &rc->sign_right, -1, 1},
+		{"vel_unit", NULL, CMD_NUM, &rc->vel_unit_cps, 1e-6, 1e6},
+		{"sync_hz", NULL, CMD_NUM, &rc->sync_hz, 1, 1000},
+		{"can_stale_cycles", "stale_cycles", CMD_UINT, &rc->stale_cycles, 1, 1000},
+		{"can_sdo_timeout_ms", "sdo_timeout_ms", CMD_U32, &rc->sdo_timeout_ms, 10, 10000},
+		{"can_hb_timeout_ms", "hb_timeout_ms", CMD_U32, &rc->controller_consumer_ms, 50,
+		 10000},
+		{"can_drive_hb_timeout_ms", "drive_hb_timeout_ms", CMD_U32, &rc->drive_consumer_ms,
+		 50, 10000},
+	};
+	int pr = cmd_parse("base", argc, argv, opts, sizeof opts / sizeof opts[0], NULL, usage);
+	if (pr == NBV_EXIT_OK)
+		return 1;
+	if (pr >= 0)
+		return NBV_EPARSE;
 	char why[160];
 	if (robuter_check_config(&o->rc, why, sizeof why)) {
 		fprintf(stderr, "nbvmap base: %s\n", why);
@@ -526,7 +488,7 @@ static int cmd_replay(struct base_opts *o)
 			t0 = od.t_s;
 		fprintf(fp, "%.6f %.6f %.6f %.6f\n", od.t_s - t0, od.pose.x, od.pose.y,
 			od.pose.theta);
-		if (o->print_every && n % (unsigned long)o->print_every == 0)
+		if (o->print_every && n % o->print_every == 0)
 			printf("t %.3f  x %.4f y %.4f theta %.4f  v %.3f omega %.3f\n", od.t_s - t0,
 			       od.pose.x, od.pose.y, od.pose.theta, od.v_mps, od.omega_radps);
 		n++;
@@ -576,7 +538,7 @@ int cmd_base(int argc, char **argv)
 	o.print_every = 10;
 	o.duration_s = 5;
 	robuter_default_config(&o.rc);
-	int rc = parse(&o, argc - 2, argv + 2);
+	int rc = parse(&o, argc - 1, argv + 1); /* argv[1], the subcommand, as argv[0] */
 	if (rc == 1)
 		return NBV_EXIT_OK;
 	if (rc)

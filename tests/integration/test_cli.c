@@ -226,6 +226,51 @@ static void test_replay_mixed(void **state)
 }
 
 /* The man page comes from the same tables as --help: every command, every key. */
+/* One option grammar: base takes the configuration keys' names and the short spellings
+ * alike, checks integers and ranges, and the command line overrides --config. */
+static void test_base_options(void **state)
+{
+	(void)state;
+	char args[512];
+	const char *log = "tests/data/robuter_drive.log";
+	snprintf(args, sizeof args, "base replay --candump %s --out '%s/a.txt' --print_every 0",
+		 log, dir);
+	assert_int_equal(run(prog, args), NBV_EXIT_OK);
+	slurp_in("out.txt");
+	static char want[64];
+	memcpy(want, strstr(buf, "final pose"), 60);
+	/* the key names: same nodes, same wheels, same result */
+	snprintf(args, sizeof args,
+		 "base replay --candump %s --out '%s/b.txt' --print-every 0 --can_left_node 1 "
+		 "--right_node 2 --wheel_radius_m 0.12 --can-drive-hb-timeout-ms 500",
+		 log, dir);
+	assert_int_equal(run(prog, args), NBV_EXIT_OK);
+	slurp_in("out.txt");
+	assert_memory_equal(strstr(buf, "final pose"), want, 60);
+	/* a different wheel on the command line overrides the file's, wherever --config is */
+	snprintf(args, sizeof args, "printf '[can]\nwheel_radius_m = 0.12\n' > '%s/w.conf'", dir);
+	assert_int_equal(system(args), 0);
+	snprintf(args, sizeof args,
+		 "base replay --wheel-radius 0.24 --candump %s --out '%s/c.txt' --print-every 0 "
+		 "--config '%s/w.conf'",
+		 log, dir, dir);
+	assert_int_equal(run(prog, args), NBV_EXIT_OK);
+	slurp_in("out.txt");
+	assert_true(memcmp(strstr(buf, "final pose"), want, 60) != 0);
+	/* integers and ranges are checked, with the reason */
+	snprintf(args, sizeof args, "base replay --candump %s --left-node 1.5", log);
+	assert_int_equal(run(prog, args), NBV_EXIT_USAGE);
+	slurp_in("err.txt");
+	assert_non_null(strstr(buf, "--left-node needs an integer in [1, 127], got '1.5'"));
+	snprintf(args, sizeof args, "base drive --can candump:%s --drive-hb-timeout-ms 20", log);
+	assert_int_equal(run(prog, args), NBV_EXIT_USAGE);
+	slurp_in("err.txt");
+	assert_non_null(strstr(buf, "needs a number in [50, 10000], got '20'"));
+	assert_int_equal(run(prog, "base status --no-such-option 1"), NBV_EXIT_USAGE);
+	slurp_in("err.txt");
+	assert_non_null(strstr(buf, "unknown option '--no-such-option'"));
+}
+
 static void test_man_page(void **state)
 {
 	(void)state;
@@ -257,7 +302,7 @@ int main(void)
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_every_help),    cmocka_unit_test(test_used_dir_refused),
 		cmocka_unit_test(test_match_corrupt), cmocka_unit_test(test_man_page),
-		cmocka_unit_test(test_replay_mixed),
+		cmocka_unit_test(test_replay_mixed),  cmocka_unit_test(test_base_options),
 	};
 	return cmocka_run_group_tests(tests, setup, teardown);
 }
