@@ -470,6 +470,9 @@ static int icp_run(const struct icp_params *p, struct pose2 guess, icp_find_fn f
 			return fail(out, NBV_EDEGEN, ICP_DEGENERATE);
 		t = pose_compose(d, t);
 		out->t = t;
+#ifdef ICP_TRACE
+		ICP_TRACE(it, coarse, stride, m, d, pairs, gate2, dmax);
+#endif
 		if (!isfinite(t.x) || !isfinite(t.y) || !isfinite(t.theta) ||
 		    hypot(t.x - guess.x, t.y - guess.y) > p->max_corr_xy_m ||
 		    fabs(geom_angle_diff(t.theta, guess.theta)) > p->max_corr_theta_rad)
@@ -862,39 +865,90 @@ static unsigned scan_bracket(const struct icp_scan_workspace *ws, double px, dou
 }
 
 /*
- * Exact nearest reference point to (px, py) within sqrt(*best) by the pruned beam walk
- * from the bracket up (rays above the bearing) and down. With a = u.p and c = u x p for
- * the unit ray u of a reference point at range r, its squared distance is
- * (a - r)^2 + c^2, and every point farther along the walk is at least |c| away (|p| once
- * a <= 0, beyond 90 degrees): the bound only grows as the walk moves away from the
- * bearing, so each direction stops at the first ray whose bound exceeds the best.
+ * Exact nearest reference point to (px, py) within sqrt(*best), bracket up the number of
+ * rays at or below its bearing. With a = u.p and c = u x p for the unit ray u of a
+ * reference point at range r, its squared distance is (a - r)^2 + c^2, and every point
+ * farther from the bearing than ray k, on k's side, is at least lb2(k) away: c^2 while
+ * a > 0, |p|^2 beyond 90 degrees; the bound only grows away from the bearing.
+ *
+ * First a fixed window of ICP_WIN rays around the bracket (straight-line code, no
+ * data-dependent branch: the walk it replaces mispredicted its exits about once per
+ * point), then one bound test on each side; only when a side's next ray could still be
+ * nearer does the walk continue there (a grazing surface, a point far off the scan).
+ * Ties between equally distant points go to the lower index.
  */
+#define ICP_WIN 4u
+
+static inline double ray_lb2(const struct icp_scan_workspace *ws, unsigned k, double px, double py,
+			     double pn2)
+{
+	double a = ws->ux[k] * px + ws->uy[k] * py, cr = ws->ux[k] * py - ws->uy[k] * px;
+	return a > 0.0 ? cr * cr : pn2;
+}
+
+static inline double ray_d2(const struct icp_scan_workspace *ws, unsigned k, double px, double py)
+{
+	double a = ws->ux[k] * px + ws->uy[k] * py, cr = ws->ux[k] * py - ws->uy[k] * px;
+	double e = a - ws->rr[k];
+	return e * e + cr * cr;
+}
+
+static inline uint64_t d2_key(double d2, unsigned k)
+{
+	uint64_t u;
+	memcpy(&u, &d2, sizeof(u));
+	return (u & ~(uint64_t)3u) | k;
+}
+
+static inline double key_d2(uint64_t u)
+{
+	double d;
+	u &= ~(uint64_t)3u;
+	memcpy(&d, &u, sizeof(d));
+	return d;
+}
+
 static int scan_nearest(const struct icp_scan_workspace *ws, double px, double py, unsigned up,
 			double *best)
 {
-	double pn2 = px * px + py * py;
+	unsigned n = ws->n_ref;
+	double pn2 = px * px + py * py, bd = *best;
 	int bi = -1;
-	double bd = *best;
-	for (unsigned k = up; k < ws->n_ref; k++) {
-		double a = ws->ux[k] * px + ws->uy[k] * py;
-		double cr = ws->ux[k] * py - ws->uy[k] * px;
-		double lb2 = a > 0.0 ? cr * cr : pn2;
-		if (lb2 > bd)
-			break;
-		double e = a - ws->rr[k], d2 = e * e + cr * cr;
+	unsigned lo = 0, hi = n; /* rays [lo, hi) are done */
+	if (n >= ICP_WIN) {
+		lo = up >= ICP_WIN / 2u ? up - ICP_WIN / 2u : 0u;
+		lo = lo < n - ICP_WIN ? lo : n - ICP_WIN;
+		hi = lo + ICP_WIN;
+		/* the nearest of the window without a branch: the squared distances as bit
+		 * patterns (ordered as the values, >= 0) with the window index in the two
+		 * lowest bits, so that integer minima (cmov) give distance and index; ties
+		 * within 4 ulp go to the lower index */
+		uint64_t k0 = d2_key(ray_d2(ws, lo, px, py), 0u);
+		uint64_t k1 = d2_key(ray_d2(ws, lo + 1u, px, py), 1u);
+		uint64_t k2 = d2_key(ray_d2(ws, lo + 2u, px, py), 2u);
+		uint64_t k3 = d2_key(ray_d2(ws, lo + 3u, px, py), 3u);
+		k0 = k1 < k0 ? k1 : k0;
+		k2 = k3 < k2 ? k3 : k2;
+		k0 = k2 < k0 ? k2 : k0;
+		double dw = key_d2(k0);
+		unsigned sw = 0u - (unsigned)(dw < bd);
+		bi = (int)(((lo + (unsigned)(k0 & 3u)) & sw) | ((unsigned)bi & ~sw));
+		bd = dw < bd ? dw : bd;
+	} else {
+		lo = hi = up;
+	}
+	/* the window holds the bracket's neighbours on both sides (lo < up <= hi or an
+	 * end), so rays below lo are below the bearing and rays from hi up above it */
+	for (unsigned k = hi; k < n && ray_lb2(ws, k, px, py, pn2) <= bd; k++) {
+		double d2 = ray_d2(ws, k, px, py);
 		if (d2 < bd) {
 			bd = d2;
 			bi = (int)k;
 		}
 	}
-	for (unsigned k = up; k-- > 0;) {
-		double a = ws->ux[k] * px + ws->uy[k] * py;
-		double cr = ws->ux[k] * py - ws->uy[k] * px;
-		double lb2 = a > 0.0 ? cr * cr : pn2;
-		if (lb2 > bd)
-			break;
-		double e = a - ws->rr[k], d2 = e * e + cr * cr;
-		if (d2 < bd) {
+	for (unsigned k = lo; k-- > 0 && ray_lb2(ws, k, px, py, pn2) <= bd;) {
+		double d2 = ray_d2(ws, k, px, py);
+		if (d2 <= bd && d2 < *best) {
 			bd = d2;
 			bi = (int)k;
 		}
@@ -909,17 +963,19 @@ static unsigned scan_find(void *vctx, struct pose2 t, double dmax, bool normals,
 	struct scan_ctx *c = vctx;
 	struct icp_scan_workspace *ws = c->ws;
 	double co = cos(t.theta), si = sin(t.theta), d2max = dmax * dmax, sd2 = 0.0;
-	unsigned m = 0, br = 0;
+	unsigned m = 0, br = 0, n = ws->n_data;
 	(void)normals; /* precomputed for every reference point, both metrics */
-	for (unsigned i = 0; i < ws->n_data; i += stride) {
+	for (unsigned i = 0; i < n; i += stride) {
 		double px = co * ws->dx[i] - si * ws->dy[i] + t.x;
 		double py = si * ws->dx[i] + co * ws->dy[i] + t.y;
 		double d2 = d2max;
 		br = scan_bracket(ws, px, py, br);
 		int k = scan_nearest(ws, px, py, br, &d2);
-		if (k < 0)
-			continue;
-		struct icp_pair *pr = &pairs[m++];
+		/* written whether found or not (kept only if found: no branch) */
+		unsigned found = (unsigned)(k >= 0);
+		k = k >= 0 ? k : 0;
+		struct icp_pair *pr = &pairs[m];
+		m += found;
 		pr->px = px;
 		pr->py = py;
 		pr->qx = ws->rx[k];
@@ -930,10 +986,20 @@ static unsigned scan_find(void *vctx, struct pose2 t, double dmax, bool normals,
 		pr->w = 1.0;
 		pr->d2 = d2;
 		pr->ref = (uint32_t)k;
-		sd2 += d2;
+		sd2 += (double)found * d2;
 	}
 	*sum_d2 = sd2;
 	return m;
+}
+
+int icp_scan_nearest(const struct icp_scan_workspace *ws, double px, double py, double dmax,
+		     double *d2)
+{
+	double bd = dmax * dmax;
+	int k = ws->n_ref > 0 ? scan_nearest(ws, px, py, scan_bracket(ws, px, py, 0u), &bd) : -1;
+	if (d2)
+		*d2 = bd;
+	return k;
 }
 
 int icp_match_scans(const struct scan *ref, const struct scan *data, struct pose2 guess,

@@ -604,9 +604,94 @@ static void test_noise_free_is_exact(void **s)
 	assert_true(res.residual_m < 1e-6);
 }
 
+/*
+ * The scan correspondence search (window of rays around the bearing plus pruned walks)
+ * finds the point a search over all reference points finds, on random scans with depth
+ * jumps and invalid beams in three geometries, for query points near the scan, anywhere
+ * around the sensor (behind it too) and next to it, with small and large rejection
+ * distances. Distances are compared to 1e-9 relative: the search computes them along
+ * the ray, the brute force from coordinates.
+ */
+static void test_scan_nearest_exact(void **s)
+{
+	(void)s;
+	static const unsigned fov[3] = {180, 180, 100};
+	static const double res[3] = {1.0, 0.5, 0.25};
+	static const double dmax[4] = {0.05, 0.2, 0.8, 3.0};
+	struct rng r;
+	rng_seed(&r, 1818);
+	struct icp_params p;
+	icp_params_default(&p, R_MAX_M, SIGMA_M);
+	unsigned found = 0, queries = 0, window_miss = 0;
+	for (int trial = 0; trial < 60; trial++) {
+		unsigned g = (unsigned)trial % 3u;
+		assert_int_equal(scan_init_lms(&sa, fov[g], res[g], R_MAX_M), NBV_OK);
+		assert_int_equal(scan_init_lms(&sb, fov[g], res[g], R_MAX_M), NBV_OK);
+		double base = rng_range(&r, 0.5, 7.0);
+		for (unsigned i = 0; i < sa.n_beams; i++) {
+			if (rng_range(&r, 0, 1) < 0.08)
+				base = rng_range(&r, 0.3, 7.9); /* a depth jump */
+			base += rng_range(&r, -0.05, 0.05);
+			base = base < 0.2 ? 0.2 : base > 7.9 ? 7.9 : base;
+			sa.range_m[i] = sb.range_m[i] = base;
+			sa.status[i] = rng_range(&r, 0, 1) < 0.1 ? SCAN_BEAM_NO_ECHO : SCAN_BEAM_OK;
+			sb.status[i] = SCAN_BEAM_OK;
+		}
+		if (trial % 7 == 6) /* a reference of 1-3 points: the walk without a window */
+			for (unsigned i = 3; i < sa.n_beams; i++)
+				sa.status[i] = SCAN_BEAM_NO_ECHO;
+		struct icp_result out;
+		(void)icp_match_scans(&sa, &sb, pose_identity(), &p, &sws, &out);
+		assert_true(sws.n_ref > 0);
+		for (int q = 0; q < 300; q++) {
+			double px, py;
+			int kind = q % 3;
+			if (kind == 0) { /* near a reference point */
+				unsigned j = rng_below(&r, sws.n_ref);
+				px = sws.rx[j] + rng_range(&r, -0.3, 0.3);
+				py = sws.ry[j] + rng_range(&r, -0.3, 0.3);
+			} else if (kind == 1) { /* anywhere around, behind the sensor too */
+				double a = rng_range(&r, -GEOM_PI, GEOM_PI),
+				       l = rng_range(&r, 0, 9.0);
+				px = l * cos(a);
+				py = l * sin(a);
+			} else { /* next to the sensor */
+				px = rng_range(&r, -0.4, 0.4);
+				py = rng_range(&r, -0.4, 0.4);
+			}
+			double dm = dmax[(unsigned)q % 4u], d2 = -1.0;
+			int k = icp_scan_nearest(&sws, px, py, dm, &d2);
+			int kb = -1;
+			double db = INFINITY;
+			for (unsigned j = 0; j < sws.n_ref; j++) {
+				double dx = px - sws.rx[j], dy = py - sws.ry[j];
+				if (dx * dx + dy * dy < db) {
+					db = dx * dx + dy * dy;
+					kb = (int)j;
+				}
+			}
+			queries++;
+			double tol = 1e-9 * (db > 1e-6 ? db : 1e-6), lim = dm * dm;
+			if (db < lim - tol) {
+				assert_true(k >= 0);
+				double dx = px - sws.rx[k], dy = py - sws.ry[k];
+				assert_true(fabs(dx * dx + dy * dy - db) <= tol);
+				assert_true(fabs(d2 - db) <= tol);
+				window_miss += k != kb; /* only a tie within the tolerance */
+				found++;
+			} else if (db > lim + tol) {
+				assert_int_equal(k, -1);
+			}
+		}
+	}
+	assert_true(found > queries / 3u);
+	assert_true(window_miss <= queries / 1000u);
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
+		cmocka_unit_test(test_scan_nearest_exact),
 		cmocka_unit_test(test_room_scan_pl),
 		cmocka_unit_test(test_room_scan_pp),
 		cmocka_unit_test(test_room_map_pl),
