@@ -957,6 +957,79 @@ static int scan_nearest(const struct icp_scan_workspace *ws, double px, double p
 	return bi;
 }
 
+/*
+ * scan_nearest() without the bracket walk, for a point whose bracket is about g (the
+ * previous point's plus the stride): the window of ICP_WIN rays around g, then the rays
+ * just outside it show whether the bracket lies inside the window (ray lo-1 at or below
+ * the bearing, ray hi above it: such a step exists only for a point within the wedge,
+ * where the signs fall monotonically, so the bracket is lo plus the window's rays at
+ * or below). The usual case costs no branch that depends on the point; otherwise, or
+ * near the ends of the scan, the bracket walk and scan_nearest(). *bracket gets the
+ * point's bracket.
+ */
+static int scan_nearest_from(const struct icp_scan_workspace *ws, double px, double py, unsigned g,
+			     unsigned *bracket, double *best)
+{
+	unsigned n = ws->n_ref;
+	if (n >= ICP_WIN + 2u) {
+		unsigned lo = g >= ICP_WIN / 2u + 1u ? g - ICP_WIN / 2u : 1u;
+		lo = lo < n - ICP_WIN - 1u ? lo : n - ICP_WIN - 1u;
+		unsigned hi = lo + ICP_WIN;
+		double ah = ws->ux[hi] * px + ws->uy[hi] * py,
+		       ch = ws->ux[hi] * py - ws->uy[hi] * px;
+		double al = ws->ux[lo - 1u] * px + ws->uy[lo - 1u] * py;
+		double cl = ws->ux[lo - 1u] * py - ws->uy[lo - 1u] * px;
+		if (cl >= 0.0 && ch < 0.0) {
+			double pn2 = px * px + py * py, bd = *best;
+			unsigned below = 0;
+			uint64_t kk[ICP_WIN];
+			for (unsigned j = 0; j < ICP_WIN; j++) {
+				unsigned k = lo + j;
+				double a = ws->ux[k] * px + ws->uy[k] * py;
+				double cr = ws->ux[k] * py - ws->uy[k] * px;
+				double e = a - ws->rr[k];
+				below += (unsigned)(cr >= 0.0);
+				kk[j] = d2_key(e * e + cr * cr, j);
+			}
+			*bracket = lo + below;
+			uint64_t k0 = kk[1] < kk[0] ? kk[1] : kk[0];
+			uint64_t k2 = kk[3] < kk[2] ? kk[3] : kk[2];
+			k0 = k2 < k0 ? k2 : k0;
+			double dw = key_d2(k0);
+			int bi = -1;
+			unsigned sw = 0u - (unsigned)(dw < bd);
+			bi = (int)(((lo + (unsigned)(k0 & 3u)) & sw) | ((unsigned)bi & ~sw));
+			bd = dw < bd ? dw : bd;
+			double lh = ah > 0.0 ? ch * ch : pn2, ll = al > 0.0 ? cl * cl : pn2;
+			if (lh <= bd) {
+				for (unsigned k = hi; k < n && ray_lb2(ws, k, px, py, pn2) <= bd;
+				     k++) {
+					double d2 = ray_d2(ws, k, px, py);
+					if (d2 < bd) {
+						bd = d2;
+						bi = (int)k;
+					}
+				}
+			}
+			if (ll <= bd) {
+				for (unsigned k = lo;
+				     k-- > 0 && ray_lb2(ws, k, px, py, pn2) <= bd;) {
+					double d2 = ray_d2(ws, k, px, py);
+					if (d2 <= bd && d2 < *best) {
+						bd = d2;
+						bi = (int)k;
+					}
+				}
+			}
+			*best = bd;
+			return bi;
+		}
+	}
+	unsigned b = scan_bracket(ws, px, py, g);
+	*bracket = b;
+	return scan_nearest(ws, px, py, b, best);
+}
+
 static unsigned scan_find(void *vctx, struct pose2 t, double dmax, bool normals, unsigned stride,
 			  struct icp_pair *pairs, double *sum_d2)
 {
@@ -969,8 +1042,7 @@ static unsigned scan_find(void *vctx, struct pose2 t, double dmax, bool normals,
 		double px = co * ws->dx[i] - si * ws->dy[i] + t.x;
 		double py = si * ws->dx[i] + co * ws->dy[i] + t.y;
 		double d2 = d2max;
-		br = scan_bracket(ws, px, py, br);
-		int k = scan_nearest(ws, px, py, br, &d2);
+		int k = scan_nearest_from(ws, px, py, br + stride, &br, &d2);
 		/* written whether found or not (kept only if found: no branch) */
 		unsigned found = (unsigned)(k >= 0);
 		k = k >= 0 ? k : 0;
@@ -993,10 +1065,11 @@ static unsigned scan_find(void *vctx, struct pose2 t, double dmax, bool normals,
 }
 
 int icp_scan_nearest(const struct icp_scan_workspace *ws, double px, double py, double dmax,
-		     double *d2)
+		     unsigned hint, double *d2)
 {
 	double bd = dmax * dmax;
-	int k = ws->n_ref > 0 ? scan_nearest(ws, px, py, scan_bracket(ws, px, py, 0u), &bd) : -1;
+	unsigned br;
+	int k = ws->n_ref > 0 ? scan_nearest_from(ws, px, py, hint, &br, &bd) : -1;
 	if (d2)
 		*d2 = bd;
 	return k;

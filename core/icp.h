@@ -252,11 +252,13 @@ int icp_match_scans(const struct scan *ref, const struct scan *data, struct pose
  * The correspondence search of icp_match_scans() on its own: the index (into ws->rx,
  * ws->ry) of the reference point nearest to (px, py) in the reference sensor frame and
  * closer than dmax, or -1; *d2 (may be NULL) gets its squared distance. ws holds the
- * reference of the last icp_match_scans() call that got past its argument checks. Exact:
- * the same point a search over all reference points finds (of points within 4 ulp of the
- * same distance, the lower index).
+ * reference of the last icp_match_scans() call that got past its argument checks. hint:
+ * a guess of the number of reference rays below the point's bearing (any value gives
+ * the same answer, a good one sooner; icp_match_scans() uses the previous point's).
+ * Exact: the point a search over all reference points finds (of points within 4 ulp of
+ * the same distance, the lower index).
  */
 int icp_scan_nearest(const struct icp_scan_workspace *ws, double px, double py, double dmax,
-		     double *d2);
+		     unsigned hint, double *d2);
 
 #endif

@@ -605,10 +605,10 @@ static void test_noise_free_is_exact(void **s)
 }
 
 /*
- * The scan correspondence search (window of rays around the bearing plus pruned walks)
- * finds the point a search over all reference points finds, on random scans with depth
- * jumps and invalid beams in three geometries, for query points near the scan, anywhere
- * around the sensor (behind it too) and next to it, with small and large rejection
+ * The scan correspondence search (window of rays around the bearing plus pruned walks,
+ * started from any bracket hint) finds the point a search over all reference points finds, on
+ * random scans with depth jumps and invalid beams in three geometries, for query points near the
+ * scan, anywhere around the sensor (behind it too) and next to it, with small and large rejection
  * distances. Distances are compared to 1e-9 relative: the search computes them along
  * the ray, the brute force from coordinates.
  */
@@ -660,7 +660,6 @@ static void test_scan_nearest_exact(void **s)
 				py = rng_range(&r, -0.4, 0.4);
 			}
 			double dm = dmax[(unsigned)q % 4u], d2 = -1.0;
-			int k = icp_scan_nearest(&sws, px, py, dm, &d2);
 			int kb = -1;
 			double db = INFINITY;
 			for (unsigned j = 0; j < sws.n_ref; j++) {
@@ -670,6 +669,13 @@ static void test_scan_nearest_exact(void **s)
 					kb = (int)j;
 				}
 			}
+			/* hints: good (next to the nearest), random, past the end */
+			unsigned hint = (unsigned)kb + 1u, mode = (unsigned)q / 3u % 3u;
+			if (mode == 1)
+				hint = rng_below(&r, sws.n_ref + 3u);
+			else if (mode == 2)
+				hint = sws.n_ref + 7u;
+			int k = icp_scan_nearest(&sws, px, py, dm, hint, &d2);
 			queries++;
 			double tol = 1e-9 * (db > 1e-6 ? db : 1e-6), lim = dm * dm;
 			if (db < lim - tol) {
