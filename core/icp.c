@@ -965,10 +965,12 @@ static int scan_nearest(const struct icp_scan_workspace *ws, double px, double p
  * where the signs fall monotonically, so the bracket is lo plus the window's rays at
  * or below). The usual case costs no branch that depends on the point; otherwise, or
  * near the ends of the scan, the bracket walk and scan_nearest(). *bracket gets the
- * point's bracket.
+ * point's bracket. Always inlined: GCC keeps a function with two callers out of line, and
+ * the call in scan_find() is the hot one (4 % more instructions out of line).
  */
-static int scan_nearest_from(const struct icp_scan_workspace *ws, double px, double py, unsigned g,
-			     unsigned *bracket, double *best)
+static inline __attribute__((always_inline)) int
+scan_nearest_from(const struct icp_scan_workspace *ws, double px, double py, unsigned g,
+		  unsigned *bracket, double *best)
 {
 	unsigned n = ws->n_ref;
 	if (n >= ICP_WIN + 2u) {
