@@ -9,7 +9,11 @@
  * 10 deg); "cold" starts from the identity on displacements up to 0.5 m and 20 deg.
  * Time per match: each match runs REPS times on the same input and the fastest run
  * counts (the machine is shared: the minimum is the algorithm, the rest is other
- * processes); the table gives the median and p95 over the pairs of those minima.
+ * processes); the table gives the median and p95 over the pairs of those minima, and
+ * (first_us) the median of the first run of each match: a repeat of an identical match
+ * runs with branch predictors that have learnt its data (issue 18: on the intel log a
+ * match right after a different one takes as long as the first run), so the first run
+ * is what a mission sees, the minimum what the code costs without other processes.
  * Prints a table; asserts nothing. Usage: bench_icp [pairs per row, default 200].
  */
 #include <math.h>
@@ -37,7 +41,7 @@ static struct icp_scan_workspace sws;
 static struct icp_workspace mws;
 static struct pmap map;
 static struct vec2 pts[SCAN_MAX_BEAMS];
-static double et[MAX_PAIRS], er[MAX_PAIRS], tus[MAX_PAIRS], tus2[MAX_PAIRS];
+static double et[MAX_PAIRS], er[MAX_PAIRS], tus[MAX_PAIRS], tus1[MAX_PAIRS], tus2[MAX_PAIRS];
 static struct pmap gmap, part, scratch;
 static struct fuse_workspace fws;
 static struct vec2 mpts[ICP_MAX_POINTS];
@@ -112,7 +116,7 @@ static void run_row(const char *scen, unsigned fov, double res, enum path path,
 					  truth.y + 0.05 * rng_gauss(&r),
 					  truth.theta + geom_deg2rad(2.0) * rng_gauss(&r));
 		struct icp_result res_;
-		double best = INFINITY;
+		double best = INFINITY, first = 0.0;
 		for (int rep = 0; rep < REPS; rep++) {
 			double t0 = now_us();
 			if (path == PATH_SCAN) {
@@ -128,6 +132,7 @@ static void run_row(const char *scen, unsigned fov, double res, enum path path,
 			}
 			double dt = now_us() - t0;
 			best = dt < best ? dt : best;
+			first = rep == 0 ? dt : first;
 		}
 		if (!res_.valid) {
 			fails++;
@@ -136,13 +141,14 @@ static void run_row(const char *scen, unsigned fov, double res, enum path path,
 		et[n] = 1000.0 * hypot(res_.t.x - truth.x, res_.t.y - truth.y);
 		er[n] = geom_rad2deg(fabs(geom_angle_diff(res_.t.theta, truth.theta)));
 		tus[n] = best;
+		tus1[n] = first;
 		iters += res_.iterations;
 		n++;
 	}
-	double t50 = quant(tus, n, 0.5), t95 = quant(tus, n, 0.95);
-	printf("%-4s %3u  %-4s %-3s %7.1f %7.1f %6.1f | %6.2f %6.2f | %6.3f %6.3f | %4d/%d\n", scen,
-	       (unsigned)sref.n_beams, path == PATH_SCAN ? "scan" : "map",
-	       metric == ICP_POINT_TO_LINE ? "PL" : "PP", t50, t95, n ? iters / n : 0.0,
+	double t50 = quant(tus, n, 0.5), t95 = quant(tus, n, 0.95), t1 = quant(tus1, n, 0.5);
+	printf("%-4s %3u  %-4s %-3s %7.1f %7.1f %8.1f %6.1f | %6.2f %6.2f | %6.3f %6.3f | %4d/%d\n",
+	       scen, (unsigned)sref.n_beams, path == PATH_SCAN ? "scan" : "map",
+	       metric == ICP_POINT_TO_LINE ? "PL" : "PP", t50, t95, t1, n ? iters / n : 0.0,
 	       quant(et, n, 0.5), quant(et, n, 0.95), quant(er, n, 0.5), quant(er, n, 0.95), fails,
 	       n + fails);
 }
@@ -268,9 +274,11 @@ int main(int argc, char **argv)
 	synth_world_cave(&world);
 	icp_workspace_init(&mws);
 	printf("ICP on synthetic cave scans, sigma 0.01 m, r_max 8 m, %d pairs per row\n", npairs);
-	printf("time per match in us (median, p95), mean iterations; error median/p95 in mm "
-	       "and deg; invalid results / pairs\n");
-	printf("scen beam path met  t50_us  t95_us  iters |  et50   et95 |  er50   er95 | fail\n");
+	printf("time per match in us (median, p95 of the best of %d runs; median of the first "
+	       "run), mean iterations; error median/p95 in mm and deg; invalid results / pairs\n",
+	       REPS);
+	printf("scen beam path met  t50_us  t95_us first_us  iters |  et50   et95 |  er50   er95 | "
+	       "fail\n");
 	static const struct {
 		unsigned fov;
 		double res;
