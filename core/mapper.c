@@ -87,6 +87,9 @@ void mapper_params_default(struct mapper_params *p)
 	p->plan_clear_decay_m = 0.3;
 	p->far_k = 16;
 	p->far_sep_m = 2.0;
+	p->loop_enable = true;
+	p->loop_min_hops = 6;
+	p->loop_inject = 0;
 	p->step_limit = 200;
 	p->seed = 1;
 }
@@ -146,6 +149,7 @@ int mapper_params_check(const struct mapper_params *p, const char **bad_name)
 	CHECK(p->plan_cell_m >= 0.01 && p->plan_cell_m <= 1.0, "plan_cell");
 	CHECK(p->plan_clear_weight >= 0.0 && p->plan_clear_weight <= 100.0, "plan_clear_weight");
 	CHECK(p->plan_clear_decay_m >= 0.01 && p->plan_clear_decay_m <= 10.0, "plan_clear_decay");
+	CHECK(p->loop_min_hops >= 2 && p->loop_min_hops <= OBSG_MAX_NODES, "loop_min_hops");
 	CHECK(p->step_limit >= 1, "step_limit");
 	CHECK(p->far_k <= EXPLORE_MAX_CANDS / 2u, "far_k");
 	CHECK(p->far_sep_m >= 0.0, "far_sep");
@@ -188,6 +192,15 @@ int mapper_init(struct mapper *m, const struct mapper_params *prm, struct pose2 
 	pmap_init(&m->global, prm->pmap_cell_m);
 	pmap_init(&m->partial, prm->pmap_cell_m);
 	raster_init(&m->ras, prm->raster_cell_m, start.x, start.y);
+	struct obsg_params op;
+	obsg_params_default(&op, prm->r_max_m, &prm->icp);
+	op.enable = prm->loop_enable && prm->icp_enable;
+	op.loop_min_hops = prm->loop_min_hops;
+	op.inject_wrong_at = prm->loop_inject;
+	op.odo_k_xy_mpm = prm->k_xy_mpm;
+	op.odo_k_th_radpm = prm->k_theta_radpm;
+	if (obsg_init(&m->og, &op, (struct vec2){start.x, start.y}) != NBV_OK)
+		return NBV_EINVAL;
 	rng_seed(&m->rng, prm->seed);
 	m->step = 0;
 	m->have_partial = false;
@@ -577,6 +590,31 @@ int mapper_localize(struct mapper *m, struct mapper_step_result *res)
 	return NBV_OK;
 }
 
+/*
+ * The observation graph's part of phase 3 (core/obsgraph.h): the fused m_k becomes a node,
+ * a loop closure is looked for, and when one moved the nodes the maps are rebuilt and the
+ * pose estimate follows its node. A mapper resumed from a checkpoint has no graph for the
+ * steps before (the graph is not checkpointed): it goes on without one.
+ */
+static int graph_step(struct mapper *m, struct mapper_step_result *res)
+{
+	if (m->og.n_nodes != m->step)
+		return NBV_OK;
+	const struct mapper_match *gl = &res->global;
+	struct obsg_obs o = {&m->partial,  m->sig,      m->scans,   m->rel,     m->odom[0],
+			     m->obs_pose,  gl->ok,      gl->rot_only, gl->cov_xx, gl->cov_yy,
+			     gl->cov_tt};
+	struct obsg_maps mp = {&m->global, &m->ras,   &m->fprm,
+			       &m->fusews, &m->icpws, m->prm.noecho_free_m};
+	int rc = obsg_add(&m->og, &o, &mp, &res->loop);
+	if (res->loop.added) {
+		m->obs_pose = res->loop.pose;
+		m->pose = pose_compose(m->obs_pose, m->rel[MAPPER_SCANS - 1u]);
+		res->pose = m->pose;
+	}
+	return rc;
+}
+
 int mapper_fuse(struct mapper *m, struct mapper_step_result *res)
 {
 	if (!m || !res)
@@ -608,6 +646,9 @@ int mapper_fuse(struct mapper *m, struct mapper_step_result *res)
 	for (unsigned i = 0; i < MAPPER_SCANS; i++)
 		raster_add_scan(&m->ras, m->scans[i], pose_compose(m->obs_pose, m->rel[i]),
 				m->prm.noecho_free_m);
+	int gst = graph_step(m, res);
+	if (status == NBV_OK)
+		status = gst;
 	m->odom_last = m->odom[MAPPER_SCANS - 1u];
 	m->step++;
 	m->have_partial = false;

@@ -36,6 +36,7 @@
 #include "core/fuse.h"
 #include "core/geom.h"
 #include "core/icp.h"
+#include "core/obsgraph.h"
 #include "core/pmap.h"
 #include "core/raster.h"
 #include "core/reach.h"
@@ -141,6 +142,11 @@ struct mapper_params {
 			     this many frontier goals anywhere in the planner window are
 			     scored too (0: off, the paper's behaviour), default 16 */
 	double far_sep_m; /* "far_sep": frontier goals at least this far apart (m), 2 */
+	/* observation graph (core/obsgraph.h, issue 14 item 3) */
+	bool loop_enable;       /* "loop": graph of the observation positions, loop closure and
+				   map rebuild, true */
+	uint32_t loop_min_hops; /* "loop_min_hops": a closure spans at least this many edges, 6 */
+	uint32_t loop_inject;   /* "loop_inject": fault test: a wrong closure at this step, 0: off */
 	/* mission */
 	uint32_t step_limit; /* "step_limit": observation positions at most, 200 */
 	uint64_t seed;       /* "seed": PRNG seed (rim candidates, random strategy), 1 */
@@ -195,6 +201,7 @@ struct mapper_step_result {
 	uint32_t merged;       /* pairs merged by the clustering after the insert */
 	uint32_t dropped;      /* points of m_k that found no room (map full) */
 	uint32_t map_points;   /* |M_k| after the step */
+	struct obsg_step loop; /* the observation graph's part of the step (mapper_fuse) */
 	double free_area_m2;   /* known free area of the raster */
 	/* selection */
 	const struct explore_cand *cands; /* the scored candidates (inside struct mapper,
@@ -237,6 +244,7 @@ struct mapper {
 	struct explore_cand cands[EXPLORE_MAX_CANDS];
 	uint32_t n_cands;
 	struct fuse_params fprm; /* derived from prm */
+	struct obsg og;          /* observation graph (holds every step's m_k and scans) */
 	/* workspaces */
 	struct icp_workspace icpws;
 	struct fuse_workspace fusews;

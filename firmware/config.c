@@ -128,6 +128,12 @@ const struct cfg_entry cfg_table[] = {
 	 "write the files in out (false: run the same mission, write nothing; benchmarks)", NULL},
 	{"fuse_passes", "mission", CFG_INT, OFF(fuse_passes), "8", 1, 64, "",
 	 "bound on the clustering passes of the fusion per step", NULL},
+	{"loop", "mission", CFG_BOOL, OFF(loop), "true", 0, 0, "",
+	 "pose graph of the observation positions: loop closure, map rebuild", NULL},
+	{"loop_min_hops", "mission", CFG_INT, OFF(loop_min_hops), "6", 2, 512, "",
+	 "a loop closure joins nodes at least this many graph edges apart", NULL},
+	{"loop_inject", "mission", CFG_INT, OFF(loop_inject), "0", 0, 100000, "",
+	 "fault test: add a wrong loop closure (1 m, 10 deg off) at this step, 0: off", NULL},
 	/* [icp] */
 	{"icp_metric", "icp", CFG_ENUM, OFF(icp_metric), "point_to_line", 0, 0, "",
 	 "error metric: point_to_line (Censi's PL-ICP) or point_to_point", metric_names},
@@ -1288,6 +1294,9 @@ int cfg_mapper_params(const struct nbv_config *c, struct mapper_params *p, char 
 	p->step_limit = (uint32_t)c->step_limit;
 	p->seed = c->seed;
 	p->fuse_passes = (unsigned)c->fuse_passes;
+	p->loop_enable = c->loop;
+	p->loop_min_hops = (uint32_t)c->loop_min_hops;
+	p->loop_inject = (uint32_t)c->loop_inject;
 	/* ICP: the defaults for this r_max and sigma, then every value the file sets. */
 	icp_params_default(&p->icp, c->r_max_m, c->sigma_m);
 	p->icp.metric = (enum icp_metric)c->icp_metric;

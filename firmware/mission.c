@@ -382,6 +382,18 @@ static int record_step(const struct mapper_step_result *r, const struct step_tim
 	jw_int(&w, "dropped", r->dropped);
 	jw_int(&w, "map_points", r->map_points);
 	jw_num(&w, "free_area_m2", r->free_area_m2);
+	/* the observation graph (core/obsgraph.h) */
+	jw_obj(&w, "loop");
+	jw_bool(&w, "node", r->loop.added);
+	jw_bool(&w, "tried", r->loop.loop_tried);
+	jw_bool(&w, "ambiguous", r->loop.loop_ambiguous);
+	jw_bool(&w, "closed", r->loop.loop_added);
+	if (r->loop.loop_added)
+		jw_int(&w, "to", r->loop.loop_to + 1u);
+	jw_bool(&w, "rebuilt", r->loop.rebuilt);
+	jw_num(&w, "max_move_m", r->loop.max_move_m);
+	jw_int(&w, "downweighted", r->loop.downweighted);
+	jw_end(&w);
 	if (M.dev->simulated) {
 		struct dev_truth_metrics t;
 		if (dev_truth_metrics(M.dev, NULL, &t) == NBV_OK)

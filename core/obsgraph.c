@@ -1,0 +1,396 @@
+#include "core/obsgraph.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "core/nbv_err.h"
+
+void obsg_params_default(struct obsg_params *p, double r_max_m, const struct icp_params *icp)
+{
+	memset(p, 0, sizeof(*p));
+	p->enable = true;
+	p->loop_radius_m = 2.0 * (r_max_m > 0.0 ? r_max_m : 8.0);
+	p->loop_min_hops = 6;
+	p->loop_min_score = 0.3;
+	p->loop_max_fit_m = 0.05;
+	p->loop_agree_m = 0.15;
+	p->odo_xy_floor_m = 0.02;
+	p->odo_k_xy_mpm = 0.02;
+	p->odo_th_floor_rad = 0.01;
+	p->odo_k_th_radpm = 0.02;
+	p->odo_k_turn = 0.02;
+	p->match_xy_floor_m = 0.01;
+	p->match_th_floor_rad = 0.005;
+	p->rebuild_min_move_m = 0.005;
+	p->inject_wrong_at = 0;
+	corr_params_default(&p->corr);
+	p->corr.res_m = 0.05;
+	p->corr.kernel_sigma_m = 0.08;
+	p->corr.win_xy_m = 1.5;
+	p->corr.win_theta_rad = geom_deg2rad(45.0);
+	if (icp)
+		p->icp = *icp;
+	else
+		icp_params_default(&p->icp, p->loop_radius_m, 0.01);
+	graph_params_default(&p->graph);
+}
+
+int obsg_init(struct obsg *g, const struct obsg_params *p, struct vec2 centre)
+{
+	if (!g || !p || !(p->loop_radius_m > 0.0) || p->loop_min_hops < 2 ||
+	    !(p->match_xy_floor_m > 0.0) || !(p->match_th_floor_rad > 0.0) ||
+	    !(p->odo_xy_floor_m > 0.0) || !(p->odo_th_floor_rad > 0.0))
+		return NBV_EINVAL;
+	g->prm = *p;
+	g->centre = centre;
+	g->full = false;
+	g->n_nodes = g->n_points = 0;
+	g->loops = g->loops_tried = g->loops_ambiguous = g->rebuilds = g->optimizations = 0;
+	graph_init(&g->g);
+	pmap_init(&g->ref, 0.0);
+	g->cws.ready = false;
+	return NBV_OK;
+}
+
+/* ---- storage ------------------------------------------------------------------------ */
+
+static uint16_t beam_code(const struct scan *s, unsigned i)
+{
+	if (scan_beam_valid(s, i)) {
+		double mm = floor(s->range_m[i] * 1000.0 + 0.5);
+		if (mm < 1.0)
+			mm = 1.0;
+		return (uint16_t)fmin(mm, (double)OBSG_RANGE_MAX);
+	}
+	if (s->status[i] == SCAN_BEAM_NO_ECHO || s->status[i] == SCAN_BEAM_OUT_OF_RANGE)
+		return (uint16_t)OBSG_BEAM_NOECHO;
+	return (uint16_t)OBSG_BEAM_SKIP;
+}
+
+static void decode_scan(struct obsg *g, uint32_t k, unsigned si)
+{
+	const struct obsg_node *nd = &g->node[k];
+	struct scan *s = &g->scan;
+	s->n_beams = nd->n_beams[si];
+	s->start_rad = nd->start_rad[si];
+	s->step_rad = nd->step_rad[si];
+	s->r_max_m = (double)OBSG_RANGE_MAX / 1000.0 + 1.0;
+	s->t_s = 0.0;
+	for (unsigned i = 0; i < s->n_beams && i < SCAN_MAX_BEAMS; i++) {
+		uint16_t c = g->beams[k][si][i];
+		s->range_m[i] = 0.0;
+		if (c == OBSG_BEAM_NOECHO) {
+			s->status[i] = (uint8_t)SCAN_BEAM_NO_ECHO;
+		} else if (c == OBSG_BEAM_SKIP) {
+			s->status[i] = (uint8_t)SCAN_BEAM_DAZZLE;
+		} else {
+			s->status[i] = (uint8_t)SCAN_BEAM_OK;
+			s->range_m[i] = (double)c / 1000.0;
+		}
+	}
+}
+
+/* Node k's points moved by pose t, into out / sig (cap); count. */
+static size_t node_points(const struct obsg *g, uint32_t k, struct pose2 t, struct vec2 *out,
+			  double *sig, size_t cap)
+{
+	const struct obsg_node *nd = &g->node[k];
+	size_t n = 0;
+	for (uint32_t i = 0; i < nd->n && n < cap; i++) {
+		const struct obsg_point *q = &g->pool[nd->first + i];
+		out[n] = pose_apply(t, (struct vec2){(double)q->x, (double)q->y});
+		if (sig)
+			sig[n] = (double)q->sigma;
+		n++;
+	}
+	return n;
+}
+
+/* ---- rebuild ------------------------------------------------------------------------- */
+
+int obsg_rebuild(struct obsg *g, const struct obsg_maps *mp)
+{
+	if (!g || !mp || !mp->global || !mp->ras || !mp->fprm || !mp->fusews)
+		return NBV_EINVAL;
+	int rc = NBV_OK;
+	pmap_clear(mp->global);
+	raster_init(mp->ras, mp->ras->cell_m, g->centre.x, g->centre.y);
+	for (uint32_t k = 0; k < g->n_nodes; k++) {
+		struct pose2 pk = g->g.node[k].pose;
+		size_t n = node_points(g, k, pk, g->dbuf, g->sbuf, OBSG_REF_POINTS);
+		struct fuse_stats fst;
+		int r = fuse_insert(mp->global, g->dbuf, g->sbuf, n, mp->fprm, mp->fusews, &fst);
+		if (r != NBV_OK && rc == NBV_OK)
+			rc = r == NBV_EFULL ? NBV_EFULL : NBV_EFAULT;
+		for (unsigned si = 0; si < OBSG_SCANS; si++) {
+			decode_scan(g, k, si);
+			(void)raster_add_scan(mp->ras, &g->scan,
+					      pose_compose(pk, g->node[k].rel[si]), mp->noecho_m);
+		}
+	}
+	g->rebuilds++;
+	return rc;
+}
+
+/* ---- optimization -------------------------------------------------------------------- */
+
+static int optimize(struct obsg *g, const struct obsg_maps *mp, struct obsg_step *out)
+{
+	struct graph_result gr;
+	int rc = graph_optimize(&g->g, &g->prm.graph, &gr);
+	if (rc != NBV_OK)
+		return NBV_OK; /* singular or nothing free: poses unchanged, maps stay */
+	g->optimizations++;
+	out->optimized = true;
+	out->iterations = gr.iterations;
+	out->max_move_m = gr.max_move_m;
+	out->downweighted = 0;
+	for (uint32_t e = 0; e < g->g.n_edges; e++) {
+		const struct graph_edge *ed = &g->g.edge[e];
+		out->downweighted += ed->kind == GRAPH_EDGE_LOOP && ed->robust && ed->scale < 0.5;
+	}
+	if (gr.max_move_m > g->prm.rebuild_min_move_m) {
+		out->rebuilt = true;
+		return obsg_rebuild(g, mp);
+	}
+	return NBV_OK;
+}
+
+static int32_t add_edge_diag(struct obsg *g, uint32_t i, uint32_t j, struct pose2 z, double vxx,
+			     double vyy, double vtt, enum graph_edge_kind kind, bool robust)
+{
+	double info[9] = {1.0 / vxx, 0, 0, 0, 1.0 / vyy, 0, 0, 0, 1.0 / vtt};
+	return graph_add_edge(&g->g, i, j, z, info, kind, robust);
+}
+
+int obsg_close(struct obsg *g, uint32_t i, uint32_t j, struct pose2 z, double sigma_xy_m,
+	       double sigma_th_rad, const struct obsg_maps *mp, struct obsg_step *out)
+{
+	if (!g || !mp || !out || i >= g->n_nodes || j >= g->n_nodes || i == j ||
+	    !(sigma_xy_m > 0.0) || !(sigma_th_rad > 0.0))
+		return NBV_EINVAL;
+	double vxy = sigma_xy_m * sigma_xy_m, vth = sigma_th_rad * sigma_th_rad;
+	int32_t e = add_edge_diag(g, i, j, z, vxy, vxy, vth, GRAPH_EDGE_LOOP, true);
+	if (e < 0)
+		return (int)e;
+	g->loops++;
+	out->loop_added = true;
+	out->loop_to = i;
+	int rc = optimize(g, mp, out);
+	out->pose = g->g.node[g->n_nodes - 1u].pose;
+	return rc;
+}
+
+/* Points of nodes first .. last (chain) in node f's frame into the reference pmap and rbuf;
+ * count. */
+static size_t gather_ref(struct obsg *g, uint32_t first, uint32_t last, uint32_t f)
+{
+	size_t nr = 0;
+	pmap_clear(&g->ref);
+	struct pose2 pf = g->g.node[f].pose;
+	for (uint32_t i = first; i <= last && i < g->n_nodes; i++) {
+		size_t n0 = nr;
+		nr += node_points(g, i, pose_between(pf, g->g.node[i].pose), g->rbuf + nr,
+				  g->sbuf + nr, OBSG_REF_POINTS - nr);
+		for (size_t q = n0; q < nr; q++)
+			(void)pmap_add(&g->ref, g->rbuf[q].x, g->rbuf[q].y, g->sbuf[q]);
+	}
+	return nr;
+}
+
+/* ---- loop closure -------------------------------------------------------------------- */
+
+/* Hop distances from node k, up to lim (UINT32_MAX beyond). */
+static void hops_from(struct obsg *g, uint32_t k, uint32_t lim)
+{
+	for (uint32_t i = 0; i < g->n_nodes; i++)
+		g->hop[i] = UINT32_MAX;
+	uint32_t head = 0, tail = 0;
+	g->hop[k] = 0;
+	g->queue[tail++] = k;
+	while (head < tail) {
+		uint32_t u = g->queue[head++];
+		if (g->hop[u] + 1u >= lim)
+			continue;
+		for (uint32_t e = 0; e < g->g.n_edges; e++) {
+			const struct graph_edge *ed = &g->g.edge[e];
+			uint32_t v;
+			if (ed->i == u)
+				v = ed->j;
+			else if (ed->j == u)
+				v = ed->i;
+			else
+				continue;
+			if (g->hop[v] != UINT32_MAX)
+				continue;
+			g->hop[v] = g->hop[u] + 1u;
+			g->queue[tail++] = v; /* each node enters once: tail <= n_nodes */
+		}
+	}
+}
+
+/* Match node k against the neighbourhood of the nearest distant node; 1 if an edge was
+ * added. */
+static int try_loop(struct obsg *g, uint32_t k, const struct obsg_maps *mp, struct obsg_step *out)
+{
+	const struct obsg_params *p = &g->prm;
+	hops_from(g, k, p->loop_min_hops);
+	struct pose2 pk = g->g.node[k].pose;
+	uint32_t best = UINT32_MAX;
+	double best_d = p->loop_radius_m;
+	for (uint32_t j = 0; j < k; j++) {
+		if (g->hop[j] != UINT32_MAX)
+			continue;
+		struct pose2 pj = g->g.node[j].pose;
+		double d = hypot(pj.x - pk.x, pj.y - pk.y);
+		if (d < best_d) {
+			best_d = d;
+			best = j;
+		}
+	}
+	if (best == UINT32_MAX)
+		return 0;
+	uint32_t j = best;
+	struct pose2 pj = g->g.node[j].pose;
+	/* the reference: j and its chain neighbours that are far from k, in j's frame */
+	uint32_t first = j > 0 && g->hop[j - 1u] == UINT32_MAX ? j - 1u : j;
+	uint32_t last = j + 1u < k && g->hop[j + 1u] == UINT32_MAX ? j + 1u : j;
+	size_t nr = gather_ref(g, first, last, j);
+	size_t nd = node_points(g, k, pose_identity(), g->dbuf, NULL, OBSG_REF_POINTS);
+	if (nr < 50 || nd < 50)
+		return 0;
+	out->loop_tried = true;
+	g->loops_tried++;
+	struct pose2 guess = pose_between(pj, pk);
+	struct corr_result cr;
+	if (corr_set_reference(&g->cws, g->rbuf, nr, &p->corr) != NBV_OK ||
+	    corr_match(&g->cws, g->dbuf, nd, guess, &p->corr, &cr) != NBV_OK)
+		return 0;
+	if (cr.ambiguous) {
+		out->loop_ambiguous = true;
+		g->loops_ambiguous++;
+		return 0;
+	}
+	if (cr.score < p->loop_min_score)
+		return 0;
+	struct icp_result res;
+	(void)icp_align(&g->ref, g->dbuf, nd, cr.t, &p->icp, mp->icpws, &res);
+	if (!res.valid || res.fit_m > p->loop_max_fit_m ||
+	    hypot(res.t.x - cr.t.x, res.t.y - cr.t.y) > p->loop_agree_m ||
+	    fabs(geom_angle_diff(res.t.theta, cr.t.theta)) > 4.0 * p->corr.sep_theta_rad)
+		return 0;
+	double fx = p->match_xy_floor_m * p->match_xy_floor_m;
+	double ft = p->match_th_floor_rad * p->match_th_floor_rad;
+	if (add_edge_diag(g, j, k, res.t, fmax(res.cov[0][0], 0.0) + fx,
+			  fmax(res.cov[1][1], 0.0) + fx, fmax(res.cov[2][2], 0.0) + ft,
+			  GRAPH_EDGE_LOOP, true) < 0)
+		return 0;
+	g->loops++;
+	out->loop_added = true;
+	out->loop_to = j;
+	return 1;
+}
+
+/* The sequential edge k - 1 -> k; 1 if added. */
+static int seq_match(struct obsg *g, uint32_t k, struct pose2 guess, const struct obsg_maps *mp)
+{
+	const struct obsg_params *p = &g->prm;
+	uint32_t first = k > OBSG_SEQ_NODES ? k - OBSG_SEQ_NODES : 0;
+	size_t nr = gather_ref(g, first, k - 1u, k - 1u);
+	size_t nd = node_points(g, k, pose_identity(), g->dbuf, NULL, OBSG_REF_POINTS);
+	if (nr < 50 || nd < 50)
+		return 0;
+	struct icp_params ip = p->icp;
+	ip.max_corr_xy_m = fmin(ip.max_corr_xy_m, 0.5);
+	ip.max_corr_theta_rad = fmin(ip.max_corr_theta_rad, 0.2);
+	struct icp_result res;
+	if (icp_align(&g->ref, g->dbuf, nd, guess, &ip, mp->icpws, &res) != NBV_OK || !res.valid ||
+	    res.fit_m > p->loop_max_fit_m)
+		return 0;
+	double fx = p->match_xy_floor_m * p->match_xy_floor_m;
+	double ft = p->match_th_floor_rad * p->match_th_floor_rad;
+	return add_edge_diag(g, k - 1u, k, res.t, fmax(res.cov[0][0], 0.0) + fx,
+			     fmax(res.cov[1][1], 0.0) + fx, fmax(res.cov[2][2], 0.0) + ft,
+			     GRAPH_EDGE_MATCH, false) >= 0;
+}
+
+/* ---- the step ------------------------------------------------------------------------ */
+
+int obsg_add(struct obsg *g, const struct obsg_obs *o, const struct obsg_maps *mp,
+	     struct obsg_step *out)
+{
+	if (!g || !o || !mp || !out || !o->partial || !o->scans || !o->rel || !mp->global ||
+	    !mp->ras || !mp->fprm || !mp->fusews || !mp->icpws)
+		return NBV_EINVAL;
+	memset(out, 0, sizeof(*out));
+	out->pose = o->pose;
+	if (!g->prm.enable || g->full)
+		return NBV_OK;
+	uint32_t n = o->partial->n;
+	if (g->n_nodes >= OBSG_MAX_NODES || n > OBSG_POOL_POINTS - g->n_points ||
+	    g->g.n_edges + 3u > GRAPH_MAX_EDGES) {
+		g->full = true;
+		return NBV_OK;
+	}
+	int32_t k = graph_add_node(&g->g, o->pose);
+	if (k < 0) {
+		g->full = true;
+		return NBV_OK;
+	}
+	uint32_t uk = (uint32_t)k;
+	struct obsg_node *nd = &g->node[uk];
+	nd->first = g->n_points;
+	nd->n = n;
+	nd->odom = o->odom;
+	for (uint32_t i = 0; i < n; i++) {
+		const struct pmap_point *q = &o->partial->pts[i];
+		g->pool[nd->first + i] = (struct obsg_point){
+			(float)q->x, (float)q->y, (float)(o->sigma ? o->sigma[i] : q->sigma)};
+	}
+	g->n_points += n;
+	for (unsigned si = 0; si < OBSG_SCANS; si++) {
+		const struct scan *s = o->scans[si];
+		nd->rel[si] = o->rel[si];
+		nd->n_beams[si] = s ? s->n_beams : 0;
+		nd->start_rad[si] = s ? s->start_rad : 0.0;
+		nd->step_rad[si] = s ? s->step_rad : 0.0;
+		for (unsigned i = 0; s && i < s->n_beams && i < SCAN_MAX_BEAMS; i++)
+			g->beams[uk][si][i] = beam_code(s, i);
+	}
+	g->n_nodes++;
+	out->added = true;
+	out->node = uk;
+	if (uk == 0)
+		return NBV_OK;
+	const struct obsg_params *p = &g->prm;
+	/* odometry from the previous node */
+	struct pose2 zo = pose_between(g->node[uk - 1u].odom, o->odom);
+	double d = hypot(zo.x, zo.y);
+	double sxy = p->odo_xy_floor_m + p->odo_k_xy_mpm * d;
+	double sth = p->odo_th_floor_rad + p->odo_k_th_radpm * d + p->odo_k_turn * fabs(zo.theta);
+	double vxy = sxy * sxy, vth = sth * sth;
+	if (add_edge_diag(g, uk - 1u, uk, zo, vxy, vxy, vth, GRAPH_EDGE_ODOM, false) < 0) {
+		g->full = true;
+		return NBV_OK;
+	}
+	/* the sequential match: m_k against the partial maps of the last nodes (in k - 1's
+	 * frame) from the odometry guess; the mapper's own localization against the whole
+	 * map is not used here, because near an old part of the map it snaps to it, and a
+	 * loop closure written into the chain as a relative motion cannot be undone */
+	(void)seq_match(g, uk, zo, mp);
+	int loops = try_loop(g, uk, mp, out);
+	if (p->inject_wrong_at > 0 && uk == p->inject_wrong_at) {
+		/* fault test: a closure to node 0 one metre and ten degrees off the truth as
+		 * the estimates have it, as confident as a real one */
+		struct pose2 z = pose_between(g->g.node[0].pose, g->g.node[uk].pose);
+		z.x += 1.0;
+		z.theta = geom_angle_norm(z.theta + geom_deg2rad(10.0));
+		if (add_edge_diag(g, 0, uk, z, 1e-4, 1e-4, 2.5e-5, GRAPH_EDGE_LOOP, true) >= 0)
+			loops++;
+	}
+	int rc = NBV_OK;
+	if (loops > 0)
+		rc = optimize(g, mp, out);
+	out->pose = g->g.node[uk].pose;
+	return rc;
+}
