@@ -11,9 +11,10 @@ void obsg_params_default(struct obsg_params *p, double r_max_m, const struct icp
 	p->enable = true;
 	p->loop_radius_m = 2.0 * (r_max_m > 0.0 ? r_max_m : 8.0);
 	p->loop_min_hops = 6;
-	p->loop_min_score = 0.3;
+	p->loop_min_score = 0.15;
 	p->loop_max_fit_m = 0.05;
 	p->loop_agree_m = 0.15;
+	p->loop_gate_chi2 = 100.0;
 	p->odo_xy_floor_m = 0.02;
 	p->odo_k_xy_mpm = 0.02;
 	p->odo_th_floor_rad = 0.01;
@@ -156,6 +157,29 @@ static int optimize(struct obsg *g, const struct obsg_maps *mp, struct obsg_step
 	return NBV_OK;
 }
 
+/*
+ * The consistency of a closure z (j in i's frame, variances vxy, vth) with the graph: its
+ * difference from the estimates against the graph's uncertainty of the two nodes (their
+ * marginals summed: correlation ignored, which overstates it) plus the closure's own. A
+ * drifted open chain is uncertain and accepts a large correction; a graph that a closure
+ * has already made stiff rejects a closure that contradicts it, which the robust kernel
+ * alone cannot (from a stiff graph its annealing lets a confident wrong edge bend it).
+ */
+static bool consistent(struct obsg *g, uint32_t i, uint32_t j, struct pose2 z, double vxy,
+		       double vth)
+{
+	double ci[3][3], cj[3][3];
+	if (graph_marginal(&g->g, i, &g->prm.graph, ci) != NBV_OK ||
+	    graph_marginal(&g->g, j, &g->prm.graph, cj) != NBV_OK)
+		return true; /* singular: nothing to test against, the kernel decides */
+	struct pose2 est = pose_between(g->g.node[i].pose, g->g.node[j].pose);
+	double ex = z.x - est.x, ey = z.y - est.y, et = geom_angle_diff(z.theta, est.theta);
+	double sxy = 0.5 * (ci[0][0] + ci[1][1] + cj[0][0] + cj[1][1]) + vxy;
+	double sth = ci[2][2] + cj[2][2] + vth;
+	double chi2 = (ex * ex + ey * ey) / sxy + et * et / sth;
+	return chi2 <= g->prm.loop_gate_chi2;
+}
+
 static int32_t add_edge_diag(struct obsg *g, uint32_t i, uint32_t j, struct pose2 z, double vxx,
 			     double vyy, double vtt, enum graph_edge_kind kind, bool robust)
 {
@@ -170,6 +194,11 @@ int obsg_close(struct obsg *g, uint32_t i, uint32_t j, struct pose2 z, double si
 	    !(sigma_xy_m > 0.0) || !(sigma_th_rad > 0.0))
 		return NBV_EINVAL;
 	double vxy = sigma_xy_m * sigma_xy_m, vth = sigma_th_rad * sigma_th_rad;
+	out->pose = g->g.node[g->n_nodes - 1u].pose;
+	if (!consistent(g, i, j, z, vxy, vth)) {
+		out->loop_why = (uint8_t)OBSG_REJ_INCONSISTENT;
+		return NBV_OK;
+	}
 	int32_t e = add_edge_diag(g, i, j, z, vxy, vxy, vth, GRAPH_EDGE_LOOP, true);
 	if (e < 0)
 		return (int)e;
@@ -264,26 +293,45 @@ static int try_loop(struct obsg *g, uint32_t k, const struct obsg_maps *mp, stru
 	struct pose2 guess = pose_between(pj, pk);
 	struct corr_result cr;
 	if (corr_set_reference(&g->cws, g->rbuf, nr, &p->corr) != NBV_OK ||
-	    corr_match(&g->cws, g->dbuf, nd, guess, &p->corr, &cr) != NBV_OK)
+	    corr_match(&g->cws, g->dbuf, nd, guess, &p->corr, &cr) != NBV_OK) {
+		out->loop_why = (uint8_t)OBSG_REJ_CORR;
 		return 0;
+	}
+	out->loop_score = cr.score;
 	if (cr.ambiguous) {
+		out->loop_why = (uint8_t)OBSG_REJ_AMBIGUOUS;
 		out->loop_ambiguous = true;
 		g->loops_ambiguous++;
 		return 0;
 	}
-	if (cr.score < p->loop_min_score)
+	if (cr.score < p->loop_min_score) {
+		out->loop_why = (uint8_t)OBSG_REJ_SCORE;
 		return 0;
+	}
 	struct icp_result res;
 	(void)icp_align(&g->ref, g->dbuf, nd, cr.t, &p->icp, mp->icpws, &res);
-	if (!res.valid || res.fit_m > p->loop_max_fit_m ||
-	    hypot(res.t.x - cr.t.x, res.t.y - cr.t.y) > p->loop_agree_m ||
-	    fabs(geom_angle_diff(res.t.theta, cr.t.theta)) > 4.0 * p->corr.sep_theta_rad)
+	if (!res.valid) {
+		out->loop_why = (uint8_t)OBSG_REJ_ICP;
 		return 0;
+	}
+	if (res.fit_m > p->loop_max_fit_m) {
+		out->loop_why = (uint8_t)OBSG_REJ_FIT;
+		return 0;
+	}
+	if (hypot(res.t.x - cr.t.x, res.t.y - cr.t.y) > p->loop_agree_m ||
+	    fabs(geom_angle_diff(res.t.theta, cr.t.theta)) > 4.0 * p->corr.sep_theta_rad) {
+		out->loop_why = (uint8_t)OBSG_REJ_DISAGREE;
+		return 0;
+	}
 	double fx = p->match_xy_floor_m * p->match_xy_floor_m;
 	double ft = p->match_th_floor_rad * p->match_th_floor_rad;
-	if (add_edge_diag(g, j, k, res.t, fmax(res.cov[0][0], 0.0) + fx,
-			  fmax(res.cov[1][1], 0.0) + fx, fmax(res.cov[2][2], 0.0) + ft,
-			  GRAPH_EDGE_LOOP, true) < 0)
+	double vx = fmax(res.cov[0][0], 0.0) + fx, vy = fmax(res.cov[1][1], 0.0) + fx;
+	double vt = fmax(res.cov[2][2], 0.0) + ft;
+	if (!consistent(g, j, k, res.t, 0.5 * (vx + vy), vt)) {
+		out->loop_why = (uint8_t)OBSG_REJ_INCONSISTENT;
+		return 0;
+	}
+	if (add_edge_diag(g, j, k, res.t, vx, vy, vt, GRAPH_EDGE_LOOP, true) < 0)
 		return 0;
 	g->loops++;
 	out->loop_added = true;
@@ -377,7 +425,7 @@ int obsg_add(struct obsg *g, const struct obsg_obs *o, const struct obsg_maps *m
 	 * frame) from the odometry guess; the mapper's own localization against the whole
 	 * map is not used here, because near an old part of the map it snaps to it, and a
 	 * loop closure written into the chain as a relative motion cannot be undone */
-	(void)seq_match(g, uk, zo, mp);
+	out->seq_ok = seq_match(g, uk, zo, mp) == 1;
 	int loops = try_loop(g, uk, mp, out);
 	if (p->inject_wrong_at > 0 && uk == p->inject_wrong_at) {
 		/* fault test: a closure to node 0 one metre and ten degrees off the truth as
@@ -385,7 +433,9 @@ int obsg_add(struct obsg *g, const struct obsg_obs *o, const struct obsg_maps *m
 		struct pose2 z = pose_between(g->g.node[0].pose, g->g.node[uk].pose);
 		z.x += 1.0;
 		z.theta = geom_angle_norm(z.theta + geom_deg2rad(10.0));
-		if (add_edge_diag(g, 0, uk, z, 1e-4, 1e-4, 2.5e-5, GRAPH_EDGE_LOOP, true) >= 0)
+		if (!consistent(g, 0, uk, z, 1e-4, 2.5e-5))
+			out->loop_why = (uint8_t)OBSG_REJ_INCONSISTENT;
+		else if (add_edge_diag(g, 0, uk, z, 1e-4, 1e-4, 2.5e-5, GRAPH_EDGE_LOOP, true) >= 0)
 			loops++;
 	}
 	int rc = NBV_OK;

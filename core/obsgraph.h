@@ -72,6 +72,9 @@ struct obsg_params {
 	double loop_min_score;  /* correlative score below this: no closure (0.3) */
 	double loop_max_fit_m;  /* ICP fit above this: no closure (0.05 m) */
 	double loop_agree_m;    /* ICP farther than this from the correlative pose: none (0.15 m) */
+	double loop_gate_chi2;  /* a closure whose difference from the estimates, against the
+				   nodes' marginal covariances and its own, is above this is
+				   rejected (100: 10 sigma; a drifted open chain passes) */
 	double odo_xy_floor_m;  /* odometry covariance: floor (0.02 m) ... */
 	double odo_k_xy_mpm;    /* ... plus this per metre (0.02) */
 	double odo_th_floor_rad;   /* heading floor (0.01 rad) ... */
@@ -113,6 +116,18 @@ struct obsg_maps {
 	double noecho_m; /* raster_add_scan()'s noecho_m */
 };
 
+/* Why a closure candidate was rejected (logged: values stable). */
+enum obsg_reject {
+	OBSG_REJ_NONE = 0,
+	OBSG_REJ_CORR = 1,         /* the correlative search failed */
+	OBSG_REJ_AMBIGUOUS = 2,    /* its peak is ambiguous */
+	OBSG_REJ_SCORE = 3,        /* its score is below loop_min_score */
+	OBSG_REJ_ICP = 4,          /* ICP failed from its pose */
+	OBSG_REJ_FIT = 5,          /* ICP's fit is above loop_max_fit_m */
+	OBSG_REJ_DISAGREE = 6,     /* ICP left the correlative pose */
+	OBSG_REJ_INCONSISTENT = 7, /* the graph contradicts it (loop_gate_chi2) */
+};
+
 /* What one obsg_add() did (the run log records it). */
 struct obsg_step {
 	bool added;            /* the node was added (false: graph off or full) */
@@ -120,6 +135,9 @@ struct obsg_step {
 	bool loop_tried;       /* a closure candidate was matched */
 	bool loop_ambiguous;   /* ... and the correlative peak was ambiguous */
 	bool loop_added;       /* a closure edge was added */
+	bool seq_ok;           /* the sequential match gave an edge */
+	uint8_t loop_why;      /* why a tried closure was not added: enum obsg_reject */
+	double loop_score;     /* the correlative score of the tried closure */
 	uint32_t loop_to;      /* the old node of the closure */
 	bool optimized;        /* the graph was optimized */
 	bool rebuilt;          /* the maps were rebuilt */

@@ -385,9 +385,12 @@ static int record_step(const struct mapper_step_result *r, const struct step_tim
 	/* the observation graph (core/obsgraph.h) */
 	jw_obj(&w, "loop");
 	jw_bool(&w, "node", r->loop.added);
+	jw_bool(&w, "seq", r->loop.seq_ok);
 	jw_bool(&w, "tried", r->loop.loop_tried);
 	jw_bool(&w, "ambiguous", r->loop.loop_ambiguous);
 	jw_bool(&w, "closed", r->loop.loop_added);
+	jw_int(&w, "why", r->loop.loop_why);
+	jw_num(&w, "score", r->loop.loop_score);
 	if (r->loop.loop_added)
 		jw_int(&w, "to", r->loop.loop_to + 1u);
 	jw_bool(&w, "rebuilt", r->loop.rebuilt);
