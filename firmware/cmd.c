@@ -2,6 +2,7 @@
 #include "firmware/cmd.h"
 
 #include <errno.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -64,4 +65,60 @@ bool cmd_opt(const char *arg, const char *name, const char *alias)
 	if (!arg || strncmp(arg, "--", 2) != 0)
 		return false;
 	return same_name(arg + 2, name) || (alias && same_name(arg + 2, alias));
+}
+
+int cmd_parse(const char *cmd, int argc, char **argv, const struct cmd_optdef *defs, size_t n,
+	      const char **positional, void (*usage)(FILE *))
+{
+	for (int i = 1; i < argc; i++) {
+		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+		if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
+			usage(stdout);
+			return NBV_EXIT_OK;
+		}
+		const struct cmd_optdef *d = NULL;
+		for (size_t k = 0; k < n && !d; k++)
+			if (cmd_opt(a, defs[k].name, defs[k].alias))
+				d = &defs[k];
+		if (!d && positional && !*positional && a[0] != '-') {
+			*positional = a;
+			continue;
+		}
+		if (!d) {
+			fprintf(stderr, "nbvmap %s: unknown %s '%s'\n", cmd,
+				a[0] == '-' ? "option" : "argument", a);
+			usage(stderr);
+			return NBV_EXIT_USAGE;
+		}
+		if (d->kind == CMD_SET || d->kind == CMD_CLEAR) {
+			*(bool *)d->dst = d->kind == CMD_SET;
+			continue;
+		}
+		if (!v) {
+			fprintf(stderr, "nbvmap %s: %s needs a value\n", cmd, a);
+			return NBV_EXIT_USAGE;
+		}
+		i++;
+		double x;
+		if (d->kind == CMD_STR) {
+			*(const char **)d->dst = v;
+			continue;
+		}
+		if (!cmd_num_arg(cmd, a, v, d->lo, d->hi, &x))
+			return NBV_EXIT_USAGE;
+		if (d->kind != CMD_NUM && x != floor(x)) {
+			fprintf(stderr, "nbvmap %s: %s needs an integer in [%g, %g], got '%s'\n",
+				cmd, a, d->lo, d->hi, v);
+			return NBV_EXIT_USAGE;
+		}
+		switch (d->kind) {
+		case CMD_NUM: *(double *)d->dst = x; break;
+		case CMD_UINT: *(unsigned *)d->dst = (unsigned)x; break;
+		case CMD_INT: *(int *)d->dst = (int)x; break;
+		case CMD_U8: *(uint8_t *)d->dst = (uint8_t)x; break;
+		case CMD_U32: *(uint32_t *)d->dst = (uint32_t)x; break;
+		default: break;
+		}
+	}
+	return -1;
 }
