@@ -261,6 +261,7 @@ int main(void)
 	SZ("fuse_workspace", sizeof(struct fuse_workspace));
 	SZ("corr_workspace (correlative matcher)", sizeof(struct corr_workspace));
 	SZ("graph (1024 nodes, 4096 edges)", sizeof(struct graph));
+	SZ("obsg (observation graph, 512 nodes: loop closure)", sizeof(struct obsg));
 	SZ("cspace (planner)", sizeof(struct cspace));
 	SZ("explore_cand x EXPLORE_MAX_CANDS", sizeof(struct explore_cand) * EXPLORE_MAX_CANDS);
 	SZ("mapper_step_result", sizeof(struct mapper_step_result));
