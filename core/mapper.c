@@ -87,7 +87,7 @@ void mapper_params_default(struct mapper_params *p)
 	p->plan_clear_decay_m = 0.3;
 	p->far_k = 16;
 	p->far_sep_m = 2.0;
-	p->loop_enable = true;
+	p->loop_enable = false;
 	p->loop_min_hops = 6;
 	p->loop_inject = 0;
 	p->step_limit = 200;
@@ -197,8 +197,6 @@ int mapper_init(struct mapper *m, const struct mapper_params *prm, struct pose2 
 	op.enable = prm->loop_enable && prm->icp_enable;
 	op.loop_min_hops = prm->loop_min_hops;
 	op.inject_wrong_at = prm->loop_inject;
-	op.odo_k_xy_mpm = prm->k_xy_mpm;
-	op.odo_k_th_radpm = prm->k_theta_radpm;
 	if (obsg_init(&m->og, &op, (struct vec2){start.x, start.y}) != NBV_OK)
 		return NBV_EINVAL;
 	rng_seed(&m->rng, prm->seed);

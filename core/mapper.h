@@ -144,9 +144,10 @@ struct mapper_params {
 	double far_sep_m; /* "far_sep": frontier goals at least this far apart (m), 2 */
 	/* observation graph (core/obsgraph.h, issue 14 item 3) */
 	bool loop_enable;       /* "loop": graph of the observation positions, loop closure and
-				   map rebuild, true */
+				   map rebuild, false (on, it makes long_corridor and
+				   the mission tests' office, maze and cluttered_hall worse: README) */
 	uint32_t loop_min_hops; /* "loop_min_hops": a closure spans at least this many edges, 6 */
-	uint32_t loop_inject;   /* "loop_inject": fault test: a wrong closure at this step, 0: off */
+	uint32_t loop_inject; /* "loop_inject": fault test: a wrong closure at this step, 0: off */
 	/* mission */
 	uint32_t step_limit; /* "step_limit": observation positions at most, 200 */
 	uint64_t seed;       /* "seed": PRNG seed (rim candidates, random strategy), 1 */

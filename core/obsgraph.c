@@ -16,9 +16,9 @@ void obsg_params_default(struct obsg_params *p, double r_max_m, const struct icp
 	p->loop_agree_m = 0.15;
 	p->loop_gate_chi2 = 100.0;
 	p->odo_xy_floor_m = 0.02;
-	p->odo_k_xy_mpm = 0.02;
+	p->odo_k_xy_mpm = 0.01;
 	p->odo_th_floor_rad = 0.01;
-	p->odo_k_th_radpm = 0.02;
+	p->odo_k_th_radpm = 0.005;
 	p->odo_k_turn = 0.02;
 	p->match_xy_floor_m = 0.01;
 	p->match_th_floor_rad = 0.005;
@@ -227,6 +227,47 @@ static size_t gather_ref(struct obsg *g, uint32_t first, uint32_t last, uint32_t
 	return nr;
 }
 
+/*
+ * ICP of the nd points in dbuf against the reference pmap from guess, guarded against the
+ * partial overlap every pair of observations has (points of space the reference never
+ * saw pair with wrong surfaces and pull the estimate off): only points with a reference
+ * point within OBSG_OVERLAP_M of their guessed position take part; after a first pass
+ * only those within OBSG_FINE_M of the reference, for a second pass with that rejection
+ * distance. The result must stay within max_xy / max_th of the guess and fit within
+ * loop_max_fit_m. Uses rbuf as scratch. True when res is usable.
+ */
+#define OBSG_OVERLAP_M 0.5
+#define OBSG_FINE_M    0.2
+static bool refine(struct obsg *g, size_t nd, struct pose2 guess, double max_xy, double max_th,
+		   const struct obsg_maps *mp, struct icp_result *res)
+{
+	struct icp_params ip = g->prm.icp;
+	ip.max_corr_xy_m = fmin(ip.max_corr_xy_m, max_xy);
+	ip.max_corr_theta_rad = fmin(ip.max_corr_theta_rad, max_th);
+	size_t n = 0;
+	for (size_t i = 0; i < nd; i++) {
+		struct vec2 w = pose_apply(guess, g->dbuf[i]);
+		if (pmap_nearest(&g->ref, w.x, w.y, OBSG_OVERLAP_M, PMAP_NIL, NULL) >= 0)
+			g->rbuf[n++] = g->dbuf[i];
+	}
+	if (n < 50 || icp_align(&g->ref, g->rbuf, n, guess, &ip, mp->icpws, res) != NBV_OK ||
+	    !res->valid)
+		return false;
+	struct pose2 coarse = res->t;
+	size_t m = 0;
+	for (size_t i = 0; i < n; i++) {
+		struct vec2 w = pose_apply(coarse, g->rbuf[i]);
+		if (pmap_nearest(&g->ref, w.x, w.y, OBSG_FINE_M, PMAP_NIL, NULL) >= 0)
+			g->rbuf[m++] = g->rbuf[i];
+	}
+	ip.d_max_m = fmax(fmin(ip.d_max_m, OBSG_FINE_M), ip.d_min_m);
+	if (m < 50 || icp_align(&g->ref, g->rbuf, m, coarse, &ip, mp->icpws, res) != NBV_OK ||
+	    !res->valid || res->fit_m > g->prm.loop_max_fit_m)
+		return false;
+	return hypot(res->t.x - guess.x, res->t.y - guess.y) <= max_xy &&
+	       fabs(geom_angle_diff(res->t.theta, guess.theta)) <= max_th;
+}
+
 /* ---- loop closure -------------------------------------------------------------------- */
 
 /* Hop distances from node k, up to lim (UINT32_MAX beyond). */
@@ -309,18 +350,8 @@ static int try_loop(struct obsg *g, uint32_t k, const struct obsg_maps *mp, stru
 		return 0;
 	}
 	struct icp_result res;
-	(void)icp_align(&g->ref, g->dbuf, nd, cr.t, &p->icp, mp->icpws, &res);
-	if (!res.valid) {
-		out->loop_why = (uint8_t)OBSG_REJ_ICP;
-		return 0;
-	}
-	if (res.fit_m > p->loop_max_fit_m) {
-		out->loop_why = (uint8_t)OBSG_REJ_FIT;
-		return 0;
-	}
-	if (hypot(res.t.x - cr.t.x, res.t.y - cr.t.y) > p->loop_agree_m ||
-	    fabs(geom_angle_diff(res.t.theta, cr.t.theta)) > 4.0 * p->corr.sep_theta_rad) {
-		out->loop_why = (uint8_t)OBSG_REJ_DISAGREE;
+	if (!refine(g, nd, cr.t, p->loop_agree_m, 4.0 * p->corr.sep_theta_rad, mp, &res)) {
+		out->loop_why = (uint8_t)(res.valid ? OBSG_REJ_FIT : OBSG_REJ_ICP);
 		return 0;
 	}
 	double fx = p->match_xy_floor_m * p->match_xy_floor_m;
@@ -348,12 +379,8 @@ static int seq_match(struct obsg *g, uint32_t k, struct pose2 guess, const struc
 	size_t nd = node_points(g, k, pose_identity(), g->dbuf, NULL, OBSG_REF_POINTS);
 	if (nr < 50 || nd < 50)
 		return 0;
-	struct icp_params ip = p->icp;
-	ip.max_corr_xy_m = fmin(ip.max_corr_xy_m, 0.5);
-	ip.max_corr_theta_rad = fmin(ip.max_corr_theta_rad, 0.2);
 	struct icp_result res;
-	if (icp_align(&g->ref, g->dbuf, nd, guess, &ip, mp->icpws, &res) != NBV_OK || !res.valid ||
-	    res.fit_m > p->loop_max_fit_m)
+	if (!refine(g, nd, guess, 0.5, 0.2, mp, &res))
 		return 0;
 	double fx = p->match_xy_floor_m * p->match_xy_floor_m;
 	double ft = p->match_th_floor_rad * p->match_th_floor_rad;
@@ -426,6 +453,17 @@ int obsg_add(struct obsg *g, const struct obsg_obs *o, const struct obsg_maps *m
 	 * map is not used here, because near an old part of the map it snaps to it, and a
 	 * loop closure written into the chain as a relative motion cannot be undone */
 	out->seq_ok = seq_match(g, uk, zo, mp) == 1;
+	if (o->loc_ok) {
+		/* no sequential match (a corridor leaves ICP degenerate): the mapper's
+		 * localization, relative to the previous node; its heading is what holds the
+		 * chain straight, a heading-only one keeps odometry's translation */
+		struct pose2 zl = pose_between(g->g.node[uk - 1u].pose, o->pose);
+		double fx = p->match_xy_floor_m * p->match_xy_floor_m;
+		double ft = p->match_th_floor_rad * p->match_th_floor_rad;
+		double lv = o->loc_rot_only ? vxy : fmax(fmax(o->cov_xx, o->cov_yy), 0.0) + fx;
+		(void)add_edge_diag(g, uk - 1u, uk, zl, lv, lv, fmax(o->cov_tt, 0.0) + ft,
+				    GRAPH_EDGE_MATCH, false);
+	}
 	int loops = try_loop(g, uk, mp, out);
 	if (p->inject_wrong_at > 0 && uk == p->inject_wrong_at) {
 		/* fault test: a closure to node 0 one metre and ten degrees off the truth as

@@ -8,18 +8,25 @@
  * - odometry between consecutive nodes (first scan to first scan), covariance grown with
  *   the travel: (odo_xy_floor + k_xy d)^2 per axis, (odo_th_floor + k_theta d +
  *   k_turn |turn|)^2 in heading;
- * - the localization of node k against the global map, as an edge from node k - 1 (the
- *   map around the robot was built by the nodes before it): z = pose of k in k - 1's frame
- *   at the estimates, the ICP covariance plus floors; a heading-only localization keeps
- *   odometry's translation covariance; a failed one adds no edge;
- * - loop closures: when node k stands within loop_radius_m of an older node j that is at
- *   least loop_min_hops edges away in the graph (breadth-first, so a closed loop is not
- *   closed again at the next node), k's partial map is matched against the partial maps
- *   of j's neighbourhood (nodes j - 1 .. j + 1 in j's frame): the correlative matcher
+ * - a sequential match: m_k against the partial maps of the last OBSG_SEQ_NODES nodes (in
+ *   k - 1's frame) from the odometry guess, by ICP guarded against partial overlap
+ *   (refine() in obsgraph.c: overlap filter, coarse pass, points near the reference, fine
+ *   pass), its covariance plus floors; none when ICP fails (a corridor: degenerate);
+ * - the mapper's localization of node k against the global map, as an edge from node
+ *   k - 1: z = pose of k in k - 1's frame at the estimates, the ICP covariance plus floors;
+ *   a heading-only localization keeps odometry's translation covariance; a failed one adds
+ *   no edge. (Near an old part of the map this localization snaps to it: the closure then
+ *   sits in the chain as a relative motion and the drifted nodes before it keep their
+ *   error; the sequential match pulls the other way.)
+ * - loop closures: when node k stands within loop_radius_m (2 r_max) of an older node j
+ *   that is at least loop_min_hops edges away in the graph (breadth-first, so a closed loop
+ *   is not closed again at the next node), k's partial map is matched against the partial
+ *   maps of j's neighbourhood (nodes j - 1 .. j + 1 in j's frame): the correlative matcher
  *   (core/corr.h, +-1.5 m, +-45 deg) first, an ambiguous or weak peak rejects the
- *   closure, then ICP from its pose, which must stay close to it. The edge is robust
- *   (dynamic covariance scaling), so a wrong closure the rest of the graph contradicts
- *   loses its weight instead of bending the map.
+ *   closure, then refine() from its pose, which must stay close to it, then a consistency
+ *   test against the graph (the two nodes' marginal covariances: loop_gate_chi2). The edge
+ *   is robust (dynamic covariance scaling), so a wrong closure the rest of the graph
+ *   contradicts loses its weight instead of bending the map.
  *
  * After a closure the graph is optimized (Levenberg-Marquardt, core/graph.h); when a node
  * moved by more than rebuild_min_move_m the global point map is rebuilt (cleared, every
@@ -76,11 +83,12 @@ struct obsg_params {
 				   nodes' marginal covariances and its own, is above this is
 				   rejected (100: 10 sigma; a drifted open chain passes) */
 	double odo_xy_floor_m;  /* odometry covariance: floor (0.02 m) ... */
-	double odo_k_xy_mpm;    /* ... plus this per metre (0.02) */
-	double odo_th_floor_rad;   /* heading floor (0.01 rad) ... */
-	double odo_k_th_radpm;     /* ... plus this per metre (0.02) ... */
-	double odo_k_turn;         /* ... plus this per radian turned (0.02) */
-	double match_xy_floor_m;   /* added to localization / closure sigmas (0.01 m) */
+	double odo_k_xy_mpm;    /* ... plus this per metre (0.01) */
+	double odo_th_floor_rad; /* heading floor (0.01 rad) ... */
+	double odo_k_th_radpm;   /* ... plus this per metre (0.005; the simulated base drifts 0.002
+				    rad/m plus noise) ... */
+	double odo_k_turn;       /* ... plus this per radian turned (0.02) */
+	double match_xy_floor_m; /* added to localization / closure sigmas (0.01 m) */
 	double match_th_floor_rad; /* (0.005 rad) */
 	double rebuild_min_move_m; /* rebuild the maps when a node moved more (0.005 m) */
 	uint32_t inject_wrong_at;  /* fault test: at this node (> 0) add a wrong closure to node

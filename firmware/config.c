@@ -128,7 +128,7 @@ const struct cfg_entry cfg_table[] = {
 	 "write the files in out (false: run the same mission, write nothing; benchmarks)", NULL},
 	{"fuse_passes", "mission", CFG_INT, OFF(fuse_passes), "8", 1, 64, "",
 	 "bound on the clustering passes of the fusion per step", NULL},
-	{"loop", "mission", CFG_BOOL, OFF(loop), "true", 0, 0, "",
+	{"loop", "mission", CFG_BOOL, OFF(loop), "false", 0, 0, "",
 	 "pose graph of the observation positions: loop closure, map rebuild", NULL},
 	{"loop_min_hops", "mission", CFG_INT, OFF(loop_min_hops), "6", 2, 512, "",
 	 "a loop closure joins nodes at least this many graph edges apart", NULL},

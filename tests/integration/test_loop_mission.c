@@ -1,10 +1,10 @@
 /*
  * Loop closure in the mission (core/obsgraph.h through the mapper): the ring corridor at
- * r_max 8 m, seed 1, the program's defaults. The simulated odometry alone is metres off by
- * the time the robot is back at the start (its heading drift, sim_odom_*); the mapper's
- * localization against the map drifts too (0.2 m at step 10), and when the loop closes the
- * graph pulls the drifted side back and rebuilds the maps. Bounds: the measured numbers
- * (loop on 37.0 mm, loop off 74.7 mm RMS map error) with a margin; the test fails when the
+ * r_max 8 m, seed 1, the program's defaults with --loop true (off by default). The simulated
+ * odometry alone is metres off by the time the robot is back at the start (its heading drift,
+ * sim_odom_*); the mapper's localization against the map drifts too (0.2 m at step 10), and when
+ * the loop closes the graph pulls the drifted side back and rebuilds the maps. Bounds: the measured
+ * numbers (loop on 41.7 mm, loop off 74.7 mm RMS map error) with a margin; the test fails when the
  * closure stops working (the two meet) or when it bends the map. Same seed, same map.
  */
 #include <math.h>
@@ -46,7 +46,7 @@ static void test_ring_loop(void **state)
 	run("true", &on);
 	run("true", &again);
 	assert_true(on.tm.coverage >= 0.95);
-	assert_true(on.tm.map_err_rms_m <= 0.045);
+	assert_true(on.tm.map_err_rms_m <= 0.05);
 	assert_true(off.tm.map_err_rms_m >= 0.06);
 	/* determinism per seed */
 	assert_int_equal(on.steps, again.steps);
