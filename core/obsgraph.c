@@ -367,6 +367,7 @@ static int try_loop(struct obsg *g, uint32_t k, const struct obsg_maps *mp, stru
 	g->loops++;
 	out->loop_added = true;
 	out->loop_to = j;
+	out->loop_z = res.t;
 	return 1;
 }
 
@@ -387,6 +388,40 @@ static int seq_match(struct obsg *g, uint32_t k, struct pose2 guess, const struc
 	return add_edge_diag(g, k - 1u, k, res.t, fmax(res.cov[0][0], 0.0) + fx,
 			     fmax(res.cov[1][1], 0.0) + fx, fmax(res.cov[2][2], 0.0) + ft,
 			     GRAPH_EDGE_MATCH, false) >= 0;
+}
+
+/*
+ * The older node whose partial map overlaps node k's most (at the estimates, within
+ * loop_radius_m): every OBSG_ANCHOR_STRIDE-th of its points within OBSG_ANCHOR_M of one of
+ * k's counts; ties go to the later node (k - 1 first). Uses ref.
+ */
+#define OBSG_ANCHOR_M      0.15
+#define OBSG_ANCHOR_STRIDE 4u
+static uint32_t anchor(struct obsg *g, uint32_t k)
+{
+	pmap_clear(&g->ref);
+	struct pose2 pk = g->g.node[k].pose;
+	size_t n = node_points(g, k, pk, g->dbuf, g->sbuf, OBSG_REF_POINTS);
+	for (size_t i = 0; i < n; i++)
+		(void)pmap_add(&g->ref, g->dbuf[i].x, g->dbuf[i].y, g->sbuf[i]);
+	uint32_t best = k - 1u, best_n = 0;
+	for (uint32_t jj = k; jj-- > 0;) {
+		struct pose2 pj = g->g.node[jj].pose;
+		if (hypot(pj.x - pk.x, pj.y - pk.y) > g->prm.loop_radius_m)
+			continue;
+		const struct obsg_node *nd = &g->node[jj];
+		uint32_t c = 0;
+		for (uint32_t i = 0; i < nd->n; i += OBSG_ANCHOR_STRIDE) {
+			const struct obsg_point *q = &g->pool[nd->first + i];
+			struct vec2 w = pose_apply(pj, (struct vec2){(double)q->x, (double)q->y});
+			c += pmap_nearest(&g->ref, w.x, w.y, OBSG_ANCHOR_M, PMAP_NIL, NULL) >= 0;
+		}
+		if (c > best_n) {
+			best_n = c;
+			best = jj;
+		}
+	}
+	return best;
 }
 
 /* ---- the step ------------------------------------------------------------------------ */
@@ -448,23 +483,33 @@ int obsg_add(struct obsg *g, const struct obsg_obs *o, const struct obsg_maps *m
 		g->full = true;
 		return NBV_OK;
 	}
-	/* the sequential match: m_k against the partial maps of the last nodes (in k - 1's
-	 * frame) from the odometry guess; the mapper's own localization against the whole
-	 * map is not used here, because near an old part of the map it snaps to it, and a
-	 * loop closure written into the chain as a relative motion cannot be undone */
+	/* the sequential match: m_k against the partial maps of the last nodes (k - 1's
+	 * frame) from the odometry guess */
 	out->seq_ok = seq_match(g, uk, zo, mp) == 1;
+	int loc_loops = 0;
 	if (o->loc_ok) {
-		/* no sequential match (a corridor leaves ICP degenerate): the mapper's
-		 * localization, relative to the previous node; its heading is what holds the
-		 * chain straight, a heading-only one keeps odometry's translation */
-		struct pose2 zl = pose_between(g->g.node[uk - 1u].pose, o->pose);
+		/* the mapper's localization against the global map, as an edge from the node
+		 * whose partial map it mostly matched (near an old part of the map that is an
+		 * old node: the localization closed a loop, and written into the chain as a
+		 * relative motion that could never be undone); heading-only: from k - 1, with
+		 * odometry's translation */
+		uint32_t a = o->loc_rot_only ? uk - 1u : anchor(g, uk);
+		out->anchor = a;
+		/* an anchor far along the graph: the localization closed a loop */
+		hops_from(g, uk, p->loop_min_hops);
+		bool closes = g->hop[a] == UINT32_MAX;
+		struct pose2 zl = pose_between(g->g.node[a].pose, o->pose);
 		double fx = p->match_xy_floor_m * p->match_xy_floor_m;
 		double ft = p->match_th_floor_rad * p->match_th_floor_rad;
 		double lv = o->loc_rot_only ? vxy : fmax(fmax(o->cov_xx, o->cov_yy), 0.0) + fx;
-		(void)add_edge_diag(g, uk - 1u, uk, zl, lv, lv, fmax(o->cov_tt, 0.0) + ft,
-				    GRAPH_EDGE_MATCH, false);
+		if (add_edge_diag(g, a, uk, zl, lv, lv, fmax(o->cov_tt, 0.0) + ft,
+				  closes ? GRAPH_EDGE_LOOP : GRAPH_EDGE_MATCH, closes) >= 0 &&
+		    closes) {
+			out->loc_closed = true;
+			loc_loops = 1;
+		}
 	}
-	int loops = try_loop(g, uk, mp, out);
+	int loops = loc_loops + try_loop(g, uk, mp, out);
 	if (p->inject_wrong_at > 0 && uk == p->inject_wrong_at) {
 		/* fault test: a closure to node 0 one metre and ten degrees off the truth as
 		 * the estimates have it, as confident as a real one */

@@ -12,12 +12,14 @@
  *   k - 1's frame) from the odometry guess, by ICP guarded against partial overlap
  *   (refine() in obsgraph.c: overlap filter, coarse pass, points near the reference, fine
  *   pass), its covariance plus floors; none when ICP fails (a corridor: degenerate);
- * - the mapper's localization of node k against the global map, as an edge from node
- *   k - 1: z = pose of k in k - 1's frame at the estimates, the ICP covariance plus floors;
- *   a heading-only localization keeps odometry's translation covariance; a failed one adds
- *   no edge. (Near an old part of the map this localization snaps to it: the closure then
- *   sits in the chain as a relative motion and the drifted nodes before it keep their
- *   error; the sequential match pulls the other way.)
+ * - the mapper's localization of node k against the global map, as an edge from the older
+ *   node whose partial map overlaps k's most at the estimates (anchor() in obsgraph.c:
+ *   the map the localization matched); near an old part of the map that is an old node,
+ *   and when it is far along the graph the localization has closed a loop: the edge is
+ *   then a robust closure and the graph is optimized (written into the chain as a
+ *   relative motion from k - 1, such a closure could never be undone). The ICP
+ *   covariance plus floors; a heading-only localization is an edge from k - 1 with
+ *   odometry's translation covariance; a failed one adds no edge.
  * - loop closures: when node k stands within loop_radius_m (2 r_max) of an older node j
  *   that is at least loop_min_hops edges away in the graph (breadth-first, so a closed loop
  *   is not closed again at the next node), k's partial map is matched against the partial
@@ -143,9 +145,12 @@ struct obsg_step {
 	bool loop_tried;       /* a closure candidate was matched */
 	bool loop_ambiguous;   /* ... and the correlative peak was ambiguous */
 	bool loop_added;       /* a closure edge was added */
+	uint32_t anchor;       /* the node the localization edge starts from */
+	bool loc_closed;       /* ... far along the graph: the localization closed a loop */
 	bool seq_ok;           /* the sequential match gave an edge */
 	uint8_t loop_why;      /* why a tried closure was not added: enum obsg_reject */
 	double loop_score;     /* the correlative score of the tried closure */
+	struct pose2 loop_z;   /* the closure's measurement (k in loop_to's frame) */
 	uint32_t loop_to;      /* the old node of the closure */
 	bool optimized;        /* the graph was optimized */
 	bool rebuilt;          /* the maps were rebuilt */

@@ -386,13 +386,17 @@ static int record_step(const struct mapper_step_result *r, const struct step_tim
 	jw_obj(&w, "loop");
 	jw_bool(&w, "node", r->loop.added);
 	jw_bool(&w, "seq", r->loop.seq_ok);
+	jw_int(&w, "anchor", r->loop.anchor + 1u);
+	jw_bool(&w, "loc_closed", r->loop.loc_closed);
 	jw_bool(&w, "tried", r->loop.loop_tried);
 	jw_bool(&w, "ambiguous", r->loop.loop_ambiguous);
 	jw_bool(&w, "closed", r->loop.loop_added);
 	jw_int(&w, "why", r->loop.loop_why);
 	jw_num(&w, "score", r->loop.loop_score);
-	if (r->loop.loop_added)
+	if (r->loop.loop_added) {
 		jw_int(&w, "to", r->loop.loop_to + 1u);
+		pose_json(&w, "z", r->loop.loop_z);
+	}
 	jw_bool(&w, "rebuilt", r->loop.rebuilt);
 	jw_num(&w, "max_move_m", r->loop.max_move_m);
 	jw_int(&w, "downweighted", r->loop.downweighted);
