@@ -15,6 +15,7 @@ void obsg_params_default(struct obsg_params *p, double r_max_m, const struct icp
 	p->loop_max_fit_m = 0.05;
 	p->loop_agree_m = 0.15;
 	p->loop_gate_chi2 = 100.0;
+	p->opt_min_chi2 = 9.0;
 	p->odo_xy_floor_m = 0.02;
 	p->odo_k_xy_mpm = 0.01;
 	p->odo_th_floor_rad = 0.01;
@@ -474,6 +475,7 @@ int obsg_add(struct obsg *g, const struct obsg_obs *o, const struct obsg_maps *m
 		return NBV_OK;
 	const struct obsg_params *p = &g->prm;
 	/* odometry from the previous node */
+	uint32_t e_first = g->g.n_edges;
 	struct pose2 zo = pose_between(g->node[uk - 1u].odom, o->odom);
 	double d = hypot(zo.x, zo.y);
 	double sxy = p->odo_xy_floor_m + p->odo_k_xy_mpm * d;
@@ -521,8 +523,16 @@ int obsg_add(struct obsg *g, const struct obsg_obs *o, const struct obsg_maps *m
 		else if (add_edge_diag(g, 0, uk, z, 1e-4, 1e-4, 2.5e-5, GRAPH_EDGE_LOOP, true) >= 0)
 			loops++;
 	}
+	/* optimize only when the node's new edges disagree with the estimates: a closure
+	 * that agrees with them, or a localization that closed a loop without a jump, would
+	 * only let the graph's other edges reshape a map the mapper's localization built
+	 * better; a localization that jumped onto an old part of the map leaves its
+	 * sequential and odometry edges far off, and a loop closure the drift it corrects */
+	double chi2 = 0.0;
+	for (uint32_t e = e_first; loops > 0 && e < g->g.n_edges; e++)
+		chi2 = fmax(chi2, graph_edge_chi2(&g->g, e));
 	int rc = NBV_OK;
-	if (loops > 0)
+	if (loops > 0 && chi2 > p->opt_min_chi2)
 		rc = optimize(g, mp, out);
 	out->pose = g->g.node[uk].pose;
 	return rc;

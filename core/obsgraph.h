@@ -81,6 +81,8 @@ struct obsg_params {
 	double loop_min_score;  /* correlative score below this: no closure (0.3) */
 	double loop_max_fit_m;  /* ICP fit above this: no closure (0.05 m) */
 	double loop_agree_m;    /* ICP farther than this from the correlative pose: none (0.15 m) */
+	double opt_min_chi2;    /* after a closure, optimize when one of the node's new
+				   edges has a chi2 above this at the estimates (9) */
 	double loop_gate_chi2;  /* a closure whose difference from the estimates, against the
 				   nodes' marginal covariances and its own, is above this is
 				   rejected (100: 10 sigma; a drifted open chain passes) */
