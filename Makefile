@@ -192,9 +192,9 @@ $(FUZZ_DIR)/obj/%.o: %.c | $(BUILD)/.deps-ok
 $(FUZZ_DIR)/%: $(FUZZ_DIR)/obj/tests/fuzz/%.o $(FUZZ_LIB_OBJS)
 	@$(if $(Q),echo "  FUZZLD  $@")
 	$(Q)$(FUZZ_CC) -fsanitize=fuzzer,address,undefined -o $@ $^ $(LDLIBS)
-# A checkpoint is ~280 KiB (the raster): the fuzzer must be allowed whole ones (its seed
-# tests/fuzz/corpus/fuzz_checkpoint/mission_office_2steps is a real one).
-FUZZ_CKPT_MAX_LEN ?= 400000
+# A checkpoint is ~1.05 MiB (the 2048 x 2048 raster): the fuzzer must be allowed whole ones
+# (its seed tests/fuzz/corpus/fuzz_checkpoint/mission_office_2steps is a real one).
+FUZZ_CKPT_MAX_LEN ?= 1200000
 fuzz: $(FUZZ_BINS)
 	$(Q)for f in $(FUZZ_BINS); do n=$$(basename $$f); c=tests/fuzz/corpus/$$n; \
 		mkdir -p $(FUZZ_DIR)/corpus/$$n; \

@@ -1,6 +1,7 @@
 #include "core/raster.h"
 
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 void raster_init(struct raster *r, double cell_m, double centre_x, double centre_y)
@@ -12,6 +13,7 @@ void raster_init(struct raster *r, double cell_m, double centre_x, double centre
 	r->origin_y = centre_y - ((double)(RASTER_DIM / 2u) + 0.5) * r->cell_m;
 	r->n_free = 0;
 	r->n_occ = 0;
+	r->n_dropped = 0;
 	r->bb_x0 = (int32_t)RASTER_DIM;
 	r->bb_y0 = (int32_t)RASTER_DIM;
 	r->bb_x1 = -1;
@@ -63,10 +65,20 @@ enum raster_cell raster_at(const struct raster *r, double x, double y)
 	return raster_get(r, cx, cy);
 }
 
+/* A write beyond the extent: lost, but counted (the mission reports it). */
+static void dropped(struct raster *r)
+{
+	if (r->n_dropped < UINT32_MAX)
+		r->n_dropped++;
+}
+
 void raster_set(struct raster *r, int32_t cx, int32_t cy, enum raster_cell v)
 {
-	if (!inside(cx, cy))
+	if (!inside(cx, cy)) {
+		if (v != RASTER_UNKNOWN)
+			dropped(r);
 		return;
+	}
 	uint32_t i = (uint32_t)cy * RASTER_DIM + (uint32_t)cx;
 	unsigned sh = (i & 3u) * 2u;
 	enum raster_cell old = (enum raster_cell)(((unsigned)r->bits[i >> 2] >> sh) & 3u);
@@ -122,9 +134,20 @@ static size_t dda(const struct raster *r, struct vec2 a, struct vec2 b, dda_fn f
 	while (n < RASTER_MAX_TRACE) {
 		bool last = cx == ex && cy == ey;
 		double tn = last ? 1.0 : fmin(fmin(tmx, tmy), 1.0);
+		/* an end point on the border to a neighbouring cell: rounding may put the
+		 * crossing at t >= 1; the end point's cell still comes last (it holds the echo) */
+		bool border = !last && tn >= 1.0 && abs(ex - cx) + abs(ey - cy) == 1;
+		if (border)
+			tn = nextafter(1.0, 0.0);
 		n++;
 		if (fn && fn(ctx, cx, cy, t, tn))
 			break;
+		if (border) {
+			t = tn;
+			cx = ex;
+			cy = ey;
+			continue;
+		}
 		if (last || tn >= 1.0)
 			break;
 		t = tn;
@@ -179,6 +202,8 @@ static int trace_cb(void *ctx, int32_t cx, int32_t cy, double t0, double t1)
 	if (v != old && inside(cx, cy)) {
 		raster_set(c->r, cx, cy, v);
 		c->changed++;
+	} else if (!inside(cx, cy)) {
+		dropped(c->r);
 	}
 	return 0;
 }
@@ -219,10 +244,11 @@ bool raster_is_frontier(const struct raster *r, int32_t cx, int32_t cy)
 {
 	if (raster_get(r, cx, cy) != RASTER_FREE)
 		return false;
-	return raster_get(r, cx + 1, cy) == RASTER_UNKNOWN ||
-	       raster_get(r, cx - 1, cy) == RASTER_UNKNOWN ||
-	       raster_get(r, cx, cy + 1) == RASTER_UNKNOWN ||
-	       raster_get(r, cx, cy - 1) == RASTER_UNKNOWN;
+	/* a neighbour beyond the extent is not unknown space that could be explored */
+	return (cx + 1 < (int32_t)RASTER_DIM && raster_get(r, cx + 1, cy) == RASTER_UNKNOWN) ||
+	       (cx > 0 && raster_get(r, cx - 1, cy) == RASTER_UNKNOWN) ||
+	       (cy + 1 < (int32_t)RASTER_DIM && raster_get(r, cx, cy + 1) == RASTER_UNKNOWN) ||
+	       (cy > 0 && raster_get(r, cx, cy - 1) == RASTER_UNKNOWN);
 }
 
 size_t raster_frontiers(const struct raster *r, int32_t *out_cx, int32_t *out_cy, size_t cap)
@@ -274,6 +300,8 @@ struct view_ctx {
 static int view_cb(void *ctx, int32_t cx, int32_t cy, double t0, double t1)
 {
 	struct view_ctx *v = ctx;
+	if (!inside(cx, cy))
+		return 1; /* beyond the extent nothing can be mapped: no gain */
 	enum raster_cell s = raster_get(v->r, cx, cy);
 	if (s == RASTER_OCCUPIED)
 		return 1;

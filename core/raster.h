@@ -8,8 +8,16 @@
  *
  * Geometry: RASTER_DIM x RASTER_DIM cells of cell_m metres; raster_init() places the
  * origin so that the given centre (the start pose) falls in the middle cell, so the map
- * can grow RASTER_DIM / 2 cells (51.2 m at the default 0.1 m) in every direction.
- * Points outside the raster read as unknown and are never written.
+ * can grow RASTER_DIM / 2 cells (102.4 m at the default 0.1 m) in every direction: a
+ * floor of up to 102.4 m a side fits from any start inside it (issue 18). The extent is
+ * fixed (no growing, no scrolling: the memory is set at compile time).
+ *
+ * At the extent (a capacity, never silent): cells outside read as unknown and are never
+ * written; every write that falls outside (raster_set(), a traced beam's cells beyond
+ * the edge) is counted in n_dropped, which the mission reports (summary.json, stderr).
+ * Nothing beyond the extent can be learnt, so a free cell on the edge is no frontier and
+ * raster_view() rays stop at the edge: exploration ends inside the extent instead of
+ * chasing space it cannot map.
  *
  * Update rule (documented choices):
  * - A beam with an echo marks every cell it crosses free and its end cell occupied.
@@ -25,7 +33,7 @@
  *   certain), 0 on real hardware facing dark or glass surfaces that swallow the beam.
  *   Dazzle, overflow and error beams tell nothing and are skipped.
  *
- * Memory: RASTER_DIM^2 / 4 bytes (256 KiB at 1024 x 1024), inside the struct.
+ * Memory: RASTER_DIM^2 / 4 bytes (1 MiB at 2048 x 2048), inside the struct.
  */
 #ifndef NBV_RASTER_H
 #define NBV_RASTER_H
@@ -38,7 +46,7 @@
 #include "core/scan.h"
 
 #ifndef RASTER_DIM_BITS
-#define RASTER_DIM_BITS 10u /* 1024 cells a side: 102.4 m at 0.1 m, +-51 m around the start */
+#define RASTER_DIM_BITS 11u /* 2048 cells a side: 204.8 m at 0.1 m, +-102 m around the start */
 #endif
 #define RASTER_DIM            (1u << RASTER_DIM_BITS)
 #define RASTER_CELLS          (RASTER_DIM * RASTER_DIM)
@@ -58,6 +66,7 @@ struct raster {
 	double inv_cell;           /* 1 / cell_m */
 	double origin_x, origin_y; /* world position of the lower-left corner of cell (0,0) (m) */
 	uint32_t n_free, n_occ;    /* cells in each known state */
+	uint32_t n_dropped;        /* writes that fell outside the extent (saturates) */
 	int32_t bb_x0, bb_y0;      /* bounding box of known cells (inclusive); */
 	int32_t bb_x1, bb_y1;      /* empty while bb_x0 > bb_x1 */
 	uint8_t bits[RASTER_BYTES];
@@ -77,7 +86,7 @@ struct vec2 raster_cell_centre(const struct raster *r, int32_t cx, int32_t cy);
 enum raster_cell raster_get(const struct raster *r, int32_t cx, int32_t cy);
 /* State of the cell holding world point (x, y). */
 enum raster_cell raster_at(const struct raster *r, double x, double y);
-/* Set one cell (outside: ignored), keeping the counts and the bounding box. */
+/* Set one cell, keeping the counts and the bounding box (outside: counted in n_dropped). */
 void raster_set(struct raster *r, int32_t cx, int32_t cy, enum raster_cell v);
 
 /*
@@ -107,7 +116,7 @@ size_t raster_trace(struct raster *r, struct vec2 from, struct vec2 to, bool hit
 size_t raster_add_scan(struct raster *r, const struct scan *s, struct pose2 sensor,
 		       double noecho_m);
 
-/* True when cell (cx, cy) is free and one of its four neighbours is unknown. */
+/* True when cell (cx, cy) is free and one of its four neighbours inside is unknown. */
 bool raster_is_frontier(const struct raster *r, int32_t cx, int32_t cy);
 
 /*
@@ -126,7 +135,8 @@ double raster_free_area_m2(const struct raster *r);
 
 /*
  * What a 360-degree sensor at p would see: n_rays rays (evenly spaced from angle 0)
- * of length range_m, each stopped by the first occupied cell. Unknown cells do not stop
+ * of length range_m, each stopped by the first occupied cell or the raster's edge (space
+ * beyond the extent cannot be mapped, so it is no gain). Unknown cells do not stop
  * a ray (they may well be free: the optimistic assumption of Gonzalez-Banos and
  * Latombe). For each ray the unknown part of its path is integrated in polar
  * coordinates, so unknown_m2 estimates the unexplored area visible from p without a

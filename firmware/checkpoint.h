@@ -99,8 +99,8 @@
 /* Coverage cells a checkpoint can carry: 8 Mi cells (a 2900 x 2900 world), 1 MiB of bits. */
 #define CKPT_COV_CELLS_MAX (8u * 1024u * 1024u)
 #define CKPT_SEEN_BYTES    (CKPT_COV_CELLS_MAX / 8u)
-/* Largest file: config 32 KiB + map 65536 x 28 B + raster 256 KiB + 3 paths of 16384 x
- * 16 B + seen 1 MiB + fixed fields, about 3.9 MiB; 8 MiB leaves room. */
+/* Largest file: config 32 KiB + map 65536 x 28 B + raster 1 MiB + 3 paths of 16384 x
+ * 16 B + seen 1 MiB + fixed fields, about 4.7 MiB; 8 MiB leaves room. */
 #define CKPT_FILE_MAX (8u * 1024u * 1024u)
 
 /*

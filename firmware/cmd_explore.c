@@ -99,6 +99,11 @@ int cmd_explore(int argc, char **argv)
 		fprintf(stderr, ", coverage %.1f %%, map error rms %.1f mm",
 			100.0 * sum.tm.coverage, 1000.0 * sum.tm.map_err_rms_m);
 	fprintf(stderr, ", %.2f s\nnbvmap explore: %s (exit %d)\n", sum.wall_s, sum.message, code);
+	if (sum.points_dropped || sum.raster_dropped)
+		fprintf(stderr,
+			"nbvmap explore: warning: capacity reached: %u map points dropped (point "
+			"map full), %u raster writes beyond its extent (summary.json: capacity)\n",
+			sum.points_dropped, sum.raster_dropped);
 	dev_close(&dev);
 	return code;
 }

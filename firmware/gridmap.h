@@ -42,7 +42,8 @@
 #include "firmware/atomic.h"
 
 #define GRIDMAP_DEFAULT_RES_M 0.05 /* map_saver's usual resolution, half the raster cell */
-/* 2048 cells: the whole 1024-cell raster at 0.1 m (102.4 m) at 0.05 m */
+/* 2048 cells: 102.4 m at 0.05 m; a larger known area (the raster spans 204.8 m) is
+ * written coarser (gridmap_build doubles the cell until it fits) */
 #define GRIDMAP_MAX_SIDE  2048u
 #define GRIDMAP_MAX_CELLS (GRIDMAP_MAX_SIDE * GRIDMAP_MAX_SIDE)
 #define GRIDMAP_PAD_CELLS 2u /* unknown border around the known area */

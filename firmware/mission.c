@@ -380,6 +380,7 @@ static int record_step(const struct mapper_step_result *r, const struct step_tim
 	jw_int(&w, "added", r->added);
 	jw_int(&w, "merged", r->merged);
 	jw_int(&w, "dropped", r->dropped);
+	jw_int(&w, "raster_dropped", mp.ras.n_dropped);
 	jw_int(&w, "map_points", r->map_points);
 	jw_num(&w, "free_area_m2", r->free_area_m2);
 	if (M.dev->simulated) {
@@ -709,6 +710,26 @@ static int resume_mission(struct pose2 odom)
 	if (rc != NBV_OK)
 		set_end("error", rc, NBV_EXIT_ERROR, "cannot append to run.jsonl");
 	return rc;
+}
+
+/* After a step's mapper phases: what a capacity refused, counted and said once on stderr
+ * (also with --quiet: a limit reached is never silent). */
+static void note_capacity(const struct mapper_step_result *r)
+{
+	struct mission_summary *s = M.sum;
+	if (r->dropped && !s->points_dropped)
+		fprintf(stderr,
+			"nbvmap explore: warning: step %u: the point map is full (%u points, "
+			"PMAP_CAPACITY): %u new points dropped; the mission ends (map_full)\n",
+			r->step + 1, mp.global.cap, r->dropped);
+	s->points_dropped += r->dropped;
+	if (mp.ras.n_dropped && !s->raster_dropped)
+		fprintf(stderr,
+			"nbvmap explore: warning: step %u: the map reached the raster's extent "
+			"(%u cells of %.2f m a side around the start): free space beyond it is "
+			"not recorded and not explored (summary.json: capacity)\n",
+			r->step + 1, RASTER_DIM, mp.ras.cell_m);
+	s->raster_dropped = mp.ras.n_dropped;
 }
 
 /* After a step's scans and mapper phases: the ground-truth record of the summary. */
@@ -1167,6 +1188,7 @@ static void loop(void)
 		M.sum->map_points = mp.global.n;
 		M.sum->free_area_m2 = r->free_area_m2;
 		note_step_truth(r);
+		note_capacity(r);
 		/* the mission ends only when no reachable frontier is left (issue 13) */
 		bool to_frontier = false;
 		if (rc == NBV_OK && r->selected < 0 &&
@@ -1293,6 +1315,13 @@ static void loop(void)
 				snprintf(msg, sizeof msg, "mapper step failed: %s",
 					 nbv_strerror(r->status));
 				set_end("error", r->status, NBV_EXIT_ERROR, msg);
+			} else if (r->end == EXPLORE_END_MAP_FULL) {
+				char msg[160];
+				snprintf(msg, sizeof msg,
+					 "mission complete: map_full: the point map holds its %u "
+					 "points (PMAP_CAPACITY), %u new points were dropped",
+					 mp.global.cap, M.sum->points_dropped);
+				set_end(end, r->status, NBV_EXIT_OK, msg);
 			} else {
 				char msg[128];
 				snprintf(msg, sizeof msg, "mission complete: %s", end);
@@ -1311,6 +1340,38 @@ static void loop(void)
 		}
 	}
 	set_end("step_limit", NBV_OK, NBV_EXIT_OK, "mission complete: step_limit");
+}
+
+/* The compile-time capacities and how much of each the mission used (issue 18). */
+static void capacity_json(struct jsonw *w)
+{
+	const struct mission_summary *s = M.sum;
+	const struct raster *ras = &mp.ras;
+	double side = RASTER_DIM * ras->cell_m;
+	jw_obj(w, "capacity");
+	jw_int(w, "map_points", M.mapper_ready ? mp.global.n : 0);
+	jw_int(w, "map_capacity", M.mapper_ready ? mp.global.cap : PMAP_CAPACITY);
+	jw_int(w, "points_dropped", s->points_dropped);
+	jw_int(w, "raster_dim", RASTER_DIM);
+	jw_num(w, "raster_cell_m", ras->cell_m);
+	jw_arr(w, "raster_extent_m"); /* x0, y0, x1, y1 */
+	jw_num(w, NULL, ras->origin_x);
+	jw_num(w, NULL, ras->origin_y);
+	jw_num(w, NULL, ras->origin_x + side);
+	jw_num(w, NULL, ras->origin_y + side);
+	jw_end(w);
+	if (M.mapper_ready && ras->bb_x0 <= ras->bb_x1) {
+		jw_arr(w, "raster_known_m"); /* box of the known cells */
+		jw_num(w, NULL, ras->origin_x + ras->bb_x0 * ras->cell_m);
+		jw_num(w, NULL, ras->origin_y + ras->bb_y0 * ras->cell_m);
+		jw_num(w, NULL, ras->origin_x + (ras->bb_x1 + 1) * ras->cell_m);
+		jw_num(w, NULL, ras->origin_y + (ras->bb_y1 + 1) * ras->cell_m);
+		jw_end(w);
+	} else {
+		jw_null(w, "raster_known_m");
+	}
+	jw_int(w, "raster_dropped", s->raster_dropped);
+	jw_end(w);
 }
 
 static int write_summary(void)
@@ -1359,6 +1420,7 @@ static int write_summary(void)
 	jw_int(&w, "localized", s->drive_localized);
 	jw_int(&w, "localize_failed", s->drive_loc_failed);
 	jw_end(&w);
+	capacity_json(&w);
 	jw_str(&w, "devices", M.dev->desc);
 	if (s->truth) {
 		jw_obj(&w, "truth");

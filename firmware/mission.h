@@ -101,6 +101,9 @@ struct mission_summary {
 	uint32_t drive_scans;      /* scans streamed while moving */
 	uint32_t drive_localized;  /* of which localized against the map (pose corrected) */
 	uint32_t drive_loc_failed; /* localization attempts that kept the odometry */
+	/* capacities (issue 18): what was lost at a compile-time limit, never silently */
+	uint32_t points_dropped; /* new map points refused by the full point map */
+	uint32_t raster_dropped; /* raster writes beyond its extent (since this process) */
 	/* simulated runs: */
 	double true_distance_m;                  /* true path length */
 	double dist_to_cov_m[MISSION_COV_MARKS]; /* true distance when coverage first reached

@@ -310,15 +310,16 @@ static void test_corrupt(void **state)
 	state_view(&sb, &mb, pb);
 	assert_int_equal(ckpt_parse(img, n, &sb, err, sizeof err), NBV_OK);
 	assert_int_equal(mb.global.n, 20);
-	/* every truncation (the raster's middle sampled: 256 KiB of lengths) */
-	for (size_t len = 0; len < n; len += len < 2048 || len > n - 2048 ? 1u : 997u) {
+	/* every truncation (the raster's middle sampled: about 260 lengths of the 1 MiB) */
+	size_t mid_step = n / 263u | 1u, flip_step = n / 69u | 1u;
+	for (size_t len = 0; len < n; len += len < 2048 || len > n - 2048 ? 1u : mid_step) {
 		err[0] = '\0';
 		assert_int_equal(ckpt_parse(img, len, &sb, err, sizeof err), NBV_EPARSE);
 		assert_true(err[0] != '\0');
 	}
-	/* a flipped byte anywhere (sampled: each parse CRCs the whole 260 KiB): the CRC or
+	/* a flipped byte anywhere (sampled: each parse CRCs the whole 1 MiB): the CRC or
 	 * the header check catches it */
-	for (size_t at = 0; at < n; at += at < 64 ? 1u : at < 4096 ? 37u : 4099u) {
+	for (size_t at = 0; at < n; at += at < 64 ? 1u : at < 4096 ? 37u : flip_step) {
 		img[at] ^= 0x20;
 		err[0] = '\0';
 		assert_int_equal(ckpt_parse(img, n, &sb, err, sizeof err), NBV_EPARSE);

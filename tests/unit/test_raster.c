@@ -28,13 +28,61 @@ static void test_init_geometry(void **state)
 	assert_true(raster_cell_of(&ras, 1.06, 2.0, &cx, &cy));
 	assert_int_equal(cx, MID + 1);
 	assert_int_equal(raster_at(&ras, 1.0, 2.0), RASTER_UNKNOWN);
-	/* +-51 m fit, 60 m does not */
-	assert_true(raster_cell_of(&ras, 1.0 + 51.0, 2.0 - 51.0, &cx, &cy));
-	assert_false(raster_cell_of(&ras, 1.0 + 60.0, 2.0, &cx, &cy));
-	raster_set(&ras, -5, 3, RASTER_FREE); /* outside: ignored */
+	/* +-102 m fit (a 100 m floor from any start inside it), 103 m does not */
+	assert_true(raster_cell_of(&ras, 1.0 + 102.0, 2.0 - 102.0, &cx, &cy));
+	assert_false(raster_cell_of(&ras, 1.0 + 103.0, 2.0, &cx, &cy));
+	raster_set(&ras, -5, 3, RASTER_FREE); /* outside: not stored, but counted */
 	assert_int_equal(ras.n_free, 0);
+	assert_int_equal(ras.n_dropped, 1);
 	assert_int_equal(raster_get(&ras, -5, 3), RASTER_UNKNOWN);
 	assert_true(raster_free_area_m2(&ras) == 0.0);
+}
+
+/*
+ * The extent is a capacity: a beam that leaves the raster keeps the cells inside, the
+ * cells beyond are counted (never silently lost), a free cell on the edge is no frontier
+ * (nothing beyond can be explored) and a view ray stops at the edge (no gain there).
+ */
+static void test_extent_capacity(void **state)
+{
+	(void)state;
+	raster_init(&ras, 0.1, 0.0, 0.0);
+	double edge = ((double)(RASTER_DIM / 2u) - 0.5) * 0.1; /* x of the right edge */
+	/* a beam from 1 m inside the right edge to 1 m beyond it, without echo */
+	size_t n = raster_trace(&ras, (struct vec2){edge - 1.0, 0.0},
+				(struct vec2){edge + 1.0, 0.0}, false);
+	assert_true(n >= 9 && n <= 11); /* the cells inside: about 1 m */
+	assert_int_equal(ras.n_free, n);
+	assert_true(ras.n_dropped >= 9 && ras.n_dropped <= 11); /* the metre beyond */
+	int32_t cx, cy;
+	assert_true(raster_cell_of(&ras, edge - 0.05, 0.0, &cx, &cy));
+	assert_int_equal(cx, (int32_t)RASTER_DIM - 1);
+	assert_int_equal(raster_get(&ras, cx, cy), RASTER_FREE);
+	/* the edge cell: its only unknown neighbour beyond the edge does not make it one */
+	raster_set(&ras, cx, cy + 1, RASTER_OCCUPIED);
+	raster_set(&ras, cx, cy - 1, RASTER_OCCUPIED);
+	assert_false(raster_is_frontier(&ras, cx, cy));
+	/* its inner neighbour has unknown cells above and below: a frontier */
+	assert_true(raster_is_frontier(&ras, cx - 1, cy));
+	/* the same along the other three edges (cells in the corners) */
+	raster_set(&ras, 0, 0, RASTER_FREE);
+	raster_set(&ras, 1, 0, RASTER_OCCUPIED);
+	raster_set(&ras, 0, 1, RASTER_OCCUPIED);
+	assert_false(raster_is_frontier(&ras, 0, 0));
+	/* a view from the edge cell looking out sees no unknown space beyond the edge */
+	struct raster_view v;
+	raster_view(&ras, raster_cell_centre(&ras, cx, cy), 5.0, 1, &v); /* ray at angle 0 */
+	assert_int_equal(v.rays, 1);
+	assert_int_equal(v.rays_unknown, 0);
+	assert_true(v.unknown_m2 == 0.0);
+	/* the count saturates instead of wrapping */
+	ras.n_dropped = UINT32_MAX;
+	raster_set(&ras, -1, 0, RASTER_FREE);
+	assert_int_equal(ras.n_dropped, UINT32_MAX);
+	/* writing unknown beyond the edge loses nothing */
+	raster_init(&ras, 0.1, 0.0, 0.0);
+	raster_set(&ras, (int32_t)RASTER_DIM, 0, RASTER_UNKNOWN);
+	assert_int_equal(ras.n_dropped, 0);
 }
 
 static void test_trace_horizontal(void **state)
@@ -114,7 +162,7 @@ static void test_walk_connected(void **state)
 	assert_int_equal(c.px, bx);
 	/* leaving the raster is safe and bounded */
 	assert_true(raster_trace(&ras, (struct vec2){0, 0}, (struct vec2){500.0, 0.01}, true) > 0);
-	assert_int_equal(raster_get(&ras, MID + 511, MID), RASTER_FREE);
+	assert_int_equal(raster_get(&ras, (int32_t)RASTER_DIM - 1, MID), RASTER_FREE);
 }
 
 /* A square room: free interior (2 m x 2 m, cells -10..9), occupied walls around it. */
@@ -218,9 +266,13 @@ static void test_add_scan(void **state)
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
-		cmocka_unit_test(test_init_geometry),  cmocka_unit_test(test_trace_horizontal),
-		cmocka_unit_test(test_walk_connected), cmocka_unit_test(test_frontier_room),
-		cmocka_unit_test(test_view),           cmocka_unit_test(test_add_scan),
+		cmocka_unit_test(test_init_geometry),
+		cmocka_unit_test(test_trace_horizontal),
+		cmocka_unit_test(test_walk_connected),
+		cmocka_unit_test(test_frontier_room),
+		cmocka_unit_test(test_view),
+		cmocka_unit_test(test_add_scan),
+		cmocka_unit_test(test_extent_capacity),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
