@@ -16,6 +16,7 @@
 #include "core/icp.h"
 #include "core/mapper.h"
 #include "core/nbv_err.h"
+#include "core/pmap.h"
 
 #define OFF(field) offsetof(struct nbv_config, field)
 
@@ -72,7 +73,11 @@ const struct cfg_entry cfg_table[] = {
 	{"pmap_cell_m", "mission", CFG_DOUBLE, OFF(pmap_cell_m), "0.25", 0.01, 10.0, "m",
 	 "cell of the point map's spatial index", NULL},
 	{"raster_cell_m", "mission", CFG_DOUBLE, OFF(raster_cell_m), "0.1", 0.01, 1.0, "m",
-	 "cell of the free-space raster", NULL},
+	 "cell of the free-space raster (2048 cells a side, centred on the start)", NULL},
+	{"map_points_max", "mission", CFG_INT, OFF(map_points_max), "65536", 100, PMAP_CAPACITY,
+	 "points",
+	 "point-map budget (at most PMAP_CAPACITY); reaching it ends the mission as map_full",
+	 NULL},
 	{"noecho_free_m", "mission", CFG_DOUBLE, OFF(noecho_free_m), "81.83", 0, 81.83, "m",
 	 "beams without echo count as free up to this (capped at r_max_m), 0: dark surfaces", NULL},
 	{"icp", "mission", CFG_BOOL, OFF(icp), "true", 0, 0, "",

@@ -82,6 +82,7 @@ struct nbv_config {
 	double sigma_min_m;      /* floor of fused sigmas */
 	double d_fuse_m;         /* fusion threshold, 0: r_max/100 */
 	double pmap_cell_m;      /* point-map index cell */
+	long map_points_max;     /* point-map budget, <= PMAP_CAPACITY */
 	double raster_cell_m;    /* free-space raster cell */
 	double noecho_free_m;    /* no-echo beams are free up to this (capped at r_max) */
 	bool icp;                /* align by ICP (else odometry only) */

@@ -719,16 +719,20 @@ static void note_capacity(const struct mapper_step_result *r)
 	struct mission_summary *s = M.sum;
 	if (r->dropped && !s->points_dropped)
 		fprintf(stderr,
-			"nbvmap explore: warning: step %u: the point map is full (%u points, "
-			"PMAP_CAPACITY): %u new points dropped; the mission ends (map_full)\n",
+			"nbvmap explore: warning: step %u: the point map is full (%u points: "
+			"map_points_max, at most PMAP_CAPACITY): %u new points dropped; the "
+			"mission "
+			"ends (map_full)\n",
 			r->step + 1, mp.global.cap, r->dropped);
 	s->points_dropped += r->dropped;
 	if (mp.ras.n_dropped && !s->raster_dropped)
 		fprintf(stderr,
 			"nbvmap explore: warning: step %u: the map reached the raster's extent "
-			"(%u cells of %.2f m a side around the start): free space beyond it is "
-			"not recorded and not explored (summary.json: capacity)\n",
-			r->step + 1, RASTER_DIM, mp.ras.cell_m);
+			"(%u x %u cells of %.2f m, %.1f m a side, centred on the start): free "
+			"space beyond it is not recorded and not explored (summary.json: "
+			"capacity)\n",
+			r->step + 1, RASTER_DIM, RASTER_DIM, mp.ras.cell_m,
+			RASTER_DIM * mp.ras.cell_m);
 	s->raster_dropped = mp.ras.n_dropped;
 }
 
@@ -1319,7 +1323,7 @@ static void loop(void)
 				char msg[160];
 				snprintf(msg, sizeof msg,
 					 "mission complete: map_full: the point map holds its %u "
-					 "points (PMAP_CAPACITY), %u new points were dropped",
+					 "points (map_points_max), %u new points were dropped",
 					 mp.global.cap, M.sum->points_dropped);
 				set_end(end, r->status, NBV_EXIT_OK, msg);
 			} else {
@@ -1622,6 +1626,8 @@ int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mi
 	if (dev_truth_pose(dev, &start))
 		M.have_truth = true;
 	rc = mapper_init(&mp, &prm, start);
+	if (rc == NBV_OK) /* the budget set at start-up (the config range keeps it valid) */
+		rc = pmap_set_capacity(&mp.global, (uint32_t)cfg->map_points_max);
 	M.mapper_ready = rc == NBV_OK;
 	if (rc != NBV_OK) {
 		snprintf(msg, sizeof msg, "the mapper refuses to start: %s%s", nbv_strerror(rc),
