@@ -3,6 +3,7 @@
 #   make [all]        libraries and programs (build/nbvmap, build/nbvsim)
 #   make test         every cmocka test (unit + integration), after the core purity check
 #   make bench        benchmarks (tests/bench), prints numbers, asserts nothing
+#   make bench-scale  nbvmap explore on a generated 100 m floor and a 1 km route (slow, bounded)
 #   make perf-check   callgrind instruction counts of fixed workloads against the baselines
 #   make perf-baseline  re-record those baselines (tests/perf/perf_baseline.txt)
 #   make valgrind     memcheck on integration tests (VALGRIND_TESTS)
@@ -54,7 +55,7 @@ LDLIBS  += $(SERIAL_LIBS) $(FMT_LIBS) -lz -lutil -lpthread -lm
 .DELETE_ON_ERROR:
 .SECONDARY:
 
-.PHONY: all test test-vcan bench cross valgrind run fuzz hdr-check fmt fmt-check deps deps-check \
+.PHONY: all test test-vcan bench bench-scale cross valgrind run fuzz hdr-check fmt fmt-check deps deps-check \
 	clean check-core install perf-check perf-baseline
 
 PROGS := $(basename $(notdir $(wildcard firmware/nbvmap.c firmware/nbvsim.c)))
@@ -175,6 +176,11 @@ perf-check: $(PERF_WORK)
 	$(Q)PERF_TOL=$(PERF_TOL) sh tests/perf/perf_check.sh check $(PERF_WORK)
 perf-baseline: $(PERF_WORK)
 	$(Q)sh tests/perf/perf_check.sh record $(PERF_WORK)
+
+# Scale (issue 18 item 3): nbvmap explore on a generated 100 x 100 m floor and a 1 km route
+# (tests/bench/bench_scale.py; NBV_SCALE_STEPS bounds each mission, default 400 steps).
+bench-scale: $(PROG_BINS)
+	$(Q)python3 tests/bench/bench_scale.py $(BUILD)
 
 run: all
 	$(Q)./$(BUILD)/nbvmap explore --out out --overwrite && \

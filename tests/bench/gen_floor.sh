@@ -2,8 +2,9 @@
 # Generated building floor for the scale measurement (issue 18, item 3): a square floor of
 # SIZE_M x SIZE_M metres cut into ROOM_M rooms with a 1 m door in the middle of every inner
 # wall; every 4th row and column of rooms is left open (halls through the floor). Writes a
-# world file (format v1, sim/world.h) to stdout; the start pose is near the centre, where
-# the mapper's raster (102.4 m a side, centred on the start) covers a 100 m floor.
+# world file (format v1, sim/world.h) to stdout; the start pose is near the centre (the
+# mapper's raster, 204.8 m a side centred on the start, covers a 100 m floor from any start
+# inside it).
 #
 #   sh tests/bench/gen_floor.sh [SIZE_M (100)] [ROOM_M (5)] > floor.world
 #   build/nbvmap explore --world floor.world --step_limit 400 --out out_floor
