@@ -12,8 +12,8 @@ Cases (NBV_SCALE_CASES, comma-separated; default all):
   floor         tests/bench/gen_floor.sh 100 5: a 100 x 100 m floor, the defaults
   floor_oracle  the same with exact odometry and --icp false: localization taken out, so
                 what is left are the capacities and the navigation
-  floor_window  floor_oracle with --plan_cell_m 0.1: the planner's 512-cell window
-                covers 51 m instead of 25.6 m (the far-frontier search)
+  floor_window  floor_oracle with --plan_cell_m 0.2: the planner's 512-cell window
+                covers 102 m (the whole floor) instead of 25.6 m (far frontiers)
   route         tests/bench/gen_route.sh 10 100 2: a 1 km serpentine corridor, defaults
 Each mission stops at NBV_SCALE_STEPS steps (default 400), so the time is bounded (about
 1-2 s a step on a loaded 2-core machine). Cases run NBV_SCALE_JOBS at a time (default 2).
@@ -35,7 +35,7 @@ ORACLE = ["--icp", "false", "--sim_odom_scale_dist", "0", "--sim_odom_scale_turn
 CASES = {
     "floor": ("floor", []),
     "floor_oracle": ("floor", ORACLE),
-    "floor_window": ("floor", ORACLE + ["--plan_cell_m", "0.1"]),
+    "floor_window": ("floor", ORACLE + ["--plan_cell_m", "0.2"]),
     "route": ("route", []),
 }
 WORLDS = {

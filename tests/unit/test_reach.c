@@ -127,7 +127,8 @@ static void test_unknown_space(void **state)
 	/* a candidate outside the known free square */
 	assert_int_equal(reach_segment(&map, &ras, &p, P0, (struct vec2){6.0, 0.0}),
 			 REACH_TARGET_UNKNOWN);
-	assert_int_equal(reach_segment(&map, &ras, &p, P0, (struct vec2){80.0, 0.0}),
+	/* beyond the raster (+-102 m around the start) */
+	assert_int_equal(reach_segment(&map, &ras, &p, P0, (struct vec2){150.0, 0.0}),
 			 REACH_TARGET_OUTSIDE);
 	/* an unknown band across the path (a region the beams never reached) */
 	int32_t cx, cy;
