@@ -16,6 +16,7 @@
 #include "core/icp.h"
 #include "core/mapper.h"
 #include "core/nbv_err.h"
+#include "core/pmap.h"
 
 #define OFF(field) offsetof(struct nbv_config, field)
 
@@ -72,7 +73,11 @@ const struct cfg_entry cfg_table[] = {
 	{"pmap_cell_m", "mission", CFG_DOUBLE, OFF(pmap_cell_m), "0.25", 0.01, 10.0, "m",
 	 "cell of the point map's spatial index", NULL},
 	{"raster_cell_m", "mission", CFG_DOUBLE, OFF(raster_cell_m), "0.1", 0.01, 1.0, "m",
-	 "cell of the free-space raster", NULL},
+	 "cell of the free-space raster (2048 cells a side, centred on the start)", NULL},
+	{"map_points_max", "mission", CFG_INT, OFF(map_points_max), "65536", 100, PMAP_CAPACITY,
+	 "points",
+	 "point-map budget (at most PMAP_CAPACITY); reaching it ends the mission as map_full",
+	 NULL},
 	{"noecho_free_m", "mission", CFG_DOUBLE, OFF(noecho_free_m), "81.83", 0, 81.83, "m",
 	 "beams without echo count as free up to this (capped at r_max_m), 0: dark surfaces", NULL},
 	{"icp", "mission", CFG_BOOL, OFF(icp), "true", 0, 0, "",
@@ -128,6 +133,12 @@ const struct cfg_entry cfg_table[] = {
 	 "write the files in out (false: run the same mission, write nothing; benchmarks)", NULL},
 	{"fuse_passes", "mission", CFG_INT, OFF(fuse_passes), "8", 1, 64, "",
 	 "bound on the clustering passes of the fusion per step", NULL},
+	{"loop", "mission", CFG_BOOL, OFF(loop), "false", 0, 0, "",
+	 "pose graph of the observation positions: loop closure, map rebuild", NULL},
+	{"loop_min_hops", "mission", CFG_INT, OFF(loop_min_hops), "6", 2, 512, "",
+	 "a loop closure joins nodes at least this many graph edges apart", NULL},
+	{"loop_inject", "mission", CFG_INT, OFF(loop_inject), "0", 0, 100000, "",
+	 "fault test: add a wrong loop closure (1 m, 10 deg off) at this step, 0: off", NULL},
 	/* [icp] */
 	{"icp_metric", "icp", CFG_ENUM, OFF(icp_metric), "point_to_line", 0, 0, "",
 	 "error metric: point_to_line (Censi's PL-ICP) or point_to_point", metric_names},
@@ -1288,6 +1299,9 @@ int cfg_mapper_params(const struct nbv_config *c, struct mapper_params *p, char 
 	p->step_limit = (uint32_t)c->step_limit;
 	p->seed = c->seed;
 	p->fuse_passes = (unsigned)c->fuse_passes;
+	p->loop_enable = c->loop;
+	p->loop_min_hops = (uint32_t)c->loop_min_hops;
+	p->loop_inject = (uint32_t)c->loop_inject;
 	/* ICP: the defaults for this r_max and sigma, then every value the file sets. */
 	icp_params_default(&p->icp, c->r_max_m, c->sigma_m);
 	p->icp.metric = (enum icp_metric)c->icp_metric;
