@@ -949,8 +949,8 @@ static bool survey_frontiers(struct vec2 p, const struct reach_params *rp,
 			continue;
 		/* flood the cluster (explicit stack: every cell is pushed once) */
 		size_t top = 0, cells = 0;
-		double sx = 0, sy = 0, best_d = INFINITY;
-		struct vec2 best_g = {0, 0};
+		double sx = 0, sy = 0, best_d = INFINITY, new_d = INFINITY;
+		struct vec2 best_g = {0, 0}, new_g = {0, 0};
 		bool inside = false;
 		fr_label[i] = label;
 		fr_stack[top++] = (uint32_t)i;
@@ -968,6 +968,12 @@ static bool survey_frontiers(struct vec2 p, const struct reach_params *rp,
 			if (d < best_d) {
 				best_d = d;
 				best_g = g;
+			}
+			/* the cheapest goal not driven to yet: a long cluster is not done when
+			 * one end of it was visited */
+			if (d < new_d && !was_tried(g)) {
+				new_d = d;
+				new_g = g;
 			}
 			for (int32_t dy = -1; dy <= 1; dy++)
 				for (int32_t dx = -1; dx <= 1; dx++) {
@@ -999,14 +1005,14 @@ static bool survey_frontiers(struct vec2 p, const struct reach_params *rp,
 			(double)cells * mp.ras.cell_m < 2.0 * (rp->robot_radius_m + rp->margin_m);
 		const char *verdict = !isfinite(best_d) ? (inside ? "no_path" : "outside_window")
 				      : small           ? "small"
+				      : isfinite(new_d) ? "reachable"
 				      : near_any(best_g, unplanned, n_unplanned) ? "plan_failed"
-				      : near_any(best_g, tried, n_tried)         ? "tried"
-										 : "reachable";
+										 : "tried";
 		if (n_no_path && !isfinite(best_d) && inside && !small)
 			(*n_no_path)++;
-		if (isfinite(best_d) && !small && !was_tried(best_g) && best_d < goal_d) {
-			goal_d = best_d;
-			*goal = best_g;
+		if (isfinite(new_d) && !small && new_d < goal_d) {
+			goal_d = new_d;
+			*goal = new_g;
 			have_goal = true;
 		}
 		/* keep the largest clusters */
