@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include "core/nbv_err.h"
+#include "drivers/rt_mutex.h"
 
 int canbus_init(struct canbus *b)
 {
@@ -24,7 +25,7 @@ int canbus_init(struct canbus *b)
 	pthread_condattr_destroy(&ca);
 	if (rc)
 		return NBV_EIO;
-	if (pthread_mutex_init(&b->mu, NULL)) {
+	if (rt_mutex_init(&b->mu)) {
 		pthread_cond_destroy(&b->cv);
 		return NBV_EIO;
 	}

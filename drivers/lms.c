@@ -121,15 +121,32 @@ static int send_frame(struct lms_dev *d, const uint8_t *f, size_t n)
 	if (d->baud > 38400u) {
 		/*
 		 * 500 kBd: the LMS wants >= 55 us between host bytes (TL p.24); a byte lasts
-		 * 20 us, so pace per byte (STB, PLAYER). Gaps stay far below the 6 ms limit.
+		 * 20 us, so pace per byte (STB, PLAYER). The device cuts a request at a
+		 * silence of LMS_INTERBYTE_MS: a host thread preempted between two bytes for
+		 * longer than half that (a loaded machine, no real-time priority) may have
+		 * lost its request, so it waits until the device has certainly dropped the
+		 * part it got and sends the request again from its start, at most
+		 * LMS_LATE_RESENDS times; after that the request goes out as it comes and
+		 * the caller's tries (LMS_TRIES) handle a lost one.
 		 */
+		unsigned resends = 0;
+		double prev = 0.0;
 		for (size_t i = 0; i < n; i++) {
+			double now = mono_s();
+			if (i > 0 && resends < LMS_LATE_RESENDS &&
+			    now - prev > LMS_INTERBYTE_MS * 0.5e-3) {
+				resends++;
+				d->stats.late_resends++;
+				sleep_us(2u * LMS_INTERBYTE_MS * 1000u);
+				i = 0;
+			}
 			int rc = serlink_write(&d->link, f + i, 1, 100);
 			if (rc < 0)
 				return link_err(d, rc, "write");
 			rc = serlink_drain(&d->link);
 			if (rc < 0)
 				return link_err(d, rc, "drain");
+			prev = mono_s();
 			sleep_us(LMS_BYTE_GAP_US);
 		}
 		return NBV_OK;

@@ -36,6 +36,7 @@
 #define LMS_CONFIG_WRITE_MS 15000u /* 77h: up to 15 s (STB) */
 #define LMS_SCAN_POLL_MS    500u   /* 30 01: <= 60 ms (0.25 deg) + margin, + line time */
 #define LMS_BYTE_GAP_US     60u    /* pacing at 500 kBd: >= 55 us between bytes */
+#define LMS_LATE_RESENDS    8u     /* 500 kBd: restarts of a request a late host may have cut */
 #define LMS_N_RATES         4u
 
 enum lms_unit { LMS_UNIT_CM = 0, LMS_UNIT_MM = 1 };
@@ -72,6 +73,7 @@ struct lms_stats {
 	uint32_t naks;            /* 15 received */
 	uint32_t logical_naks;    /* 92 received */
 	uint32_t ack_timeouts;    /* no ACK within LMS_ACK_TIMEOUT_MS */
+	uint32_t late_resends;    /* 500 kBd requests restarted after a late byte (send_frame) */
 	uint32_t resets;          /* unsolicited 90h seen, or stalls recovered */
 	uint32_t config_writes;   /* 77 sent */
 	uint32_t status_warnings; /* replies with severity info/warning */

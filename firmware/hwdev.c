@@ -19,6 +19,7 @@
 #include "drivers/canlink.h"
 #include "drivers/lms.h"
 #include "drivers/robuter.h"
+#include "drivers/rt_mutex.h"
 #include "drivers/serlink.h"
 #include "firmware/motion.h"
 
@@ -141,6 +142,8 @@ struct hwdev_lms {
 	double latest_s; /* when the last one arrived (monotonic: its read time) */
 	double polled_s; /* when the reader last came back from the driver (any result) */
 	int fatal;       /* the error that ended the reader, 0 while it runs */
+	bool up_done;    /* the reader's bring-up has ended (up_rc: its result) */
+	int up_rc;
 	uint32_t watch_ms;
 	uint32_t slice_ms; /* one driver read of the reader thread */
 	int rt_prio;       /* SCHED_FIFO priority of the reader thread, 0 = normal */
@@ -158,6 +161,24 @@ static void *lms_reader(void *arg)
 {
 	struct hwdev_lms *l = arg;
 	hwdev_rt_thread("scanner reader", l->rt_prio);
+	/* The bring-up runs here, at the reader's priority, not on the mission thread: at
+	 * 500 kBd the driver paces its request bytes 60 us apart and the device cuts a
+	 * request at a silence of LMS_INTERBYTE_MS, so a thread preempted mid-request by
+	 * other work loses it (measured: bring-ups failing on a loaded machine). */
+	int up = lms_bringup(&l->dev);
+	if (up == NBV_OK)
+		(void)lms_info(&l->dev, &l->info);
+	pthread_mutex_lock(&l->mu);
+	l->up_rc = up;
+	l->up_done = true;
+	if (up != NBV_OK)
+		snprintf(l->err, sizeof l->err, "%s", lms_last_error(&l->dev));
+	else
+		l->latest_s = l->polled_s = mono_s();
+	pthread_cond_broadcast(&l->cv);
+	pthread_mutex_unlock(&l->mu);
+	if (up != NBV_OK)
+		return NULL;
 	unsigned restarts = 0; /* failed bring-ups in a row */
 	while (l->run) {
 		int rc = lms_read_scan(&l->dev, &l->tmp, l->slice_ms);
@@ -218,22 +239,27 @@ static int lsc_start(void *ctx)
 {
 	struct hwdev_lms *l = ctx;
 	lms_stop_reader(l);
-	int rc = lms_bringup(&l->dev);
-	if (rc != NBV_OK) {
-		snprintf(l->err, sizeof l->err, "%s", lms_last_error(&l->dev));
-		return rc;
-	}
-	(void)lms_info(&l->dev, &l->info);
 	pthread_mutex_lock(&l->mu);
 	l->fatal = 0;
-	l->latest_s = l->polled_s = mono_s();
+	l->up_done = false;
 	l->err[0] = '\0';
 	pthread_mutex_unlock(&l->mu);
 	l->run = true;
-	rc = spawn(&l->th, lms_reader, l);
+	int rc = spawn(&l->th, lms_reader, l);
 	if (rc != NBV_OK) {
 		l->run = false;
 		snprintf(l->err, sizeof l->err, "lms: cannot start the reader thread");
+		return rc;
+	}
+	/* The reader brings the device up first (bounded by the driver's timeouts). */
+	pthread_mutex_lock(&l->mu);
+	while (!l->up_done)
+		pthread_cond_wait(&l->cv, &l->mu);
+	rc = l->up_rc;
+	pthread_mutex_unlock(&l->mu);
+	if (rc != NBV_OK) {
+		l->run = false;
+		pthread_join(l->th, NULL);
 		return rc;
 	}
 	l->th_started = true;
@@ -377,7 +403,7 @@ int hwdev_lms_open(const struct nbv_config *c, struct hwdev_lms **out, struct sc
 		errf(err, err_len, "lms: out of memory");
 		return NBV_EIO;
 	}
-	if (pthread_mutex_init(&l->mu, NULL) || cond_init(&l->cv)) {
+	if (rt_mutex_init(&l->mu) || cond_init(&l->cv)) {
 		free(l);
 		errf(err, err_len, "lms: pthread");
 		return NBV_EIO;
@@ -469,6 +495,9 @@ struct hwdev_base {
 	double t_alive_s;    /* the mission's last read_odom / set_velocity (monotonic) */
 	unsigned waiting;    /* mission threads inside read_odom (alive, waiting for us) */
 	bool enabled;        /* drives in operation as of the last cycle */
+	bool en_done;        /* the cycle thread's first enable has ended (en_rc: result) */
+	int en_rc;
+	bool text_failure; /* text holds a failure handed to the mission (mission thread) */
 	char text[HWDEV_ERR_LEN];
 };
 
@@ -518,11 +547,27 @@ static void serve_bus(struct hwdev_base *hb, double d_s)
 	}
 }
 
+static int enable_drives(struct hwdev_base *hb);
+
 static void *base_cycler(void *arg)
 {
 	struct hwdev_base *hb = arg;
 	struct base b = robuter_base(&hb->r);
 	hwdev_rt_thread("base cycle", hb->rt_prio);
+	/* The first enable runs here, at the cycle's priority: from the moment the drives'
+	 * heartbeat consumer is configured the controller's heartbeat must not lapse for
+	 * their consumer time (250 ms), which a mission thread preempted by other work
+	 * mid-enable did not guarantee (measured: EMCY 0x8130 on a loaded machine). Later
+	 * enables from the mission hold the driver lock, which this thread then waits
+	 * for: priority inheritance (drivers/rt_mutex.h) lifts the mission meanwhile. */
+	int first = enable_drives(hb);
+	pthread_mutex_lock(&hb->mu);
+	hb->en_rc = first;
+	hb->en_done = true;
+	pthread_cond_broadcast(&hb->cv);
+	pthread_mutex_unlock(&hb->mu);
+	if (first != NBV_OK)
+		return NULL;
 	/* One SYNC cycle per driver call: the driver lock is never held longer than one
 	 * period, the guards below run every cycle even while feedback is missing, and the
 	 * driver's own verdict on missing feedback (stale cycles, kept across calls) still
@@ -622,9 +667,9 @@ static void base_stop_cycler(struct hwdev_base *hb)
 	hb->th_started = false;
 }
 
-static int hb_enable(void *ctx)
+/* base_enable under the driver lock; publishes the drives' state. */
+static int enable_drives(struct hwdev_base *hb)
 {
-	struct hwdev_base *hb = ctx;
 	struct base b = robuter_base(&hb->r);
 	pthread_mutex_lock(&hb->rmu);
 	int rc = base_enable(&b);
@@ -642,13 +687,33 @@ static int hb_enable(void *ctx)
 	hb->pending = 0;
 	hb->t_alive_s = mono_s();
 	pthread_mutex_unlock(&hb->mu);
-	if (rc != NBV_OK || hb->th_started)
-		return rc;
+	return rc;
+}
+
+static int hb_enable(void *ctx)
+{
+	struct hwdev_base *hb = ctx;
+	if (hb->th_started)
+		return enable_drives(hb);
+	pthread_mutex_lock(&hb->mu);
+	hb->en_done = false;
+	pthread_mutex_unlock(&hb->mu);
 	hb->run = true;
 	if (spawn(&hb->th, base_cycler, hb) != NBV_OK) {
 		hb->run = false;
 		snprintf(hb->text, sizeof hb->text, "base: cannot start the cycle thread");
 		return NBV_EIO;
+	}
+	/* The cycle thread enables the drives first (bounded by the SDO timeouts). */
+	pthread_mutex_lock(&hb->mu);
+	while (!hb->en_done)
+		pthread_cond_wait(&hb->cv, &hb->mu);
+	int rc = hb->en_rc;
+	pthread_mutex_unlock(&hb->mu);
+	if (rc != NBV_OK) {
+		hb->run = false;
+		pthread_join(hb->th, NULL);
+		return rc;
 	}
 	hb->th_started = true;
 	return NBV_OK;
@@ -662,10 +727,12 @@ static int hb_set_velocity(void *ctx, double v_mps, double omega_radps)
 	int rc = NBV_OK;
 	pthread_mutex_lock(&hb->mu);
 	hb->t_alive_s = mono_s();
+	hb->text_failure = false;
 	if (hb->pending && (v_mps != 0.0 || omega_radps != 0.0)) {
 		/* A failure the mission has not read yet: no new motion before it has. */
 		rc = hb->pending;
 		snprintf(hb->text, sizeof hb->text, "%s", hb->pending_err);
+		hb->text_failure = true;
 		hb->pending = 0;
 	} else if (!hb->enabled && (v_mps != 0.0 || omega_radps != 0.0)) {
 		rc = NBV_ESTATE;
@@ -690,6 +757,7 @@ static int hb_read_odom(void *ctx, struct base_odom *out, uint32_t timeout_ms)
 	struct timespec dl = abs_time(mono_s() + timeout_ms * 1e-3);
 	pthread_mutex_lock(&hb->mu);
 	hb->t_alive_s = mono_s();
+	hb->text_failure = false;
 	uint64_t want = hb->seq + 1;
 	int rc = NBV_OK;
 	hb->waiting++;
@@ -705,6 +773,7 @@ static int hb_read_odom(void *ctx, struct base_odom *out, uint32_t timeout_ms)
 	if (hb->pending) {
 		rc = hb->pending;
 		snprintf(hb->text, sizeof hb->text, "%s", hb->pending_err);
+		hb->text_failure = true;
 		hb->pending = 0;
 	} else if (rc == NBV_ETIMEDOUT) {
 		snprintf(hb->text, sizeof hb->text, "read_odom: no sample within %u ms",
@@ -727,8 +796,16 @@ static int hb_halt(struct hwdev_base *hb, int (*op)(const struct base *), bool r
 	pthread_mutex_unlock(&hb->mu);
 	pthread_mutex_lock(&hb->rmu);
 	int rc = op(&b);
-	if (rc != NBV_OK)
+	if (rc != NBV_OK && hb->text_failure) {
+		/* The stop that follows a failure just handed out (the mission stops the
+		 * base after every failed read) fails for the same cause (a bus-off link
+		 * refuses it): the cause stays first in the text the mission reports. */
+		size_t k = strlen(hb->text);
+		snprintf(hb->text + k, sizeof hb->text - k, "; then %s", hb->r.err);
+		hb->text_failure = false;
+	} else if (rc != NBV_OK) {
 		snprintf(hb->text, sizeof hb->text, "%s", hb->r.err);
+	}
 	struct base_status bs;
 	int st_rc = base_status(&b, &bs);
 	pthread_mutex_lock(&hb->mu);
@@ -824,8 +901,7 @@ int hwdev_base_open(const struct nbv_config *c, struct hwdev_lms *guard, struct 
 		errf(err, err_len, "can: out of memory");
 		return NBV_EIO;
 	}
-	if (pthread_mutex_init(&hb->rmu, NULL) || pthread_mutex_init(&hb->mu, NULL) ||
-	    cond_init(&hb->cv)) {
+	if (rt_mutex_init(&hb->rmu) || rt_mutex_init(&hb->mu) || cond_init(&hb->cv)) {
 		free(hb);
 		errf(err, err_len, "can: pthread");
 		return NBV_EIO;

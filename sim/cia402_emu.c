@@ -9,6 +9,7 @@
 #include "core/nbv_err.h"
 #include "drivers/canbus.h"
 #include "drivers/canopen.h"
+#include "drivers/rt_mutex.h"
 #include "sim/emu_thread.h"
 
 /* Frames handled per step at most: a full in-process bus queue. */
@@ -89,7 +90,7 @@ int cia402_emu_init(struct cia402_emu *e, struct canlink link, const struct cia4
 		reset_app(e, i);
 		e->d[i].pos_counts = 0;
 	}
-	if (pthread_mutex_init(&e->mu, NULL))
+	if (rt_mutex_init(&e->mu))
 		return NBV_EIO;
 	return NBV_OK;
 }

@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include "core/nbv_err.h"
+#include "drivers/rt_mutex.h"
 #include "drivers/serlink.h"
 #include "sim/emu_thread.h"
 
@@ -654,7 +655,7 @@ int lms_emu_start(struct lms_emu *e, int master_fd, const struct lms_emu_params 
 	lms_parser_init(&e->rxp, LMS_PARSE_REQUESTS, 0);
 	rng_seed(&e->rng, p->seed);
 	atomic_store(&e->stop, 0);
-	if (pthread_mutex_init(&e->mu, NULL) != 0)
+	if (rt_mutex_init(&e->mu) != 0)
 		return NBV_EIO;
 	if (pthread_create(&e->thread, NULL, emu_main, e) != 0) {
 		pthread_mutex_destroy(&e->mu);

@@ -200,6 +200,15 @@ int sim_set_true_pose(struct sim *s, struct pose2 p)
 	return NBV_OK;
 }
 
+void sim_scan_account(struct sim *s, struct pose2 p, const struct sim_lms_params *lp,
+		      const double *true_m, unsigned n)
+{
+	s->scans++;
+	if (s->have_cov)
+		sim_cov_add_rays(&s->cov, p, -geom_deg2rad((double)lp->fov_deg / 2.0),
+				 geom_deg2rad(lp->res_deg), true_m, n, lp->r_max_m);
+}
+
 int sim_scan_codes(struct sim *s, uint16_t codes[SCAN_MAX_BEAMS])
 {
 	double true_m[SCAN_MAX_BEAMS];
@@ -207,11 +216,7 @@ int sim_scan_codes(struct sim *s, uint16_t codes[SCAN_MAX_BEAMS])
 	int n = sim_lms_codes(s->w, p, &s->cfg.lms, &s->scan_rng, codes, true_m);
 	if (n < 0)
 		return n;
-	s->scans++;
-	if (s->have_cov)
-		sim_cov_add_rays(&s->cov, p, -geom_deg2rad((double)s->cfg.lms.fov_deg / 2.0),
-				 geom_deg2rad(s->cfg.lms.res_deg), true_m, (unsigned)n,
-				 s->cfg.lms.r_max_m);
+	sim_scan_account(s, p, &s->cfg.lms, true_m, (unsigned)n);
 	return n;
 }
 

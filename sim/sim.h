@@ -127,6 +127,13 @@ int sim_set_true_pose(struct sim *s, struct pose2 p);
  * number of beams or NBV_EINVAL.
  */
 int sim_scan_codes(struct sim *s, uint16_t codes[SCAN_MAX_BEAMS]);
+/*
+ * The bookkeeping half of sim_scan_codes for a scan ray-cast elsewhere (the LMS wire
+ * emulator casts outside the simulator's lock, sim/wire.c): counts the scan and adds
+ * its true ranges true_m[0..n), cast from p with lp, to the coverage.
+ */
+void sim_scan_account(struct sim *s, struct pose2 p, const struct sim_lms_params *lp,
+		      const double *true_m, unsigned n);
 
 /*
  * Change the LMS variant / units / noise at run time (the LMS emulator reconfigures the

@@ -11,6 +11,7 @@
 
 #include "core/nbv_err.h"
 #include "core/rng.h"
+#include "drivers/rt_mutex.h"
 #include "drivers/serlink.h"
 #include "sim/lms_model.h"
 #include "sim/slcan_bridge.h"
@@ -153,24 +154,32 @@ static int src_read(void *ctx, struct scan *out, uint32_t timeout_ms)
 	const struct sim_base_model *m = sim_base_model(sw->sim);
 	bool rest =
 		fabs(m->v_mps) < SIM_WIRE_REST_MPS && fabs(m->omega_radps) < SIM_WIRE_REST_RADPS;
-	int n = 0;
 	double t = sim_time_s(sw->sim);
-	if (rest) {
-		/* At rest the drive step has nothing to integrate that this ray cast could
-		 * see change; the scan counts for coverage, which lives under the lock. */
-		n = sim_scan_codes(sw->sim, codes);
-		sw->scans_at_rest++;
-	}
 	struct pose2 truth = m->truth;
+	const struct sim_world *w = sim_world_of(sw->sim);
+	/* At rest the scan is the simulator's own (its noise stream, counted for coverage);
+	 * this thread is the only one that takes scans from the simulator of a wire run. */
+	struct sim_scan_state st;
+	sim_get_scan_state(sw->sim, &st);
 	pthread_mutex_unlock(&sw->mu);
-	if (!rest) {
-		/* Moving: ray-cast from a copy of the pose, without the lock the drive step
-		 * needs (the world is read-only, move_rng is this thread's). */
-		n = sim_lms_codes(sw->world, truth, &lp, &sw->move_rng, codes, NULL);
-		pthread_mutex_lock(&sw->mu);
+	/* Ray-cast from a copy of the pose without the lock the drive step needs (the
+	 * world is read-only; move_rng and the copy of the scan stream are this thread's). */
+	double true_m[SCAN_MAX_BEAMS];
+	int n = rest ? sim_lms_codes(w, truth, &lp, &st.rng, codes, true_m)
+		     : sim_lms_codes(w, truth, &lp, &sw->move_rng, codes, NULL);
+	/* Back under the lock only to count the scan (coverage: a walk of n rays, no cast). */
+	pthread_mutex_lock(&sw->mu);
+	if (rest && n >= 0) {
+		struct sim_scan_state now;
+		sim_get_scan_state(sw->sim, &now);
+		now.rng = st.rng;
+		sim_set_scan_state(sw->sim, &now);
+		sim_scan_account(sw->sim, truth, &lp, true_m, (unsigned)n);
+		sw->scans_at_rest++;
+	} else if (!rest) {
 		sw->scans_moving++;
-		pthread_mutex_unlock(&sw->mu);
 	}
+	pthread_mutex_unlock(&sw->mu);
 	if (n < 0)
 		return n;
 	/* Decode at the device's range: the wire carries what the LMS measures; the
@@ -253,7 +262,7 @@ int sim_wire_start(const struct sim_world *w, const struct sim_wire_params *p,
 	sc.base.alpha_max_radps2 = 5000.0;
 	sc.base.wheel_radius_m = p->wheel_radius_m;
 	sc.base.track_m = p->track_m;
-	if (pthread_mutex_init(&sw->mu, NULL) != 0)
+	if (rt_mutex_init(&sw->mu) != 0)
 		goto fail;
 	sw->mu_ok = true;
 	rc = sim_create(w, &sc, &sw->sim);

@@ -4,43 +4,56 @@
 # and prints "soak NAME: P/RUNS passed" per binary. Exit 1 if any run failed.
 #   sh tests/soak.sh BUILD [RUNS] [CPUS]     (defaults: 1 run, 2 hogs)
 # It runs from the repository root (the wire tests load tests/data/...); BUILD relative
-# to it or absolute. SOAK_TESTS overrides the list of binaries.
+# to it or absolute. SOAK_TESTS overrides the list of binaries (names under
+# BUILD/tests/, e.g. "integration/test_lms_pty unit/test_slcan").
 # Each run is bounded by `timeout` (SOAK_TIMEOUT seconds, default 300) so a hang fails
 # instead of stalling CI. Without stress-ng the load is missing: that is an error, the
-# soak would prove nothing.
+# soak would prove nothing. The whole output of a failed run is kept in SOAK_LOGDIR
+# (default: a new directory under TMPDIR, named on stdout); the load average is printed
+# at the start and after each binary (the soak's load besides the hogs).
 build=${1:?usage: tests/soak.sh BUILD [RUNS] [CPUS]}
 runs=${2:-1}
 cpus=${3:-2}
 tmo=${SOAK_TIMEOUT:-300}
 cd "$(dirname "$0")/.." || exit 1
-REALTIME="test_lms_pty test_lms_cli test_robuter_slcan test_wire_mission test_wire_faults_lms
-test_wire_faults_can test_wire_cli"
+# Every test binary with wall-clock threads: the emulators on ptys / socketpairs, the
+# drivers' reader threads, the wire rig (test_vcan needs a VM: make test-vcan).
+REALTIME="integration/test_lms_pty integration/test_lms_cli integration/test_robuter_slcan
+integration/test_wire_mission integration/test_wire_faults_lms integration/test_wire_faults_can
+integration/test_wire_cli integration/test_robuter_emu unit/test_slcan unit/test_canbus
+unit/test_socketcan"
 REALTIME=${SOAK_TESTS:-$REALTIME}
 command -v stress-ng >/dev/null || { echo "soak: stress-ng not installed (tests/deps.sh)"; exit 1; }
 for t in $REALTIME; do
-	[ -x "$build/tests/integration/$t" ] || { echo "soak: $build/tests/integration/$t missing (make first)"; exit 1; }
+	[ -x "$build/tests/$t" ] || { echo "soak: $build/tests/$t missing (make first)"; exit 1; }
 done
+logdir=${SOAK_LOGDIR:-$(mktemp -d "${TMPDIR:-/tmp}/nbv_soak.XXXXXX")}
+mkdir -p "$logdir" || exit 1
+load() { cut -d' ' -f1-3 /proc/loadavg 2>/dev/null; }
 stress-ng --cpu "$cpus" --quiet &
 hog=$!
 trap 'kill "$hog" 2>/dev/null; wait "$hog" 2>/dev/null' EXIT
 trap 'exit 1' INT TERM
 sleep 1
+echo "soak: $runs run(s) each beside stress-ng --cpu $cpus; load average $(load); logs of failed runs in $logdir"
 bad=0
-log=$(mktemp)
 for t in $REALTIME; do
 	ok=0
 	i=0
+	name=$(basename "$t")
 	while [ "$i" -lt "$runs" ]; do
 		i=$((i + 1))
-		if NBV_BUILD="$build" timeout "$tmo" "$build/tests/integration/$t" >"$log" 2>&1; then
+		log="$logdir/$name.$i.log"
+		if NBV_BUILD="$build" timeout "$tmo" "$build/tests/$t" >"$log" 2>&1; then
 			ok=$((ok + 1))
+			rm -f "$log"
 		else
-			echo "soak $t: run $i failed:"
+			echo "soak $name: run $i failed (exit $?, $log):"
 			grep -E "FAILED|ERROR|Failure|error|\[  FAILED|failed" "$log" | head -20
 		fi
 	done
-	echo "soak $t: $ok/$runs passed"
+	echo "soak $name: $ok/$runs passed (load average $(load))"
 	[ "$ok" = "$runs" ] || bad=1
 done
-rm -f "$log"
+[ -n "$SOAK_LOGDIR" ] || [ "$bad" = 1 ] || rmdir "$logdir" 2>/dev/null
 exit "$bad"
