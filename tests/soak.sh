@@ -36,24 +36,31 @@ trap 'kill "$hog" 2>/dev/null; wait "$hog" 2>/dev/null' EXIT
 trap 'exit 1' INT TERM
 sleep 1
 echo "soak: $runs run(s) each beside stress-ng --cpu $cpus; load average $(load); logs of failed runs in $logdir"
+# Round-robin: round i runs every binary once, so an interrupted soak still has the
+# same number of runs of each; a line per failed run, the tally per binary at the end.
 bad=0
-for t in $REALTIME; do
-	ok=0
-	i=0
-	name=$(basename "$t")
-	while [ "$i" -lt "$runs" ]; do
-		i=$((i + 1))
+i=0
+while [ "$i" -lt "$runs" ]; do
+	i=$((i + 1))
+	for t in $REALTIME; do
+		name=$(basename "$t")
 		log="$logdir/$name.$i.log"
 		if NBV_BUILD="$build" timeout "$tmo" "$build/tests/$t" >"$log" 2>&1; then
-			ok=$((ok + 1))
+			echo "$name" >>"$logdir/passed"
 			rm -f "$log"
 		else
 			echo "soak $name: run $i failed (exit $?, $log):"
 			grep -E "FAILED|ERROR|Failure|error|\[  FAILED|failed" "$log" | head -20
+			bad=1
 		fi
 	done
-	echo "soak $name: $ok/$runs passed (load average $(load))"
-	[ "$ok" = "$runs" ] || bad=1
+	echo "soak: round $i of $runs done at $(date -u +%H:%M:%S) (load average $(load))"
 done
+for t in $REALTIME; do
+	name=$(basename "$t")
+	ok=$(grep -cx "$name" "$logdir/passed" 2>/dev/null)
+	echo "soak $name: ${ok:-0}/$runs passed"
+done
+rm -f "$logdir/passed"
 [ -n "$SOAK_LOGDIR" ] || [ "$bad" = 1 ] || rmdir "$logdir" 2>/dev/null
 exit "$bad"
