@@ -4,12 +4,20 @@
  * return from the driver and now, so a late reader and a silent scanner can be told
  * apart without threads or wall-clock time. Watch time 150 ms (HWDEV_SCAN_WATCH_MIN_MS).
  * And the cycle thread's retry pause after failed cycles (bus-off): bounded, no busy loop.
+ * And the real-time request of a safety thread where the system refuses it: one clear
+ * line on stderr, the thread goes on at normal priority (a child without the right).
  */
+#include <pthread.h>
+#include <sched.h>
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <string.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <cmocka.h>
 
@@ -123,6 +131,56 @@ static void test_poll_takes_latest_scan(void **state)
 	assert_int_equal(got, 133);
 }
 
+/*
+ * SCHED_FIFO not permitted: a child process without the right (RLIMIT_RTPRIO 0 and, when
+ * the test runs as root, an unprivileged uid, which drops CAP_SYS_NICE; RLIMIT_MEMLOCK 0
+ * so its mlockall fails fast instead of locking the test's memory) asks for priority 10.
+ * Asserted: the one line naming the thread, the priority and the unit's setting, and the
+ * thread still runs, at normal priority. Deterministic: no timing involved.
+ */
+static void test_rt_not_permitted(void **state)
+{
+	(void)state;
+	int fd[2];
+	assert_int_equal(pipe(fd), 0);
+	pid_t pid = fork();
+	assert_true(pid >= 0);
+	if (pid == 0) {
+		struct rlimit zero = {0, 0};
+		(void)setrlimit(RLIMIT_RTPRIO, &zero);
+		(void)setrlimit(RLIMIT_MEMLOCK, &zero);
+		if (geteuid() == 0 && (setgid(65534) != 0 || setuid(65534) != 0))
+			_exit(10);
+		if (dup2(fd[1], 2) < 0)
+			_exit(11);
+		close(fd[0]);
+		hwdev_rt_thread("test", 10);
+		int policy = -1;
+		struct sched_param sp;
+		if (pthread_getschedparam(pthread_self(), &policy, &sp) != 0)
+			_exit(12);
+		_exit(policy == SCHED_OTHER ? 0 : 13);
+	}
+	close(fd[1]);
+	char out[1024];
+	size_t n = 0;
+	for (int i = 0; i < 64 && n + 1 < sizeof out; i++) {
+		ssize_t k = read(fd[0], out + n, sizeof out - 1 - n);
+		if (k <= 0)
+			break;
+		n += (size_t)k;
+	}
+	out[n] = '\0';
+	close(fd[0]);
+	int st = 0;
+	assert_int_equal(waitpid(pid, &st, 0), pid);
+	print_message("child said: %s", out);
+	assert_true(WIFEXITED(st));
+	assert_int_equal(WEXITSTATUS(st), 0); /* it went on, at SCHED_OTHER */
+	assert_non_null(strstr(out, "nbvmap: test thread: SCHED_FIFO priority 10 not permitted"));
+	assert_non_null(strstr(out, "normal priority (LimitRTPRIO in nbvmap.service)"));
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
@@ -131,6 +189,7 @@ int main(void)
 		cmocka_unit_test(test_silent_scanner),
 		cmocka_unit_test(test_failure_backoff),
 		cmocka_unit_test(test_poll_takes_latest_scan),
+		cmocka_unit_test(test_rt_not_permitted),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
