@@ -179,7 +179,8 @@ static void *lms_reader(void *arg)
 	pthread_mutex_unlock(&l->mu);
 	if (up != NBV_OK)
 		return NULL;
-	unsigned restarts = 0; /* failed bring-ups in a row */
+	unsigned restarts = 0;            /* failed bring-ups in a row */
+	char why[HWDEV_ERR_LEN / 2] = ""; /* the last failed read's or bring-up's reason */
 	while (l->run) {
 		int rc = lms_read_scan(&l->dev, &l->tmp, l->slice_ms);
 		if (rc == NBV_ESTATE && restarts < HWDEV_LMS_RESTARTS) {
@@ -188,11 +189,15 @@ static void *lms_reader(void *arg)
 			restarts++;
 			fprintf(stderr,
 				"nbvmap: lms: bring-up after a reset failed (%s); retry %u of %u\n",
-				lms_last_error(&l->dev), restarts, HWDEV_LMS_RESTARTS);
-			if (lms_bringup(&l->dev) == NBV_OK)
+				why[0] ? why : lms_last_error(&l->dev), restarts,
+				HWDEV_LMS_RESTARTS);
+			if (lms_bringup(&l->dev) == NBV_OK) {
 				restarts = 0;
-			else
+				why[0] = '\0';
+			} else {
+				snprintf(why, sizeof why, "%s", lms_last_error(&l->dev));
 				sleep_until(mono_s() + HWDEV_LMS_RESTART_PAUSE_MS * 1e-3);
+			}
 			pthread_mutex_lock(&l->mu);
 			l->polled_s = mono_s();
 			pthread_mutex_unlock(&l->mu);
@@ -213,6 +218,19 @@ static void *lms_reader(void *arg)
 			/* Silence, a refused or garbled bring-up: the driver tries again on the
 			 * next read (stall recovery); the guard sees the scans' age meanwhile. */
 			snprintf(l->err, sizeof l->err, "%s", lms_last_error(&l->dev));
+			snprintf(why, sizeof why, "%s", lms_last_error(&l->dev));
+		} else if (rc == NBV_ESTATE) {
+			/* The last retry failed too: the scanner is lost, and why. */
+			l->fatal = NBV_EIO;
+			snprintf(
+				l->err, sizeof l->err,
+				"scanner lost: its bring-up after a reset failed %u times in a row "
+				"(%u retries, %u ms apart): %.400s",
+				HWDEV_LMS_RESTARTS + 1u, HWDEV_LMS_RESTARTS,
+				HWDEV_LMS_RESTART_PAUSE_MS, why[0] ? why : lms_last_error(&l->dev));
+			pthread_cond_broadcast(&l->cv);
+			pthread_mutex_unlock(&l->mu);
+			break;
 		} else {
 			l->fatal = rc;
 			snprintf(l->err, sizeof l->err, "scanner lost: %s (%.560s)",

@@ -27,6 +27,7 @@
 #include "drivers/lms_proto.h"
 #include "drivers/scanner.h"
 #include "drivers/serlink.h"
+#include "firmware/config.h"
 #include "firmware/hwdev.h"
 #include "sim/lms_emu.h"
 
@@ -582,6 +583,59 @@ static void test_unsolicited_reset(void **state)
 }
 
 /*
+ * The robot's scanner (firmware/hwdev.h) when the device does not come back after a
+ * reset (here: every byte it receives is garbled from then on, so no request of a
+ * bring-up gets through): the reader thread retries the bring-up HWDEV_LMS_RESTARTS
+ * times, HWDEV_LMS_RESTART_PAUSE_MS apart, then the scanner counts as lost and read()
+ * says so. Bounded by reads, not by time: each failed bring-up ends on the driver's own
+ * timeouts (a few seconds at most), the loop gives up after 400 reads of 500 ms.
+ */
+static void test_restart_retries_then_lost(void **state)
+{
+	(void)state;
+	struct rig *r = &R;
+	rig_open(r, 38400, 4.0);
+	r->ep.power_on_delay_ms = 40;
+	rig_start_emu(r);
+	static struct nbv_config c;
+	assert_int_equal(cfg_defaults(&c), NBV_OK);
+	assert_true(strlen(r->pty.path) < sizeof c.lms);
+	memcpy(c.lms, r->pty.path, strlen(r->pty.path) + 1);
+	c.lms_baud = 38400;
+	struct hwdev_lms *l = NULL;
+	struct scanner sc;
+	char err[256];
+	assert_int_equal(hwdev_lms_open(&c, &l, &sc, err, sizeof err), NBV_OK);
+	assert_int_equal(scanner_start(&sc), NBV_OK);
+	assert_int_equal(scanner_read(&sc, &r->scan, 2000), NBV_OK);
+	struct lms_emu_faults f = {0};
+	f.rx_corrupt = 1.0;
+	lms_emu_set_faults(&r->emu, &f);
+	lms_emu_inject_reset(&r->emu);
+	int rc = NBV_OK;
+	for (int i = 0; i < 400; i++) {
+		rc = scanner_read(&sc, &r->scan, 500);
+		if (rc != NBV_OK && rc != NBV_ETIMEDOUT)
+			break;
+	}
+	const char *why = scanner_last_error(&sc);
+	print_message("after the reset: %s: %s\n", nbv_strerror(rc), why);
+	assert_int_equal(rc, NBV_EIO);
+	char want[160];
+	snprintf(want, sizeof want,
+		 "scanner lost: its bring-up after a reset failed %u times in a row (%u retries, "
+		 "%u ms apart): ",
+		 HWDEV_LMS_RESTARTS + 1u, HWDEV_LMS_RESTARTS, HWDEV_LMS_RESTART_PAUSE_MS);
+	assert_non_null(strstr(why, want));
+	assert_true(strlen(why) > strlen(want) + 4); /* and the driver's last reason */
+	/* stays lost: no new bring-up behind the caller's back */
+	assert_int_equal(scanner_read(&sc, &r->scan, 100), NBV_EIO);
+	(void)scanner_stop(&sc);
+	hwdev_lms_close(l);
+	rig_close(r);
+}
+
+/*
  * The test thread is the host's scanner reader: it runs with the robot's reader priority
  * (firmware/deploy/robot.conf: rt_reader_prio = 70) as the emulator runs SCHED_FIFO
  * (sim/emu_thread.h), so a CPU hog cannot starve it past the pty buffer (80 ms at 500 kBd,
@@ -600,6 +654,7 @@ int main(void)
 		cmocka_unit_test_setup_teardown(test_500k_corruption, setup, teardown),
 		cmocka_unit_test_setup_teardown(test_link_faults, setup, teardown),
 		cmocka_unit_test_setup_teardown(test_unsolicited_reset, setup, teardown),
+		cmocka_unit_test_setup_teardown(test_restart_retries_then_lost, setup, teardown),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
