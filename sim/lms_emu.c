@@ -189,6 +189,12 @@ static void q_frame(struct lms_emu *e, const uint8_t *f, size_t n)
 	}
 	if (fl.truncate > 0.0 && rng_uniform(&e->rng) < fl.truncate)
 		n = 1 + rng_below(&e->rng, (uint32_t)(n - 1));
+	if (fl.flip > 0.0 && n <= sizeof e->flip_buf && rng_uniform(&e->rng) < fl.flip) {
+		memcpy(e->flip_buf, f, n);
+		size_t at = rng_below(&e->rng, (uint32_t)n);
+		e->flip_buf[at] ^= (uint8_t)(1u << rng_below(&e->rng, 8));
+		f = e->flip_buf;
+	}
 	q_put(e, f, n);
 }
 

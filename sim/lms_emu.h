@@ -43,13 +43,14 @@
 
 /* Fault injection; all probabilities in [0, 1], zero = off. */
 struct lms_emu_faults {
-	double tx_corrupt;          /* per byte sent: one bit flipped */
-	double tx_drop;             /* per byte sent: lost */
-	double rx_corrupt;          /* per byte received: one bit flipped */
-	double garbage;             /* per frame sent: a burst of 1..64 random bytes before it */
-	double truncate;            /* per frame sent: cut at a random point */
-	double ack_drop;            /* per request: no ACK (the reply still follows) */
-	uint32_t ack_delay_ms;      /* delay before each ACK */
+	double tx_corrupt;     /* per byte sent: one bit flipped */
+	double tx_drop;        /* per byte sent: lost */
+	double rx_corrupt;     /* per byte received: one bit flipped */
+	double garbage;        /* per frame sent: a burst of 1..64 random bytes before it */
+	double truncate;       /* per frame sent: cut at a random point */
+	double flip;           /* per frame sent: one bit flipped (a checksum-detected error) */
+	double ack_drop;       /* per request: no ACK (the reply still follows) */
+	uint32_t ack_delay_ms; /* delay before each ACK */
 	uint32_t reset_after_scans; /* unsolicited reset after this many B0s (0: never) */
 	uint8_t status;             /* status byte of every reply (0: a healthy 10h) */
 	uint32_t burst_ms;          /* a USB-serial adapter: bytes held and delivered every burst_ms
@@ -131,7 +132,8 @@ struct lms_emu {
 	int inject_reset;
 	struct scan ws; /* source scan workspace */
 	uint8_t frame[LMS_FRAME_MAX];
-	uint8_t lat[LMS_EMU_TXQ]; /* faults.burst_ms: bytes held by the "adapter" */
+	uint8_t flip_buf[LMS_FRAME_MAX]; /* a frame with its flipped bit (faults.flip) */
+	uint8_t lat[LMS_EMU_TXQ];        /* faults.burst_ms: bytes held by the "adapter" */
 	size_t lat_n;
 	double lat_flush_s; /* when the held bytes go out */
 

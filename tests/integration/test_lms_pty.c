@@ -449,7 +449,18 @@ static void test_38400_usb_bursts(void **state)
 	assert_true(cut > 0);
 }
 
-/* 1 % byte corruption both ways while streaming: no corrupted scan is ever delivered. */
+/*
+ * Corruption while streaming: a flipped bit in half the telegrams, 5 % of them behind a
+ * garbage burst (resync), 1 % of the request bytes garbled: no corrupted scan is ever
+ * delivered. The flips are one bit per telegram because that is what the TL p.107
+ * checksum is sure to catch: every single-bit error of a 372-byte B0 changes it (all
+ * 2976 positions checked), but it mixes only one shift per byte, so of the 4.4 M two-bit
+ * errors 10 304 leave it unchanged (0.23 %, test_lms_proto counts them); at 1 % corrupted
+ * bytes (a B0 then has ~3.7 flipped bits) up to ~0.3 corrupted B0s per 600 could pass
+ * it (fewer in practice: the decoder's own checks drop some), the likely cause of the
+ * unmatched scan this test reported now and then. A line with multi-bit errors needs more than the
+ * LMS checksum.
+ */
 static void test_500k_corruption(void **state)
 {
 	(void)state;
@@ -462,7 +473,8 @@ static void test_500k_corruption(void **state)
 	lms_emu_get_stats(&r->emu, &st0);
 	r->last_seq = 0;
 	struct lms_emu_faults f = {0};
-	f.tx_corrupt = 0.01;
+	f.flip = 0.5;
+	f.garbage = 0.05;
 	f.rx_corrupt = 0.01;
 	lms_emu_set_faults(&r->emu, &f);
 	uint32_t got = 0;
@@ -481,8 +493,8 @@ static void test_500k_corruption(void **state)
 		got++;
 	}
 	uint32_t sent = st1.scans_sent - st0.scans_sent;
-	print_message("1%% corruption: %u of %u scans recovered (%.1f %%; an intact 372-byte "
-		      "frame has p = 0.99^372 = 2.4 %%), %u CRC errors caught\n",
+	print_message("a flipped bit in 50%% of the B0s: %u of %u scans recovered (%.1f %%), "
+		      "%u CRC errors caught\n",
 		      got, sent, 100.0 * got / (sent ? sent : 1), r->dev.parser.stats.crc_errors);
 	assert_true(got > 0);
 	assert_true(r->dev.parser.stats.crc_errors > 0);

@@ -657,10 +657,46 @@ static void test_b0_to_scan_geometry(void **state)
 	assert_int_equal(lms_b0_to_scan(&b, 180, 0.5, 0.0, 0.0, &sc), NBV_EPROTO);
 }
 
+/*
+ * What the TL p.107 checksum guarantees on a B0 of 372 bytes (180 deg / 1 deg): every
+ * single-bit error changes it; two-bit errors do not always (it shifts once per byte and
+ * mixes the previous byte, so many error positions share a syndrome). The checksum is
+ * linear with a zero start, so an error's effect is lms_crc16(error pattern) alone.
+ * Counted over all pairs: 10304 of the 4426800 two-bit errors go undetected (0.23 %),
+ * which is why test_lms_pty's corruption test flips one bit per telegram.
+ */
+static void test_crc_error_detection(void **state)
+{
+	(void)state;
+	enum { N = 372, BITS = N * 8 };
+	static uint8_t e[N];
+	static uint16_t syn[BITS];
+	for (unsigned b = 0; b < BITS; b++) {
+		memset(e, 0, sizeof e);
+		e[b / 8] = (uint8_t)(1u << (b % 8));
+		syn[b] = lms_crc16(e, N);
+		assert_int_not_equal(syn[b], 0); /* every single-bit error is detected */
+	}
+	/* two-bit errors: undetected when both bits have the same syndrome */
+	static uint32_t count[65536];
+	memset(count, 0, sizeof count);
+	for (unsigned b = 0; b < BITS; b++)
+		count[syn[b]]++;
+	uint64_t undetected = 0;
+	for (unsigned v = 0; v < 65536u; v++)
+		undetected += (uint64_t)count[v] * (count[v] > 0 ? count[v] - 1 : 0) / 2;
+	print_message("LMS checksum, 372-byte frame: 0 of %u one-bit and %llu of %u two-bit "
+		      "errors undetected\n",
+		      (unsigned)BITS, (unsigned long long)undetected,
+		      (unsigned)(BITS * (BITS - 1) / 2));
+	assert_int_equal(undetected, 10304);
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
 		cmocka_unit_test(test_crc_vectors),
+		cmocka_unit_test(test_crc_error_detection),
 		cmocka_unit_test(test_build_vectors),
 		cmocka_unit_test(test_parser_on_vectors),
 		cmocka_unit_test(test_typo_vectors_rejected),
