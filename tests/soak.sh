@@ -3,6 +3,7 @@
 # in a row beside `stress-ng --cpu CPUS` (CPU hogs on every core of a 2-core machine)
 # and prints "soak NAME: P/RUNS passed" per binary. Exit 1 if any run failed.
 #   sh tests/soak.sh BUILD [RUNS] [CPUS]     (defaults: 1 run, 2 hogs)
+#   sh tests/soak.sh --list                  the binaries it runs (paths under BUILD/)
 # It runs from the repository root (the wire tests load tests/data/...); BUILD relative
 # to it or absolute. SOAK_TESTS overrides the list of binaries (names under
 # BUILD/tests/, e.g. "integration/test_lms_pty unit/test_slcan").
@@ -23,6 +24,11 @@ integration/test_wire_mission integration/test_wire_faults_lms integration/test_
 integration/test_wire_cli integration/test_robuter_emu unit/test_slcan unit/test_canbus
 unit/test_socketcan"
 REALTIME=${SOAK_TESTS:-$REALTIME}
+if [ "$build" = --list ]; then
+	# what to build first: make $(sh tests/soak.sh --list | sed 's|^|build/|')
+	for t in $REALTIME; do echo "tests/$t"; done
+	exit 0
+fi
 command -v stress-ng >/dev/null || { echo "soak: stress-ng not installed (tests/deps.sh)"; exit 1; }
 for t in $REALTIME; do
 	[ -x "$build/tests/$t" ] || { echo "soak: $build/tests/$t missing (make first)"; exit 1; }
