@@ -200,6 +200,7 @@ static void *lms_reader(void *arg)
 			}
 			pthread_mutex_lock(&l->mu);
 			l->polled_s = mono_s();
+			pthread_cond_broadcast(&l->cv);
 			pthread_mutex_unlock(&l->mu);
 			continue;
 		}
@@ -208,11 +209,11 @@ static void *lms_reader(void *arg)
 		double t = mono_s();
 		pthread_mutex_lock(&l->mu);
 		l->polled_s = t;
+		pthread_cond_broadcast(&l->cv); /* a read past its deadline waits for this */
 		if (rc == NBV_OK) {
 			l->latest = l->tmp;
 			l->seq++;
 			l->latest_s = t;
-			pthread_cond_broadcast(&l->cv);
 		} else if (rc == NBV_ETIMEDOUT || rc == NBV_EPROTO || rc == NBV_EFAULT ||
 			   rc == NBV_EUNSUP) {
 			/* Silence, a refused or garbled bring-up: the driver tries again on the
@@ -284,6 +285,11 @@ static int lsc_start(void *ctx)
 	return NBV_OK;
 }
 
+bool hwdev_read_expired(double deadline_s, double polled_s, double now_s, uint32_t timeout_ms)
+{
+	return polled_s >= deadline_s || now_s >= deadline_s + timeout_ms * 1e-3;
+}
+
 uint64_t hwdev_scan_want(uint64_t seq, uint64_t handed, uint32_t timeout_ms)
 {
 	if (timeout_ms == 0)
@@ -306,9 +312,18 @@ static int lsc_read(void *ctx, struct scan *out, uint32_t timeout_ms)
 	uint64_t want = hwdev_scan_want(l->seq, l->handed, timeout_ms);
 	int rc = NBV_OK;
 	while (timeout_ms > 0 && l->seq < want && !l->fatal) {
-		int w = pthread_cond_timedwait(&l->cv, &l->mu, &dl);
-		if (w == ETIMEDOUT && l->seq < want && !l->fatal)
+		(void)pthread_cond_timedwait(&l->cv, &l->mu, &dl);
+		double now = mono_s();
+		if (l->seq >= want || l->fatal || now < deadline)
+			continue;
+		/* Judged on evidence, as the guard (hwdev_scan_stale): no scan by the deadline
+		 * counts once the reader has come back from the driver after it with none. A
+		 * reader still inside the driver (a bring-up after a reset, bounded by the
+		 * driver's timeouts) is waited for, up to timeout_ms more (it signals every
+		 * return); the base's guard does not wait meanwhile. */
+		if (hwdev_read_expired(deadline, l->polled_s, now, timeout_ms))
 			break;
+		dl = abs_time(deadline + timeout_ms * 1e-3);
 	}
 	if (l->seq >= want) {
 		*out = l->latest;

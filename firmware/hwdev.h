@@ -114,6 +114,15 @@ double hwdev_fail_backoff_s(double period_s, unsigned streak);
 bool hwdev_scan_stale(double latest_s, double polled_s, double now_s, uint32_t watch_ms);
 
 /*
+ * The scanner read()'s timeout (pure, for tests on a simulated clock): a waiting read
+ * that has no scan at its deadline_s fails once the reader thread has come back from
+ * the driver at or after the deadline (polled_s) with none, or at the latest timeout_ms
+ * after the deadline (a reader still inside a bring-up after a reset is waited for that
+ * long). True: the read fails now.
+ */
+bool hwdev_read_expired(double deadline_s, double polled_s, double now_s, uint32_t timeout_ms);
+
+/*
  * The scanner read()'s rule (pure, for tests): the lowest scan number a read may hand
  * out, from seq = scans delivered by the driver so far (numbered 1..seq) and handed =
  * the number of the last one handed out. A zero-timeout read takes the latest scan not

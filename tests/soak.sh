@@ -39,7 +39,18 @@ load() { cut -d' ' -f1-3 /proc/loadavg 2>/dev/null; }
 stress-ng --cpu "$cpus" --quiet &
 hog=$!
 trap 'kill "$hog" 2>/dev/null; wait "$hog" 2>/dev/null' EXIT
-trap 'exit 1' INT TERM
+done_rounds=0 # complete rounds (a stopped soak may have run some binaries once more)
+# The tally per binary, also when the soak is stopped (INT/TERM: after the run under way).
+tally() {
+	for t in $REALTIME; do
+		name=$(basename "$t")
+		ok=$(grep -cx "$name" "$logdir/passed" 2>/dev/null)
+		ran=$(grep -cx "$name" "$logdir/ran" 2>/dev/null)
+		echo "soak $name: ${ok:-0}/${ran:-0} passed"
+	done
+	rm -f "$logdir/passed" "$logdir/ran"
+}
+trap 'echo "soak: stopped during round $((done_rounds + 1))"; tally; exit 1' INT TERM
 sleep 1
 echo "soak: $runs run(s) each beside stress-ng --cpu $cpus; load average $(load); logs of failed runs in $logdir"
 # Round-robin: round i runs every binary once, so an interrupted soak still has the
@@ -52,21 +63,20 @@ while [ "$i" -lt "$runs" ]; do
 		name=$(basename "$t")
 		log="$logdir/$name.$i.log"
 		if NBV_BUILD="$build" timeout "$tmo" "$build/tests/$t" >"$log" 2>&1; then
+			echo "$name" >>"$logdir/ran"
 			echo "$name" >>"$logdir/passed"
 			rm -f "$log"
 		else
-			echo "soak $name: run $i failed (exit $?, $log):"
+			rc=$?
+			echo "$name" >>"$logdir/ran"
+			echo "soak $name: run $i failed (exit $rc, $log):"
 			grep -E "FAILED|ERROR|Failure|error|\[  FAILED|failed" "$log" | head -20
 			bad=1
 		fi
 	done
+	done_rounds=$i
 	echo "soak: round $i of $runs done at $(date -u +%H:%M:%S) (load average $(load))"
 done
-for t in $REALTIME; do
-	name=$(basename "$t")
-	ok=$(grep -cx "$name" "$logdir/passed" 2>/dev/null)
-	echo "soak $name: ${ok:-0}/$runs passed"
-done
-rm -f "$logdir/passed"
+tally
 [ -n "$SOAK_LOGDIR" ] || [ "$bad" = 1 ] || rmdir "$logdir" 2>/dev/null
 exit "$bad"

@@ -132,6 +132,21 @@ static void test_poll_takes_latest_scan(void **state)
 }
 
 /*
+ * A waiting read past its deadline (2 s at 10.0 s): the reader came back after the
+ * deadline with nothing -> it fails; the reader is still inside the driver (a bring-up
+ * after a reset since 9.4 s) -> it waits, but not beyond the deadline + the timeout.
+ */
+static void test_read_waits_for_reader_in_bringup(void **state)
+{
+	(void)state;
+	assert_true(hwdev_read_expired(10.0, 10.03, 10.03, 2000));  /* came back empty */
+	assert_false(hwdev_read_expired(10.0, 9.4, 10.5, 2000));    /* inside a bring-up */
+	assert_false(hwdev_read_expired(10.0, 9.4, 11.999, 2000));  /* ... still */
+	assert_true(hwdev_read_expired(10.0, 9.4, 12.0, 2000));     /* bounded */
+	assert_false(hwdev_read_expired(10.0, 9.99, 10.001, 2000)); /* its next return is due */
+}
+
+/*
  * SCHED_FIFO not permitted: a child process without the right (RLIMIT_RTPRIO 0 and, when
  * the test runs as root, an unprivileged uid, which drops CAP_SYS_NICE; RLIMIT_MEMLOCK 0
  * so its mlockall fails fast instead of locking the test's memory) asks for priority 10.
@@ -190,6 +205,7 @@ int main(void)
 		cmocka_unit_test(test_failure_backoff),
 		cmocka_unit_test(test_poll_takes_latest_scan),
 		cmocka_unit_test(test_rt_not_permitted),
+		cmocka_unit_test(test_read_waits_for_reader_in_bringup),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
