@@ -448,6 +448,22 @@ static int sdo_xfer(struct canopen_master *m, uint8_t node, const struct canlink
 	return NBV_EPROTO;
 }
 
+/* sdo_xfer, sent again after a timeout up to m->sdo_tries times in all. */
+static int sdo_xfer_tries(struct canopen_master *m, uint8_t node, const struct canlink_frame *req,
+			  bool upload, uint16_t index, uint8_t sub, uint32_t *value, unsigned *size,
+			  uint32_t timeout_ms)
+{
+	unsigned tries = m->sdo_tries > 1 ? m->sdo_tries : 1;
+	int rc = NBV_ETIMEDOUT;
+	for (unsigned t = 0; t < tries && rc == NBV_ETIMEDOUT; t++)
+		rc = sdo_xfer(m, node, req, upload, index, sub, value, size, timeout_ms);
+	if (rc == NBV_ETIMEDOUT && tries > 1) {
+		size_t k = strlen(m->err);
+		snprintf(m->err + k, sizeof m->err - k, " (%u tries)", tries);
+	}
+	return rc;
+}
+
 int canopen_sdo_download(struct canopen_master *m, uint8_t node, uint16_t index, uint8_t sub,
 			 uint32_t value, unsigned size, uint32_t timeout_ms)
 {
@@ -455,7 +471,7 @@ int canopen_sdo_download(struct canopen_master *m, uint8_t node, uint16_t index,
 	int rc = canopen_sdo_req_download(node, index, sub, value, size, &req);
 	if (rc)
 		return rc;
-	return sdo_xfer(m, node, &req, false, index, sub, NULL, NULL, timeout_ms);
+	return sdo_xfer_tries(m, node, &req, false, index, sub, NULL, NULL, timeout_ms);
 }
 
 int canopen_sdo_upload(struct canopen_master *m, uint8_t node, uint16_t index, uint8_t sub,
@@ -467,7 +483,7 @@ int canopen_sdo_upload(struct canopen_master *m, uint8_t node, uint16_t index, u
 		return rc;
 	uint32_t v = 0;
 	unsigned s = 0;
-	rc = sdo_xfer(m, node, &req, true, index, sub, &v, &s, timeout_ms);
+	rc = sdo_xfer_tries(m, node, &req, true, index, sub, &v, &s, timeout_ms);
 	if (rc == NBV_OK) {
 		if (value)
 			*value = v;

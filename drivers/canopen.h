@@ -132,6 +132,10 @@ struct canopen_master {
 	bool sdo_have_resp;
 	struct canlink_frame sdo_resp;
 	uint32_t last_abort; /* abort code of the last failed SDO, 0 if none */
+	/* Sends of an expedited SDO transfer that times out (0 or 1: once): the request is
+	 * aborted (0x05040000) and sent again; a late answer to an earlier send of the same
+	 * request answers it (expedited transfers of one object are idempotent). */
+	unsigned sdo_tries;
 	/* Optional observer of every received frame (after the master processed it). */
 	void (*on_frame)(void *user, const struct canlink_frame *f);
 	void *on_frame_user;

@@ -142,6 +142,7 @@ int robuter_init(struct robuter *r, struct canlink link, const struct robuter_co
 	if (rc)
 		return rc;
 	r->co.listen_only = cfg->listen_only;
+	r->co.sdo_tries = ROBUTER_SDO_TRIES;
 	r->node[0] = cfg->node_left;
 	r->node[1] = cfg->node_right;
 	for (int i = 0; i < 2; i++) {

@@ -48,6 +48,12 @@
 #include "drivers/canopen.h"
 #include "drivers/cia402.h"
 
+/* Sends of a bring-up SDO transfer that times out (canopen_master.sdo_tries): the drives
+ * are not moving during the bring-up, and a frame late on a loaded host's serial path (a
+ * pty's kernel worker was measured at up to 164 ms under load) or lost on the bus is not
+ * a missing drive. */
+#define ROBUTER_SDO_TRIES 3u
+
 struct robuter_config {
 	uint8_t node_left, node_right;   /* CANopen node ids of the drives (1, 2) */
 	uint8_t controller_node;         /* the controller's own node id (5) */
@@ -63,7 +69,7 @@ struct robuter_config {
 	uint32_t drive_consumer_ms;      /* drives' timeout on the controller (0x1016), 250 */
 	uint32_t controller_consumer_ms; /* controller's timeout on the drives, 300 */
 	unsigned stale_cycles;           /* cycles without TPDOs before stopping, 5 */
-	uint32_t sdo_timeout_ms;         /* per SDO transfer, 100 */
+	uint32_t sdo_timeout_ms;         /* per SDO send, 100 (ROBUTER_SDO_TRIES sends) */
 	uint32_t enable_timeout_ms;      /* CiA 402 bring-up per drive, 2000 */
 	unsigned max_fault_resets;       /* fault resets tried at enable, 2 */
 	double max_wheel_mps;            /* wheel speed limit (commands are scaled), 1.0 */

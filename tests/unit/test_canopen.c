@@ -211,6 +211,41 @@ static void test_sdo_errors(void **state)
 	finish();
 }
 
+/*
+ * A timed-out SDO is sent again when the master allows it (robuter: ROBUTER_SDO_TRIES):
+ * the first send gets no answer within 50 ms (simulated clock), the client aborts it and
+ * sends it again, the second is answered. With one try it fails as before.
+ */
+static void test_sdo_retry_after_timeout(void **state)
+{
+	(void)state;
+	static const struct step sc[] = {
+		{'T', 0x601, 8, {0x2B, 0x17, 0x10, 0x00, 0x64, 0x00, 0, 0}},
+		{'T', 0x601, 8, {0x80, 0x17, 0x10, 0x00, 0x00, 0x00, 0x04, 0x05}},
+		{'T', 0x601, 8, {0x2B, 0x17, 0x10, 0x00, 0x64, 0x00, 0, 0}},
+		{'R', 0x581, 8, {0x60, 0x17, 0x10, 0x00, 0, 0, 0, 0}},
+	};
+	start(sc, N(sc));
+	M.sdo_tries = 2;
+	double t0 = S.t_s;
+	assert_int_equal(canopen_sdo_download(&M, 1, 0x1017, 0, 100, 2, 50), NBV_OK);
+	assert_true(S.t_s - t0 >= 0.049 && S.t_s - t0 < 0.11);
+	finish();
+	/* all sends time out: the error says how often it was sent */
+	static const struct step none[] = {
+		{'T', 0x601, 8, {0x2B, 0x17, 0x10, 0x00, 0x64, 0x00, 0, 0}},
+		{'T', 0x601, 8, {0x80, 0x17, 0x10, 0x00, 0x00, 0x00, 0x04, 0x05}},
+		{'T', 0x601, 8, {0x2B, 0x17, 0x10, 0x00, 0x64, 0x00, 0, 0}},
+		{'T', 0x601, 8, {0x80, 0x17, 0x10, 0x00, 0x00, 0x00, 0x04, 0x05}},
+	};
+	start(none, N(none));
+	M.sdo_tries = 2;
+	assert_int_equal(canopen_sdo_download(&M, 1, 0x1017, 0, 100, 2, 50), NBV_ETIMEDOUT);
+	assert_non_null(strstr(M.err, "no response in 50 ms (2 tries)"));
+	assert_int_equal(canopen_wait(&M, 2, NULL, NULL), NBV_ETIMEDOUT); /* the last abort */
+	finish();
+}
+
 static void test_pdo_config_order(void **state)
 {
 	(void)state;
@@ -461,6 +496,7 @@ int main(void)
 		cmocka_unit_test(test_sdo_download),
 		cmocka_unit_test(test_sdo_upload_variants),
 		cmocka_unit_test(test_sdo_errors),
+		cmocka_unit_test(test_sdo_retry_after_timeout),
 		cmocka_unit_test(test_pdo_config_order),
 		cmocka_unit_test(test_nmt_sync_rpdo),
 		cmocka_unit_test(test_heartbeat_producer_consumer),
