@@ -135,6 +135,10 @@ static void test_command_watchdog(void **state)
 	static struct nbv_config c;
 	assert_int_equal(cfg_defaults(&c), NBV_OK);
 	snprintf(c.can, sizeof c.can, "slcan:%s", sim_wire_can_path(R.sw));
+	/* The robot's cycle priority (firmware/deploy/robot.conf, as WIRE_OPTS): at the
+	 * default 0 the cycle thread competes with every CPU hog and its heartbeat lapsed
+	 * past the drives' 250 ms consumer (EMCY 0x8130) in the loaded soak. */
+	c.rt_cycle_prio = 80;
 	struct hwdev_base *hb;
 	struct base b;
 	char err[512];
