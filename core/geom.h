@@ -53,4 +53,8 @@ double geom_seg_dist2(struct vec2 p, struct vec2 a, struct vec2 b);
 /* Intersection parameter t in [0,1] of ray o + t*(d) with segment [a,b]; false if none. */
 bool geom_ray_seg(struct vec2 o, struct vec2 d, struct vec2 a, struct vec2 b, double *t);
 
+/* Inverse of a 3 x 3 matrix (cofactors); false when it is singular (determinant below
+ * 1e-15 of its diagonal scale cubed) or not finite. out may not alias m. */
+bool geom_inv3(double m[3][3], double out[3][3]);
+
 #endif

@@ -232,29 +232,6 @@ static void matvec(const struct graph *g, double lambda, const double *x, double
 	}
 }
 
-/* 3 x 3 inverse; false when singular. */
-static bool inv3(double m[3][3], double out[3][3])
-{
-	double c00 = m[1][1] * m[2][2] - m[1][2] * m[2][1];
-	double c01 = m[1][2] * m[2][0] - m[1][0] * m[2][2];
-	double c02 = m[1][0] * m[2][1] - m[1][1] * m[2][0];
-	double det = m[0][0] * c00 + m[0][1] * c01 + m[0][2] * c02;
-	double scale = fabs(m[0][0]) + fabs(m[1][1]) + fabs(m[2][2]);
-	if (!(fabs(det) > 1e-300) || !(fabs(det) > 1e-15 * scale * scale * scale))
-		return false;
-	double id = 1.0 / det;
-	out[0][0] = c00 * id;
-	out[1][0] = c01 * id;
-	out[2][0] = c02 * id;
-	out[0][1] = (m[0][2] * m[2][1] - m[0][1] * m[2][2]) * id;
-	out[1][1] = (m[0][0] * m[2][2] - m[0][2] * m[2][0]) * id;
-	out[2][1] = (m[0][1] * m[2][0] - m[0][0] * m[2][1]) * id;
-	out[0][2] = (m[0][1] * m[1][2] - m[0][2] * m[1][1]) * id;
-	out[1][2] = (m[0][2] * m[1][0] - m[0][0] * m[1][2]) * id;
-	out[2][2] = (m[0][0] * m[1][1] - m[0][1] * m[1][0]) * id;
-	return true;
-}
-
 /*
  * Preconditioner: the block-tridiagonal part of H + lambda diag(H) (the chain of
  * consecutive nodes: odometry and localization edges), factored exactly by the block
@@ -304,7 +281,7 @@ static bool precondition(struct graph *g, double lambda)
 						   g->sub[n - 1][1][a] * pc[1][c] +
 						   g->sub[n - 1][2][a] * pc[2][c];
 		}
-		if (!inv3(m, g->pre[n]))
+		if (!geom_inv3(m, g->pre[n]))
 			return false;
 	}
 	return true;

@@ -303,18 +303,43 @@ static void centre_of(const struct icp_pair *pr, unsigned m, double floor_m, dou
 }
 
 /*
+ * The prior's rows of a point-to-line step (p->prior; see core/icp.h): the step solves
+ * for the increment (dx, dy, dth) of t about its own position, which are the parameters
+ * of t, so the prior's information L adds L s^2 to the normal equations and
+ * -L s^2 (t - prior_mean) to their right side (s = sigma_m: the rows of h are weighted as
+ * 1 / s^2 relative, the prior's are absolute).
+ */
+static void icp_prior_rows(const struct icp_params *p, struct pose2 t, double h[3][3],
+			   double b[3])
+{
+	if (!p->prior)
+		return;
+	double s2 = p->sigma_m * p->sigma_m;
+	struct pose2 g = p->prior_mean;
+	double e[3] = {t.x - g.x, t.y - g.y, geom_angle_diff(t.theta, g.theta)};
+	for (int i = 0; i < 3; i++) {
+		for (int j = 0; j < 3; j++) {
+			double l = 0.5 * (p->prior_info[i][j] + p->prior_info[j][i]) * s2;
+			h[i][j] += l;
+			b[i] -= l * e[j];
+		}
+	}
+}
+
+/*
  * Gauss-Newton point-to-line step, returned as a pose in the reference frame. The
  * rotation is taken about (cx, cy), the data sensor's position: every data point is
  * within r_max of it, which keeps the 3x3 system well conditioned far from the origin
  * of a global map without a pass to find the centroid.
  */
 static bool step_pl(const struct icp_pair *pr, unsigned m, double cx, double cy, double gate2,
-		    double *rms2, struct pose2 *d)
+		    const struct icp_params *p, struct pose2 t, double *rms2, struct pose2 *d)
 {
 	double lever = 1.0, h[3][3], g[3], sse, rows, x[3];
 	accumulate_pl(pr, m, cx, cy, lever, gate2, h, g, &sse, &rows);
 	*rms2 = rows > 0.0 ? sse / rows : INFINITY;
 	double b[3] = {-g[0], -g[1], -g[2]};
+	icp_prior_rows(p, t, h, b);
 	if (!solve3(h, b, x))
 		return false;
 	double th = x[2] / lever;
@@ -342,6 +367,31 @@ static void pairs_apply(struct icp_pair *pr, unsigned m, struct pose2 d)
 static double gate_floor2(const struct icp_params *p)
 {
 	return 2.0 * ICP_GATE_K * ICP_GATE_K * p->sigma_m * p->sigma_m;
+}
+
+/*
+ * The information matrix of the estimate t in the parameters of t, (x m, y m, theta
+ * rad), from the point-to-line normal equations h about the centre (cx, cy) with the
+ * rotation column scaled by 1/lever: info = A^-T (h / s2) A^-1, where A maps the centre
+ * parameters to those of t (see the covariance below, s2 A h^-1 A^T) and
+ *   A^-1 = [[1 0 (ty - cy)] [0 1 -(tx - cx)] [0 0 lever]].
+ * It is defined when h is singular (a corridor without end: zero information along its
+ * axis), so a caller can combine the constrained directions with a prior.
+ */
+static void icp_information(double h[3][3], double s2, struct pose2 t, double cx, double cy,
+			    double lever, struct icp_result *out)
+{
+	double ai[3][3] = {{1, 0, t.y - cy}, {0, 1, -(t.x - cx)}, {0, 0, lever}};
+	for (int i = 0; i < 3; i++) {
+		for (int j = 0; j < 3; j++) {
+			double v = 0;
+			for (int k = 0; k < 3; k++)
+				for (int l = 0; l < 3; l++)
+					v += ai[k][i] * h[k][l] * ai[l][j];
+			out->info[i][j] = v / s2;
+		}
+	}
+	out->has_info = true;
 }
 
 /*
@@ -383,6 +433,12 @@ static int finish(const struct icp_params *p, struct icp_pair *pr, unsigned m, s
 	/* a wrong local minimum leaves the inliers far off their lines */
 	if (!(out->fit_m <= p->max_fit_m) || rows < 3.0)
 		return fail(out, NBV_EDEGEN, ICP_POOR_FIT);
+	/* Covariance scale: the residual variance floored at the sensor's. */
+	double s2 = rows > 3.0 ? sse / (rows - 3.0) : sse;
+	if (s2 < p->sigma_m * p->sigma_m)
+		s2 = p->sigma_m * p->sigma_m;
+	/* the information exists whatever the conditioning (a corridor's is rank 2) */
+	icp_information(h, s2, t, cx, cy, lever, out);
 	double hn[3][3];
 	for (int i = 0; i < 3; i++)
 		for (int j = 0; j < 3; j++)
@@ -390,10 +446,7 @@ static int finish(const struct icp_params *p, struct icp_pair *pr, unsigned m, s
 	out->info_min = eig_min3(hn);
 	if (!(out->info_min >= p->degen_min))
 		return fail(out, NBV_EDEGEN, ICP_DEGENERATE);
-	/* Covariance: s2 H^-1 with the residual variance floored at the sensor's. */
-	double s2 = rows > 3.0 ? sse / (rows - 3.0) : sse;
-	if (s2 < p->sigma_m * p->sigma_m)
-		s2 = p->sigma_m * p->sigma_m;
+	/* Covariance: s2 H^-1 (the inverse of out->info). */
 	double hi[3][3];
 	if (!invert3(h, hi))
 		return fail(out, NBV_EDEGEN, ICP_DEGENERATE);
@@ -464,8 +517,11 @@ static int icp_run(const struct icp_params *p, struct pose2 guess, icp_find_fn f
 		if (m < p->min_pairs || m < 3)
 			return fail(out, NBV_EDEGEN, ICP_FEW_PAIRS);
 		double rms2 = INFINITY;
-		bool ok = pl && !coarse ? step_pl(pairs, m, t.x, t.y, gate2, &rms2, &d)
-					: step_p2p(pairs, m, &d);
+		/* with a prior the coarse steps are point-to-line too: the closed-form
+		 * point-to-point step cannot take the prior and slides along a corridor */
+		bool ok = pl && (!coarse || p->prior)
+				  ? step_pl(pairs, m, t.x, t.y, gate2, p, t, &rms2, &d)
+				  : step_p2p(pairs, m, &d);
 		if (!ok)
 			return fail(out, NBV_EDEGEN, ICP_DEGENERATE);
 		t = pose_compose(d, t);

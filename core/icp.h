@@ -51,6 +51,12 @@
  * the reference frame, q ~ pose_apply(t, p). For two scans, t is the data sensor pose in
  * the reference sensor frame (pose_between(ref_pose, data_pose)).
  *
+ * Information: out->info is s^-2 J^T J of the final point-to-line rows in the parameters
+ * of t (the inverse of cov when that exists), filled also when the result is
+ * ICP_DEGENERATE (has_info tells), so that a caller with a prior can use the directions
+ * the scans do constrain (a corridor's heading and cross position) and take the rest
+ * from the prior.
+ *
  * Failure: a result whose valid flag is false says why (reason, status); the caller
  * falls back to odometry. The estimate t is still filled with the last iterate (or the
  * guess) for logging, never to be trusted. All alignment failures return NBV_EDEGEN
@@ -126,6 +132,13 @@ struct icp_params {
 				    * 4 helps the real logs a little but cost a mission test
 				    * its coverage: the mapper has its own guards) */
 	double restart_theta_rad;  /* heading step of the restarts (5 deg) */
+	bool prior;                /* MAP estimate: every point-to-line step also pulls
+				    * towards prior_mean with prior_info (false) */
+	struct pose2 prior_mean;   /* the prior's mean (usually the guess) */
+	double prior_info[3][3];   /* its information (x m, y m, theta rad): a
+				    * corridor's axis then stays where the prior has it instead
+				    * of sliding out of the window (ICP_DIVERGED); the result's
+				    * info is the scans' alone */
 };
 
 /*
@@ -142,7 +155,11 @@ struct icp_result {
 	double residual_m;      /* RMS of the minimised error over the last pairs */
 	double fit_m;           /* RMS point-to-line distance of the inlier pairs (both
 				 * metrics: the validity check against max_fit_m) */
-	double cov[3][3];       /* covariance of (x m, y m, theta rad) */
+	double cov[3][3];       /* covariance of (x m, y m, theta rad) (valid results) */
+	double info[3][3];      /* information of (x m, y m, theta rad) at t, s^-2 J^T J:
+				 * filled when has_info, valid or not (ICP_DEGENERATE too) */
+	bool has_info;          /* info holds the information of the final pairs: the fit
+				 * passed (status ICP_OK or ICP_DEGENERATE) */
 	double info_min;        /* smallest normalised information eigenvalue (degeneracy) */
 	int reason;             /* NBV_OK, or the NBV_* error the call returned */
 	enum icp_status status; /* detail of reason */

@@ -5,6 +5,11 @@
 
 #include "core/nbv_err.h"
 
+static void m3_zero(double a[3][3])
+{
+	memset(a, 0, sizeof(double[3][3]));
+}
+
 static const char *const motion_names[] = {"straight", "planned"};
 static const char *const align_names[] = {"plain", "trimmed"};
 
@@ -60,9 +65,12 @@ void mapper_params_default(struct mapper_params *p)
 	p->partial_max_dxy_m = 0.15;
 	p->global_max_dxy_m = 0.5;
 	p->max_dtheta_rad = 0.2;
-	p->partial_rot = MAPPER_ROT_FALLBACK;
-	p->max_residual_m = 1.0;
-	p->global_rot = true;
+	p->chi2_max = 16.27;
+	p->corr_init = true;
+	p->odo_xy_mpm = 0.02;
+	p->odo_theta_radpm = 0.005;
+	p->odo_theta_radprad = 0.02;
+	p->odo_xy_mprad = 0.001;
 	p->strategy = EXPLORE_STRAT_J;
 	p->generator = EXPLORE_GEN_CIRCLE;
 	p->k_circle = 16;
@@ -116,8 +124,11 @@ int mapper_params_check(const struct mapper_params *p, const char **bad_name)
 	CHECK(p->icp.d_max_m > 0.0 && p->icp.d_min_m > 0.0 && p->icp.d_min_m <= p->icp.d_max_m,
 	      "icp_d_max");
 	CHECK((unsigned)p->align < 2u, "align");
-	CHECK((unsigned)p->partial_rot < 3u, "partial_rot");
-	CHECK(p->max_residual_m > 0.0, "max_residual");
+	CHECK(p->chi2_max > 0.0, "chi2_max");
+	CHECK(p->odo_xy_mpm >= 0.0 && p->odo_xy_mpm < 1.0, "odo_xy");
+	CHECK(p->odo_theta_radpm >= 0.0 && p->odo_theta_radpm < 1.0, "odo_theta");
+	CHECK(p->odo_theta_radprad >= 0.0 && p->odo_theta_radprad < 1.0, "odo_theta_turn");
+	CHECK(p->odo_xy_mprad >= 0.0 && p->odo_xy_mprad < 1.0, "odo_xy_turn");
 	CHECK(p->overlap_m > 0.0 && p->overlap_m <= 10.0, "overlap");
 	CHECK(p->trim_keep > 0.0 && p->trim_keep <= 1.0, "trim_keep");
 	CHECK(p->fine_d_max_m > 0.0 && p->fine_d_max_m <= 10.0, "fine_d_max");
@@ -197,6 +208,9 @@ int mapper_init(struct mapper *m, const struct mapper_params *prm, struct pose2 
 	m->odom_last = pose_identity();
 	m->v_theta_rad = prm->v0_theta_rad;
 	m->v_xy_m = prm->v0_xy_m;
+	m3_zero(m->cov);
+	m3_zero(m->obs_cov);
+	m->fuse_ok = true;
 	m->n_k = 0;
 	m->a_m = prm->r_max_m;
 	m->n_cands = 0;
@@ -204,6 +218,8 @@ int mapper_init(struct mapper *m, const struct mapper_params *prm, struct pose2 
 		m->scans[i] = NULL;
 		m->odom[i] = pose_identity();
 		m->rel[i] = pose_identity();
+		m3_zero(m->rel_cov[i]);
+		m->scan_used[i] = true;
 	}
 	return NBV_OK;
 }
@@ -223,23 +239,238 @@ static void result_clear(struct mapper_step_result *res, const struct mapper *m)
 /* Heapsort helpers (also used for the point chains below). */
 static void sort_by_key(const double *key, uint32_t *idx, size_t n);
 
-/* One icp_align() call, recorded into out. Returns true when the result is usable. */
+/* ---- localization as estimation ----------------------------------------------------- */
+
+/*
+ * Poses are estimated, not accepted or rejected: every alignment has a prior (the guess
+ * and the covariance the motion accumulated since the reference pose) and ICP gives a
+ * measurement of the same pose with its information matrix (core/icp.h: defined also
+ * when the scans leave a direction unconstrained). The estimate is the minimum of
+ *   (x - g)^T P^-1 (x - g) + (x - t)^T H (x - t),
+ * linearised at the guess: x = g + (P^-1 + H)^-1 H (t - g), covariance (P^-1 + H)^-1,
+ * so a corridor's axis keeps the odometry value and its cross position and heading come
+ * from the walls. The minimum itself, chi2 = d^T (P + H^-1)^-1 d with d = t - g, is the
+ * consistency of the two: above chi2_max the scans say something the motion cannot
+ * explain (a wrong minimum, a symmetric room matched one period off), and the result is
+ * rejected, never averaged in.
+ */
+#define MAPPER_MIN_PAIRS   6u    /* ICP's min_pairs with a prior (its own default: 12) */
+#define PRIOR_XY_FLOOR_M   0.002 /* prior never tighter than this (m), tuning */
+#define PRIOR_TH_FLOOR_RAD 0.001 /* nor in heading (rad), tuning */
+
+/* out = j a j^T + b (out may alias a or b) */
+static void m3_sandwich_add(double j[3][3], double a[3][3], double b[3][3], double out[3][3])
+{
+	double r[3][3];
+	for (int i = 0; i < 3; i++) {
+		for (int k = 0; k < 3; k++) {
+			double v = 0.0;
+			for (int p = 0; p < 3; p++)
+				for (int q = 0; q < 3; q++)
+					v += j[i][p] * a[p][q] * j[k][q];
+			r[i][k] = v + b[i][k];
+		}
+	}
+	for (int i = 0; i < 3; i++)
+		for (int k = 0; k < 3; k++)
+			out[i][k] = 0.5 * (r[i][k] + r[k][i]);
+}
+
+/*
+ * Covariance of a (+) b from those of a (world) and b (in a's frame): the Jacobians of
+ * pose_compose(), [I, perp(R_a b.xy); 0 1] for a and diag(R_a, 1) for b.
+ */
+static void cov_compose(struct pose2 a, double ca[3][3], struct pose2 b, double cb[3][3],
+			double out[3][3])
+{
+	double c = cos(a.theta), s = sin(a.theta);
+	double bx = c * b.x - s * b.y, by = s * b.x + c * b.y;
+	double ja[3][3] = {{1, 0, -by}, {0, 1, bx}, {0, 0, 1}};
+	double jb[3][3] = {{c, -s, 0}, {s, c, 0}, {0, 0, 1}};
+	double z[3][3], t[3][3];
+	m3_zero(z);
+	m3_sandwich_add(jb, cb, z, t);
+	m3_sandwich_add(ja, ca, t, out);
+}
+
+/* Covariance of an odometry motion of dist_m and turn_rad (isotropic in translation,
+ * so the frame does not matter): the odo_* parameters, floored. */
+static void motion_cov(const struct mapper_params *p, double dist_m, double turn_rad,
+		       double q[3][3])
+{
+	double sxy = PRIOR_XY_FLOOR_M + p->odo_xy_mpm * dist_m + p->odo_xy_mprad * turn_rad;
+	double sth = PRIOR_TH_FLOOR_RAD + p->odo_theta_radpm * dist_m +
+		     p->odo_theta_radprad * turn_rad;
+	m3_zero(q);
+	q[0][0] = q[1][1] = sxy * sxy;
+	q[2][2] = sth * sth;
+}
+
+/* Eigen-decomposition of a symmetric 3x3 matrix (cyclic Jacobi, bounded sweeps):
+ * a = v diag(l) v^T, the eigenvectors in v's columns. */
+#define EIG_SWEEPS 16u
+static void eig3(double a_in[3][3], double l[3], double v[3][3])
+{
+	double a[3][3];
+	memcpy(a, a_in, sizeof(a));
+	for (int i = 0; i < 3; i++)
+		for (int j = 0; j < 3; j++)
+			v[i][j] = i == j ? 1.0 : 0.0;
+	for (unsigned sweep = 0; sweep < EIG_SWEEPS; sweep++) {
+		double off = fabs(a[0][1]) + fabs(a[0][2]) + fabs(a[1][2]);
+		if (off < 1e-15 * (fabs(a[0][0]) + fabs(a[1][1]) + fabs(a[2][2])) + 1e-300)
+			break;
+		for (int p = 0; p < 2; p++) {
+			for (int q = p + 1; q < 3; q++) {
+				if (a[p][q] == 0.0)
+					continue;
+				double th = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+				double t =
+					(th >= 0 ? 1.0 : -1.0) / (fabs(th) + sqrt(th * th + 1.0));
+				double c = 1.0 / sqrt(t * t + 1.0), sn = t * c;
+				for (int k = 0; k < 3; k++) {
+					double akp = a[k][p], akq = a[k][q];
+					a[k][p] = c * akp - sn * akq;
+					a[k][q] = sn * akp + c * akq;
+				}
+				for (int k = 0; k < 3; k++) {
+					double apk = a[p][k], aqk = a[q][k];
+					a[p][k] = c * apk - sn * aqk;
+					a[q][k] = sn * apk + c * aqk;
+				}
+				for (int k = 0; k < 3; k++) {
+					double vkp = v[k][p], vkq = v[k][q];
+					v[k][p] = c * vkp - sn * vkq;
+					v[k][q] = sn * vkp + c * vkq;
+				}
+			}
+		}
+	}
+	for (int i = 0; i < 3; i++)
+		l[i] = a[i][i];
+}
+
+/* Directions whose information is below this fraction of the largest count as
+ * unconstrained in the chi-square (their scan term would be numerical noise). */
+#define CHI2_RANK_REL 1e-4
+
+/*
+ * The estimate from the prior (guess g, covariance pc) and an ICP result that already
+ * includes that prior (icp_params.prior: t is the MAP estimate) with the scans'
+ * information h: the posterior covariance post = (P^-1 + H)^-1 and the chi-square of the
+ * correction, the minimum of the combined cost,
+ *   (t - g)^T P^-1 (t - g) + (t - t_s)^T H (t - t_s),
+ * where t_s, the scans' own minimum, is not needed: at the MAP estimate
+ * H (t - t_s) = -u with u = P^-1 (t - g), so the second term is u^T H^+ u (H^+ the
+ * pseudo-inverse: u has no component in H's null space, a corridor's axis). False when
+ * a matrix is singular (the prior is floored: cannot happen with finite input).
+ */
+static bool estimate(struct pose2 g, double pc[3][3], struct pose2 t, double h[3][3],
+		     double post[3][3], double *chi2)
+{
+	double pi[3][3], sm[3][3], hs[3][3];
+	if (!geom_inv3(pc, pi))
+		return false;
+	for (int i = 0; i < 3; i++) {
+		for (int k = 0; k < 3; k++) {
+			hs[i][k] = 0.5 * (h[i][k] + h[k][i]);
+			sm[i][k] = pi[i][k] + hs[i][k];
+		}
+	}
+	if (!geom_inv3(sm, post))
+		return false;
+	double d[3] = {t.x - g.x, t.y - g.y, geom_angle_diff(t.theta, g.theta)}, u[3];
+	double c = 0.0;
+	for (int i = 0; i < 3; i++) {
+		u[i] = pi[i][0] * d[0] + pi[i][1] * d[1] + pi[i][2] * d[2];
+		c += d[i] * u[i];
+	}
+	double l[3], v[3][3];
+	eig3(hs, l, v);
+	double lmax = fmax(l[0], fmax(l[1], l[2]));
+	for (int k = 0; k < 3; k++) {
+		if (!(l[k] > CHI2_RANK_REL * lmax) || !(l[k] > 0.0))
+			continue;
+		double pu = v[0][k] * u[0] + v[1][k] * u[1] + v[2][k] * u[2];
+		c += pu * pu / l[k];
+	}
+	*chi2 = c;
+	return isfinite(c);
+}
+
+/* One icp_align() call, recorded into out. Returns true when the result carries an
+ * estimate with its information (valid, or degenerate: see core/icp.h). */
 static bool icp_once(struct mapper *m, const struct pmap *ref, const struct vec2 *pts, size_t n,
 		     struct pose2 guess, const struct icp_params *ip, struct mapper_match *out,
 		     struct icp_result *r)
 {
-	int rc = icp_align(ref, pts, n, guess, ip, &m->icpws, r);
+	(void)icp_align(ref, pts, n, guess, ip, &m->icpws, r);
 	out->iterations += r->iterations;
 	out->pairs = r->pairs;
 	out->residual_m = r->residual_m;
 	out->status = (uint8_t)r->status;
-	return rc == NBV_OK && r->valid;
+	return r->has_info;
 }
 
 /*
- * Align pts (n points in their own frame) to the reference map from the guess; fills
- * out and returns the pose to use (the guess when ICP is off or fails: SPEC 2.3, the
- * caller falls back to odometry and out->ok says so).
+ * The correlative matcher (core/corr.h) as initializer, for a prior too wide for ICP's
+ * basin or an ICP start that failed: the reference is M_k's points within r_max + the
+ * window of the guess (every MAPPER_CORR_REF-th beyond that many), the window 3 prior
+ * sigmas (clamped). True with *start when the search found an unambiguous peak.
+ */
+#define MAPPER_CORR_WIN_MIN_M   0.1  /* tuning */
+#define MAPPER_CORR_WIN_MAX_M   1.0  /* tuning: beyond, the prior is lost anyway */
+#define MAPPER_CORR_TH_MIN_RAD  0.05 /* tuning */
+#define MAPPER_CORR_TH_MAX_RAD  0.35 /* 20 degrees */
+static bool corr_start(struct mapper *m, const struct pmap *ref, const struct vec2 *pts,
+		       size_t n, struct pose2 guess, double prior[3][3], struct pose2 *start)
+{
+	struct corr_params cp;
+	corr_params_default(&cp);
+	double sxy = sqrt(fmax(prior[0][0], prior[1][1])), sth = sqrt(prior[2][2]);
+	cp.win_xy_m = fmin(fmax(3.0 * sxy, MAPPER_CORR_WIN_MIN_M), MAPPER_CORR_WIN_MAX_M);
+	cp.win_theta_rad = fmin(fmax(3.0 * sth, MAPPER_CORR_TH_MIN_RAD), MAPPER_CORR_TH_MAX_RAD);
+	double reach = m->prm.r_max_m + cp.win_xy_m + 0.5;
+	size_t k = 0, seen = 0;
+	uint32_t stride = 1;
+	for (int pass = 0; pass < 2; pass++) {
+		k = seen = 0;
+		for (uint32_t i = 0; i < ref->n; i++) {
+			const struct pmap_point *q = &ref->pts[i];
+			if (fabs(q->x - guess.x) > reach || fabs(q->y - guess.y) > reach)
+				continue;
+			if (seen++ % stride == 0 && k < MAPPER_CORR_REF)
+				m->cref[k++] = (struct vec2){q->x, q->y};
+		}
+		if (seen <= MAPPER_CORR_REF)
+			break;
+		stride = (uint32_t)(seen / MAPPER_CORR_REF + 1u);
+	}
+	if (k == 0 || corr_set_reference(&m->corrws, m->cref, k, &cp) != NBV_OK)
+		return false;
+	struct corr_result cr;
+	if (corr_match(&m->corrws, pts, n, guess, &cp, &cr) != NBV_OK || !cr.valid ||
+	    cr.ambiguous)
+		return false;
+	*start = cr.t;
+	return true;
+}
+
+/* Record the estimate into out (diagonal of the covariance, the pose). */
+static void match_set(struct mapper_match *out, struct pose2 x, double post[3][3])
+{
+	out->result = x;
+	out->cov_xx = post[0][0];
+	out->cov_yy = post[1][1];
+	out->cov_tt = post[2][2];
+}
+
+/*
+ * Estimate the pose of pts (n points in their own frame) in the reference map's frame
+ * from the prior (guess, covariance prior) and ICP. Fills out and post (the posterior
+ * covariance; the prior when ICP is off, finds nothing or is rejected) and returns the
+ * pose to use. out->ok: ICP's information was used; out->rejected: the chi-square test
+ * failed (the result is the prior's, and the caller must not fuse the points).
  *
  * MAPPER_ALIGN_PLAIN is one icp_align() call over all points (the SPEC's procedure).
  * MAPPER_ALIGN_TRIMMED (default) guards it against the partial overlap every mission
@@ -248,27 +479,50 @@ static bool icp_once(struct mapper *m, const struct pmap *ref, const struct vec2
  * off, even from an exact guess):
  *  1. overlap: only points with a reference point within overlap_m of their guessed
  *     position take part;
- *  2. coarse pass: icp_align() with the configured parameters;
- *  3. trim: the points' nearest-reference distances at the coarse result; the
- *     trim_keep fraction nearest (and within fine_d_max) is kept;
- *  4. fine pass from the coarse result, d_max = fine_d_max;
- *  5. plausibility: a result farther than max_dxy / max_dtheta from the guess is
- *     rejected (odometry between two scans or two observation positions cannot be that
- *     wrong; ICP that far off has converged on the wrong structure).
+ *  2. coarse pass: icp_align() with the configured parameters, combined with the prior;
+ *  3. trim: the points' nearest-reference distances at that estimate; the trim_keep
+ *     fraction nearest (and within fine_d_max) is kept;
+ *  4. fine pass from the estimate, d_max = fine_d_max, combined with the prior.
+ * max_dxy / max_dth bound ICP's search (its divergence window), not the verdict.
  */
+static struct pose2 align_from(struct mapper *m, const struct pmap *ref, const struct vec2 *pts,
+			       size_t n, struct pose2 guess, struct pose2 start,
+			       double prior[3][3], double max_dxy, double max_dth,
+			       struct mapper_match *out, double post[3][3]);
+
 static struct pose2 align(struct mapper *m, const struct pmap *ref, const struct vec2 *pts,
-			  size_t n, struct pose2 guess, double max_dxy, double max_dth,
-			  struct mapper_match *out)
+			  size_t n, struct pose2 guess, double prior[3][3], double max_dxy,
+			  double max_dth, bool use_corr, struct mapper_match *out,
+			  double post[3][3])
+{
+	struct pose2 x = align_from(m, ref, pts, n, guess, guess, prior, max_dxy, max_dth, out,
+				    post);
+	struct pose2 start;
+	if (!use_corr || out->ok || !out->ran || n == 0 ||
+	    !corr_start(m, ref, pts, n, guess, prior, &start))
+		return x;
+	/* ICP again from the correlative peak (the prior stays the motion's) */
+	struct mapper_match first = *out;
+	x = align_from(m, ref, pts, n, guess, start, prior, max_dxy, max_dth, out, post);
+	out->iterations += first.iterations;
+	out->corr = true;
+	return x;
+}
+
+static struct pose2 align_from(struct mapper *m, const struct pmap *ref, const struct vec2 *pts,
+			       size_t n, struct pose2 guess, struct pose2 start,
+			       double prior[3][3], double max_dxy, double max_dth,
+			       struct mapper_match *out, double post[3][3])
 {
 	memset(out, 0, sizeof(*out));
 	out->guess = guess;
-	out->result = guess;
+	memcpy(post, prior, sizeof(double[3][3]));
+	match_set(out, guess, prior);
 	if (!m->prm.icp_enable || ref->n == 0)
 		return guess;
 	out->ran = true;
 	if (n == 0) {
-		/* nothing seen (no echo within r_max): an alignment failure like any other,
-		 * the caller keeps the guess (SPEC 2.3) */
+		/* nothing seen (no echo within r_max): no information, the prior stands */
 		out->status = (uint8_t)ICP_EMPTY;
 		return guess;
 	}
@@ -276,23 +530,36 @@ static struct pose2 align(struct mapper *m, const struct pmap *ref, const struct
 	struct icp_params ip = m->prm.icp;
 	ip.max_corr_xy_m = fmin(ip.max_corr_xy_m, max_dxy);
 	ip.max_corr_theta_rad = fmin(ip.max_corr_theta_rad, max_dth);
-	struct pose2 t;
+	/* the prior regularises every step: a few pairs add what they constrain */
+	ip.min_pairs = ip.min_pairs < MAPPER_MIN_PAIRS ? ip.min_pairs : MAPPER_MIN_PAIRS;
+	ip.prior = true;
+	ip.prior_mean = guess;
+	if (!geom_inv3(prior, ip.prior_info))
+		return guess; /* floored: cannot happen */
+	double chi2 = 0.0;
 	if (m->prm.align == MAPPER_ALIGN_PLAIN) {
-		if (!icp_once(m, ref, pts, n, guess, &ip, out, &r))
+		if (!icp_once(m, ref, pts, n, start, &ip, out, &r))
 			return guess;
-		t = r.t;
 	} else {
 		if (n > MAPPER_PARTIAL_CAP)
 			n = MAPPER_PARTIAL_CAP;
 		size_t k = 0;
 		for (size_t i = 0; i < n; i++) {
-			struct vec2 w = pose_apply(guess, pts[i]);
+			struct vec2 w = pose_apply(start, pts[i]);
 			if (pmap_nearest(ref, w.x, w.y, m->prm.overlap_m, PMAP_NIL, NULL) >= 0)
 				m->apts[k++] = pts[i];
 		}
 		out->used = (uint32_t)k;
-		if (!icp_once(m, ref, m->apts, k, guess, &ip, out, &r))
+#ifdef EXP_P2P_COARSE
+		struct icp_params ipc = ip;
+		ipc.prior = false;
+		if (!icp_once(m, ref, m->apts, k, start, &ipc, out, &r) &&
+		    !icp_once(m, ref, m->apts, k, start, &ip, out, &r))
 			return guess;
+#else
+		if (!icp_once(m, ref, m->apts, k, start, &ip, out, &r))
+			return guess;
+#endif
 		struct pose2 coarse = r.t;
 		double lim2 = m->prm.fine_d_max_m * m->prm.fine_d_max_m;
 		for (size_t i = 0; i < k; i++) {
@@ -317,93 +584,22 @@ static struct pose2 align(struct mapper *m, const struct pmap *ref, const struct
 		fine.d_max_m = fmax(fmin(ip.d_max_m, m->prm.fine_d_max_m), ip.d_min_m);
 		if (!icp_once(m, ref, m->pts2, kk, coarse, &fine, out, &r))
 			return guess;
-		t = r.t;
 	}
-	/* a fine pass that still leaves residuals well above the sensor noise has locked on
-	 * the wrong structure (or on too little of the right one) */
-	if (hypot(t.x - guess.x, t.y - guess.y) > max_dxy ||
-	    fabs(geom_angle_diff(t.theta, guess.theta)) > max_dth ||
-	    r.residual_m > m->prm.max_residual_m) {
-		out->status = (uint8_t)ICP_DIVERGED;
+	struct pose2 x = r.t;
+	if (!estimate(guess, prior, x, r.info, post, &chi2)) {
+		memcpy(post, prior, sizeof(double[3][3]));
+		return guess;
+	}
+	out->chi2 = chi2;
+	if (!(chi2 <= m->prm.chi2_max)) {
+		/* the scans contradict the motion: not fused, the prior stands */
+		out->rejected = true;
+		memcpy(post, prior, sizeof(double[3][3]));
 		return guess;
 	}
 	out->ok = true;
-	out->result = t;
-	out->cov_xx = r.cov[0][0];
-	out->cov_yy = r.cov[1][1];
-	out->cov_tt = r.cov[2][2];
-	return t;
-}
-
-/*
- * Rotation-only alignment for the partial map: the robot turns in place between its
- * four scans (the scanner sits on the rotation axis, core/scan.h), so the translation
- * of scan i relative to scan 1 is known (the odometry guess, ~0) and only the heading
- * is uncertain (1-2 % of each 90-degree turn). General ICP has to estimate three
- * degrees of freedom from a 90-degree overlap and fails or slides in corridors, where
- * the translation along the corridor is unconstrained; the heading alone is always
- * well constrained by the walls. Iterates nearest-neighbour pairs and the closed-form
- * rotation about the sensor (the angle of sum(p x q), sum(p . q)), with the pair
- * distance gate shrinking from overlap_m to fine_d_max_m. Returns true and the refined
- * pose when enough pairs agree.
- */
-#define ROT_ITER      30u  /* iteration cap (converges in ~5-10) */
-#define ROT_MIN_PAIRS 20u  /* fewer pairs: no constraint worth trusting */
-#define ROT_EPS_RAD   1e-6 /* convergence */
-static bool align_rotation(struct mapper *m, const struct pmap *ref, const struct vec2 *pts,
-			   size_t n, struct pose2 guess, struct mapper_match *out)
-{
-	struct pose2 t = guess;
-	double gate = m->prm.fine_d_max_m * 2.0;
-	uint32_t pairs = 0;
-	double rms = 0.0;
-	if (n > MAPPER_PARTIAL_CAP)
-		n = MAPPER_PARTIAL_CAP;
-	for (unsigned it = 0; it < ROT_ITER; it++) {
-		/* pairs within the gate, then only the nearer 80 % of them (trimmed) */
-		size_t k = 0;
-		for (size_t i = 0; i < n; i++) {
-			struct vec2 w = pose_apply(t, pts[i]);
-			double d2;
-			int32_t j = pmap_nearest(ref, w.x, w.y, gate, PMAP_NIL, &d2);
-			if (j < 0)
-				continue;
-			m->apts[k] = (struct vec2){w.x - t.x, w.y - t.y};
-			m->pts2[k] = (struct vec2){ref->pts[j].x - t.x, ref->pts[j].y - t.y};
-			m->adist[k] = d2;
-			m->order[k] = (uint32_t)k;
-			k++;
-		}
-		if (k < ROT_MIN_PAIRS)
-			return false;
-		sort_by_key(m->adist, m->order, k);
-		size_t keep = (size_t)((double)k * m->prm.trim_keep + 0.5);
-		double sx = 0.0, sd = 0.0, se = 0.0;
-		for (size_t jj = 0; jj < keep; jj++) {
-			uint32_t i = m->order[jj];
-			struct vec2 a = m->apts[i], b = m->pts2[i];
-			sx += a.x * b.y - a.y * b.x;
-			sd += a.x * b.x + a.y * b.y;
-			se += m->adist[i];
-		}
-		pairs = (uint32_t)keep;
-		if (pairs < ROT_MIN_PAIRS)
-			return false;
-		rms = sqrt(se / (double)pairs);
-		double dth = atan2(sx, sd);
-		t.theta = geom_angle_norm(t.theta + dth);
-		out->iterations++;
-		/* the gate follows the residual down to the fine pass's d_max */
-		gate = fmax(m->prm.fine_d_max_m, fmin(gate, 3.0 * rms));
-		if (fabs(dth) < ROT_EPS_RAD)
-			break;
-	}
-	if (fabs(geom_angle_diff(t.theta, guess.theta)) > m->prm.max_dtheta_rad)
-		return false;
-	out->pairs = pairs;
-	out->residual_m = rms;
-	out->result = t;
-	return true;
+	match_set(out, x, post);
+	return x;
 }
 
 /* ---- point chains (a) ----------------------------------------------------------------- */
@@ -479,27 +675,29 @@ int mapper_build_partial(struct mapper *m, const struct scan *const scans[MAPPER
 		m->scans[i] = scans[i];
 		m->odom[i] = odom[i];
 		size_t n = scan_to_points(scans[i], NULL, m->pts, SCAN_MAX_BEAMS, NULL);
-		struct pose2 guess = pose_between(odom[0], odom[i]);
-		struct pose2 rel = guess;
-		if (i > 0) {
+		struct pose2 rel = pose_identity();
+		m->scan_used[i] = true;
+		if (i == 0) {
+			m3_zero(m->rel_cov[0]);
+		} else {
+			/* prior: scan i-1's estimate and the odometry of the turn since */
+			struct pose2 step = pose_between(odom[i - 1u], odom[i]);
+			struct pose2 guess = pose_compose(m->rel[i - 1u], step);
+			double q[3][3], prior[3][3];
+			motion_cov(&m->prm, hypot(step.x, step.y), fabs(step.theta), q);
+			cov_compose(m->rel[i - 1u], m->rel_cov[i - 1u], step, q, prior);
 			struct mapper_match *pm = &res->partial[i - 1u];
-			rel = align(m, &m->partial, m->pts, n, guess, m->prm.partial_max_dxy_m,
-				    m->prm.max_dtheta_rad, pm);
-			/* general ICP failed (or is not wanted): the heading alone */
-			if (m->prm.icp_enable && m->partial.n > 0 && n > 0 &&
-			    (m->prm.partial_rot == MAPPER_ROT_ALWAYS ||
-			     (m->prm.partial_rot == MAPPER_ROT_FALLBACK && !pm->ok))) {
-				pm->ran = true;
-				if (align_rotation(m, &m->partial, m->pts, n, guess, pm)) {
-					pm->ok = true;
-					pm->rot_only = true;
-					pm->status = (uint8_t)ICP_OK;
-					rel = pm->result;
-				}
-			}
+			rel = align(m, &m->partial, m->pts, n, guess, prior,
+				    m->prm.partial_max_dxy_m, m->prm.max_dtheta_rad, false, pm,
+				    m->rel_cov[i]);
+			/* only a scan whose pose m_k confirms is fused into it (and traced): one
+			 * that contradicts the turn, or found nothing to align with, would bring
+			 * the odometry's heading error (1-2 % of the turn: 5-20 cm at r_max)
+			 * into the map */
+			m->scan_used[i] = pm->ok || !m->prm.icp_enable || m->partial.n == 0;
 		}
 		m->rel[i] = rel;
-		for (size_t k = 0; k < n; k++) {
+		for (size_t k = 0; m->scan_used[i] && k < n; k++) {
 			struct vec2 p = pose_apply(rel, m->pts[k]);
 			/* MAPPER_PARTIAL_CAP holds four full scans: cannot fail */
 			(void)pmap_add(&m->partial, p.x, p.y, m->prm.sigma_m);
@@ -526,7 +724,13 @@ int mapper_localize_scan(struct mapper *m, const struct scan *s, struct pose2 gu
 	if (!m || !s || !out || !(max_dxy_m > 0.0) || !(max_dtheta_rad > 0.0))
 		return NBV_EINVAL;
 	size_t n = scan_to_points(s, NULL, m->pts, SCAN_MAX_BEAMS, NULL);
-	(void)align(m, &m->global, m->pts, n, guess, max_dxy_m, max_dtheta_rad, out);
+	/* the search window is 3 sigma of the prior */
+	double prior[3][3], post[3][3];
+	m3_zero(prior);
+	prior[0][0] = prior[1][1] = max_dxy_m * max_dxy_m / 9.0;
+	prior[2][2] = max_dtheta_rad * max_dtheta_rad / 9.0;
+	(void)align(m, &m->global, m->pts, n, guess, prior, max_dxy_m, max_dtheta_rad, false, out,
+		    post);
 	return out->ok ? NBV_OK : NBV_EDEGEN;
 }
 
@@ -536,10 +740,23 @@ int mapper_localize(struct mapper *m, struct mapper_step_result *res)
 		return NBV_EINVAL;
 	if (!m->have_partial)
 		return NBV_ESTATE;
-	struct pose2 guess =
-		m->step == 0 ? m->obs_pose
-			     : pose_compose(m->pose, pose_between(m->odom_last, m->odom[0]));
+	/* prior: the last pose's estimate and the odometry since (the world frame is
+	 * defined by the start pose: exact) */
+	struct pose2 guess = m->obs_pose;
+	double prior[3][3];
+	m3_zero(prior);
+	if (m->step > 0) {
+		struct pose2 mv = pose_between(m->odom_last, m->odom[0]);
+		double q[3][3];
+		/* the net motion (the legs between are not known here: a multi-leg path
+		 * turns and drives more, which k_xy and k_theta's margins cover) */
+		motion_cov(&m->prm, hypot(mv.x, mv.y), fabs(mv.theta), q);
+		guess = pose_compose(m->pose, mv);
+		cov_compose(m->pose, m->cov, mv, q, prior);
+	}
 	struct pose2 obs = guess;
+	memcpy(m->obs_cov, prior, sizeof(m->obs_cov));
+	m->fuse_ok = true;
 	if (m->global.n > 0) {
 		/* m_k's points are in scan 1's frame: its pose in the world is the unknown */
 		uint32_t n = m->partial.n;
@@ -547,31 +764,31 @@ int mapper_localize(struct mapper *m, struct mapper_step_result *res)
 			n = MAPPER_PARTIAL_CAP;
 		for (uint32_t i = 0; i < n; i++)
 			m->pts[i] = (struct vec2){m->partial.pts[i].x, m->partial.pts[i].y};
-		obs = align(m, &m->global, m->pts, n, guess, m->prm.global_max_dxy_m,
-			    m->prm.max_dtheta_rad, &res->global);
-		/* General ICP failed (typically degenerate: a corridor leaves the translation
-		 * along it unconstrained). The heading is still well determined, and heading is
-		 * what ruins a map: keep the odometry translation, align the heading. */
-		if (!res->global.ok && m->prm.icp_enable && m->prm.global_rot &&
-		    align_rotation(m, &m->global, m->pts, n, guess, &res->global)) {
-			res->global.ok = true;
-			res->global.rot_only = true;
-			obs = res->global.result;
-		}
+		obs = align(m, &m->global, m->pts, n, guess, prior, m->prm.global_max_dxy_m,
+			    m->prm.max_dtheta_rad, m->prm.corr_init, &res->global, m->obs_cov);
+		/* fused only what the map confirms: a rejected correction, or points that
+		 * found nothing to align with, stay out of M_k (SPEC departure: README) */
+		m->fuse_ok = res->global.ok || (n == 0 && m->prm.icp_enable);
+		if (!m->prm.icp_enable)
+			m->fuse_ok = true;
 	} else {
-		res->global.guess = res->global.result = guess;
+		match_set(&res->global, guess, prior);
+		res->global.guess = guess;
 	}
-	/* the current pose error: the alignment's deviation where it is known, never below
-	 * the configured floor */
-	m->v_theta_rad = m->prm.v0_theta_rad;
-	m->v_xy_m = m->prm.v0_xy_m;
-	if (res->global.ok) {
-		m->v_theta_rad = fmax(m->v_theta_rad, sqrt(fmax(res->global.cov_tt, 0.0)));
-		m->v_xy_m =
-			fmax(m->v_xy_m, sqrt(fmax(res->global.cov_xx + res->global.cov_yy, 0.0)));
-	}
+	res->fuse_skipped = !m->fuse_ok;
 	m->obs_pose = obs;
 	m->pose = pose_compose(obs, m->rel[MAPPER_SCANS - 1u]);
+	cov_compose(obs, m->obs_cov, m->rel[MAPPER_SCANS - 1u], m->rel_cov[MAPPER_SCANS - 1u],
+		    m->cov);
+	/* the current pose error of the criterion (V0): the posterior's deviations, never
+	 * below the configured floor (SPEC 2.10 uses the floor alone: README) */
+	m->v_theta_rad = m->prm.v0_theta_rad;
+	m->v_xy_m = m->prm.v0_xy_m;
+	if (m->prm.icp_enable) {
+		/* (without ICP nothing is estimated: the SPEC's floor alone) */
+		m->v_theta_rad = fmax(m->v_theta_rad, sqrt(fmax(m->cov[2][2], 0.0)));
+		m->v_xy_m = fmax(m->v_xy_m, sqrt(fmax(m->cov[0][0] + m->cov[1][1], 0.0)));
+	}
 	res->pose = m->pose;
 	m->localized = true;
 	return NBV_OK;
@@ -587,10 +804,13 @@ int mapper_fuse(struct mapper *m, struct mapper_step_result *res)
 	 * (translation, and rotation times the distance from the observation position) */
 	double c_xy = 0.0, c_tt = 0.0;
 	if (res->global.ok) {
-		c_xy = 0.5 * fmax(res->global.cov_xx + res->global.cov_yy, 0.0);
-		c_tt = fmax(res->global.cov_tt, 0.0);
+		/* the posterior (without a localization nothing is added, as SPEC 2.5) */
+		c_xy = 0.5 * fmax(m->obs_cov[0][0] + m->obs_cov[1][1], 0.0);
+		c_tt = fmax(m->obs_cov[2][2], 0.0);
 	}
 	uint32_t n = m->partial.n < MAPPER_PARTIAL_CAP ? m->partial.n : MAPPER_PARTIAL_CAP;
+	if (!m->fuse_ok)
+		n = 0; /* mapper_localize: the map does not confirm this observation */
 	for (uint32_t i = 0; i < n; i++) {
 		const struct pmap_point *q = &m->partial.pts[i];
 		m->pts[i] = pose_apply(m->obs_pose, (struct vec2){q->x, q->y});
@@ -605,9 +825,10 @@ int mapper_fuse(struct mapper *m, struct mapper_step_result *res)
 	res->dropped = fst.full;
 	if (status != NBV_OK && status != NBV_EFULL)
 		status = NBV_EFAULT; /* cannot happen with checked arguments: report, never hide */
-	for (unsigned i = 0; i < MAPPER_SCANS; i++)
-		raster_add_scan(&m->ras, m->scans[i], pose_compose(m->obs_pose, m->rel[i]),
-				m->prm.noecho_free_m);
+	for (unsigned i = 0; m->fuse_ok && i < MAPPER_SCANS; i++)
+		if (m->scan_used[i])
+			raster_add_scan(&m->ras, m->scans[i], pose_compose(m->obs_pose, m->rel[i]),
+					m->prm.noecho_free_m);
 	m->odom_last = m->odom[MAPPER_SCANS - 1u];
 	m->step++;
 	m->have_partial = false;

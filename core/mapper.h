@@ -31,6 +31,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "core/corr.h"
 #include "core/cspace.h"
 #include "core/explore.h"
 #include "core/fuse.h"
@@ -47,6 +48,8 @@
 /* Frontier cells the far-goal search considers (the first ones in raster order beyond
  * it are ignored): 8192 cells are 800 m of frontier at 0.1 m, far more than a floor. */
 #define MAPPER_MAX_FRONTIERS 8192u
+/* Reference points of the correlative initializer (M_k around the guess, decimated). */
+#define MAPPER_CORR_REF 8192u
 
 /* The motion model of reachability and of the plan handed to the controller. */
 enum mapper_motion_model {
@@ -63,13 +66,6 @@ enum mapper_align {
 };
 const char *mapper_align_name(enum mapper_align a);               /* "plain", "trimmed" */
 int mapper_align_parse(const char *name, enum mapper_align *out); /* NBV_OK/EINVAL */
-
-/* When the partial map's scans are aligned by heading only (rotation in place). */
-enum mapper_rot {
-	MAPPER_ROT_NEVER = 0,    /* general ICP only (SPEC 2.2 as written) */
-	MAPPER_ROT_FALLBACK = 1, /* when general ICP fails or is implausible */
-	MAPPER_ROT_ALWAYS = 2,   /* heading only, always */
-};
 
 /*
  * Every parameter of the mapper, with its configuration name, default and unit. The
@@ -96,18 +92,25 @@ struct mapper_params {
 	double trim_keep;         /* "trim_keep": trimmed: fraction of points kept for the fine
 				     pass (nearest first), 0.8 */
 	double fine_d_max_m;      /* "fine_d_max": trimmed: d_max of the fine pass (m), 0.2 */
-	double partial_max_dxy_m; /* "partial_max_dxy": reject a scan alignment that moves the
-				     odometry guess more than this (m), 0.15 (the robot turns
-				     in place between the four scans) */
+	double partial_max_dxy_m; /* "partial_max_dxy": ICP's search window for a scan against
+				     m_k: a result farther than this from the start diverged
+				     (m), 0.15 (the robot turns in place between the scans) */
 	double global_max_dxy_m;  /* "global_max_dxy": the same for the localization (m), 0.5 */
 	double max_dtheta_rad;    /* "max_dtheta": the same for the heading (rad), 0.2 */
-	double max_residual_m;    /* "max_residual": reject an alignment whose final RMS residual
-				     is above this (m), 1 (off: a rejected alignment falls back to the
-				     odometry translation, which measured worse than 0.03) */
-	enum mapper_rot partial_rot; /* "partial_rot": never | fallback | always: align the
-					partial map's scans by heading only, fallback */
-	bool global_rot;             /* "global_rot": when the localization's ICP fails, align
-					the heading alone (keep the odometry translation), true */
+	bool corr_init;           /* "corr_init": when the localization's ICP fails or is
+				     rejected, retry from the correlative matcher's peak
+				     (core/corr.h) within 3 prior sigmas, true */
+	double chi2_max;          /* "chi2_max": an alignment whose correction is inconsistent
+				     with the prior beyond this chi-square (3 dof) is rejected
+				     and not fused, 16.27 (p = 0.001) */
+	/* odometry error model of the localization prior (sigma grows linearly with the
+	   motion, floored at 2 mm / 1 mrad); defaults fit the simulated base (sim/base_model.h:
+	   0.5-1 % scale, 0.002 rad/m bias) with margin */
+	double odo_xy_mpm;        /* "odo_xy": position error per metre driven (m/m), 0.02 */
+	double odo_theta_radpm;   /* "odo_theta": heading error per metre (rad/m), 0.005 */
+	double odo_xy_mprad;      /* "odo_xy_turn": position error per radian turned (m/rad),
+				     0.001 (the scanner sits on the axis of a turn in place) */
+	double odo_theta_radprad; /* "odo_theta_turn": heading error per radian (rad/rad), 0.02 */
 	/* exploration (SPEC 2.7-2.11) */
 	enum explore_strategy strategy;   /* "strategy": j | gb | frontier | random, j */
 	enum explore_generator generator; /* "generator": circle | rim, circle */
@@ -154,16 +157,18 @@ int mapper_params_check(const struct mapper_params *p, const char **bad_name);
 /* One scan-matching result as the run log records it. */
 struct mapper_match {
 	bool ran;            /* an alignment was attempted */
-	bool ok;             /* ICP converged and was used; false: fell back to the guess */
+	bool ok;             /* ICP's information was used (consistent with the prior) */
+	bool rejected;       /* the chi-square test failed: result is the prior, not fused */
+	double chi2;         /* consistency of the ICP estimate with the prior (3 dof) */
 	uint32_t iterations; /* ICP iterations */
 	uint32_t pairs;      /* correspondences used in the last iteration */
 	double residual_m;   /* RMS distance of the pairs after alignment (m) */
 	struct pose2 guess;  /* first guess (odometry) */
 	struct pose2 result; /* pose used */
-	double cov_xx, cov_yy, cov_tt; /* covariance diagonal (m^2, m^2, rad^2), 0 if unknown */
+	double cov_xx, cov_yy, cov_tt; /* posterior covariance diagonal (m^2, m^2, rad^2) */
 	uint8_t status;                /* enum icp_status of the attempt */
 	uint32_t used;                 /* points that took part (trimmed: after the trim) */
-	bool rot_only;                 /* the heading-only alignment gave the result */
+	bool corr;                     /* ICP ran again from the correlative matcher's peak */
 };
 
 /* The plan for reaching the selected candidate, from the pose after the last scan. */
@@ -190,6 +195,8 @@ struct mapper_step_result {
 	/* localization */
 	struct mapper_match global; /* m_k against M_k */
 	struct pose2 pose;          /* robot pose estimate at the last scan (world) */
+	bool fuse_skipped;          /* m_k was not merged: the localization was rejected or
+				       found nothing to align with (mapper_localize) */
 	/* global map */
 	uint32_t fused, added; /* points of m_k fused into M_k / added to it */
 	uint32_t merged;       /* pairs merged by the clustering after the insert */
@@ -231,7 +238,12 @@ struct mapper {
 	struct pose2 obs_pose;                  /* world pose of the first scan of this step */
 	struct pose2 pose;                      /* world pose of the last scan of this step */
 	struct pose2 odom_last;     /* odometry pose of the last scan of the previous step */
-	double v_theta_rad, v_xy_m; /* current pose error estimate (from the last ICP) */
+	double v_theta_rad, v_xy_m; /* current pose error (V0): deviations of cov */
+	double cov[3][3];           /* covariance of pose (x m, y m, theta rad), world */
+	double obs_cov[3][3];       /* covariance of obs_pose after mapper_localize */
+	double rel_cov[MAPPER_SCANS][3][3]; /* covariance of rel[i] in scan 1's frame */
+	bool scan_used[MAPPER_SCANS];       /* scan i is in m_k (its alignment consistent) */
+	bool fuse_ok;                       /* mapper_fuse merges m_k (mapper_localize) */
 	uint32_t n_k;               /* points of the last partial map */
 	double a_m;                 /* map length one observation covers (m) */
 	struct explore_cand cands[EXPLORE_MAX_CANDS];
@@ -239,6 +251,8 @@ struct mapper {
 	struct fuse_params fprm; /* derived from prm */
 	/* workspaces */
 	struct icp_workspace icpws;
+	struct corr_workspace corrws;          /* correlative initializer (2.3 MB) */
+	struct vec2 cref[MAPPER_CORR_REF];     /* its reference points */
 	struct fuse_workspace fusews;
 	struct vec2 pts[MAPPER_PARTIAL_CAP];
 	struct vec2 apts[MAPPER_PARTIAL_CAP], pts2[MAPPER_PARTIAL_CAP];

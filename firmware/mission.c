@@ -287,6 +287,9 @@ static void match_json(struct jsonw *w, const char *key, const struct mapper_mat
 	jw_obj(w, key);
 	jw_bool(w, "ran", m->ran);
 	jw_bool(w, "ok", m->ok);
+	jw_bool(w, "rejected", m->rejected);
+	jw_num(w, "chi2", m->chi2);
+	jw_bool(w, "corr", m->corr);
 	jw_int(w, "iterations", m->iterations);
 	jw_int(w, "pairs", m->pairs);
 	jw_num(w, "residual_m", m->residual_m);
@@ -376,6 +379,7 @@ static int record_step(const struct mapper_step_result *r, const struct step_tim
 	jw_int(&w, "partial_points", r->partial_points);
 	jw_num(&w, "a_m", r->a_m);
 	match_json(&w, "global", &r->global);
+	jw_bool(&w, "fuse_skipped", r->fuse_skipped);
 	jw_int(&w, "fused", r->fused);
 	jw_int(&w, "added", r->added);
 	jw_int(&w, "merged", r->merged);

@@ -289,8 +289,8 @@ static void test_mission_drift_icp(void **state)
 	assert_true(rms_odo > rms_icp);
 }
 
-/* A featureless corridor (2 m wide, 40 m long): general ICP cannot fix the translation
- * along it, the heading-only alignment still fixes the heading. */
+/* A featureless corridor (2 m wide, 40 m long): ICP cannot fix the translation along it,
+ * the estimate takes it from the prior and the heading from the walls. */
 static const struct seg corridor[] = {
 	{{-20, -1}, {20, -1}},
 	{{-20, 1}, {20, 1}},
@@ -323,10 +323,8 @@ static void test_partial_heading_in_corridor(void **state)
 		assert_true(fabs(odo) > 0.03);
 		assert_true(hypot(mp.rel[i].x, mp.rel[i].y) < 0.15);
 	}
-	/* with the heading-only alignment off and plain ICP the same input is not fixed as
-	 * well (or falls back to the wrong odometry) */
-	p.partial_rot = MAPPER_ROT_NEVER;
-	p.align = MAPPER_ALIGN_PLAIN;
+	/* without ICP the same input keeps the odometry's heading error */
+	p.icp_enable = false;
 	assert_int_equal(mapper_init(&mp, &p, pose_identity()), NBV_OK);
 	assert_int_equal(mapper_build_partial(&mp, scan_ptrs, odom, &res), NBV_OK);
 	double worst = 0;
@@ -335,8 +333,173 @@ static void test_partial_heading_in_corridor(void **state)
 		err += hypot(mp.rel[i].x, mp.rel[i].y) / 8.0; /* translation as heading at 8 m */
 		worst = fmax(worst, err);
 	}
-	print_message("corridor: worst plain-ICP error %.4f rad-equivalent\n", worst);
-	assert_true(worst > 0.005);
+	print_message("corridor: worst odometry error %.4f rad-equivalent\n", worst);
+	assert_true(worst > 0.03);
+}
+
+/*
+ * Two observations in the featureless corridor, 2 m apart along it; odometry reports
+ * the move 0.12 m too long, 0.04 m to the side and 0.02 rad turned. ICP is degenerate
+ * along the axis: the estimate must take the along-axis position from odometry (no jump
+ * to wherever ICP slid) and the cross position and heading from the walls.
+ */
+static void corridor_two_steps(struct pose2 err, const struct mapper_params *p,
+			       struct mapper_step_result *res)
+{
+	setup_world(corridor, sizeof(corridor) / sizeof(corridor[0]));
+	noise_m = 0.01;
+	assert_int_equal(mapper_init(&mp, p, pose_identity()), NBV_OK);
+	struct pose2 odom[MAPPER_SCANS];
+	observe(pose_identity(), pose_identity(), odom);
+	assert_int_equal(mapper_build_partial(&mp, scan_ptrs, odom, res), NBV_OK);
+	assert_int_equal(mapper_localize(&mp, res), NBV_OK);
+	assert_int_equal(mapper_fuse(&mp, res), NBV_OK);
+	/* the robot turns back to heading 0 and drives 2 m; odometry = err (+) truth */
+	observe(pose_make(2.0, 0.0, 0.0), err, odom);
+	assert_int_equal(mapper_build_partial(&mp, scan_ptrs, odom, res), NBV_OK);
+	assert_int_equal(mapper_localize(&mp, res), NBV_OK);
+}
+
+static void test_corridor_axis_from_odometry(void **state)
+{
+	(void)state;
+	struct mapper_params p;
+	mapper_params_default(&p);
+	struct mapper_step_result res;
+	struct pose2 err = pose_make(0.12, 0.04, 0.02);
+	corridor_two_steps(err, &p, &res);
+	/* odometry's guess of scan 1 of the second step, and the estimate */
+	struct pose2 g = res.global.guess, x = mp.obs_pose;
+	print_message("corridor: guess (%.3f %.3f %.4f) estimate (%.3f %.3f %.4f) status %u "
+		      "chi2 %.2f\n",
+		      g.x, g.y, g.theta, x.x, x.y, x.theta, res.global.status, res.global.chi2);
+	assert_true(res.global.ran);
+	assert_true(res.global.ok);
+	assert_false(res.global.rejected);
+	assert_false(res.fuse_skipped);
+	assert_int_equal(res.global.status, ICP_DEGENERATE);
+	/* along the axis: odometry's value (within 2 cm: grazing beams inform it a little),
+	 * not the truth 0.12 m away */
+	assert_true(fabs(x.x - g.x) < 0.02);
+	assert_true(fabs(x.x - 2.0) > 0.1);
+	/* across it and in heading: the walls (truth 0, 0) */
+	assert_true(fabs(x.y) < 0.01);
+	assert_true(fabs(geom_angle_diff(x.theta, 0.0)) < 0.005);
+	assert_true(fabs(g.y) > 0.03);
+	/* the posterior knows which is which */
+	assert_true(mp.obs_cov[0][0] > 25.0 * mp.obs_cov[1][1]);
+	assert_true(sqrt(mp.obs_cov[0][0]) > 0.03);
+	/* V0 of the criterion is the posterior's, not the (zero) floor */
+	assert_true(mp.v_xy_m > 0.03 && mp.v_theta_rad > 0.0);
+	assert_int_equal(mapper_fuse(&mp, &res), NBV_OK);
+}
+
+/*
+ * A correction the motion cannot explain: the robot is 0.35 m from where odometry says,
+ * and the odometry model claims 0.5 % per metre. ICP finds the true pose, the chi-square
+ * test rejects it, and the partial map is not fused (M_k and the raster unchanged). With
+ * the default model (2 % per metre) the same correction is consistent and fused.
+ */
+static void wrong_correction(double odo_xy_mpm, struct mapper_step_result *res,
+			     uint32_t *points_before, double *area_before)
+{
+	setup_world(room, sizeof(room) / sizeof(room[0]));
+	noise_m = 0.01;
+	struct mapper_params p;
+	mapper_params_default(&p);
+	p.odo_xy_mpm = odo_xy_mpm;
+	assert_int_equal(mapper_init(&mp, &p, pose_identity()), NBV_OK);
+	struct pose2 odom[MAPPER_SCANS];
+	observe(pose_identity(), pose_identity(), odom);
+	assert_int_equal(mapper_step(&mp, scan_ptrs, odom, res), NBV_OK);
+	*points_before = mp.global.n;
+	*area_before = raster_free_area_m2(&mp.ras);
+	/* truth: 1 m east, odometry says 1.35 m (and its frame is the first step's) */
+	struct pose2 t = pose_make(1.0, 0.5, 0.0);
+	observe(t, pose_identity(), odom);
+	for (unsigned i = 0; i < MAPPER_SCANS; i++)
+		odom[i] = pose_compose(pose_make(0.35, 0.0, 0.0), odom[i]);
+	assert_int_equal(mapper_build_partial(&mp, scan_ptrs, odom, res), NBV_OK);
+	assert_int_equal(mapper_localize(&mp, res), NBV_OK);
+	assert_int_equal(mapper_fuse(&mp, res), NBV_OK);
+}
+
+static void test_wrong_correction_not_fused(void **state)
+{
+	(void)state;
+	struct mapper_step_result res;
+	uint32_t n0;
+	double a0;
+	wrong_correction(0.005, &res, &n0, &a0);
+	print_message("tight prior: chi2 %.1f rejected %d, map %u -> %u points\n", res.global.chi2,
+		      res.global.rejected, n0, mp.global.n);
+	assert_true(res.global.ran);
+	assert_true(res.global.rejected);
+	assert_false(res.global.ok);
+	assert_true(res.global.chi2 > mp.prm.chi2_max);
+	assert_true(res.fuse_skipped);
+	assert_int_equal(res.fused + res.added, 0);
+	assert_int_equal(mp.global.n, n0);
+	assert_true(raster_free_area_m2(&mp.ras) == a0);
+	/* the pose stays the prior's (odometry) */
+	assert_memory_equal(&mp.obs_pose, &res.global.guess, sizeof(mp.obs_pose));
+	assert_true(fabs(mp.obs_pose.x - 1.35) < 0.02);
+	/* the default model allows 2 cm/m + turn: 0.35 m after 1.35 m is still a surprise;
+	 * a prior of 25 cm/m explains it: ICP's pose is taken and fused */
+	wrong_correction(0.25, &res, &n0, &a0);
+	print_message("loose prior: chi2 %.1f ok %d, x %.3f\n", res.global.chi2, res.global.ok,
+		      mp.obs_pose.x);
+	assert_true(res.global.ok);
+	assert_false(res.fuse_skipped);
+	assert_true(fabs(mp.obs_pose.x - 1.0) < 0.02);
+	assert_true(res.fused + res.added > 0);
+}
+
+/* ICP's information in a corridor: degenerate (not valid), yet the information is there,
+ * with its null direction along the axis. */
+static void test_icp_information_degenerate(void **state)
+{
+	(void)state;
+	setup_world(corridor, sizeof(corridor) / sizeof(corridor[0]));
+	noise_m = 0.005;
+	struct mapper_params p;
+	mapper_params_default(&p);
+	assert_int_equal(mapper_init(&mp, &p, pose_identity()), NBV_OK);
+	take_scan(&scans[0], pose_identity());
+	size_t n = scan_to_points(&scans[0], NULL, mp.pts, SCAN_MAX_BEAMS, NULL);
+	for (size_t i = 0; i < n; i++)
+		(void)pmap_add(&mp.partial, mp.pts[i].x, mp.pts[i].y, 0.01);
+	take_scan(&scans[1], pose_make(0.5, 0.0, 0.0));
+	n = scan_to_points(&scans[1], NULL, mp.pts, SCAN_MAX_BEAMS, NULL);
+	struct icp_result r;
+	int rc = icp_align(&mp.partial, mp.pts, n, pose_make(0.5, 0.02, 0.01), &p.icp, &mp.icpws,
+			   &r);
+	assert_int_equal(rc, NBV_EDEGEN);
+	assert_false(r.valid);
+	assert_int_equal(r.status, ICP_DEGENERATE);
+	assert_true(r.has_info);
+	/* y and theta: well informed (sd below 5 mm / 2 mrad); x: next to nothing */
+	assert_true(r.info[1][1] > 1.0 / (0.005 * 0.005));
+	assert_true(r.info[2][2] > 1.0 / (0.002 * 0.002));
+	assert_true(r.info[0][0] < 1e-3 * r.info[1][1]);
+	assert_true(fabs(r.info[0][1] - r.info[1][0]) <= 1e-9 * r.info[1][1]);
+}
+
+/* Same seed, same input: bit-identical estimates and maps. */
+static void test_deterministic(void **state)
+{
+	(void)state;
+	double e1, e2;
+	unsigned s1, s2;
+	double r1 = drift_mission(true, &e1, &s1);
+	struct pose2 p1 = mp.pose;
+	uint32_t n1 = mp.global.n;
+	double v1 = mp.v_xy_m;
+	double r2 = drift_mission(true, &e2, &s2);
+	assert_int_equal(s1, s2);
+	assert_int_equal(n1, mp.global.n);
+	assert_true(r1 == r2 && e1 == e2 && v1 == mp.v_xy_m);
+	assert_memory_equal(&p1, &mp.pose, sizeof(p1));
 }
 
 /* A 5 m x 5 m room with a 1.2 m door east into a 3 m wide, 20 m long corridor: every
@@ -504,6 +667,10 @@ int main(void)
 		cmocka_unit_test(test_map_full),
 		cmocka_unit_test(test_mission_drift_icp),
 		cmocka_unit_test(test_partial_heading_in_corridor),
+		cmocka_unit_test(test_corridor_axis_from_odometry),
+		cmocka_unit_test(test_wrong_correction_not_fused),
+		cmocka_unit_test(test_icp_information_degenerate),
+		cmocka_unit_test(test_deterministic),
 		cmocka_unit_test(test_far_frontiers),
 		cmocka_unit_test(test_step_limit_and_turn),
 		cmocka_unit_test(test_no_echo_at_all),
