@@ -430,15 +430,18 @@ static int finish(const struct icp_params *p, struct icp_pair *pr, unsigned m, s
 	} else {
 		out->residual_m = out->fit_m;
 	}
-	/* a wrong local minimum leaves the inliers far off their lines */
-	if (!(out->fit_m <= p->max_fit_m) || rows < 3.0)
+	if (rows < 3.0)
 		return fail(out, NBV_EDEGEN, ICP_POOR_FIT);
 	/* Covariance scale: the residual variance floored at the sensor's. */
 	double s2 = rows > 3.0 ? sse / (rows - 3.0) : sse;
 	if (s2 < p->sigma_m * p->sigma_m)
 		s2 = p->sigma_m * p->sigma_m;
-	/* the information exists whatever the conditioning (a corridor's is rank 2) */
+	/* the information exists whatever the conditioning (a corridor's is rank 2) and
+	 * the fit (a poor one is weighted by its own residuals) */
 	icp_information(h, s2, t, cx, cy, lever, out);
+	/* a wrong local minimum leaves the inliers far off their lines */
+	if (!(out->fit_m <= p->max_fit_m))
+		return fail(out, NBV_EDEGEN, ICP_POOR_FIT);
 	double hn[3][3];
 	for (int i = 0; i < 3; i++)
 		for (int j = 0; j < 3; j++)

@@ -52,10 +52,16 @@
  * the reference sensor frame (pose_between(ref_pose, data_pose)).
  *
  * Information: out->info is s^-2 J^T J of the final point-to-line rows in the parameters
- * of t (the inverse of cov when that exists), filled also when the result is
- * ICP_DEGENERATE (has_info tells), so that a caller with a prior can use the directions
- * the scans do constrain (a corridor's heading and cross position) and take the rest
- * from the prior.
+ * of t (the inverse of cov when that exists, s^2 the residual variance floored at
+ * sigma^2), filled also when the result is ICP_DEGENERATE or ICP_POOR_FIT (has_info
+ * tells), so that a caller with a prior can use the directions the scans do constrain (a
+ * corridor's heading and cross position), take the rest from the prior, and judge the
+ * consistency itself (core/mapper.c: a chi-square test).
+ *
+ * Prior (optional, icp_params.prior): every point-to-line step then minimises the
+ * point-to-line error plus (t - prior_mean)^T prior_info (t - prior_mean), the coarse
+ * steps included (a MAP estimate; the closed-form point-to-point step cannot take it).
+ * The result's info stays the scans' alone.
  *
  * Failure: a result whose valid flag is false says why (reason, status); the caller
  * falls back to odometry. The estimate t is still filled with the last iterate (or the
@@ -158,8 +164,9 @@ struct icp_result {
 	double cov[3][3];       /* covariance of (x m, y m, theta rad) (valid results) */
 	double info[3][3];      /* information of (x m, y m, theta rad) at t, s^-2 J^T J:
 				 * filled when has_info, valid or not (ICP_DEGENERATE too) */
-	bool has_info;          /* info holds the information of the final pairs: the fit
-				 * passed (status ICP_OK or ICP_DEGENERATE) */
+	bool has_info;          /* info holds the information of the final pairs (status
+				 * ICP_OK, ICP_DEGENERATE or ICP_POOR_FIT: weighted by the
+				 * residuals, the caller judges) */
 	double info_min;        /* smallest normalised information eigenvalue (degeneracy) */
 	int reason;             /* NBV_OK, or the NBV_* error the call returned */
 	enum icp_status status; /* detail of reason */

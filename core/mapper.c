@@ -125,10 +125,10 @@ int mapper_params_check(const struct mapper_params *p, const char **bad_name)
 	      "icp_d_max");
 	CHECK((unsigned)p->align < 2u, "align");
 	CHECK(p->chi2_max > 0.0, "chi2_max");
-	CHECK(p->odo_xy_mpm >= 0.0 && p->odo_xy_mpm < 1.0, "odo_xy");
-	CHECK(p->odo_theta_radpm >= 0.0 && p->odo_theta_radpm < 1.0, "odo_theta");
-	CHECK(p->odo_theta_radprad >= 0.0 && p->odo_theta_radprad < 1.0, "odo_theta_turn");
-	CHECK(p->odo_xy_mprad >= 0.0 && p->odo_xy_mprad < 1.0, "odo_xy_turn");
+	CHECK(p->odo_xy_mpm >= 0.0 && p->odo_xy_mpm < 1.0, "odo_xy_mpm");
+	CHECK(p->odo_theta_radpm >= 0.0 && p->odo_theta_radpm < 1.0, "odo_theta_radpm");
+	CHECK(p->odo_theta_radprad >= 0.0 && p->odo_theta_radprad < 1.0, "odo_theta_radprad");
+	CHECK(p->odo_xy_mprad >= 0.0 && p->odo_xy_mprad < 1.0, "odo_xy_mprad");
 	CHECK(p->overlap_m > 0.0 && p->overlap_m <= 10.0, "overlap");
 	CHECK(p->trim_keep > 0.0 && p->trim_keep <= 1.0, "trim_keep");
 	CHECK(p->fine_d_max_m > 0.0 && p->fine_d_max_m <= 10.0, "fine_d_max");
@@ -254,6 +254,7 @@ static void sort_by_key(const double *key, uint32_t *idx, size_t n);
  * explain (a wrong minimum, a symmetric room matched one period off), and the result is
  * rejected, never averaged in.
  */
+#define MAPPER_FIT_K       2.0   /* poor fits up to this x icp max_fit are used, tuning */
 #define MAPPER_MIN_PAIRS   6u    /* ICP's min_pairs with a prior (its own default: 12) */
 #define PRIOR_XY_FLOOR_M   0.002 /* prior never tighter than this (m), tuning */
 #define PRIOR_TH_FLOOR_RAD 0.001 /* nor in heading (rad), tuning */
@@ -409,7 +410,9 @@ static bool icp_once(struct mapper *m, const struct pmap *ref, const struct vec2
 	out->pairs = r->pairs;
 	out->residual_m = r->residual_m;
 	out->status = (uint8_t)r->status;
-	return r->has_info;
+	/* a poor fit counts (its information is weighted by its residuals) up to twice
+	 * ICP's bound: beyond, the pairing itself is wrong */
+	return r->has_info && (r->status != ICP_POOR_FIT || r->fit_m <= MAPPER_FIT_K * ip->max_fit_m);
 }
 
 /*

@@ -106,11 +106,11 @@ struct mapper_params {
 	/* odometry error model of the localization prior (sigma grows linearly with the
 	   motion, floored at 2 mm / 1 mrad); defaults fit the simulated base (sim/base_model.h:
 	   0.5-1 % scale, 0.002 rad/m bias) with margin */
-	double odo_xy_mpm;        /* "odo_xy": position error per metre driven (m/m), 0.02 */
-	double odo_theta_radpm;   /* "odo_theta": heading error per metre (rad/m), 0.005 */
-	double odo_xy_mprad;      /* "odo_xy_turn": position error per radian turned (m/rad),
+	double odo_xy_mpm;        /* "odo_xy_mpm": position error per metre driven (m/m), 0.02 */
+	double odo_theta_radpm;   /* "odo_theta_radpm": heading error per metre (rad/m), 0.005 */
+	double odo_xy_mprad;      /* "odo_xy_mprad": position error per radian turned (m/rad),
 				     0.001 (the scanner sits on the axis of a turn in place) */
-	double odo_theta_radprad; /* "odo_theta_turn": heading error per radian (rad/rad), 0.02 */
+	double odo_theta_radprad; /* "odo_theta_radprad": heading error per radian (rad/rad), 0.02 */
 	/* exploration (SPEC 2.7-2.11) */
 	enum explore_strategy strategy;   /* "strategy": j | gb | frontier | random, j */
 	enum explore_generator generator; /* "generator": circle | rim, circle */

@@ -127,7 +127,7 @@ static uint64_t payload_len(const struct ckpt_state *st, const struct sim *sim, 
 	uint64_t n = 4u + st->config_len;
 	n += 4 + 4 * 8 + 2 + 2 * pose + 16 + 8 + 1 + 8 + 4 + strnlen(st->end, sizeof st->end - 1) +
 	     4 + strnlen(st->message, sizeof st->message - 1);
-	n += 4 + 3 * pose + 16 + 4 + 8 + rng;
+	n += 4 + 3 * pose + 16 + 9 * 8 + 4 + 8 + rng;
 	n += 8 + 4 + (uint64_t)st->mp->global.n * 28u;
 	n += 24 + 8 + 16 + RASTER_BYTES;
 	n += 12 + 16u * ((uint64_t)st->n_est + st->n_true + st->n_obs);
@@ -201,6 +201,8 @@ int ckpt_save(const char *path, struct atomic_file *af, const struct ckpt_state 
 	w_pose(&w, m->odom_last);
 	w_f64(&w, m->v_theta_rad);
 	w_f64(&w, m->v_xy_m);
+	for (int i = 0; i < 9; i++)
+		w_f64(&w, m->cov[i / 3][i % 3]);
 	w_u32(&w, m->n_k);
 	w_f64(&w, m->a_m);
 	w_rng(&w, &m->rng);
@@ -488,12 +490,15 @@ static void r_mapper(struct rd *r, struct mapper *m)
 	m->odom_last = r_pose(r, "mapper");
 	m->v_theta_rad = r_f64(r, "mapper");
 	m->v_xy_m = r_f64(r, "mapper");
+	for (int i = 0; i < 9; i++)
+		m->cov[i / 3][i % 3] = r_f64(r, "mapper covariance");
 	m->n_k = r_u32(r, "mapper");
 	m->a_m = r_f64(r, "mapper");
 	r_rng(r, &m->rng, "mapper rng");
 	if (r->bad)
 		return;
 	if (step > m->prm.step_limit || m->v_theta_rad < 0 || m->v_xy_m < 0 || m->a_m < 0 ||
+	    !(m->cov[0][0] >= 0) || !(m->cov[1][1] >= 0) || !(m->cov[2][2] >= 0) ||
 	    m->n_k > MAPPER_PARTIAL_CAP) {
 		fail(r, "mapper state out of range");
 		return;

@@ -41,8 +41,9 @@
  *              u8 have_truth, pose truth_at_scan, pose odom_now, u64 log_size log_lines,
  *              u32 blocked_run blocked_moves,
  *              u8 ended, i32 status exit_code, str end (< 32), str message (< 256)
- *     mapper   u32 step, pose obs_pose pose odom_last, f64 v_theta_rad v_xy_m, u32 n_k,
- *              f64 a_m, rng (u64 s[4], f64 spare, u8 has_spare)
+ *     mapper   u32 step, pose obs_pose pose odom_last, f64 v_theta_rad v_xy_m,
+ *              9 x f64 cov (the pose's covariance, row-major), u32 n_k, f64 a_m,
+ *              rng (u64 s[4], f64 spare, u8 has_spare)
  *     pmap     f64 cell_m, u32 n, n x (f64 x y sigma, u32 hits)
  *     raster   f64 cell_m origin_x origin_y, u32 n_free n_occ, i32 bb_x0 bb_y0 bb_x1
  *              bb_y1, RASTER_BYTES bytes of cells
@@ -92,7 +93,7 @@
 #include "sim/sim.h"
 
 #define CKPT_MAGIC      "NBVCKPT\n"
-#define CKPT_VERSION    1u
+#define CKPT_VERSION    2u /* 2: the mapper's pose covariance */
 #define CKPT_NAME       "checkpoint" /* file name inside the output directory */
 #define CKPT_HEADER     24u          /* magic, version, reserved, payload length */
 #define CKPT_CONFIG_MAX 32768u       /* config text: ~100 rows of at most ~300 bytes */

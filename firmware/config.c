@@ -128,6 +128,21 @@ const struct cfg_entry cfg_table[] = {
 	 "write the files in out (false: run the same mission, write nothing; benchmarks)", NULL},
 	{"fuse_passes", "mission", CFG_INT, OFF(fuse_passes), "8", 1, 64, "",
 	 "bound on the clustering passes of the fusion per step", NULL},
+	{"chi2_max", "mission", CFG_DOUBLE, OFF(chi2_max), "16.27", 0.1, 1e6, "",
+	 "localization: a correction whose chi-square (3 dof) against the odometry prior is "
+	 "above this is rejected and the observation not fused",
+	 NULL},
+	{"odo_xy_mpm", "mission", CFG_DOUBLE, OFF(odo_xy_mpm), "0.02", 0, 0.99, "m/m",
+	 "localization prior: odometry position error per metre driven", NULL},
+	{"odo_theta_radpm", "mission", CFG_DOUBLE, OFF(odo_theta_radpm), "0.005", 0, 0.99, "rad/m",
+	 "localization prior: odometry heading error per metre driven", NULL},
+	{"odo_xy_mprad", "mission", CFG_DOUBLE, OFF(odo_xy_mprad), "0.001", 0, 0.99, "m/rad",
+	 "localization prior: odometry position error per radian turned", NULL},
+	{"odo_theta_radprad", "mission", CFG_DOUBLE, OFF(odo_theta_radprad), "0.02", 0, 0.99,
+	 "rad/rad", "localization prior: odometry heading error per radian turned", NULL},
+	{"corr_init", "mission", CFG_BOOL, OFF(corr_init), "true", 0, 0, "",
+	 "localization: when ICP fails or is rejected, retry from the correlative matcher's peak",
+	 NULL},
 	/* [icp] */
 	{"icp_metric", "icp", CFG_ENUM, OFF(icp_metric), "point_to_line", 0, 0, "",
 	 "error metric: point_to_line (Censi's PL-ICP) or point_to_point", metric_names},
@@ -1288,6 +1303,12 @@ int cfg_mapper_params(const struct nbv_config *c, struct mapper_params *p, char 
 	p->step_limit = (uint32_t)c->step_limit;
 	p->seed = c->seed;
 	p->fuse_passes = (unsigned)c->fuse_passes;
+	p->chi2_max = c->chi2_max;
+	p->odo_xy_mpm = c->odo_xy_mpm;
+	p->odo_theta_radpm = c->odo_theta_radpm;
+	p->odo_xy_mprad = c->odo_xy_mprad;
+	p->odo_theta_radprad = c->odo_theta_radprad;
+	p->corr_init = c->corr_init;
 	/* ICP: the defaults for this r_max and sigma, then every value the file sets. */
 	icp_params_default(&p->icp, c->r_max_m, c->sigma_m);
 	p->icp.metric = (enum icp_metric)c->icp_metric;

@@ -109,6 +109,12 @@ struct nbv_config {
 	bool quiet;              /* no progress lines */
 	bool outputs;            /* write the files in out (false: none, the summary struct only) */
 	long fuse_passes;        /* bound on clustering passes per step */
+	double chi2_max;         /* localization: chi-square bound of a correction */
+	double odo_xy_mpm;       /* localization prior: position error per metre */
+	double odo_theta_radpm;  /* ... heading error per metre */
+	double odo_xy_mprad;     /* ... position error per radian turned */
+	double odo_theta_radprad; /* ... heading error per radian turned */
+	bool corr_init;          /* localization: correlative retry after a failed ICP */
 	/* [icp] (0 for a length: derived from r_max_m / sigma_m as icp_params_default) */
 	int icp_metric;                /* enum icp_metric */
 	double icp_d_max_m;            /* initial correspondence gate, 0: r_max/10 */
