@@ -553,16 +553,8 @@ static struct pose2 align_from(struct mapper *m, const struct pmap *ref, const s
 				m->apts[k++] = pts[i];
 		}
 		out->used = (uint32_t)k;
-#ifdef EXP_P2P_COARSE
-		struct icp_params ipc = ip;
-		ipc.prior = false;
-		if (!icp_once(m, ref, m->apts, k, start, &ipc, out, &r) &&
-		    !icp_once(m, ref, m->apts, k, start, &ip, out, &r))
-			return guess;
-#else
 		if (!icp_once(m, ref, m->apts, k, start, &ip, out, &r))
 			return guess;
-#endif
 		struct pose2 coarse = r.t;
 		double lim2 = m->prm.fine_d_max_m * m->prm.fine_d_max_m;
 		for (size_t i = 0; i < k; i++) {

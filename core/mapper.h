@@ -4,11 +4,14 @@
  *
  *   1. mapper_build_partial: the four scans (90 degrees apart, odometry poses as first
  *      guesses) aligned by ICP 2->1, 3->(1+2), 4->(1+2+3) and fused into m_k;
- *   2. mapper_localize: m_k aligned by ICP against the global map M_k from the
- *      odometry guess of the observation pose; the result is the pose estimate;
+ *   2. mapper_localize: the observation pose estimated from the odometry prior (the
+ *      last pose's covariance plus the motion's, odo_* parameters) and ICP of m_k
+ *      against the global map M_k (its information, also when degenerate), with a
+ *      chi-square verdict on the correction (see mapper.c, "localization as
+ *      estimation");
  *   3. mapper_fuse: m_k merged into M_k (points with a correspondent closer than
  *      d_fuse are fused with it, the rest added) and every beam traced into the
- *      free-space raster;
+ *      free-space raster -- only when phase 2 confirmed the pose (res->fuse_skipped);
  *   4. mapper_score: candidates generated, checked for reachability, scored by the
  *      strategy, one selected (or the reason the mission ends), and its motion plan.
  * mapper_step() calls the four in order. They are separate so a caller can time each
@@ -20,9 +23,10 @@
  * correction between the two (odom_to_world) so that the controller can drive to the
  * selected position closed-loop on odometry (mapper_world_to_odom).
  *
- * Memory: struct mapper holds the global and partial point maps, the raster and the
- * planner's workspace, about 16 MB at the default capacities: allocate it
- * statically or once at start-up. Nothing else is allocated; every loop is bounded.
+ * Memory: struct mapper holds the global and partial point maps, the raster, the
+ * planner's and the correlative matcher's workspaces (18.7 MB at the default
+ * capacities): allocate it statically or once at start-up. Nothing else is
+ * allocated; every loop is bounded.
  */
 #ifndef NBV_MAPPER_H
 #define NBV_MAPPER_H
@@ -62,7 +66,7 @@ int mapper_motion_parse(const char *name, enum mapper_motion_model *out); /* NBV
 /* How scans and partial maps are aligned (see mapper.c, align()). */
 enum mapper_align {
 	MAPPER_ALIGN_PLAIN = 0,   /* one icp_align() over all points (SPEC 2.3 as written) */
-	MAPPER_ALIGN_TRIMMED = 1, /* overlap filter, coarse pass, trim, fine pass, plausibility */
+	MAPPER_ALIGN_TRIMMED = 1, /* overlap filter, coarse pass, trim, fine pass */
 };
 const char *mapper_align_name(enum mapper_align a);               /* "plain", "trimmed" */
 int mapper_align_parse(const char *name, enum mapper_align *out); /* NBV_OK/EINVAL */
@@ -277,15 +281,25 @@ int mapper_init(struct mapper *m, const struct mapper_params *prm, struct pose2 
  */
 int mapper_build_partial(struct mapper *m, const struct scan *const scans[MAPPER_SCANS],
 			 const struct pose2 odom[MAPPER_SCANS], struct mapper_step_result *res);
-/* Phase 2: localize m_k against M_k. NBV_OK or NBV_ESTATE (no partial map). */
+/*
+ * Phase 2: localize m_k against M_k. NBV_OK or NBV_ESTATE (no partial map). Sets
+ * m->obs_pose, m->pose, their covariances (obs_cov, cov) and V0 (v_theta_rad, v_xy_m:
+ * the posterior's deviations, floored by v0_theta / v0_xy; the floors alone when ICP is
+ * off). res->global.ok: ICP's information was used; res->global.rejected: the
+ * correction failed the chi-square test (res->global.chi2 > chi2_max), the pose is the
+ * prior's; res->fuse_skipped: phase 3 will not merge m_k (rejected, or ICP found nothing
+ * usable to align with while M_k is not empty: a pose nothing confirms).
+ */
 int mapper_localize(struct mapper *m, struct mapper_step_result *res);
 /*
  * Localize one scan against M_k (between steps: the mission does it while driving): the
- * scan's sensor pose in the world from the guess, by the same alignment as phase 2
- * (trimmed or plain, rejected beyond max_dxy_m / max_dtheta_rad from the guess). out
- * gets the record (out->result: the pose to use, the guess on failure). NBV_OK when the
- * alignment was used, NBV_EDEGEN when it fell back to the guess, NBV_EINVAL. Uses m's
- * workspaces (not during a step); changes neither the maps nor m->pose.
+ * scan's sensor pose in the world, estimated by the same alignment as phase 2 (trimmed
+ * or plain) from the guess with a prior of max_dxy_m / 3 and max_dtheta_rad / 3
+ * standard deviation (ICP's search window is max_dxy_m / max_dtheta_rad) and the same
+ * chi-square verdict. out gets the record (out->result: the pose to use, the guess when
+ * ICP found nothing or was rejected). NBV_OK when the alignment was used, NBV_EDEGEN
+ * when it was not, NBV_EINVAL. Uses m's workspaces (not during a step); changes neither
+ * the maps nor m->pose.
  */
 int mapper_localize_scan(struct mapper *m, const struct scan *s, struct pose2 guess,
 			 double max_dxy_m, double max_dtheta_rad, struct mapper_match *out);
