@@ -589,6 +589,7 @@ static struct pose2 align_from(struct mapper *m, const struct pmap *ref, const s
 	if (!(chi2 <= m->prm.chi2_max)) {
 		/* the scans contradict the motion: not fused, the prior stands */
 		out->rejected = true;
+		out->rejected_t = x;
 		memcpy(post, prior, sizeof(double[3][3]));
 		return guess;
 	}
@@ -771,6 +772,17 @@ int mapper_localize(struct mapper *m, struct mapper_step_result *res)
 		res->global.guess = guess;
 	}
 	res->fuse_skipped = !m->fuse_ok;
+	if (res->global.rejected) {
+		/* Not fused, but not forgotten: the pose is at least as uncertain as the
+		 * correction the scans asked for (d d^T added), so that the same correction
+		 * seen again next step (the prior was wrong: a push, a slip) is consistent,
+		 * while a one-off wrong match is not repeated. */
+		struct pose2 t = res->global.rejected_t;
+		double d[3] = {t.x - guess.x, t.y - guess.y, geom_angle_diff(t.theta, guess.theta)};
+		for (int i = 0; i < 3; i++)
+			for (int k = 0; k < 3; k++)
+				m->obs_cov[i][k] += d[i] * d[k];
+	}
 	m->obs_pose = obs;
 	m->pose = pose_compose(obs, m->rel[MAPPER_SCANS - 1u]);
 	cov_compose(obs, m->obs_cov, m->rel[MAPPER_SCANS - 1u], m->rel_cov[MAPPER_SCANS - 1u],

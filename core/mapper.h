@@ -163,6 +163,7 @@ struct mapper_match {
 	bool ran;            /* an alignment was attempted */
 	bool ok;             /* ICP's information was used (consistent with the prior) */
 	bool rejected;       /* the chi-square test failed: result is the prior, not fused */
+	struct pose2 rejected_t; /* the rejected estimate (when rejected) */
 	double chi2;         /* consistency of the ICP estimate with the prior (3 dof) */
 	uint32_t iterations; /* ICP iterations */
 	uint32_t pairs;      /* correspondences used in the last iteration */

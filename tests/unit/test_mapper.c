@@ -444,6 +444,8 @@ static void test_wrong_correction_not_fused(void **state)
 	/* the pose stays the prior's (odometry) */
 	assert_memory_equal(&mp.obs_pose, &res.global.guess, sizeof(mp.obs_pose));
 	assert_true(fabs(mp.obs_pose.x - 1.35) < 0.02);
+	/* ... but as uncertain as the correction asked for: the same one next step passes */
+	assert_true(mp.v_xy_m > 0.3);
 	/* the default model allows 2 cm/m + turn: 0.35 m after 1.35 m is still a surprise;
 	 * a prior of 25 cm/m explains it: ICP's pose is taken and fused */
 	wrong_correction(0.25, &res, &n0, &a0);
