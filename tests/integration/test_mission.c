@@ -40,22 +40,23 @@
 #define STRAIGHT MAPPER_MOTION_STRAIGHT
 #define PLANNED  MAPPER_MOTION_PLANNED
 static const struct mission_case cases[] = {
-	/* office: 0.970, rms 27 mm, no blocked move */
-	{"sim/worlds/office.world", J, STRAIGHT, 40, 0.90, 0.05, 0.10},
-	/* maze: 0.998, rms 55 mm, final pose error 0.15 m (with the 0.05 m planner) */
-	{"sim/worlds/maze.world", J, STRAIGHT, 30, 0.80, 0.07, 0.20},
-	/* 1.000, rms 24 mm */
-	{"sim/worlds/cluttered_hall.world", J, PLANNED, 30, 0.95, 0.04, 0.06},
-	/* 1.000, rms 31 mm */
-	{"sim/worlds/cluttered_hall.world", J, STRAIGHT, 30, 0.95, 0.045, 0.06},
+	/* office: 0.973, rms 52 mm (27 mm before the estimated localization: its heading drifts
+	 * along the corridor, README), no blocked move */
+	{"sim/worlds/office.world", J, STRAIGHT, 40, 0.90, 0.065, 0.10},
+	/* maze: 0.976, rms 13 mm, final pose error 0.02 m */
+	{"sim/worlds/maze.world", J, STRAIGHT, 30, 0.80, 0.03, 0.10},
+	/* 0.998, rms 6 mm */
+	{"sim/worlds/cluttered_hall.world", J, PLANNED, 30, 0.95, 0.015, 0.03},
+	/* 1.000, rms 9 mm */
+	{"sim/worlds/cluttered_hall.world", J, STRAIGHT, 30, 0.95, 0.02, 0.04},
 	/* open hall: only pillars within range in its middle; localization drifts (limit):
-	 * rms 0.27 m */
+	 * rms 0.20 m */
 	{"sim/worlds/open_hall.world", J, STRAIGHT, 30, 0.95, 0.0, 0.0},
-	/* the baselines behind the same interface: gb 0.999, rms 31 mm; frontier 0.988 (30
-	 * steps), rms 26 mm; random 0.999, rms 13 mm */
-	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.95, 0.045, 0.06},
-	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_FRONTIER, STRAIGHT, 45, 0.95, 0.04, 0.05},
-	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_RANDOM, STRAIGHT, 60, 0.65, 0.03, 0.05},
+	/* the baselines behind the same interface: gb 1.000, rms 11 mm; frontier 1.000 (30
+	 * steps), rms 6 mm; random 1.000, rms 6 mm */
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.95, 0.02, 0.06},
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_FRONTIER, STRAIGHT, 45, 0.95, 0.015, 0.03},
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_RANDOM, STRAIGHT, 60, 0.65, 0.02, 0.03},
 };
 
 static char jbuf[1 << 16];

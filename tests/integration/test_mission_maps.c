@@ -38,15 +38,15 @@ static const struct mission_case cases[] = {
 	{"sim/worlds/stage_cave.yaml", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.98, 0.015, 0.03},
 	{"sim/worlds/stage_cave.yaml", EXPLORE_STRAT_FRONTIER, STRAIGHT, 30, 0.98, 0.015, 0.03},
 	{"sim/worlds/stage_cave.yaml", EXPLORE_STRAT_RANDOM, STRAIGHT, 30, 0.98, 0.02, 0.03},
-	/* autolab: 0.986, rms 63 mm */
-	{"sim/worlds/stage_autolab.yaml", J, STRAIGHT, 30, 0.90, 0.10, 0.0},
-	/* corridor: 1.000, rms 35 mm, pose error 65 mm (166 mm rms before localization while
-	 * driving) */
-	{"sim/worlds/explorebench_corridor.yaml", J, STRAIGHT, 30, 0.95, 0.06, 0.10},
-	/* the loop's long featureless corridors: rms 0.35 m, drift (limit) */
-	{"sim/worlds/explorebench_loop.yaml", J, STRAIGHT, 30, 0.95, 0.0, 0.0},
-	/* the room's long bare walls: 0.946 (30 steps), rms 158 mm */
-	{"sim/worlds/explorebench_room_with_corner.yaml", J, STRAIGHT, 45, 0.85, 0.30, 0.0},
+	/* autolab: 0.993, rms 65 mm, pose error 6 mm */
+	{"sim/worlds/stage_autolab.yaml", J, STRAIGHT, 30, 0.90, 0.10, 0.05},
+	/* corridor: 0.994, rms 12 mm, pose error 20 mm (35 / 65 mm before the estimated
+	 * localization) */
+	{"sim/worlds/explorebench_corridor.yaml", J, STRAIGHT, 30, 0.95, 0.03, 0.05},
+	/* the loop's long featureless corridors: rms 0.17 m, drift (limit; 0.35 m before) */
+	{"sim/worlds/explorebench_loop.yaml", J, STRAIGHT, 30, 0.95, 0.25, 0.0},
+	/* the room's long bare walls: 0.990 (47 steps), rms 153 mm */
+	{"sim/worlds/explorebench_room_with_corner.yaml", J, STRAIGHT, 60, 0.85, 0.30, 0.0},
 	/* the hospital's doors are narrower than robot + margin: the start wing only */
 	{"sim/worlds/stage_hospital_section.yaml", J, STRAIGHT, 30, 0.04, 0.035, 0.05},
 };
