@@ -309,8 +309,7 @@ static void centre_of(const struct icp_pair *pr, unsigned m, double floor_m, dou
  * -L s^2 (t - prior_mean) to their right side (s = sigma_m: the rows of h are weighted as
  * 1 / s^2 relative, the prior's are absolute).
  */
-static void icp_prior_rows(const struct icp_params *p, struct pose2 t, double h[3][3],
-			   double b[3])
+static void icp_prior_rows(const struct icp_params *p, struct pose2 t, double h[3][3], double b[3])
 {
 	if (!p->prior)
 		return;

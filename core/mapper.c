@@ -300,8 +300,8 @@ static void motion_cov(const struct mapper_params *p, double dist_m, double turn
 		       double q[3][3])
 {
 	double sxy = PRIOR_XY_FLOOR_M + p->odo_xy_mpm * dist_m + p->odo_xy_mprad * turn_rad;
-	double sth = PRIOR_TH_FLOOR_RAD + p->odo_theta_radpm * dist_m +
-		     p->odo_theta_radprad * turn_rad;
+	double sth =
+		PRIOR_TH_FLOOR_RAD + p->odo_theta_radpm * dist_m + p->odo_theta_radprad * turn_rad;
 	m3_zero(q);
 	q[0][0] = q[1][1] = sxy * sxy;
 	q[2][2] = sth * sth;
@@ -412,7 +412,8 @@ static bool icp_once(struct mapper *m, const struct pmap *ref, const struct vec2
 	out->status = (uint8_t)r->status;
 	/* a poor fit counts (its information is weighted by its residuals) up to twice
 	 * ICP's bound: beyond, the pairing itself is wrong */
-	return r->has_info && (r->status != ICP_POOR_FIT || r->fit_m <= MAPPER_FIT_K * ip->max_fit_m);
+	return r->has_info &&
+	       (r->status != ICP_POOR_FIT || r->fit_m <= MAPPER_FIT_K * ip->max_fit_m);
 }
 
 /*
@@ -421,12 +422,12 @@ static bool icp_once(struct mapper *m, const struct pmap *ref, const struct vec2
  * window of the guess (every MAPPER_CORR_REF-th beyond that many), the window 3 prior
  * sigmas (clamped). True with *start when the search found an unambiguous peak.
  */
-#define MAPPER_CORR_WIN_MIN_M   0.1  /* tuning */
-#define MAPPER_CORR_WIN_MAX_M   1.0  /* tuning: beyond, the prior is lost anyway */
-#define MAPPER_CORR_TH_MIN_RAD  0.05 /* tuning */
-#define MAPPER_CORR_TH_MAX_RAD  0.35 /* 20 degrees */
-static bool corr_start(struct mapper *m, const struct pmap *ref, const struct vec2 *pts,
-		       size_t n, struct pose2 guess, double prior[3][3], struct pose2 *start)
+#define MAPPER_CORR_WIN_MIN_M  0.1  /* tuning */
+#define MAPPER_CORR_WIN_MAX_M  1.0  /* tuning: beyond, the prior is lost anyway */
+#define MAPPER_CORR_TH_MIN_RAD 0.05 /* tuning */
+#define MAPPER_CORR_TH_MAX_RAD 0.35 /* 20 degrees */
+static bool corr_start(struct mapper *m, const struct pmap *ref, const struct vec2 *pts, size_t n,
+		       struct pose2 guess, double prior[3][3], struct pose2 *start)
 {
 	struct corr_params cp;
 	corr_params_default(&cp);
@@ -452,8 +453,7 @@ static bool corr_start(struct mapper *m, const struct pmap *ref, const struct ve
 	if (k == 0 || corr_set_reference(&m->corrws, m->cref, k, &cp) != NBV_OK)
 		return false;
 	struct corr_result cr;
-	if (corr_match(&m->corrws, pts, n, guess, &cp, &cr) != NBV_OK || !cr.valid ||
-	    cr.ambiguous)
+	if (corr_match(&m->corrws, pts, n, guess, &cp, &cr) != NBV_OK || !cr.valid || cr.ambiguous)
 		return false;
 	*start = cr.t;
 	return true;
@@ -489,17 +489,17 @@ static void match_set(struct mapper_match *out, struct pose2 x, double post[3][3
  * max_dxy / max_dth bound ICP's search (its divergence window), not the verdict.
  */
 static struct pose2 align_from(struct mapper *m, const struct pmap *ref, const struct vec2 *pts,
-			       size_t n, struct pose2 guess, struct pose2 start,
-			       double prior[3][3], double max_dxy, double max_dth,
-			       struct mapper_match *out, double post[3][3]);
+			       size_t n, struct pose2 guess, struct pose2 start, double prior[3][3],
+			       double max_dxy, double max_dth, struct mapper_match *out,
+			       double post[3][3]);
 
 static struct pose2 align(struct mapper *m, const struct pmap *ref, const struct vec2 *pts,
 			  size_t n, struct pose2 guess, double prior[3][3], double max_dxy,
 			  double max_dth, bool use_corr, struct mapper_match *out,
 			  double post[3][3])
 {
-	struct pose2 x = align_from(m, ref, pts, n, guess, guess, prior, max_dxy, max_dth, out,
-				    post);
+	struct pose2 x =
+		align_from(m, ref, pts, n, guess, guess, prior, max_dxy, max_dth, out, post);
 	struct pose2 start;
 	if (!use_corr || out->ok || !out->ran || n == 0 ||
 	    !corr_start(m, ref, pts, n, guess, prior, &start))
@@ -513,9 +513,9 @@ static struct pose2 align(struct mapper *m, const struct pmap *ref, const struct
 }
 
 static struct pose2 align_from(struct mapper *m, const struct pmap *ref, const struct vec2 *pts,
-			       size_t n, struct pose2 guess, struct pose2 start,
-			       double prior[3][3], double max_dxy, double max_dth,
-			       struct mapper_match *out, double post[3][3])
+			       size_t n, struct pose2 guess, struct pose2 start, double prior[3][3],
+			       double max_dxy, double max_dth, struct mapper_match *out,
+			       double post[3][3])
 {
 	memset(out, 0, sizeof(*out));
 	out->guess = guess;

@@ -114,7 +114,8 @@ struct mapper_params {
 	double odo_theta_radpm;   /* "odo_theta_radpm": heading error per metre (rad/m), 0.005 */
 	double odo_xy_mprad;      /* "odo_xy_mprad": position error per radian turned (m/rad),
 				     0.001 (the scanner sits on the axis of a turn in place) */
-	double odo_theta_radprad; /* "odo_theta_radprad": heading error per radian (rad/rad), 0.02 */
+	double odo_theta_radprad; /* "odo_theta_radprad": heading error per radian (rad/rad), 0.02
+				   */
 	/* exploration (SPEC 2.7-2.11) */
 	enum explore_strategy strategy;   /* "strategy": j | gb | frontier | random, j */
 	enum explore_generator generator; /* "generator": circle | rim, circle */
@@ -160,16 +161,16 @@ int mapper_params_check(const struct mapper_params *p, const char **bad_name);
 
 /* One scan-matching result as the run log records it. */
 struct mapper_match {
-	bool ran;            /* an alignment was attempted */
-	bool ok;             /* ICP's information was used (consistent with the prior) */
-	bool rejected;       /* the chi-square test failed: result is the prior, not fused */
+	bool ran;                /* an alignment was attempted */
+	bool ok;                 /* ICP's information was used (consistent with the prior) */
+	bool rejected;           /* the chi-square test failed: result is the prior, not fused */
 	struct pose2 rejected_t; /* the rejected estimate (when rejected) */
-	double chi2;         /* consistency of the ICP estimate with the prior (3 dof) */
-	uint32_t iterations; /* ICP iterations */
-	uint32_t pairs;      /* correspondences used in the last iteration */
-	double residual_m;   /* RMS distance of the pairs after alignment (m) */
-	struct pose2 guess;  /* first guess (odometry) */
-	struct pose2 result; /* pose used */
+	double chi2;             /* consistency of the ICP estimate with the prior (3 dof) */
+	uint32_t iterations;     /* ICP iterations */
+	uint32_t pairs;          /* correspondences used in the last iteration */
+	double residual_m;       /* RMS distance of the pairs after alignment (m) */
+	struct pose2 guess;      /* first guess (odometry) */
+	struct pose2 result;     /* pose used */
 	double cov_xx, cov_yy, cov_tt; /* posterior covariance diagonal (m^2, m^2, rad^2) */
 	uint8_t status;                /* enum icp_status of the attempt */
 	uint32_t used;                 /* points that took part (trimmed: after the trim) */
@@ -249,15 +250,15 @@ struct mapper {
 	double rel_cov[MAPPER_SCANS][3][3]; /* covariance of rel[i] in scan 1's frame */
 	bool scan_used[MAPPER_SCANS];       /* scan i is in m_k (its alignment consistent) */
 	bool fuse_ok;                       /* mapper_fuse merges m_k (mapper_localize) */
-	uint32_t n_k;               /* points of the last partial map */
-	double a_m;                 /* map length one observation covers (m) */
+	uint32_t n_k;                       /* points of the last partial map */
+	double a_m;                         /* map length one observation covers (m) */
 	struct explore_cand cands[EXPLORE_MAX_CANDS];
 	uint32_t n_cands;
 	struct fuse_params fprm; /* derived from prm */
 	/* workspaces */
 	struct icp_workspace icpws;
-	struct corr_workspace corrws;          /* correlative initializer (2.3 MB) */
-	struct vec2 cref[MAPPER_CORR_REF];     /* its reference points */
+	struct corr_workspace corrws;      /* correlative initializer (2.3 MB) */
+	struct vec2 cref[MAPPER_CORR_REF]; /* its reference points */
 	struct fuse_workspace fusews;
 	struct vec2 pts[MAPPER_PARTIAL_CAP];
 	struct vec2 apts[MAPPER_PARTIAL_CAP], pts2[MAPPER_PARTIAL_CAP];

@@ -93,7 +93,7 @@
 #include "sim/sim.h"
 
 #define CKPT_MAGIC      "NBVCKPT\n"
-#define CKPT_VERSION    2u /* 2: the mapper's pose covariance */
+#define CKPT_VERSION    2u           /* 2: the mapper's pose covariance */
 #define CKPT_NAME       "checkpoint" /* file name inside the output directory */
 #define CKPT_HEADER     24u          /* magic, version, reserved, payload length */
 #define CKPT_CONFIG_MAX 32768u       /* config text: ~100 rows of at most ~300 bytes */

@@ -114,7 +114,7 @@ struct nbv_config {
 	double odo_theta_radpm;  /* ... heading error per metre */
 	double odo_xy_mprad;     /* ... position error per radian turned */
 	double odo_theta_radprad; /* ... heading error per radian turned */
-	bool corr_init;          /* localization: correlative retry after a failed ICP */
+	bool corr_init;           /* localization: correlative retry after a failed ICP */
 	/* [icp] (0 for a length: derived from r_max_m / sigma_m as icp_params_default) */
 	int icp_metric;                /* enum icp_metric */
 	double icp_d_max_m;            /* initial correspondence gate, 0: r_max/10 */

@@ -55,7 +55,8 @@ static const struct mission_case cases[] = {
 	/* the baselines behind the same interface: gb 1.000, rms 11 mm; frontier 1.000 (30
 	 * steps), rms 6 mm; random 1.000, rms 6 mm */
 	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_GB, STRAIGHT, 30, 0.95, 0.02, 0.06},
-	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_FRONTIER, STRAIGHT, 45, 0.95, 0.015, 0.03},
+	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_FRONTIER, STRAIGHT, 45, 0.95, 0.015,
+	 0.03},
 	{"sim/worlds/cluttered_hall.world", EXPLORE_STRAT_RANDOM, STRAIGHT, 60, 0.65, 0.02, 0.03},
 };
 
