@@ -95,6 +95,9 @@ void mapper_params_default(struct mapper_params *p)
 	p->plan_clear_decay_m = 0.3;
 	p->far_k = 16;
 	p->far_sep_m = 2.0;
+	p->loop_enable = false;
+	p->loop_min_hops = 6;
+	p->loop_inject = 0;
 	p->step_limit = 200;
 	p->seed = 1;
 }
@@ -157,6 +160,7 @@ int mapper_params_check(const struct mapper_params *p, const char **bad_name)
 	CHECK(p->plan_cell_m >= 0.01 && p->plan_cell_m <= 1.0, "plan_cell");
 	CHECK(p->plan_clear_weight >= 0.0 && p->plan_clear_weight <= 100.0, "plan_clear_weight");
 	CHECK(p->plan_clear_decay_m >= 0.01 && p->plan_clear_decay_m <= 10.0, "plan_clear_decay");
+	CHECK(p->loop_min_hops >= 2 && p->loop_min_hops <= OBSG_MAX_NODES, "loop_min_hops");
 	CHECK(p->step_limit >= 1, "step_limit");
 	CHECK(p->far_k <= EXPLORE_MAX_CANDS / 2u, "far_k");
 	CHECK(p->far_sep_m >= 0.0, "far_sep");
@@ -199,6 +203,13 @@ int mapper_init(struct mapper *m, const struct mapper_params *prm, struct pose2 
 	pmap_init(&m->global, prm->pmap_cell_m);
 	pmap_init(&m->partial, prm->pmap_cell_m);
 	raster_init(&m->ras, prm->raster_cell_m, start.x, start.y);
+	struct obsg_params op;
+	obsg_params_default(&op, prm->r_max_m, &prm->icp);
+	op.enable = prm->loop_enable && prm->icp_enable;
+	op.loop_min_hops = prm->loop_min_hops;
+	op.inject_wrong_at = prm->loop_inject;
+	if (obsg_init(&m->og, &op, (struct vec2){start.x, start.y}) != NBV_OK)
+		return NBV_EINVAL;
 	rng_seed(&m->rng, prm->seed);
 	m->step = 0;
 	m->have_partial = false;
@@ -801,6 +812,31 @@ int mapper_localize(struct mapper *m, struct mapper_step_result *res)
 	return NBV_OK;
 }
 
+/*
+ * The observation graph's part of phase 3 (core/obsgraph.h): the fused m_k becomes a node,
+ * a loop closure is looked for, and when one moved the nodes the maps are rebuilt and the
+ * pose estimate follows its node. A mapper resumed from a checkpoint has no graph for the
+ * steps before (the graph is not checkpointed): it goes on without one.
+ */
+static int graph_step(struct mapper *m, struct mapper_step_result *res)
+{
+	if (m->og.n_nodes != m->step)
+		return NBV_OK;
+	const struct mapper_match *gl = &res->global;
+	struct obsg_obs o = {&m->partial,  m->sig,      m->scans,   m->rel,     m->odom[0],
+			     m->obs_pose,  gl->ok,      false,      gl->cov_xx, gl->cov_yy,
+			     gl->cov_tt};
+	struct obsg_maps mp = {&m->global, &m->ras,   &m->fprm,
+			       &m->fusews, &m->icpws, m->prm.noecho_free_m};
+	int rc = obsg_add(&m->og, &o, &mp, &res->loop);
+	if (res->loop.added) {
+		m->obs_pose = res->loop.pose;
+		m->pose = pose_compose(m->obs_pose, m->rel[MAPPER_SCANS - 1u]);
+		res->pose = m->pose;
+	}
+	return rc;
+}
+
 int mapper_fuse(struct mapper *m, struct mapper_step_result *res)
 {
 	if (!m || !res)
@@ -816,8 +852,6 @@ int mapper_fuse(struct mapper *m, struct mapper_step_result *res)
 		c_tt = fmax(m->obs_cov[2][2], 0.0);
 	}
 	uint32_t n = m->partial.n < MAPPER_PARTIAL_CAP ? m->partial.n : MAPPER_PARTIAL_CAP;
-	if (!m->fuse_ok)
-		n = 0; /* mapper_localize: the map does not confirm this observation */
 	for (uint32_t i = 0; i < n; i++) {
 		const struct pmap_point *q = &m->partial.pts[i];
 		m->pts[i] = pose_apply(m->obs_pose, (struct vec2){q->x, q->y});
@@ -825,7 +859,9 @@ int mapper_fuse(struct mapper *m, struct mapper_step_result *res)
 		m->sig[i] = sqrt(q->sigma * q->sigma + c_xy + c_tt * r2);
 	}
 	struct fuse_stats fst;
-	int status = fuse_insert(&m->global, m->pts, m->sig, n, &m->fprm, &m->fusews, &fst);
+	/* mapper_localize: unless the map confirms this observation, it is not merged */
+	int status = fuse_insert(&m->global, m->pts, m->sig, m->fuse_ok ? n : 0, &m->fprm,
+				 &m->fusews, &fst);
 	res->fused = fst.fused;
 	res->added = fst.added;
 	res->merged = fst.merged;
@@ -836,6 +872,11 @@ int mapper_fuse(struct mapper *m, struct mapper_step_result *res)
 		if (m->scan_used[i])
 			raster_add_scan(&m->ras, m->scans[i], pose_compose(m->obs_pose, m->rel[i]),
 					m->prm.noecho_free_m);
+	/* a skipped observation is still a node: its partial map waits there, unmerged,
+	 * until a rebuild after a loop closure places it */
+	int gst = graph_step(m, res);
+	if (status == NBV_OK)
+		status = gst;
 	m->odom_last = m->odom[MAPPER_SCANS - 1u];
 	m->step++;
 	m->have_partial = false;

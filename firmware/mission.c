@@ -384,8 +384,28 @@ static int record_step(const struct mapper_step_result *r, const struct step_tim
 	jw_int(&w, "added", r->added);
 	jw_int(&w, "merged", r->merged);
 	jw_int(&w, "dropped", r->dropped);
+	jw_int(&w, "raster_dropped", mp.ras.n_dropped);
 	jw_int(&w, "map_points", r->map_points);
 	jw_num(&w, "free_area_m2", r->free_area_m2);
+	/* the observation graph (core/obsgraph.h) */
+	jw_obj(&w, "loop");
+	jw_bool(&w, "node", r->loop.added);
+	jw_bool(&w, "seq", r->loop.seq_ok);
+	jw_int(&w, "anchor", r->loop.anchor + 1u);
+	jw_bool(&w, "loc_closed", r->loop.loc_closed);
+	jw_bool(&w, "tried", r->loop.loop_tried);
+	jw_bool(&w, "ambiguous", r->loop.loop_ambiguous);
+	jw_bool(&w, "closed", r->loop.loop_added);
+	jw_int(&w, "why", r->loop.loop_why);
+	jw_num(&w, "score", r->loop.loop_score);
+	if (r->loop.loop_added) {
+		jw_int(&w, "to", r->loop.loop_to + 1u);
+		pose_json(&w, "z", r->loop.loop_z);
+	}
+	jw_bool(&w, "rebuilt", r->loop.rebuilt);
+	jw_num(&w, "max_move_m", r->loop.max_move_m);
+	jw_int(&w, "downweighted", r->loop.downweighted);
+	jw_end(&w);
 	if (M.dev->simulated) {
 		struct dev_truth_metrics t;
 		if (dev_truth_metrics(M.dev, NULL, &t) == NBV_OK)
@@ -713,6 +733,30 @@ static int resume_mission(struct pose2 odom)
 	if (rc != NBV_OK)
 		set_end("error", rc, NBV_EXIT_ERROR, "cannot append to run.jsonl");
 	return rc;
+}
+
+/* After a step's mapper phases: what a capacity refused, counted and said once on stderr
+ * (also with --quiet: a limit reached is never silent). */
+static void note_capacity(const struct mapper_step_result *r)
+{
+	struct mission_summary *s = M.sum;
+	if (r->dropped && !s->points_dropped)
+		fprintf(stderr,
+			"nbvmap explore: warning: step %u: the point map is full (%u points: "
+			"map_points_max, at most PMAP_CAPACITY): %u new points dropped; the "
+			"mission "
+			"ends (map_full)\n",
+			r->step + 1, mp.global.cap, r->dropped);
+	s->points_dropped += r->dropped;
+	if (mp.ras.n_dropped && !s->raster_dropped)
+		fprintf(stderr,
+			"nbvmap explore: warning: step %u: the map reached the raster's extent "
+			"(%u x %u cells of %.2f m, %.1f m a side, centred on the start): free "
+			"space beyond it is not recorded and not explored (summary.json: "
+			"capacity)\n",
+			r->step + 1, RASTER_DIM, RASTER_DIM, mp.ras.cell_m,
+			RASTER_DIM * mp.ras.cell_m);
+	s->raster_dropped = mp.ras.n_dropped;
 }
 
 /* After a step's scans and mapper phases: the ground-truth record of the summary. */
@@ -1171,6 +1215,7 @@ static void loop(void)
 		M.sum->map_points = mp.global.n;
 		M.sum->free_area_m2 = r->free_area_m2;
 		note_step_truth(r);
+		note_capacity(r);
 		/* the mission ends only when no reachable frontier is left (issue 13) */
 		bool to_frontier = false;
 		if (rc == NBV_OK && r->selected < 0 &&
@@ -1297,6 +1342,13 @@ static void loop(void)
 				snprintf(msg, sizeof msg, "mapper step failed: %s",
 					 nbv_strerror(r->status));
 				set_end("error", r->status, NBV_EXIT_ERROR, msg);
+			} else if (r->end == EXPLORE_END_MAP_FULL) {
+				char msg[160];
+				snprintf(msg, sizeof msg,
+					 "mission complete: map_full: the point map holds its %u "
+					 "points (map_points_max), %u new points were dropped",
+					 mp.global.cap, M.sum->points_dropped);
+				set_end(end, r->status, NBV_EXIT_OK, msg);
 			} else {
 				char msg[128];
 				snprintf(msg, sizeof msg, "mission complete: %s", end);
@@ -1315,6 +1367,38 @@ static void loop(void)
 		}
 	}
 	set_end("step_limit", NBV_OK, NBV_EXIT_OK, "mission complete: step_limit");
+}
+
+/* The compile-time capacities and how much of each the mission used (issue 18). */
+static void capacity_json(struct jsonw *w)
+{
+	const struct mission_summary *s = M.sum;
+	const struct raster *ras = &mp.ras;
+	double side = RASTER_DIM * ras->cell_m;
+	jw_obj(w, "capacity");
+	jw_int(w, "map_points", M.mapper_ready ? mp.global.n : 0);
+	jw_int(w, "map_capacity", M.mapper_ready ? mp.global.cap : PMAP_CAPACITY);
+	jw_int(w, "points_dropped", s->points_dropped);
+	jw_int(w, "raster_dim", RASTER_DIM);
+	jw_num(w, "raster_cell_m", ras->cell_m);
+	jw_arr(w, "raster_extent_m"); /* x0, y0, x1, y1 */
+	jw_num(w, NULL, ras->origin_x);
+	jw_num(w, NULL, ras->origin_y);
+	jw_num(w, NULL, ras->origin_x + side);
+	jw_num(w, NULL, ras->origin_y + side);
+	jw_end(w);
+	if (M.mapper_ready && ras->bb_x0 <= ras->bb_x1) {
+		jw_arr(w, "raster_known_m"); /* box of the known cells */
+		jw_num(w, NULL, ras->origin_x + ras->bb_x0 * ras->cell_m);
+		jw_num(w, NULL, ras->origin_y + ras->bb_y0 * ras->cell_m);
+		jw_num(w, NULL, ras->origin_x + (ras->bb_x1 + 1) * ras->cell_m);
+		jw_num(w, NULL, ras->origin_y + (ras->bb_y1 + 1) * ras->cell_m);
+		jw_end(w);
+	} else {
+		jw_null(w, "raster_known_m");
+	}
+	jw_int(w, "raster_dropped", s->raster_dropped);
+	jw_end(w);
 }
 
 static int write_summary(void)
@@ -1363,6 +1447,7 @@ static int write_summary(void)
 	jw_int(&w, "localized", s->drive_localized);
 	jw_int(&w, "localize_failed", s->drive_loc_failed);
 	jw_end(&w);
+	capacity_json(&w);
 	jw_str(&w, "devices", M.dev->desc);
 	if (s->truth) {
 		jw_obj(&w, "truth");
@@ -1564,6 +1649,8 @@ int mission_run(const struct nbv_config *cfg, struct nbv_devices *dev, struct mi
 	if (dev_truth_pose(dev, &start))
 		M.have_truth = true;
 	rc = mapper_init(&mp, &prm, start);
+	if (rc == NBV_OK) /* the budget set at start-up (the config range keeps it valid) */
+		rc = pmap_set_capacity(&mp.global, (uint32_t)cfg->map_points_max);
 	M.mapper_ready = rc == NBV_OK;
 	if (rc != NBV_OK) {
 		snprintf(msg, sizeof msg, "the mapper refuses to start: %s%s", nbv_strerror(rc),
