@@ -606,6 +606,18 @@ static struct pose2 align_from(struct mapper *m, const struct pmap *ref, const s
 	}
 	out->ok = true;
 	match_set(out, x, post);
+	/* the scans' own covariance, for a caller that has the prior elsewhere (the graph's
+	 * odometry edge); the posterior's where the scans leave a direction free */
+	double hc[3][3];
+	if (geom_inv3(r.info, hc)) {
+		out->meas_xx = fmax(hc[0][0], post[0][0]);
+		out->meas_yy = fmax(hc[1][1], post[1][1]);
+		out->meas_tt = fmax(hc[2][2], post[2][2]);
+	} else {
+		out->meas_xx = out->cov_xx;
+		out->meas_yy = out->cov_yy;
+		out->meas_tt = out->cov_tt;
+	}
 	return x;
 }
 
@@ -823,9 +835,8 @@ static int graph_step(struct mapper *m, struct mapper_step_result *res)
 	if (m->og.n_nodes != m->step)
 		return NBV_OK;
 	const struct mapper_match *gl = &res->global;
-	struct obsg_obs o = {&m->partial,  m->sig,      m->scans,   m->rel,     m->odom[0],
-			     m->obs_pose,  gl->ok,      false,      gl->cov_xx, gl->cov_yy,
-			     gl->cov_tt};
+	struct obsg_obs o = {&m->partial, m->sig, m->scans,    m->rel,      m->odom[0], m->obs_pose,
+			     gl->ok,      false,  gl->meas_xx, gl->meas_yy, gl->meas_tt};
 	struct obsg_maps mp = {&m->global, &m->ras,   &m->fprm,
 			       &m->fusews, &m->icpws, m->prm.noecho_free_m};
 	int rc = obsg_add(&m->og, &o, &mp, &res->loop);

@@ -178,10 +178,12 @@ struct mapper_match {
 	double residual_m;       /* RMS distance of the pairs after alignment (m) */
 	struct pose2 guess;      /* first guess (odometry) */
 	struct pose2 result;     /* pose used */
-	double cov_xx, cov_yy, cov_tt; /* posterior covariance diagonal (m^2, m^2, rad^2) */
-	uint8_t status;                /* enum icp_status of the attempt */
-	uint32_t used;                 /* points that took part (trimmed: after the trim) */
-	bool corr;                     /* ICP ran again from the correlative matcher's peak */
+	double cov_xx, cov_yy, cov_tt;    /* posterior covariance diagonal (m^2, m^2, rad^2) */
+	double meas_xx, meas_yy, meas_tt; /* the scans' alone (ok: ICP's inverse information,
+					     at least the posterior's) */
+	uint8_t status;                   /* enum icp_status of the attempt */
+	uint32_t used;                    /* points that took part (trimmed: after the trim) */
+	bool corr;                        /* ICP ran again from the correlative matcher's peak */
 };
 
 /* The plan for reaching the selected candidate, from the pose after the last scan. */
