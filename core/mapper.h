@@ -4,11 +4,14 @@
  *
  *   1. mapper_build_partial: the four scans (90 degrees apart, odometry poses as first
  *      guesses) aligned by ICP 2->1, 3->(1+2), 4->(1+2+3) and fused into m_k;
- *   2. mapper_localize: m_k aligned by ICP against the global map M_k from the
- *      odometry guess of the observation pose; the result is the pose estimate;
+ *   2. mapper_localize: the observation pose estimated from the odometry prior (the
+ *      last pose's covariance plus the motion's, odo_* parameters) and ICP of m_k
+ *      against the global map M_k (its information, also when degenerate), with a
+ *      chi-square verdict on the correction (see mapper.c, "localization as
+ *      estimation");
  *   3. mapper_fuse: m_k merged into M_k (points with a correspondent closer than
  *      d_fuse are fused with it, the rest added) and every beam traced into the
- *      free-space raster;
+ *      free-space raster -- only when phase 2 confirmed the pose (res->fuse_skipped);
  *   4. mapper_score: candidates generated, checked for reachability, scored by the
  *      strategy, one selected (or the reason the mission ends), and its motion plan.
  * mapper_step() calls the four in order. They are separate so a caller can time each
@@ -20,9 +23,10 @@
  * correction between the two (odom_to_world) so that the controller can drive to the
  * selected position closed-loop on odometry (mapper_world_to_odom).
  *
- * Memory: struct mapper holds the global and partial point maps, the raster and the
- * planner's workspace, about 16 MB at the default capacities: allocate it
- * statically or once at start-up. Nothing else is allocated; every loop is bounded.
+ * Memory: struct mapper holds the global and partial point maps, the raster, the
+ * planner's and the correlative matcher's workspaces (18.7 MB at the default
+ * capacities): allocate it statically or once at start-up. Nothing else is
+ * allocated; every loop is bounded.
  */
 #ifndef NBV_MAPPER_H
 #define NBV_MAPPER_H
@@ -31,11 +35,13 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "core/corr.h"
 #include "core/cspace.h"
 #include "core/explore.h"
 #include "core/fuse.h"
 #include "core/geom.h"
 #include "core/icp.h"
+#include "core/obsgraph.h"
 #include "core/pmap.h"
 #include "core/raster.h"
 #include "core/reach.h"
@@ -47,6 +53,8 @@
 /* Frontier cells the far-goal search considers (the first ones in raster order beyond
  * it are ignored): 8192 cells are 800 m of frontier at 0.1 m, far more than a floor. */
 #define MAPPER_MAX_FRONTIERS 8192u
+/* Reference points of the correlative initializer (M_k around the guess, decimated). */
+#define MAPPER_CORR_REF 8192u
 
 /* The motion model of reachability and of the plan handed to the controller. */
 enum mapper_motion_model {
@@ -59,17 +67,10 @@ int mapper_motion_parse(const char *name, enum mapper_motion_model *out); /* NBV
 /* How scans and partial maps are aligned (see mapper.c, align()). */
 enum mapper_align {
 	MAPPER_ALIGN_PLAIN = 0,   /* one icp_align() over all points (SPEC 2.3 as written) */
-	MAPPER_ALIGN_TRIMMED = 1, /* overlap filter, coarse pass, trim, fine pass, plausibility */
+	MAPPER_ALIGN_TRIMMED = 1, /* overlap filter, coarse pass, trim, fine pass */
 };
 const char *mapper_align_name(enum mapper_align a);               /* "plain", "trimmed" */
 int mapper_align_parse(const char *name, enum mapper_align *out); /* NBV_OK/EINVAL */
-
-/* When the partial map's scans are aligned by heading only (rotation in place). */
-enum mapper_rot {
-	MAPPER_ROT_NEVER = 0,    /* general ICP only (SPEC 2.2 as written) */
-	MAPPER_ROT_FALLBACK = 1, /* when general ICP fails or is implausible */
-	MAPPER_ROT_ALWAYS = 2,   /* heading only, always */
-};
 
 /*
  * Every parameter of the mapper, with its configuration name, default and unit. The
@@ -96,18 +97,26 @@ struct mapper_params {
 	double trim_keep;         /* "trim_keep": trimmed: fraction of points kept for the fine
 				     pass (nearest first), 0.8 */
 	double fine_d_max_m;      /* "fine_d_max": trimmed: d_max of the fine pass (m), 0.2 */
-	double partial_max_dxy_m; /* "partial_max_dxy": reject a scan alignment that moves the
-				     odometry guess more than this (m), 0.15 (the robot turns
-				     in place between the four scans) */
+	double partial_max_dxy_m; /* "partial_max_dxy": ICP's search window for a scan against
+				     m_k: a result farther than this from the start diverged
+				     (m), 0.15 (the robot turns in place between the scans) */
 	double global_max_dxy_m;  /* "global_max_dxy": the same for the localization (m), 0.5 */
 	double max_dtheta_rad;    /* "max_dtheta": the same for the heading (rad), 0.2 */
-	double max_residual_m;    /* "max_residual": reject an alignment whose final RMS residual
-				     is above this (m), 1 (off: a rejected alignment falls back to the
-				     odometry translation, which measured worse than 0.03) */
-	enum mapper_rot partial_rot; /* "partial_rot": never | fallback | always: align the
-					partial map's scans by heading only, fallback */
-	bool global_rot;             /* "global_rot": when the localization's ICP fails, align
-					the heading alone (keep the odometry translation), true */
+	bool corr_init;           /* "corr_init": when the localization's ICP fails or is
+				     rejected, retry from the correlative matcher's peak
+				     (core/corr.h) within 3 prior sigmas, true */
+	double chi2_max;          /* "chi2_max": an alignment whose correction is inconsistent
+				     with the prior beyond this chi-square (3 dof) is rejected
+				     and not fused, 16.27 (p = 0.001) */
+	/* odometry error model of the localization prior (sigma grows linearly with the
+	   motion, floored at 2 mm / 1 mrad); defaults fit the simulated base (sim/base_model.h:
+	   0.5-1 % scale, 0.002 rad/m bias) with margin */
+	double odo_xy_mpm;        /* "odo_xy_mpm": position error per metre driven (m/m), 0.02 */
+	double odo_theta_radpm;   /* "odo_theta_radpm": heading error per metre (rad/m), 0.005 */
+	double odo_xy_mprad;      /* "odo_xy_mprad": position error per radian turned (m/rad),
+				     0.001 (the scanner sits on the axis of a turn in place) */
+	double odo_theta_radprad; /* "odo_theta_radprad": heading error per radian (rad/rad), 0.02
+				   */
 	/* exploration (SPEC 2.7-2.11) */
 	enum explore_strategy strategy;   /* "strategy": j | gb | frontier | random, j */
 	enum explore_generator generator; /* "generator": circle | rim, circle */
@@ -141,6 +150,12 @@ struct mapper_params {
 			     this many frontier goals anywhere in the planner window are
 			     scored too (0: off, the paper's behaviour), default 16 */
 	double far_sep_m; /* "far_sep": frontier goals at least this far apart (m), 2 */
+	/* observation graph (core/obsgraph.h, issue 14 item 3) */
+	bool loop_enable;       /* "loop": graph of the observation positions, loop closure and
+				   map rebuild, false (on, it makes long_corridor and
+				   the mission tests' office, maze and cluttered_hall worse: README) */
+	uint32_t loop_min_hops; /* "loop_min_hops": a closure spans at least this many edges, 6 */
+	uint32_t loop_inject; /* "loop_inject": fault test: a wrong closure at this step, 0: off */
 	/* mission */
 	uint32_t step_limit; /* "step_limit": observation positions at most, 200 */
 	uint64_t seed;       /* "seed": PRNG seed (rim candidates, random strategy), 1 */
@@ -153,17 +168,22 @@ int mapper_params_check(const struct mapper_params *p, const char **bad_name);
 
 /* One scan-matching result as the run log records it. */
 struct mapper_match {
-	bool ran;            /* an alignment was attempted */
-	bool ok;             /* ICP converged and was used; false: fell back to the guess */
-	uint32_t iterations; /* ICP iterations */
-	uint32_t pairs;      /* correspondences used in the last iteration */
-	double residual_m;   /* RMS distance of the pairs after alignment (m) */
-	struct pose2 guess;  /* first guess (odometry) */
-	struct pose2 result; /* pose used */
-	double cov_xx, cov_yy, cov_tt; /* covariance diagonal (m^2, m^2, rad^2), 0 if unknown */
-	uint8_t status;                /* enum icp_status of the attempt */
-	uint32_t used;                 /* points that took part (trimmed: after the trim) */
-	bool rot_only;                 /* the heading-only alignment gave the result */
+	bool ran;                /* an alignment was attempted */
+	bool ok;                 /* ICP's information was used (consistent with the prior) */
+	bool rejected;           /* the chi-square test failed: result is the prior, not fused */
+	struct pose2 rejected_t; /* the rejected estimate (when rejected) */
+	double chi2;             /* consistency of the ICP estimate with the prior (3 dof) */
+	uint32_t iterations;     /* ICP iterations */
+	uint32_t pairs;          /* correspondences used in the last iteration */
+	double residual_m;       /* RMS distance of the pairs after alignment (m) */
+	struct pose2 guess;      /* first guess (odometry) */
+	struct pose2 result;     /* pose used */
+	double cov_xx, cov_yy, cov_tt;    /* posterior covariance diagonal (m^2, m^2, rad^2) */
+	double meas_xx, meas_yy, meas_tt; /* the scans' alone (ok: ICP's inverse information,
+					     at least the posterior's) */
+	uint8_t status;                   /* enum icp_status of the attempt */
+	uint32_t used;                    /* points that took part (trimmed: after the trim) */
+	bool corr;                        /* ICP ran again from the correlative matcher's peak */
 };
 
 /* The plan for reaching the selected candidate, from the pose after the last scan. */
@@ -190,11 +210,14 @@ struct mapper_step_result {
 	/* localization */
 	struct mapper_match global; /* m_k against M_k */
 	struct pose2 pose;          /* robot pose estimate at the last scan (world) */
+	bool fuse_skipped;          /* m_k was not merged: the localization was rejected or
+				       found nothing to align with (mapper_localize) */
 	/* global map */
 	uint32_t fused, added; /* points of m_k fused into M_k / added to it */
 	uint32_t merged;       /* pairs merged by the clustering after the insert */
 	uint32_t dropped;      /* points of m_k that found no room (map full) */
 	uint32_t map_points;   /* |M_k| after the step */
+	struct obsg_step loop; /* the observation graph's part of the step (mapper_fuse) */
 	double free_area_m2;   /* known free area of the raster */
 	/* selection */
 	const struct explore_cand *cands; /* the scored candidates (inside struct mapper,
@@ -231,14 +254,22 @@ struct mapper {
 	struct pose2 obs_pose;                  /* world pose of the first scan of this step */
 	struct pose2 pose;                      /* world pose of the last scan of this step */
 	struct pose2 odom_last;     /* odometry pose of the last scan of the previous step */
-	double v_theta_rad, v_xy_m; /* current pose error estimate (from the last ICP) */
-	uint32_t n_k;               /* points of the last partial map */
-	double a_m;                 /* map length one observation covers (m) */
+	double v_theta_rad, v_xy_m; /* current pose error (V0): deviations of cov */
+	double cov[3][3];           /* covariance of pose (x m, y m, theta rad), world */
+	double obs_cov[3][3];       /* covariance of obs_pose after mapper_localize */
+	double rel_cov[MAPPER_SCANS][3][3]; /* covariance of rel[i] in scan 1's frame */
+	bool scan_used[MAPPER_SCANS];       /* scan i is in m_k (its alignment consistent) */
+	bool fuse_ok;                       /* mapper_fuse merges m_k (mapper_localize) */
+	uint32_t n_k;                       /* points of the last partial map */
+	double a_m;                         /* map length one observation covers (m) */
 	struct explore_cand cands[EXPLORE_MAX_CANDS];
 	uint32_t n_cands;
 	struct fuse_params fprm; /* derived from prm */
+	struct obsg og;          /* observation graph (holds every step's m_k and scans) */
 	/* workspaces */
 	struct icp_workspace icpws;
+	struct corr_workspace corrws;      /* correlative initializer (2.3 MB) */
+	struct vec2 cref[MAPPER_CORR_REF]; /* its reference points */
 	struct fuse_workspace fusews;
 	struct vec2 pts[MAPPER_PARTIAL_CAP];
 	struct vec2 apts[MAPPER_PARTIAL_CAP], pts2[MAPPER_PARTIAL_CAP];
@@ -263,15 +294,25 @@ int mapper_init(struct mapper *m, const struct mapper_params *prm, struct pose2 
  */
 int mapper_build_partial(struct mapper *m, const struct scan *const scans[MAPPER_SCANS],
 			 const struct pose2 odom[MAPPER_SCANS], struct mapper_step_result *res);
-/* Phase 2: localize m_k against M_k. NBV_OK or NBV_ESTATE (no partial map). */
+/*
+ * Phase 2: localize m_k against M_k. NBV_OK or NBV_ESTATE (no partial map). Sets
+ * m->obs_pose, m->pose, their covariances (obs_cov, cov) and V0 (v_theta_rad, v_xy_m:
+ * the posterior's deviations, floored by v0_theta / v0_xy; the floors alone when ICP is
+ * off). res->global.ok: ICP's information was used; res->global.rejected: the
+ * correction failed the chi-square test (res->global.chi2 > chi2_max), the pose is the
+ * prior's; res->fuse_skipped: phase 3 will not merge m_k (rejected, or ICP found nothing
+ * usable to align with while M_k is not empty: a pose nothing confirms).
+ */
 int mapper_localize(struct mapper *m, struct mapper_step_result *res);
 /*
  * Localize one scan against M_k (between steps: the mission does it while driving): the
- * scan's sensor pose in the world from the guess, by the same alignment as phase 2
- * (trimmed or plain, rejected beyond max_dxy_m / max_dtheta_rad from the guess). out
- * gets the record (out->result: the pose to use, the guess on failure). NBV_OK when the
- * alignment was used, NBV_EDEGEN when it fell back to the guess, NBV_EINVAL. Uses m's
- * workspaces (not during a step); changes neither the maps nor m->pose.
+ * scan's sensor pose in the world, estimated by the same alignment as phase 2 (trimmed
+ * or plain) from the guess with a prior of max_dxy_m / 3 and max_dtheta_rad / 3
+ * standard deviation (ICP's search window is max_dxy_m / max_dtheta_rad) and the same
+ * chi-square verdict. out gets the record (out->result: the pose to use, the guess when
+ * ICP found nothing or was rejected). NBV_OK when the alignment was used, NBV_EDEGEN
+ * when it was not, NBV_EINVAL. Uses m's workspaces (not during a step); changes neither
+ * the maps nor m->pose.
  */
 int mapper_localize_scan(struct mapper *m, const struct scan *s, struct pose2 guess,
 			 double max_dxy_m, double max_dtheta_rad, struct mapper_match *out);

@@ -41,8 +41,9 @@
  *              u8 have_truth, pose truth_at_scan, pose odom_now, u64 log_size log_lines,
  *              u32 blocked_run blocked_moves,
  *              u8 ended, i32 status exit_code, str end (< 32), str message (< 256)
- *     mapper   u32 step, pose obs_pose pose odom_last, f64 v_theta_rad v_xy_m, u32 n_k,
- *              f64 a_m, rng (u64 s[4], f64 spare, u8 has_spare)
+ *     mapper   u32 step, pose obs_pose pose odom_last, f64 v_theta_rad v_xy_m,
+ *              9 x f64 cov (the pose's covariance, row-major), u32 n_k, f64 a_m,
+ *              rng (u64 s[4], f64 spare, u8 has_spare)
  *     pmap     f64 cell_m, u32 n, n x (f64 x y sigma, u32 hits)
  *     raster   f64 cell_m origin_x origin_y, u32 n_free n_occ, i32 bb_x0 bb_y0 bb_x1
  *              bb_y1, RASTER_BYTES bytes of cells
@@ -92,15 +93,15 @@
 #include "sim/sim.h"
 
 #define CKPT_MAGIC      "NBVCKPT\n"
-#define CKPT_VERSION    1u
+#define CKPT_VERSION    2u           /* 2: the mapper's pose covariance */
 #define CKPT_NAME       "checkpoint" /* file name inside the output directory */
 #define CKPT_HEADER     24u          /* magic, version, reserved, payload length */
 #define CKPT_CONFIG_MAX 32768u       /* config text: ~100 rows of at most ~300 bytes */
 /* Coverage cells a checkpoint can carry: 8 Mi cells (a 2900 x 2900 world), 1 MiB of bits. */
 #define CKPT_COV_CELLS_MAX (8u * 1024u * 1024u)
 #define CKPT_SEEN_BYTES    (CKPT_COV_CELLS_MAX / 8u)
-/* Largest file: config 32 KiB + map 65536 x 28 B + raster 256 KiB + 3 paths of 16384 x
- * 16 B + seen 1 MiB + fixed fields, about 3.9 MiB; 8 MiB leaves room. */
+/* Largest file: config 32 KiB + map 65536 x 28 B + raster 1 MiB + 3 paths of 16384 x
+ * 16 B + seen 1 MiB + fixed fields, about 4.7 MiB; 8 MiB leaves room. */
 #define CKPT_FILE_MAX (8u * 1024u * 1024u)
 
 /*

@@ -82,6 +82,7 @@ struct nbv_config {
 	double sigma_min_m;      /* floor of fused sigmas */
 	double d_fuse_m;         /* fusion threshold, 0: r_max/100 */
 	double pmap_cell_m;      /* point-map index cell */
+	long map_points_max;     /* point-map budget, <= PMAP_CAPACITY */
 	double raster_cell_m;    /* free-space raster cell */
 	double noecho_free_m;    /* no-echo beams are free up to this (capped at r_max) */
 	bool icp;                /* align by ICP (else odometry only) */
@@ -109,6 +110,15 @@ struct nbv_config {
 	bool quiet;              /* no progress lines */
 	bool outputs;            /* write the files in out (false: none, the summary struct only) */
 	long fuse_passes;        /* bound on clustering passes per step */
+	double chi2_max;         /* localization: chi-square bound of a correction */
+	double odo_xy_mpm;       /* localization prior: position error per metre */
+	double odo_theta_radpm;  /* ... heading error per metre */
+	double odo_xy_mprad;     /* ... position error per radian turned */
+	double odo_theta_radprad; /* ... heading error per radian turned */
+	bool corr_init;           /* localization: correlative retry after a failed ICP */
+	bool loop;               /* observation graph: loop closure and map rebuild */
+	long loop_min_hops;      /* a loop closure spans at least this many graph edges */
+	long loop_inject;        /* fault test: a wrong loop closure at this step, 0: off */
 	/* [icp] (0 for a length: derived from r_max_m / sigma_m as icp_params_default) */
 	int icp_metric;                /* enum icp_metric */
 	double icp_d_max_m;            /* initial correspondence gate, 0: r_max/10 */
