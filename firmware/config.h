@@ -110,6 +110,12 @@ struct nbv_config {
 	bool quiet;              /* no progress lines */
 	bool outputs;            /* write the files in out (false: none, the summary struct only) */
 	long fuse_passes;        /* bound on clustering passes per step */
+	double chi2_max;         /* localization: chi-square bound of a correction */
+	double odo_xy_mpm;       /* localization prior: position error per metre */
+	double odo_theta_radpm;  /* ... heading error per metre */
+	double odo_xy_mprad;     /* ... position error per radian turned */
+	double odo_theta_radprad; /* ... heading error per radian turned */
+	bool corr_init;           /* localization: correlative retry after a failed ICP */
 	bool loop;               /* observation graph: loop closure and map rebuild */
 	long loop_min_hops;      /* a loop closure spans at least this many graph edges */
 	long loop_inject;        /* fault test: a wrong loop closure at this step, 0: off */

@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include "core/nbv_err.h"
+#include "drivers/rt_mutex.h"
 #include "drivers/serlink.h"
 #include "sim/emu_thread.h"
 
@@ -188,6 +189,12 @@ static void q_frame(struct lms_emu *e, const uint8_t *f, size_t n)
 	}
 	if (fl.truncate > 0.0 && rng_uniform(&e->rng) < fl.truncate)
 		n = 1 + rng_below(&e->rng, (uint32_t)(n - 1));
+	if (fl.flip > 0.0 && n <= sizeof e->flip_buf && rng_uniform(&e->rng) < fl.flip) {
+		memcpy(e->flip_buf, f, n);
+		size_t at = rng_below(&e->rng, (uint32_t)n);
+		e->flip_buf[at] ^= (uint8_t)(1u << rng_below(&e->rng, 8));
+		f = e->flip_buf;
+	}
 	q_put(e, f, n);
 }
 
@@ -654,7 +661,7 @@ int lms_emu_start(struct lms_emu *e, int master_fd, const struct lms_emu_params 
 	lms_parser_init(&e->rxp, LMS_PARSE_REQUESTS, 0);
 	rng_seed(&e->rng, p->seed);
 	atomic_store(&e->stop, 0);
-	if (pthread_mutex_init(&e->mu, NULL) != 0)
+	if (rt_mutex_init(&e->mu) != 0)
 		return NBV_EIO;
 	if (pthread_create(&e->thread, NULL, emu_main, e) != 0) {
 		pthread_mutex_destroy(&e->mu);
