@@ -19,6 +19,7 @@
 #include "drivers/robuter.h"
 #include "firmware/cmd.h"
 #include "firmware/config.h"
+#include "firmware/hwdev.h"
 
 /* Guard rails of the test drive (a person stands next to the robot). */
 #define BASE_DRIVE_MAX_MPS   0.5
@@ -76,6 +77,9 @@ static void usage(FILE *fp)
 		"                      silent this long quick-stops the base)\n"
 		"  --drive-hb-timeout-ms MS  the drives quick-stop when the controller is silent\n"
 		"                      this long (0x1016; 250)\n"
+		"  --rt-cycle-prio N   drive: SCHED_FIFO priority of the cycling thread (0 = "
+		"normal\n"
+		"                      scheduling; the robot's configuration: 80)\n"
 		"  Every option also takes its configuration key's name, dashes or underscores\n"
 		"  (--can_left_node, --wheel_radius_m, ...); the command line overrides "
 		"--config.\n",
@@ -92,6 +96,7 @@ struct base_opts {
 	unsigned print_every;
 	double v, omega, duration_s;
 	struct robuter_config rc;
+	unsigned rt_prio; /* SCHED_FIFO priority of the cycling thread (rt_cycle_prio), 0: none */
 };
 
 static int apply_config_file(struct base_opts *o, const char *path)
@@ -120,6 +125,7 @@ static int apply_config_file(struct base_opts *o, const char *path)
 	o->rc.sdo_timeout_ms = (uint32_t)c.can_sdo_timeout_ms;
 	o->rc.controller_consumer_ms = (uint32_t)c.can_hb_timeout_ms;
 	o->rc.drive_consumer_ms = (uint32_t)c.can_drive_hb_timeout_ms;
+	o->rt_prio = (unsigned)c.rt_cycle_prio;
 	return NBV_OK;
 }
 
@@ -167,6 +173,7 @@ static int parse(struct base_opts *o, int argc, char **argv)
 		 10000},
 		{"can_drive_hb_timeout_ms", "drive_hb_timeout_ms", CMD_U32, &rc->drive_consumer_ms,
 		 50, 10000},
+		{"rt_cycle_prio", NULL, CMD_UINT, &o->rt_prio, 0, 99},
 	};
 	int pr = cmd_parse("base", argc, argv, opts, sizeof opts / sizeof opts[0], NULL, usage);
 	if (pr == NBV_EXIT_OK)
@@ -308,6 +315,8 @@ static int cmd_drive(struct base_opts *o)
 	rc = robuter_init(&r, ls.use, &o->rc, NULL, NULL);
 	struct base b = robuter_base(&r);
 	install_signals();
+	/* this thread runs the drives' cycle (heartbeat, SYNC): the robot's priority */
+	hwdev_rt_thread("base drive", (int)o->rt_prio);
 	if (!rc)
 		rc = base_enable(&b);
 	if (rc) {

@@ -163,7 +163,7 @@ static void test_cli_status_drive_record_replay(void **state)
 	assert_true(WIFEXITED(rc) && WEXITSTATUS(rc) == 2);
 	snprintf(cmd, sizeof cmd,
 		 "%s/nbvmap base drive --can slcan:%s --v 0.2 --omega 0.2 --duration 0.5 "
-		 "--stale-cycles 100 --record %s >%s 2>&1",
+		 "--stale-cycles 100 --rt-cycle-prio 80 --record %s >%s 2>&1",
 		 build, pty.path, rec, out);
 	rc = system(cmd);
 	if (!WIFEXITED(rc) || WEXITSTATUS(rc) != 0) {
