@@ -1,6 +1,7 @@
 #include "core/geom.h"
 
 #include <math.h>
+#include <string.h>
 
 double geom_angle_norm(double theta_rad)
 {
@@ -112,4 +113,47 @@ bool geom_inv3(double m[3][3], double out[3][3])
 	out[1][2] = (m[0][2] * m[1][0] - m[0][0] * m[1][2]) * id;
 	out[2][2] = (m[0][0] * m[1][1] - m[0][1] * m[1][0]) * id;
 	return true;
+}
+
+#define GEOM_EIG_SWEEPS 16u /* cyclic Jacobi converges in ~5 for 3 x 3 */
+
+void geom_eig3(double a_in[3][3], double l[3], double v[3][3])
+{
+	double a[3][3];
+	memcpy(a, a_in, sizeof(a));
+	for (int i = 0; i < 3 && v; i++)
+		for (int j = 0; j < 3; j++)
+			v[i][j] = i == j ? 1.0 : 0.0;
+	for (unsigned sweep = 0; sweep < GEOM_EIG_SWEEPS; sweep++) {
+		double off = fabs(a[0][1]) + fabs(a[0][2]) + fabs(a[1][2]);
+		if (off < 1e-15 * (fabs(a[0][0]) + fabs(a[1][1]) + fabs(a[2][2])) + 1e-300)
+			break;
+		for (int p = 0; p < 2; p++) {
+			for (int q = p + 1; q < 3; q++) {
+				if (a[p][q] == 0.0)
+					continue;
+				double th = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+				double t =
+					(th >= 0 ? 1.0 : -1.0) / (fabs(th) + sqrt(th * th + 1.0));
+				double c = 1.0 / sqrt(t * t + 1.0), sn = t * c;
+				for (int k = 0; k < 3; k++) {
+					double akp = a[k][p], akq = a[k][q];
+					a[k][p] = c * akp - sn * akq;
+					a[k][q] = sn * akp + c * akq;
+				}
+				for (int k = 0; k < 3; k++) {
+					double apk = a[p][k], aqk = a[q][k];
+					a[p][k] = c * apk - sn * aqk;
+					a[q][k] = sn * apk + c * aqk;
+				}
+				for (int k = 0; k < 3 && v; k++) {
+					double vkp = v[k][p], vkq = v[k][q];
+					v[k][p] = c * vkp - sn * vkq;
+					v[k][q] = sn * vkp + c * vkq;
+				}
+			}
+		}
+	}
+	for (int i = 0; i < 3; i++)
+		l[i] = a[i][i];
 }

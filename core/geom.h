@@ -57,4 +57,8 @@ bool geom_ray_seg(struct vec2 o, struct vec2 d, struct vec2 a, struct vec2 b, do
  * 1e-15 of its diagonal scale cubed) or not finite. out may not alias m. */
 bool geom_inv3(double m[3][3], double out[3][3]);
 
+/* Eigen-decomposition of a symmetric 3 x 3 matrix (cyclic Jacobi, bounded sweeps):
+ * a = v diag(l) v^T, the eigenvectors in v's columns; v may be NULL (values only). */
+void geom_eig3(double a[3][3], double l[3], double v[3][3]);
+
 #endif

@@ -10,7 +10,6 @@
  * turns the points of gently curved walls into corners and costs accuracy. */
 #define ICP_PLANARITY_MAX 0.1
 /* Bound of the Jacobi sweeps of the 3x3 eigenvalue solve (converges in ~5). */
-#define ICP_JACOBI_SWEEPS 16u
 /* Tuning: steps below these leave the rejection distance and gate as they are. */
 #define ICP_SETTLE_XY_M      0.001
 #define ICP_SETTLE_THETA_RAD 0.001
@@ -137,42 +136,12 @@ static bool invert3(double h[3][3], double out[3][3])
 	return true;
 }
 
-/* Smallest eigenvalue of a symmetric 3x3 matrix (cyclic Jacobi, bounded sweeps). */
+/* Smallest eigenvalue of a symmetric 3x3 matrix. */
 static double eig_min3(double m[3][3])
 {
-	double a[3][3];
-	memcpy(a, m, sizeof(a));
-	for (unsigned sweep = 0; sweep < ICP_JACOBI_SWEEPS; sweep++) {
-		double off = fabs(a[0][1]) + fabs(a[0][2]) + fabs(a[1][2]);
-		if (off < 1e-15 * (fabs(a[0][0]) + fabs(a[1][1]) + fabs(a[2][2])) + 1e-300)
-			break;
-		for (int p = 0; p < 2; p++) {
-			for (int q = p + 1; q < 3; q++) {
-				if (a[p][q] == 0.0)
-					continue;
-				double th = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-				double t =
-					(th >= 0 ? 1.0 : -1.0) / (fabs(th) + sqrt(th * th + 1.0));
-				double c = 1.0 / sqrt(t * t + 1.0), s = t * c;
-				for (int k = 0; k < 3; k++) {
-					double akp = a[k][p], akq = a[k][q];
-					a[k][p] = c * akp - s * akq;
-					a[k][q] = s * akp + c * akq;
-				}
-				for (int k = 0; k < 3; k++) {
-					double apk = a[p][k], aqk = a[q][k];
-					a[p][k] = c * apk - s * aqk;
-					a[q][k] = s * apk + c * aqk;
-				}
-			}
-		}
-	}
-	double e = a[0][0];
-	if (a[1][1] < e)
-		e = a[1][1];
-	if (a[2][2] < e)
-		e = a[2][2];
-	return e;
+	double l[3];
+	geom_eig3(m, l, NULL);
+	return fmin(l[0], fmin(l[1], l[2]));
 }
 
 /* ---- the iteration engine, shared by both reference types ---------------------------- */

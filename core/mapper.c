@@ -318,50 +318,6 @@ static void motion_cov(const struct mapper_params *p, double dist_m, double turn
 	q[2][2] = sth * sth;
 }
 
-/* Eigen-decomposition of a symmetric 3x3 matrix (cyclic Jacobi, bounded sweeps):
- * a = v diag(l) v^T, the eigenvectors in v's columns. */
-#define EIG_SWEEPS 16u
-static void eig3(double a_in[3][3], double l[3], double v[3][3])
-{
-	double a[3][3];
-	memcpy(a, a_in, sizeof(a));
-	for (int i = 0; i < 3; i++)
-		for (int j = 0; j < 3; j++)
-			v[i][j] = i == j ? 1.0 : 0.0;
-	for (unsigned sweep = 0; sweep < EIG_SWEEPS; sweep++) {
-		double off = fabs(a[0][1]) + fabs(a[0][2]) + fabs(a[1][2]);
-		if (off < 1e-15 * (fabs(a[0][0]) + fabs(a[1][1]) + fabs(a[2][2])) + 1e-300)
-			break;
-		for (int p = 0; p < 2; p++) {
-			for (int q = p + 1; q < 3; q++) {
-				if (a[p][q] == 0.0)
-					continue;
-				double th = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-				double t =
-					(th >= 0 ? 1.0 : -1.0) / (fabs(th) + sqrt(th * th + 1.0));
-				double c = 1.0 / sqrt(t * t + 1.0), sn = t * c;
-				for (int k = 0; k < 3; k++) {
-					double akp = a[k][p], akq = a[k][q];
-					a[k][p] = c * akp - sn * akq;
-					a[k][q] = sn * akp + c * akq;
-				}
-				for (int k = 0; k < 3; k++) {
-					double apk = a[p][k], aqk = a[q][k];
-					a[p][k] = c * apk - sn * aqk;
-					a[q][k] = sn * apk + c * aqk;
-				}
-				for (int k = 0; k < 3; k++) {
-					double vkp = v[k][p], vkq = v[k][q];
-					v[k][p] = c * vkp - sn * vkq;
-					v[k][q] = sn * vkp + c * vkq;
-				}
-			}
-		}
-	}
-	for (int i = 0; i < 3; i++)
-		l[i] = a[i][i];
-}
-
 /* Directions whose information is below this fraction of the largest count as
  * unconstrained in the chi-square (their scan term would be numerical noise). */
 #define CHI2_RANK_REL 1e-4
@@ -398,7 +354,7 @@ static bool estimate(struct pose2 g, double pc[3][3], struct pose2 t, double h[3
 		c += d[i] * u[i];
 	}
 	double l[3], v[3][3];
-	eig3(hs, l, v);
+	geom_eig3(hs, l, v);
 	double lmax = fmax(l[0], fmax(l[1], l[2]));
 	for (int k = 0; k < 3; k++) {
 		if (!(l[k] > CHI2_RANK_REL * lmax) || !(l[k] > 0.0))

@@ -119,6 +119,36 @@ static void test_strerror(void **state)
 	assert_string_equal(nbv_strerror(-999), "unknown error");
 }
 
+/* geom_eig3 on random symmetric matrices (and a diagonal one, already converged):
+ * v is orthonormal and v diag(l) v^T gives the matrix back; values-only agrees. */
+static void test_eig3(void **state)
+{
+	(void)state;
+	struct rng r;
+	rng_seed(&r, 3);
+	for (int trial = 0; trial < 200; trial++) {
+		double a[3][3], l[3], v[3][3], l2[3];
+		for (int i = 0; i < 3; i++)
+			for (int j = i; j < 3; j++)
+				a[i][j] = a[j][i] = trial == 0 ? (i == j ? 1.0 + i : 0.0)
+							       : 10.0 * rng_uniform(&r) - 5.0;
+		geom_eig3(a, l, v);
+		geom_eig3(a, l2, NULL);
+		for (int i = 0; i < 3; i++) {
+			assert_true(fabs(l[i] - l2[i]) < 1e-12);
+			for (int j = 0; j < 3; j++) {
+				double back = 0.0, dot = 0.0;
+				for (int k = 0; k < 3; k++) {
+					back += v[i][k] * l[k] * v[j][k];
+					dot += v[k][i] * v[k][j];
+				}
+				assert_true(fabs(back - a[i][j]) < 1e-9);
+				assert_true(fabs(dot - (i == j ? 1.0 : 0.0)) < 1e-9);
+			}
+		}
+	}
+}
+
 static void test_rng(void **state)
 {
 	(void)state;
@@ -150,7 +180,7 @@ int main(void)
 		cmocka_unit_test(test_angle_norm),  cmocka_unit_test(test_compose_inverse),
 		cmocka_unit_test(test_apply_known), cmocka_unit_test(test_segments),
 		cmocka_unit_test(test_scan_lms),    cmocka_unit_test(test_strerror),
-		cmocka_unit_test(test_rng),
+		cmocka_unit_test(test_rng),         cmocka_unit_test(test_eig3),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
