@@ -248,10 +248,13 @@ static void test_ends_with_remaining_frontiers(void **state)
 		const struct mission_frontier *f = &sum.frontiers[i];
 		/* the mission does not end while a frontier is reachable */
 		assert_true(strcmp(f->verdict, "reachable") != 0);
-		if (f->at.x > 6.0 && strcmp(f->verdict, "no_path") == 0)
+		/* the other room: no way through the door, or (its cells within the 0.5 m
+		 * goal reach of this side's) driven to the door and still a frontier */
+		if (f->at.x > 6.0 &&
+		    (strcmp(f->verdict, "no_path") == 0 || strcmp(f->verdict, "tried") == 0))
 			beyond = true;
 	}
-	assert_true(beyond); /* the other room, and why: no way through the door */
+	assert_true(beyond);
 }
 
 static int setup(void **state)
