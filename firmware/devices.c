@@ -179,6 +179,20 @@ static int open_sim(const struct nbv_config *c, struct nbv_devices *d, char *err
 	}
 	struct sim_config sc;
 	dev_sim_config(c, &sc);
+	/* It fits, but the raster is centred on the start: from a start off the middle, part
+	 * of the world lies beyond its edge (counted as raster_dropped and reported at the
+	 * end). Say so now, with what would cover it. */
+	struct pose2 st = sc.use_start ? sc.start : d->world->start;
+	double lo_x = d->world->lo.x, lo_y = d->world->lo.y;
+	double hi_x = lo_x + wx, hi_y = lo_y + wy;
+	double reach = fmax(fmax(st.x - lo_x, hi_x - st.x), fmax(st.y - lo_y, hi_y - st.y));
+	if (reach > 0.5 * side)
+		fprintf(stderr,
+			"nbvmap explore: warning: world %s reaches %.1f m from the start, the map "
+			"raster %.1f m (%u cells of %.2f m, centred on the start): what lies "
+			"beyond is not mapped (start nearer the middle, or a larger "
+			"raster_cell_m)\n",
+			d->world->name, reach, 0.5 * side, RASTER_DIM, c->raster_cell_m);
 	/* A start pose in collision is refused: the robot disc must be free, not only its
 	 * centre (the simulator would refuse every move, and the map would start wrong). */
 	if (sc.use_start && !sim_world_is_free(d->world, (struct vec2){sc.start.x, sc.start.y},

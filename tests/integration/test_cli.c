@@ -271,6 +271,26 @@ static void test_base_options(void **state)
 	assert_non_null(strstr(buf, "unknown option '--no-such-option'"));
 }
 
+/* A world that fits the raster but reaches past its edge from the start: said at once. */
+static void test_world_beyond_raster(void **state)
+{
+	(void)state;
+	char args[512];
+	snprintf(args, sizeof args,
+		 "explore --world long_corridor --raster_cell_m 0.02 --step_limit 1 --quiet "
+		 "--out '%s/wide'",
+		 dir);
+	assert_int_equal(run(prog, args), NBV_EXIT_OK);
+	slurp_in("err.txt");
+	assert_non_null(strstr(buf, "warning: world long_corridor reaches"));
+	assert_non_null(strstr(buf, "what lies beyond is not mapped"));
+	snprintf(args, sizeof args,
+		 "explore --world long_corridor --step_limit 1 --quiet --out '%s/fits'", dir);
+	assert_int_equal(run(prog, args), NBV_EXIT_OK);
+	slurp_in("err.txt");
+	assert_null(strstr(buf, "what lies beyond is not mapped"));
+}
+
 static void test_man_page(void **state)
 {
 	(void)state;
@@ -300,9 +320,10 @@ static void test_man_page(void **state)
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
-		cmocka_unit_test(test_every_help),    cmocka_unit_test(test_used_dir_refused),
-		cmocka_unit_test(test_match_corrupt), cmocka_unit_test(test_man_page),
-		cmocka_unit_test(test_replay_mixed),  cmocka_unit_test(test_base_options),
+		cmocka_unit_test(test_every_help),          cmocka_unit_test(test_used_dir_refused),
+		cmocka_unit_test(test_match_corrupt),       cmocka_unit_test(test_man_page),
+		cmocka_unit_test(test_replay_mixed),        cmocka_unit_test(test_base_options),
+		cmocka_unit_test(test_world_beyond_raster),
 	};
 	return cmocka_run_group_tests(tests, setup, teardown);
 }
