@@ -242,6 +242,7 @@ static size_t gather_ref(struct obsg *g, uint32_t first, uint32_t last, uint32_t
 static bool refine(struct obsg *g, size_t nd, struct pose2 guess, double max_xy, double max_th,
 		   const struct obsg_maps *mp, struct icp_result *res)
 {
+	memset(res, 0, sizeof *res); /* too little overlap: no ICP ran, res->valid false */
 	struct icp_params ip = g->prm.icp;
 	ip.max_corr_xy_m = fmin(ip.max_corr_xy_m, max_xy);
 	ip.max_corr_theta_rad = fmin(ip.max_corr_theta_rad, max_th);
