@@ -593,15 +593,19 @@ static int icp_solve(const struct icp_params *p, struct pose2 guess, icp_find_fn
  * points: a line when the spread across the principal axis is well below the spread
  * along it; a corner, blob or pole otherwise; loose with fewer than 3 points.
  */
-static uint8_t pca_normal(unsigned n, const double s[5], double *nx, double *ny)
+static uint8_t pca_normal(unsigned n, const double s[5], double *nx, double *ny, double *ratio)
 {
 	*nx = *ny = 0.0;
+	if (ratio)
+		*ratio = INFINITY;
 	if (n < 3)
 		return ICP_REF_LOOSE;
 	double in = 1.0 / n, mx = s[0] * in, my = s[1] * in;
 	double a = s[2] * in - mx * mx, b = s[3] * in - mx * my, d = s[4] * in - my * my;
 	double half = 0.5 * (a - d), rad = sqrt(half * half + b * b);
 	double lmin = 0.5 * (a + d) - rad, lmax = 0.5 * (a + d) + rad;
+	if (ratio && lmax > 0.0)
+		*ratio = fmax(lmin, 0.0) / lmax;
 	if (!(lmax > 0.0) || lmin > ICP_PLANARITY_MAX * lmax)
 		return ICP_REF_POINT;
 	/* eigenvector of lmin: (b, lmin - a) or (lmin - d, b), the better conditioned */
@@ -628,6 +632,30 @@ struct map_ctx {
 	struct icp_workspace *ws;
 };
 
+/* Tuning: a map normal whose spread ratio (across / along) is above ICP_SHRINK_RATIO
+ * tries up to ICP_SHRINK_TRIES halvings of its disc that keep ICP_SHRINK_MIN_PTS points */
+#define ICP_SHRINK_RATIO   0.02
+#define ICP_SHRINK_TRIES   2u
+#define ICP_SHRINK_MIN_PTS 4u
+
+/* pca_normal() of the k map points neigh[] around q. */
+static uint8_t disc_normal(const struct pmap *ref, const struct pmap_point *q,
+			   const uint32_t *neigh, size_t k, double *nx, double *ny, double *ratio)
+{
+	const struct pmap_point *pp = ref->pts;
+	double s[5] = {0, 0, 0, 0, 0};
+	for (size_t i = 0; i < k; i++) {
+		/* relative to q: well-conditioned sums of squares */
+		double x = pp[neigh[i]].x - q->x, y = pp[neigh[i]].y - q->y;
+		s[0] += x;
+		s[1] += y;
+		s[2] += x * x;
+		s[3] += x * y;
+		s[4] += y * y;
+	}
+	return pca_normal((unsigned)k, s, nx, ny, ratio);
+}
+
 /* PCA normal of the map around point j (cached per call); returns its kind. */
 static uint8_t map_normal(struct map_ctx *c, uint32_t j, double *nx, double *ny)
 {
@@ -644,19 +672,36 @@ static uint8_t map_normal(struct map_ctx *c, uint32_t j, double *nx, double *ny)
 		}
 		if (k > ICP_NORMAL_NEIGH)
 			k = ICP_NORMAL_NEIGH;
-		const struct pmap_point *pp = c->ref->pts;
-		double s[5] = {0, 0, 0, 0, 0};
-		for (size_t i = 0; i < k; i++) {
-			/* relative to q: well-conditioned sums of squares */
-			double x = pp[ws->neigh[i]].x - q->x, y = pp[ws->neigh[i]].y - q->y;
-			s[0] += x;
-			s[1] += y;
-			s[2] += x * x;
-			s[3] += x * y;
-			s[4] += y * y;
+		double vx, vy, ratio;
+		uint8_t kind = disc_normal(c->ref, q, ws->neigh, k, &vx, &vy, &ratio);
+		/*
+		 * Near a corner the disc takes in the other wall: the point is no line (its
+		 * point-to-point rows carry the along-wall offset between two scans' beam
+		 * samples, up to half their spacing and of one sign along the stretch: a
+		 * noise-free rotation error of ~3 mrad at r_max 8), or a line tilted towards
+		 * the corner (the same offset, scaled by the tilt). Smaller discs, while they
+		 * hold enough points, keep the normal whose spread across is the smallest
+		 * part of the spread along: the wall's own line, and the corner's point rows
+		 * only at the corner itself. On a clean wall the full disc stays (the ratio
+		 * is noise over length, smallest for the longest stretch).
+		 */
+		for (unsigned tries = 0; ratio > ICP_SHRINK_RATIO && tries < ICP_SHRINK_TRIES;
+		     tries++) {
+			r *= 0.5;
+			size_t k2 = pmap_radius(c->ref, q->x, q->y, r, ws->neigh, ICP_NORMAL_NEIGH);
+			if (k2 < ICP_SHRINK_MIN_PTS)
+				break;
+			if (k2 > ICP_NORMAL_NEIGH)
+				k2 = ICP_NORMAL_NEIGH;
+			double sx, sy, r2;
+			uint8_t k2kind = disc_normal(c->ref, q, ws->neigh, k2, &sx, &sy, &r2);
+			if (k2kind == ICP_REF_LINE && r2 < ratio) {
+				kind = k2kind;
+				vx = sx;
+				vy = sy;
+				ratio = r2;
+			}
 		}
-		double vx, vy;
-		uint8_t kind = pca_normal((unsigned)k, s, &vx, &vy);
 		float fx = (float)vx, fy = (float)vy;
 		ws->nrm_x[j] = fx;
 		ws->nrm_y[j] = fy;
@@ -666,6 +711,37 @@ static uint8_t map_normal(struct map_ctx *c, uint32_t j, double *nx, double *ny)
 	*nx = ws->nrm_x[j];
 	*ny = ws->nrm_y[j];
 	return ws->nrm_kind[j];
+}
+
+/*
+ * The reference geometry of pair pr: its point's map normal; at a point that is no line
+ * (a corner), the line through it and the reference point next nearest to the data
+ * point (Censi's PL-ICP pairs every point with the segment of its two nearest), which at
+ * a corner is the data point's own wall. Point-to-point rows there would carry the
+ * along-wall offset between the two scans' beam samples (up to half their spacing, of
+ * one sign along the stretch: a noise-free rotation error of ~3 mrad at r_max 8).
+ */
+#define ICP_PAIR_LINE_SIN 0.5 /* tuning: 30 degrees */
+static void pair_normal(struct map_ctx *c, struct icp_pair *pr)
+{
+	pr->kind = map_normal(c, pr->ref, &pr->nx, &pr->ny);
+	if (pr->kind != ICP_REF_POINT)
+		return;
+	double d2;
+	int32_t k = pmap_nearest(c->ref, pr->px, pr->py, c->p->normal_radius_m, pr->ref, &d2);
+	if (k < 0)
+		return;
+	double tx = c->ref->pts[k].x - pr->qx, ty = c->ref->pts[k].y - pr->qy;
+	double len = sqrt(tx * tx + ty * ty);
+	/* the data point must lie along that line, not across it (the other wall's sample:
+	 * then the point rows stay, off by less than the data point's distance to q) */
+	double ex = pr->px - pr->qx, ey = pr->py - pr->qy;
+	if (!(len > 0.0) ||
+	    fabs(ex * ty - ey * tx) > ICP_PAIR_LINE_SIN * len * sqrt(ex * ex + ey * ey))
+		return;
+	pr->nx = -ty / len;
+	pr->ny = tx / len;
+	pr->kind = ICP_REF_LINE;
 }
 
 static unsigned map_find(void *vctx, struct pose2 t, double dmax, bool normals, unsigned stride,
@@ -696,7 +772,7 @@ static unsigned map_find(void *vctx, struct pose2 t, double dmax, bool normals, 
 		pr->nx = pr->ny = 0.0;
 		pr->kind = ICP_REF_LOOSE;
 		if (normals)
-			pr->kind = map_normal(c, (uint32_t)j, &pr->nx, &pr->ny);
+			pair_normal(c, pr);
 	}
 	*sum_d2 = sd2;
 	return m;
@@ -705,7 +781,7 @@ static unsigned map_find(void *vctx, struct pose2 t, double dmax, bool normals, 
 static void map_normals(void *vctx, struct icp_pair *pairs, unsigned m)
 {
 	for (unsigned i = 0; i < m; i++)
-		pairs[i].kind = map_normal(vctx, pairs[i].ref, &pairs[i].nx, &pairs[i].ny);
+		pair_normal(vctx, &pairs[i]);
 }
 
 int icp_align(const struct pmap *ref, const struct vec2 *pts, size_t n, struct pose2 guess,
@@ -853,7 +929,7 @@ static void scan_normals(struct icp_scan_workspace *ws, const struct icp_params 
 		double s[5];
 		for (unsigned i = 0; i < 5; i++)
 			s[i] = ps[i][hi + 1] - ps[i][lo];
-		ws->kind[k] = pca_normal(hi - lo + 1u, s, &ws->nx[k], &ws->ny[k]);
+		ws->kind[k] = pca_normal(hi - lo + 1u, s, &ws->nx[k], &ws->ny[k], NULL);
 	}
 }
 

@@ -10,7 +10,10 @@
  * - ICP_POINT_TO_LINE (default): Censi's PL-ICP error, the distance of the data point to
  *   the line through its reference point (the reference's local PCA normal), solved as a
  *   linearized 3x3 least-squares (Gauss-Newton) step. Reference points without a line
- *   (corners, poles: enum icp_ref_kind) give the two point-to-point rows. On the
+ *   (corners, poles: enum icp_ref_kind) give the two point-to-point rows; with a map
+ *   reference such a point first tries smaller normal discs, then the line through it and
+ *   the reference point next nearest to the data point (icp.c: pair_normal; point rows
+ *   at a corner carry the offset between two scans' samples along the wall). On the
  *   benchmark (tests/bench/bench_icp.c) it is 3x more accurate and 1.6x faster.
  *
  * Schedule (both metrics): point-to-point steps on every 4th data point until a step is

@@ -570,6 +570,56 @@ static void test_quarter_turn_scans(void **s)
 	}
 }
 
+/*
+ * Noise-free scans taken from one position at headings a few mrad off the 90-degree
+ * turns (the mission's heading tolerance) sample the same walls at different points.
+ * Point-to-line rows do not mind where along a wall a sample lies; point-to-point rows do,
+ * and the reference points within the normal disc of a corner used to give them (no line
+ * there): the offsets between the samples, up to half a beam spacing and of one sign
+ * along the stretch, turned the estimate by 2.1-2.5 mrad from the truth (a corridor's
+ * end, r_max 8 m: the office world's heading bias at r_max 8 with all noise off). Now
+ * it stays within 0.6 mrad (0.36-0.44) for each of the three sets of headings.
+ */
+static void test_corner_sampling_bias(void **s)
+{
+	(void)s;
+	/* a 1.5 m corridor, closed at x = 0, and the corner of a side wall at x = 3.5 */
+	synth_clear(&world);
+	synth_seg(&world, 0.0, 4.25, 20.0, 4.25);
+	synth_seg(&world, 0.0, 5.75, 3.5, 5.75);
+	synth_seg(&world, 3.5, 5.75, 3.5, 9.0);
+	synth_seg(&world, 0.0, 4.25, 0.0, 5.75);
+	const double h[4] = {0.0, 1.5754, 3.15087, 4.72619}; /* as a mission turned */
+	const double off[3] = {0.0, 0.0046, -0.0031};
+	double worst = 0.0;
+	for (int o = 0; o < 3; o++) {
+		struct pose2 a[4];
+		for (int i = 0; i < 4; i++)
+			a[i] = pose_make(1.5, 5.0, h[i] + (i > 0 ? off[o] : 0.0));
+		pmap_init(&map, 0.0);
+		scan_init_lms(&sa, 180, 1.0, R_MAX_M);
+		for (int k = 0; k < 3; k++) {
+			synth_scan(&world, a[k], 0.0, NULL, &sa);
+			if (k < 2) {
+				scan_into_map(&sa, &a[k]);
+				continue;
+			}
+			struct icp_params p;
+			icp_params_default(&p, R_MAX_M, SIGMA_M);
+			size_t n = scan_to_points(&sa, NULL, pts, SCAN_MAX_BEAMS, NULL);
+			struct icp_result res;
+			assert_int_equal(icp_align(&map, pts, n, a[k], &p, &mws, &res), NBV_OK);
+			double e = fabs(geom_angle_diff(res.t.theta, a[k].theta));
+			if (getenv("NBV_VERBOSE"))
+				printf("   offset %d: %.3f mrad, %.2f mm\n", o, 1e3 * e,
+				       1e3 * hypot(res.t.x - a[k].x, res.t.y - a[k].y));
+			worst = fmax(worst, e);
+			assert_true(hypot(res.t.x - a[k].x, res.t.y - a[k].y) < 0.002);
+		}
+	}
+	assert_true(worst < 0.0006);
+}
+
 /* Exact data converges to the exact transform, in few iterations. */
 static void test_noise_free_is_exact(void **s)
 {
@@ -720,6 +770,7 @@ int main(void)
 		cmocka_unit_test(test_partial_map_union),
 		cmocka_unit_test(test_quarter_turn_scans),
 		cmocka_unit_test(test_noise_free_is_exact),
+		cmocka_unit_test(test_corner_sampling_bias),
 	};
 	return cmocka_run_group_tests(tests, setup, NULL);
 }
