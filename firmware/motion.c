@@ -271,6 +271,20 @@ int motion_rotate_by(const struct base *b, const struct motion_limits *lim, doub
 	return rotate_loop(&m, m.heading_u + delta_rad);
 }
 
+/* One odometry sample between moves; on failure stop the base and say why in st. */
+static int read_or_stop(const struct base *b, const struct motion_limits *lim,
+			struct base_odom *od, struct motion_stats *st)
+{
+	int rc = base_read_odom(b, od, lim->odom_timeout_ms);
+	if (rc != NBV_OK) {
+		if (base_quick_stop(b) != NBV_OK)
+			(void)base_set_velocity(b, 0.0, 0.0); /* a base without quick stop */
+		st->stopped_by = rc;
+		st->why = MOTION_BASE_ERROR;
+	}
+	return rc;
+}
+
 int motion_rotate_to(const struct base *b, const struct motion_limits *lim, double heading_rad,
 		     struct motion_stats *st)
 {
@@ -282,15 +296,55 @@ int motion_rotate_to(const struct base *b, const struct motion_limits *lim, doub
 		return NBV_EINVAL;
 	/* One sample to know where we are; rotate_by then closes the loop. */
 	struct base_odom od;
-	int rc = base_read_odom(b, &od, lim->odom_timeout_ms);
-	if (rc != NBV_OK) {
-		if (base_quick_stop(b) != NBV_OK)
-			(void)base_set_velocity(b, 0.0, 0.0);
-		st->stopped_by = rc;
-		st->why = MOTION_BASE_ERROR;
+	int rc = read_or_stop(b, lim, &od, st);
+	if (rc != NBV_OK)
 		return rc;
-	}
 	return motion_rotate_by(b, lim, geom_angle_diff(heading_rad, od.pose.theta), st);
+}
+
+/*
+ * Drive along a line from p0 and hold it: heading back to the line's, and steering against
+ * the lateral offset in the direction of travel. to_point: the line ends at m->pts[m->leg],
+ * re-read every cycle (the watch may move it); otherwise it runs dist_m along p0's heading
+ * (negative: backwards). Bounded by sample(); a watched move brakes when its watch asks.
+ */
+static int line_loop(struct mctx *m, bool to_point, double dist_m)
+{
+	const struct motion_limits *lim = m->lim;
+	const struct pose2 p0 = m->od.pose;
+	int rc;
+	for (;;) {
+		if (m->protect)
+			return protective_stop(m);
+		double ux = cos(p0.theta), uy = sin(p0.theta), len = dist_m, ref = p0.theta;
+		if (to_point) {
+			struct vec2 t = m->pts[m->leg];
+			double lx = t.x - p0.x, ly = t.y - p0.y;
+			len = hypot(lx, ly);
+			if (len > 1e-9) {
+				ux = lx / len;
+				uy = ly / len;
+			}
+			ref = atan2(uy, ux);
+		}
+		double dx = m->od.pose.x - p0.x, dy = m->od.pose.y - p0.y;
+		double along = dx * ux + dy * uy;
+		double lateral = -dx * uy + dy * ux; /* left of the line is positive */
+		double rem = len - along;
+		double v = 0.0, w = 0.0;
+		if (fabs(rem) > lim->pos_tol_m) {
+			v = profile(rem, lim->v_max_mps, lim->acc_max_mps2, MOTION_KP_LIN);
+			double sgn = v >= 0 ? 1.0 : -1.0;
+			w = MOTION_K_HEADING * geom_angle_diff(ref, m->od.pose.theta) -
+			    MOTION_K_LATERAL * lateral * sgn;
+		} else if (at_rest(m)) {
+			return NBV_OK;
+		}
+		if ((rc = command(m, v, w)) != NBV_OK)
+			return rc;
+		if ((rc = sample(m)) != NBV_OK)
+			return rc;
+	}
 }
 
 int motion_drive(const struct base *b, const struct motion_limits *lim, double dist_m,
@@ -307,29 +361,7 @@ int motion_drive(const struct base *b, const struct motion_limits *lim, double d
 	int rc = begin(&m, b, lim, st);
 	if (rc != NBV_OK)
 		return rc;
-	const struct pose2 p0 = m.od.pose;
-	const double ux = cos(p0.theta), uy = sin(p0.theta);
-	for (;;) {
-		double dx = m.od.pose.x - p0.x, dy = m.od.pose.y - p0.y;
-		double along = dx * ux + dy * uy;
-		double lateral = -dx * uy + dy * ux; /* left of the line is positive */
-		double rem = dist_m - along;
-		double v = 0.0, w = 0.0;
-		if (fabs(rem) > lim->pos_tol_m) {
-			v = profile(rem, lim->v_max_mps, lim->acc_max_mps2, MOTION_KP_LIN);
-			/* Hold the line: heading back to p0's, and steer against the offset
-			 * in the direction of travel. */
-			double sgn = v >= 0 ? 1.0 : -1.0;
-			w = MOTION_K_HEADING * geom_angle_diff(p0.theta, m.od.pose.theta) -
-			    MOTION_K_LATERAL * lateral * sgn;
-		} else if (at_rest(&m)) {
-			return NBV_OK;
-		}
-		if ((rc = command(&m, v, w)) != NBV_OK)
-			return rc;
-		if ((rc = sample(&m)) != NBV_OK)
-			return rc;
-	}
+	return line_loop(&m, false, dist_m);
 }
 
 /* Rotate in place to the odometry heading, watched (turning). */
@@ -345,10 +377,7 @@ static int rotate_watched(const struct base *b, const struct motion_limits *lim,
 	return rotate_loop(&m, m.heading_u + geom_angle_diff(heading_rad, m.od.pose.theta));
 }
 
-/*
- * Drive along the line from where the leg starts to pts[leg], re-read every cycle (the
- * watch may move it), holding the line as motion_drive does.
- */
+/* Drive along the line from where the leg starts to pts[leg] (line_loop). */
 static int drive_leg(const struct base *b, const struct motion_limits *lim, const struct mctx *w,
 		     struct motion_stats *st)
 {
@@ -358,32 +387,7 @@ static int drive_leg(const struct base *b, const struct motion_limits *lim, cons
 	int rc = begin_w(&m, b, lim, st, &wc);
 	if (rc != NBV_OK)
 		return rc;
-	const struct pose2 p0 = m.od.pose;
-	for (;;) {
-		if (m.protect)
-			return protective_stop(&m);
-		struct vec2 t = m.pts[m.leg];
-		double lx = t.x - p0.x, ly = t.y - p0.y, len = hypot(lx, ly);
-		double ux = len > 1e-9 ? lx / len : cos(p0.theta);
-		double uy = len > 1e-9 ? ly / len : sin(p0.theta);
-		double dx = m.od.pose.x - p0.x, dy = m.od.pose.y - p0.y;
-		double along = dx * ux + dy * uy;
-		double lateral = -dx * uy + dy * ux; /* left of the line is positive */
-		double rem = len - along;
-		double v = 0.0, v_w = 0.0;
-		if (fabs(rem) > lim->pos_tol_m) {
-			v = profile(rem, lim->v_max_mps, lim->acc_max_mps2, MOTION_KP_LIN);
-			double sgn = v >= 0 ? 1.0 : -1.0;
-			v_w = MOTION_K_HEADING * geom_angle_diff(atan2(uy, ux), m.od.pose.theta) -
-			      MOTION_K_LATERAL * lateral * sgn;
-		} else if (at_rest(&m)) {
-			return NBV_OK;
-		}
-		if ((rc = command(&m, v, v_w)) != NBV_OK)
-			return rc;
-		if ((rc = sample(&m)) != NBV_OK)
-			return rc;
-	}
+	return line_loop(&m, true, 0.0);
 }
 
 /* Accumulate a sub-move's stats into the whole move's. */
@@ -409,13 +413,11 @@ int motion_goto(const struct base *b, const struct motion_limits *lim, struct ve
 int motion_follow_watch(const struct base *b, const struct motion_limits *lim, struct vec2 *pts,
 			size_t n, const struct motion_watch *w, struct motion_stats *st)
 {
-	if (!w)
-		return motion_follow(b, lim, pts, n, st);
 	struct motion_stats local, part;
 	if (!st)
 		st = &local;
 	memset(st, 0, sizeof *st);
-	if (!b || !limits_ok(lim) || (!pts && n) || n > MOTION_MAX_LEGS || !w->fn)
+	if (!b || !limits_ok(lim) || (!pts && n) || n > MOTION_MAX_LEGS || (w && !w->fn))
 		return NBV_EINVAL;
 	struct mctx wc;
 	memset(&wc, 0, sizeof wc);
@@ -428,14 +430,9 @@ int motion_follow_watch(const struct base *b, const struct motion_limits *lim, s
 			return NBV_EINVAL;
 		wc.leg = i;
 		struct base_odom od;
-		int rc = base_read_odom(b, &od, lim->odom_timeout_ms);
-		if (rc != NBV_OK) {
-			if (base_quick_stop(b) != NBV_OK)
-				(void)base_set_velocity(b, 0.0, 0.0);
-			st->stopped_by = rc;
-			st->why = MOTION_BASE_ERROR;
+		int rc = read_or_stop(b, lim, &od, st);
+		if (rc != NBV_OK)
 			return rc;
-		}
 		double dx = pts[i].x - od.pose.x, dy = pts[i].y - od.pose.y;
 		if (hypot(dx, dy) <= lim->pos_tol_m)
 			continue;
@@ -455,43 +452,11 @@ int motion_follow_watch(const struct base *b, const struct motion_limits *lim, s
 int motion_follow(const struct base *b, const struct motion_limits *lim, const struct vec2 *pts,
 		  size_t n, struct motion_stats *st)
 {
-	struct motion_stats local, part;
-	if (!st)
-		st = &local;
-	memset(st, 0, sizeof *st);
-	if (!b || !limits_ok(lim) || (!pts && n) || n > MOTION_MAX_LEGS)
-		return NBV_EINVAL;
-	bool first = true;
-	for (size_t i = 0; i < n; i++) {
-		if (!isfinite(pts[i].x) || !isfinite(pts[i].y))
-			return NBV_EINVAL;
-		struct base_odom od;
-		int rc = base_read_odom(b, &od, lim->odom_timeout_ms);
-		if (rc != NBV_OK) {
-			if (base_quick_stop(b) != NBV_OK)
-				(void)base_set_velocity(b, 0.0, 0.0);
-			st->stopped_by = rc;
-			st->why = MOTION_BASE_ERROR;
-			return rc;
-		}
-		double dx = pts[i].x - od.pose.x, dy = pts[i].y - od.pose.y;
-		double d = hypot(dx, dy);
-		if (d <= lim->pos_tol_m)
-			continue;
-		rc = motion_rotate_to(b, lim, atan2(dy, dx), &part);
-		add_stats(st, &part, first);
-		first = false;
-		if (rc != NBV_OK)
-			return rc;
-		/* Re-measure after the rotation: the straight leg starts where we are. */
-		double ex = pts[i].x - part.last.pose.x, ey = pts[i].y - part.last.pose.y;
-		double along = ex * cos(part.last.pose.theta) + ey * sin(part.last.pose.theta);
-		rc = motion_drive(b, lim, along, &part);
-		add_stats(st, &part, false);
-		if (rc != NBV_OK)
-			return rc;
-	}
-	return NBV_OK;
+	/* Without a watch nothing moves the points; the loop takes a copy it may own. */
+	struct vec2 copy[MOTION_MAX_LEGS];
+	if (pts && n <= MOTION_MAX_LEGS)
+		memcpy(copy, pts, n * sizeof *pts);
+	return motion_follow_watch(b, lim, pts ? copy : NULL, n, NULL, st);
 }
 
 int motion_halt(const struct base *b, const struct motion_limits *lim, struct motion_stats *st)
