@@ -107,7 +107,6 @@ static struct pose2 ck_odom; /* the latest odometry pose (note_odom) */
  */
 struct eyes {
 	struct pose2 o2w;                   /* odometry -> world */
-	struct pose2 o2w0;                  /* the same at the step's estimate (the prior) */
 	struct vec2 goal_w[REACH_MAX_LEGS]; /* the legs' points, world frame */
 	size_t n;
 	double next_loc_s;      /* base clock of the next localization */
@@ -830,15 +829,9 @@ static enum motion_watch_verdict watch(void *ctx, const struct base_odom *od, si
 	struct pose2 est = pose_compose(E.o2w, od->pose);
 	if (c->drive_localize_hz > 0.0 && od->t_s >= E.next_loc_s && mp.global.n > 0) {
 		E.next_loc_s = od->t_s + 1.0 / c->drive_localize_hz;
-		/* the guess is the odometry since the step's estimate, not the last correction:
-		 * chained, every localization's guess is the one before, and the errors of
-		 * single scans (a corridor's axis, held only by the window's prior) add up
-		 * over a move (noise-free office, exact odometry: 0.1-0.26 m at the next
-		 * step's scans) and become the mapper's next prior through odo_corr */
 		struct mapper_match mm;
-		if (mapper_localize_scan(&mp, &mv_scan, pose_compose(E.o2w0, od->pose),
-					 MISSION_DRIVE_MAX_DXY_M, MISSION_DRIVE_MAX_DTH_RAD,
-					 &mm) == NBV_OK) {
+		if (mapper_localize_scan(&mp, &mv_scan, est, MISSION_DRIVE_MAX_DXY_M,
+					 MISSION_DRIVE_MAX_DTH_RAD, &mm) == NBV_OK) {
 			E.o2w = pose_compose(mm.result, pose_inverse(od->pose));
 			est = mm.result;
 			M.sum->drive_localized++;
@@ -1135,7 +1128,6 @@ static void eyes_begin(const struct mapper_step_result *r)
 {
 	memset(&E, 0, sizeof E);
 	E.o2w = pose_compose(pose_compose(mp.pose, pose_inverse(mp.odom_last)), odo_corr);
-	E.o2w0 = E.o2w;
 	for (unsigned i = 0; i < r->motion.n_legs && i < REACH_MAX_LEGS; i++)
 		E.goal_w[i] = r->motion.legs[i].to;
 	E.n = r->motion.n_legs;

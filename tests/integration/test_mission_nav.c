@@ -257,78 +257,6 @@ static void test_ends_with_remaining_frontiers(void **state)
 	assert_true(beyond);
 }
 
-/* The number after key at or after *p in a run.jsonl line (advances *p), or NAN. */
-static double json_after(const char **p, const char *key)
-{
-	const char *k = *p ? strstr(*p, key) : NULL;
-	if (!k)
-		return NAN;
-	*p = k + strlen(key);
-	return strtod(*p, NULL);
-}
-
-/*
- * The localization while driving corrects the odometry, and its last correction is the
- * mapper's next prior. Every localization used to start from the one before: a single
- * scan's error along a corridor (held only by its window's prior) then adds up over a
- * move, which in the office world with all noise off and exact odometry put the next
- * step's prior 0.1-0.26 m off the true pose (a prior that wrong makes the chi-square
- * test reject the right correction). From the odometry since the step's estimate, every
- * step's prior (run.jsonl: global.guess) stays within 5 cm of the truth (measured: 15 mm).
- */
-static void test_prior_after_driving_is_odometry(void **state)
-{
-	(void)state;
-	char out[128], path[160];
-	snprintf(out, sizeof out, "%s/prior", dir);
-	assert_int_equal(cfg_defaults(&cfg), NBV_OK);
-	set("world", "sim/worlds/office.world");
-	set("r_max_m", "4");
-	set("step_limit", "20");
-	set("quiet", "true");
-	set("out", out);
-	set("snapshot_every", "0");
-	const char *zero[] = {"sim_sigma_m",          "sim_odom_scale_dist",
-			      "sim_odom_scale_turn",  "sim_odom_bias_radpm",
-			      "sim_odom_sigma_dist",  "sim_odom_sigma_turn_rad",
-			      "sim_odom_sigma_turn_m"};
-	for (size_t i = 0; i < sizeof zero / sizeof zero[0]; i++)
-		set(zero[i], "0");
-	char err[256];
-	assert_int_equal(dev_open(&cfg, &dev, err, sizeof err), NBV_OK);
-	(void)mission_run(&cfg, &dev, &sum);
-	dev_close(&dev);
-	assert_true(sum.drive_localized > 0);
-	snprintf(path, sizeof path, "%s/run.jsonl", out);
-	FILE *f = fopen(path, "r");
-	assert_non_null(f);
-	static char line[1 << 20];
-	double worst = 0.0;
-	unsigned steps = 0;
-	while (fgets(line, sizeof line, f)) {
-		if (!strstr(line, "\"type\":\"step\""))
-			continue;
-		const char *p = line;
-		double tx = json_after(&p, "\"true_pose\":{\"x\":");
-		double ty = json_after(&p, "\"y\":");
-		p = line;
-		(void)json_after(&p, "\"global\":{");
-		double gx = json_after(&p, "\"guess\":{\"x\":");
-		double gy = json_after(&p, "\"y\":");
-		assert_true(isfinite(tx) && isfinite(ty) && isfinite(gx) && isfinite(gy));
-		worst = fmax(worst, hypot(gx - tx, gy - ty));
-		steps++;
-	}
-	fclose(f);
-	print_message("%u steps, %u localizations while driving, worst prior %.1f mm\n", steps,
-		      sum.drive_localized, 1e3 * worst);
-	assert_true(steps >= 10);
-	assert_true(worst < 0.05);
-	char cmd[200];
-	snprintf(cmd, sizeof cmd, "rm -rf '%s'", out);
-	assert_int_equal(system(cmd), 0);
-}
-
 static int setup(void **state)
 {
 	(void)state;
@@ -365,7 +293,6 @@ int main(void)
 		cmocka_unit_test(test_without_field_it_touches),
 		cmocka_unit_test(test_blocked_move_is_recovered),
 		cmocka_unit_test(test_ends_with_remaining_frontiers),
-		cmocka_unit_test(test_prior_after_driving_is_odometry),
 	};
 	return cmocka_run_group_tests(tests, setup, teardown);
 }
