@@ -15,6 +15,9 @@ enum { CS_UNSEEN = 0, CS_BLOCKED = 1, CS_OPEN = 2, CS_CLOSED = 3 };
 
 static const int8_t ddx[8] = {1, -1, 0, 0, 1, 1, -1, -1};
 static const int8_t ddy[8] = {0, 0, 1, -1, 1, -1, 1, -1};
+/* the same steps as cell index offsets */
+#define CS_D ((int32_t)CSPACE_DIM)
+static const int32_t doff[8] = {1, -1, CS_D, -CS_D, CS_D + 1, 1 - CS_D, CS_D - 1, -1 - CS_D};
 
 void cspace_params_default(struct cspace_params *p)
 {
@@ -42,10 +45,11 @@ int cspace_params_check(const struct cspace_params *p)
  * (q - i)^2 + f[i]. Samples at INFINITY take no part (they would make the intersections
  * NaN); with none finite, d is INFINITY everywhere.
  */
-static void edt_1d(struct cspace *cs, const float *f, float *d, int32_t n)
+static void edt_1d(struct cspace *cs, const float *restrict f, float *restrict d, int32_t n)
 {
-	int32_t *v = cs->env_v;
-	float *z = cs->env_z;
+	int32_t *restrict v = cs->env_v;
+	float *restrict z = cs->env_z;
+	float *restrict g = cs->row_d; /* f[v[k]] + v[k]^2 of the envelope's parabolas */
 	int32_t k = -1;
 	for (int32_t q = 0; q < n; q++) {
 		if (!isfinite(f[q]))
@@ -53,14 +57,14 @@ static void edt_1d(struct cspace *cs, const float *f, float *d, int32_t n)
 		float fq = f[q] + (float)q * (float)q;
 		float s = -INFINITY;
 		while (k >= 0) {
-			int32_t p = v[k];
-			s = (fq - (f[p] + (float)p * (float)p)) / (2.0f * (float)(q - p));
+			s = (fq - g[k]) / (2.0f * (float)(q - v[k]));
 			if (s > z[k])
 				break;
 			k--;
 		}
 		k++;
 		v[k] = q;
+		g[k] = fq;
 		z[k] = k == 0 ? -INFINITY : s;
 		z[k + 1] = INFINITY;
 	}
@@ -69,12 +73,20 @@ static void edt_1d(struct cspace *cs, const float *f, float *d, int32_t n)
 			d[q] = INFINITY;
 		return;
 	}
+	/* z[k + 1] is INFINITY: the walk along the envelope stops at its last parabola */
 	int32_t j = 0;
+	float zn = z[1], fv = f[v[0]];
+	int32_t vj = v[0];
 	for (int32_t q = 0; q < n; q++) {
-		while (j < k && z[j + 1] < (float)q)
+		float fq = (float)q;
+		while (zn < fq) {
 			j++;
-		float dq = (float)(q - v[j]);
-		d[q] = dq * dq + f[v[j]];
+			zn = z[j + 1];
+			vj = v[j];
+			fv = f[vj];
+		}
+		float dq = (float)(q - vj);
+		d[q] = dq * dq + fv;
 	}
 }
 
@@ -127,6 +139,11 @@ static struct vec2 centre_of(const struct cspace *cs, int32_t cx, int32_t cy)
 	struct vec2 c = {cs->origin.x + ((double)cx + 0.5) * cs->cell_m,
 			 cs->origin.y + ((double)cy + 0.5) * cs->cell_m};
 	return c;
+}
+
+static struct vec2 idx_centre(const struct cspace *cs, uint32_t idx)
+{
+	return centre_of(cs, (int32_t)(idx % CSPACE_DIM), (int32_t)(idx / CSPACE_DIM));
 }
 
 bool cspace_cell(const struct cspace *cs, struct vec2 p, int32_t *cx, int32_t *cy)
@@ -212,35 +229,52 @@ static void mark_obstacles(struct cspace *cs, const struct pmap *map, const stru
 	}
 }
 
-/* Is cell idx (centre c) a place the robot may stand? Sets its penalty when it is. */
-static bool cell_free(struct cspace *cs, uint32_t idx, struct vec2 c)
+/* Clearance classes of a squared distance to the nearest point cell (cspace.obs_cls) */
+#define CLS_CLEAR  1u /* d + h >= need (+ s): not surely blocked */
+#define CLS_BAND   2u /* d - h < need (+ s): not surely clear (the point map decides) */
+#define CLS_TCLEAR 4u /* the same at the tight clearance */
+#define CLS_TBAND  8u
+
+/* The classes of a distance d (m) to the nearest point cell, h half a cell diagonal. */
+static uint8_t clear_class(const struct cspace *cs, double d)
 {
-	const struct reach_params *rp = &cs->rp;
-	const double cell = cs->cell_m, diag = cell * 1.4142135623730951;
-	if (rp->free_halfwidth_m > 0.0) {
-		/* reach_segment wants no unknown raster cell touching the band of half-width w:
-		 * a raster cell's edge lies within h (half a diagonal) of a marked centre here,
-		 * and an edge of length L between two cells each R from a point keeps
-		 * sqrt(R^2 - L^2 / 4) from it: R^2 = (w + h)^2 + L^2 / 4 */
-		double wn = rp->free_halfwidth_m + 0.5 * diag;
-		double need_u2 = (wn * wn + 0.25 * diag * diag) / (cell * cell);
-		if ((double)cs->unk_d2[idx] < need_u2)
-			return false;
-	}
+	const double diag = cs->cell_m * 1.4142135623730951, h = 0.5 * diag;
 	double need = cs->need_m + diag * diag / (8.0 * cs->need_m);
-	double d = sqrt((double)cs->obs_d2[idx]) * cell, h = 0.5 * diag;
-	bool clear = d + h >= need;
-	if (clear && d - h < need) {
+	double tn = cs->tight_need_m + diag * diag / (8.0 * cs->tight_need_m);
+	unsigned c = 0;
+	c |= d + h >= need ? CLS_CLEAR : 0u;
+	c |= d - h < need ? CLS_BAND : 0u;
+	c |= d + h >= tn ? CLS_TCLEAR : 0u;
+	c |= d - h < tn ? CLS_TBAND : 0u;
+	return (uint8_t)c;
+}
+
+/* Is cell idx a place the robot may stand? Sets its penalty when it is. */
+static bool cell_free(struct cspace *cs, uint32_t idx)
+{
+	if (cs->unk_need2 > 0.0 && (double)cs->unk_d2[idx] < cs->unk_need2)
+		return false; /* too near unknown space: the known-free corridor (cspace_begin) */
+	float d2 = cs->obs_d2[idx];
+	/* the squared distances are integers (cells^2): classes tabled below the penalty
+	 * table's end, computed beyond */
+	unsigned cls = d2 < (float)CSPACE_PEN_TABLE && d2 == (float)(uint32_t)d2
+			       ? cs->obs_cls[(uint32_t)d2]
+			       : clear_class(cs, sqrt((double)d2) * cs->cell_m);
+	bool clear = (cls & CLS_CLEAR) != 0;
+	if (clear && (cls & CLS_BAND)) {
 		cs->exact_checks++;
-		clear = reach_disc_clear(cs->map, c, need);
+		const double diag = cs->cell_m * 1.4142135623730951;
+		double need = cs->need_m + diag * diag / (8.0 * cs->need_m);
+		clear = reach_disc_clear(cs->map, idx_centre(cs, idx), need);
 	}
 	if (!clear && cs->tight_need_m < cs->need_m) {
 		/* the same exact test at the tight clearance: a way through, at a price */
-		double tn = cs->tight_need_m + diag * diag / (8.0 * cs->tight_need_m);
-		bool tight = d + h >= tn;
-		if (tight && d - h < tn) {
+		bool tight = (cls & CLS_TCLEAR) != 0;
+		if (tight && (cls & CLS_TBAND)) {
 			cs->exact_checks++;
-			tight = reach_disc_clear(cs->map, c, tn);
+			const double diag = cs->cell_m * 1.4142135623730951;
+			double tn = cs->tight_need_m + diag * diag / (8.0 * cs->tight_need_m);
+			tight = reach_disc_clear(cs->map, idx_centre(cs, idx), tn);
 		}
 		if (tight) {
 			cs->pen[idx] = (float)(cs->cp.clear_weight + CSPACE_TIGHT_PEN);
@@ -257,7 +291,6 @@ static bool cell_free(struct cspace *cs, uint32_t idx, struct vec2 c)
 	}
 	/* the penalty by the squared distance (an integer in cells^2): a table up to where
 	 * it has fallen below 1e-3 of w, 0 beyond */
-	float d2 = cs->obs_d2[idx];
 	cs->pen[idx] = d2 < (float)CSPACE_PEN_TABLE ? cs->pen_tab[(uint32_t)d2] : 0.0f;
 	return true;
 }
@@ -308,13 +341,12 @@ static int32_t q_peek(struct cspace *cs)
 	return -1;
 }
 
-/* State of neighbour (vx, vy), deciding it on first sight. */
-static inline uint8_t touch(struct cspace *cs, int32_t vx, int32_t vy)
+/* State of cell v, deciding it on first sight. */
+static inline uint8_t touch(struct cspace *cs, uint32_t v)
 {
-	uint32_t v = (uint32_t)vy * CSPACE_DIM + (uint32_t)vx;
 	uint8_t st = cs->state[v];
 	if (CS_STATE(st) == CS_UNSEEN) {
-		bool ok = cell_free(cs, v, centre_of(cs, vx, vy)); /* may set CS_SOFT */
+		bool ok = cell_free(cs, v); /* may set CS_SOFT */
 		st = (uint8_t)((cs->state[v] & ~3u) | (ok ? CS_OPEN : CS_BLOCKED));
 		cs->state[v] = st;
 	}
@@ -356,6 +388,17 @@ int cspace_begin(struct cspace *cs, const struct pmap *map, const struct raster 
 		double over = fmax(sqrt((double)k) * cs->cell_m - cs->need_m, 0.0);
 		double pen = cp->clear_weight * exp(-over / cp->clear_decay_m);
 		cs->pen_tab[k] = pen < 1e-3 * cp->clear_weight ? 0.0f : (float)pen;
+		cs->obs_cls[k] = clear_class(cs, sqrt((double)k) * cs->cell_m);
+	}
+	/* reach_segment wants no unknown raster cell touching the band of half-width w: a
+	 * raster cell's edge lies within h (half a diagonal) of a marked centre here, and an
+	 * edge of length L between two cells each R from a point keeps sqrt(R^2 - L^2 / 4)
+	 * from it: R^2 = (w + h)^2 + L^2 / 4 (cells^2; 0: no corridor) */
+	cs->unk_need2 = 0.0;
+	if (rp->free_halfwidth_m > 0.0) {
+		double diag = cs->cell_m * 1.4142135623730951;
+		double wn = rp->free_halfwidth_m + 0.5 * diag;
+		cs->unk_need2 = (wn * wn + 0.25 * diag * diag) / (cs->cell_m * cs->cell_m);
 	}
 	/* rim: the clearance and the unknown corridor, in cells, plus one */
 	double reach_m = fmax(cs->need_m, rp->free_halfwidth_m) + cs->cell_m;
@@ -447,27 +490,27 @@ uint32_t cspace_flood(struct cspace *cs, double max_cost_m, uint32_t want_goals,
 		cs->expanded++;
 		if ((cs->state[u] & (CS_GOAL | CS_TIGHT)) == CS_GOAL)
 			collect_goal(cs, u, sep_m);
-		int32_t ux = (int32_t)(u % D), uy = (int32_t)(u / D);
 		/* the box's edge cells are blocked (the rim), so neighbours stay inside; the
 		 * straight ones first: they are the side cells of the diagonal steps */
 		uint8_t sts[4];
 		for (int k = 0; k < 4; k++)
-			sts[k] = touch(cs, ux + ddx[k], uy + ddy[k]);
+			sts[k] = touch(cs, (uint32_t)((int32_t)u + doff[k]));
 		bool esc = (cs->state[u] & CS_ESCAPE) != 0;
+		const float cu = cs->cost[u], pu = cs->pen[u], du = cs->obs_d2[u];
 		for (int k = 0; k < 8; k++) {
-			int32_t vx = ux + ddx[k], vy = uy + ddy[k];
-			uint8_t sv = k < 4 ? sts[k] : touch(cs, vx, vy);
-			uint32_t v = (uint32_t)vy * D + (uint32_t)vx;
+			uint32_t v = (uint32_t)((int32_t)u + doff[k]);
+			uint8_t sv = k < 4 ? sts[k] : touch(cs, v);
 			/* Escape: from the start, and from cells entered so, a cell too near a map
 			 * point may be entered when it is farther from the points than the cell
 			 * before (the robot backs away, as reach_segment allows); a diagonal step
 			 * still needs its side cells not hard-blocked. */
 			if (sv == CS_BLOCKED && esc && (cs->state[v] & CS_SOFT) &&
-			    cs->obs_d2[v] > cs->obs_d2[u] && !isfinite(cs->cost[v])) {
-				if (k >= 4 && (!(cs->state[(uint32_t)uy * D + (uint32_t)vx] &
-						 (CS_SOFT | 2u)) ||
-					       !(cs->state[(uint32_t)vy * D + (uint32_t)ux] &
-						 (CS_SOFT | 2u))))
+			    cs->obs_d2[v] > du && !isfinite(cs->cost[v])) {
+				if (k >= 4 &&
+				    (!(cs->state[(uint32_t)((int32_t)u + ddx[k])] &
+				       (CS_SOFT | 2u)) ||
+				     !(cs->state[(uint32_t)((int32_t)u + ddy[k] * (int32_t)D)] &
+				       (CS_SOFT | 2u))))
 					continue;
 				cs->state[v] =
 					(uint8_t)((cs->state[v] & ~3u) | CS_OPEN | CS_ESCAPE);
@@ -479,7 +522,7 @@ uint32_t cspace_flood(struct cspace *cs, double max_cost_m, uint32_t want_goals,
 			 * step itself keeps need from every point (and the corridor, likewise). A
 			 * diagonal door's strip of free centres is a diagonal chain of cells. */
 			float len = k >= 4 ? diag : straight;
-			float nd = cs->cost[u] + len * (1.0f + 0.5f * (cs->pen[u] + cs->pen[v]));
+			float nd = cu + len * (1.0f + 0.5f * (pu + cs->pen[v]));
 			if (nd < cs->cost[v]) {
 				if (isfinite(cs->cost[v]))
 					q_unlink(cs, v);

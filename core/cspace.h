@@ -114,11 +114,13 @@ struct cspace {
 					    least that (unset when free_halfwidth_m is 0) */
 	float pen[CSPACE_CELLS];         /* clearance penalty of an entered cell: w exp(..) */
 	float pen_tab[CSPACE_PEN_TABLE]; /* the penalty by squared distance (cells^2) */
-	float cost[CSPACE_CELLS];        /* flood cost from the start (m), INFINITY if unreached */
-	uint8_t dir[CSPACE_CELLS];       /* step into the cell from its parent (0..7), 255 none */
-	uint8_t state[CSPACE_CELLS];     /* low bits: 0 unseen, 1 blocked, 2 open, 3 closed;
-					    bit 2: a goal cell (cspace_mark_goal); bits
-					    3-5 internal (clearance, escape, tight) */
+	uint8_t obs_cls[CSPACE_PEN_TABLE]; /* clearance classes by squared distance (cspace.c) */
+	double unk_need2; /* least squared distance to unknown of an entered cell (cells^2) */
+	float cost[CSPACE_CELLS];    /* flood cost from the start (m), INFINITY if unreached */
+	uint8_t dir[CSPACE_CELLS];   /* step into the cell from its parent (0..7), 255 none */
+	uint8_t state[CSPACE_CELLS]; /* low bits: 0 unseen, 1 blocked, 2 open, 3 closed;
+					bit 2: a goal cell (cspace_mark_goal); bits
+					3-5 internal (clearance, escape, tight) */
 	/* bucket queue (Dial): open cells in doubly linked lists by floor(cost / cell_m);
 	 * exact because every step costs at least one cell_m */
 	int32_t q_next[CSPACE_CELLS], q_prev[CSPACE_CELLS];
