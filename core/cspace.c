@@ -620,6 +620,61 @@ static double chain_exact(struct cspace *cs, uint32_t i, struct vec2 p)
 }
 
 /*
+ * Lower bounds from the transforms for the segment a-b (a leg between two points of the
+ * box): *pts_m, of its distance to every map point, and *unk_m, of the distance of its
+ * points to every unknown raster cell (cell_m side or more), or -INFINITY when nothing is
+ * known (a corridor width of 0 leaves unk_d2 unset; finer raster cells may hold no marked
+ * centre). Samples every half cell: each point of the segment lies within e = cell / 4 of
+ * one, and that sample within h (half a cell diagonal) of its cell's centre c. A map point
+ * is within h of the centre of a marked cell, so it is at least d(c) - 2h - e away, d(c)
+ * from obs_d2 (exact or a lower bound); only points inside the box are marked, so the box's
+ * edge, e(c) from c, bounds it too. An unknown raster cell has a marked fine centre within
+ * a fine diagonal (2h) of each of its points when it lies inside the box, which it does
+ * when a raster diagonal nearer than the box's edge: unknown space is at least d_u(c) - h -
+ * e - 2h away, or e(c) - h - e - the raster diagonal.
+ */
+static void seg_bounds(const struct cspace *cs, const struct raster *ras, struct vec2 a,
+		       struct vec2 b, double *pts_m, double *unk_m)
+{
+	const double cell = cs->cell_m, h = 0.5 * cell * 1.4142135623730951;
+	double len = vec2_dist(a, b);
+	double ns = ceil(len / (0.5 * cell));
+	if (ns > 4.0 * (double)CSPACE_DIM)
+		ns = 4.0 * (double)CSPACE_DIM; /* bound: the window's diagonal twice over */
+	uint32_t n = (uint32_t)ns;
+	double e = n > 0 ? 0.5 * len / (double)n : 0.0;
+	float lo_o = INFINITY, lo_u = INFINITY;
+	int32_t lo_edge = INT32_MAX;
+	for (uint32_t i = 0; i <= n; i++) {
+		double t = n > 0 ? (double)i / (double)n : 0.0;
+		double gx = floor((a.x + t * (b.x - a.x) - cs->origin.x) / cell);
+		double gy = floor((a.y + t * (b.y - a.y) - cs->origin.y) / cell);
+		if (!(gx >= (double)cs->bx0 && gx <= (double)cs->bx1 && gy >= (double)cs->by0 &&
+		      gy <= (double)cs->by1)) {
+			*pts_m = *unk_m = -INFINITY; /* outside the box: nothing known */
+			return;
+		}
+		int32_t x = (int32_t)gx, y = (int32_t)gy;
+		uint32_t idx = (uint32_t)y * CSPACE_DIM + (uint32_t)x;
+		lo_o = cs->obs_d2[idx] < lo_o ? cs->obs_d2[idx] : lo_o;
+		lo_u = cs->unk_d2[idx] < lo_u ? cs->unk_d2[idx] : lo_u;
+		int32_t ed = x - cs->bx0;
+		ed = cs->bx1 - x < ed ? cs->bx1 - x : ed;
+		ed = y - cs->by0 < ed ? y - cs->by0 : ed;
+		ed = cs->by1 - y < ed ? cs->by1 - y : ed;
+		lo_edge = ed < lo_edge ? ed : lo_edge;
+	}
+	/* the centre of a cell k cells inside the box's edge cell is (k + 0.5) cells from it */
+	double edge = ((double)lo_edge + 0.5) * cell - h - e;
+	*pts_m = fmin(sqrt((double)lo_o) * cell - 2.0 * h - e, edge) - 1e-6;
+	*unk_m = -INFINITY;
+	if (cs->rp.free_halfwidth_m > 0.0 && ras->cell_m >= cell)
+		*unk_m = fmin(sqrt((double)lo_u) * cell - 3.0 * h - e,
+			      edge - ras->cell_m * 1.4142135623730951) -
+			 1e-6;
+}
+
+/*
  * May the robot drive straight from chain point j to the anchor a? The leg must pass
  * reach_segment (exact: map points, known-free corridor, target) and keep the clearance
  * the chain between them keeps at its tightest point (exactly, less what a straight step
@@ -630,8 +685,19 @@ static bool leg_ok(struct cspace *cs, const struct pmap *map, const struct raste
 		   const struct reach_params *rp, struct vec2 pj, struct vec2 pa, uint32_t a,
 		   uint32_t j, uint32_t n, struct vec2 goal, struct vec2 start)
 {
-	if (reach_segment(map, ras, rp, pj, pa) != REACH_OK)
+	/* reach_segment, with its map point and corridor tests skipped where the transforms'
+	 * bounds already decide them (they would pass: same verdict, less work) */
+	double lb_pts, lb_unk;
+	seg_bounds(cs, ras, pj, pa, &lb_pts, &lb_unk);
+	double clear = rp->robot_radius_m + rp->margin_m;
+	if (lb_pts > clear && lb_unk > rp->free_halfwidth_m) {
+		int32_t rx, ry;
+		if (!raster_cell_of(ras, pa.x, pa.y, &rx, &ry) ||
+		    raster_get(ras, rx, ry) != RASTER_FREE)
+			return false;
+	} else if (reach_segment(map, ras, rp, pj, pa) != REACH_OK) {
 		return false;
+	}
 	uint32_t lo_i = a;
 	for (uint32_t i = a; i <= j; i++)
 		if (cs->chain_clear[i] < cs->chain_clear[lo_i])
@@ -644,6 +710,8 @@ static bool leg_ok(struct cspace *cs, const struct pmap *map, const struct raste
 	double want = fmin(e - diag * diag / (8.0 * cs->need_m) - 1e-3, cs->need_m + cs->keep_m);
 	if (!(want > cs->need_m))
 		return true;
+	if (lb_pts > want)
+		return true; /* no map point within want of the leg at all */
 	return !reach_seg_blocked(map, pj, pa, want, rp->sample_step_m);
 }
 
