@@ -31,6 +31,8 @@
  *    legs from the goal end. Each leg is checked exactly against the map points (the
  *    robot's swept disc, reach_segment) and must keep the clearance the chain it
  *    replaces had, up to need + lambda: smoothing never buys length with clearance.
+ *    Where lower bounds from the two transforms along a leg (sampled every half cell)
+ *    already keep those distances, the exact tests are skipped: they would pass.
  *
  * cspace_check_legs() re-checks a plan (the remaining legs from where the robot stands)
  * against the current maps: the controller calls it after every map update during a
