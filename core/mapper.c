@@ -1033,12 +1033,13 @@ int mapper_score(struct mapper *m, struct mapper_step_result *res)
 	    (end == EXPLORE_END_LOW_GAIN || end == EXPLORE_END_NO_CANDIDATE)) {
 		uint32_t nfar = add_far_goals(m, p, m->n_cands);
 		if (nfar > 0) {
+			/* scores are per candidate: the local ones keep theirs */
 			res->n_far = nfar;
-			m->n_cands += nfar;
 			res->n_reachable += nfar;
-			res->n_eligible =
-				(uint32_t)explore_score(&m->global, &m->ras, &m->xprm, &sit,
-							m->prm.strategy, m->cands, m->n_cands);
+			res->n_eligible += (uint32_t)explore_score(&m->global, &m->ras, &m->xprm,
+								   &sit, m->prm.strategy,
+								   m->cands + m->n_cands, nfar);
+			m->n_cands += nfar;
 			res->n_cands = m->n_cands;
 			res->selected = explore_select(&m->xprm, m->prm.strategy, m->cands,
 						       m->n_cands, &m->rng, &end);
