@@ -46,6 +46,7 @@ void icp_params_default(struct icp_params *p, double r_max_m, double sigma_m)
 	p->max_fit_m = 5.0 * sigma_m;
 	p->restarts = 0;
 	p->restart_theta_rad = geom_deg2rad(5.0);
+	p->corner_lines = false;
 	p->normal_radius_m = r_max_m / 32.0;
 	p->jump_m = r_max_m / 20.0;
 }
@@ -685,7 +686,8 @@ static uint8_t map_normal(struct map_ctx *c, uint32_t j, double *nx, double *ny)
 		 * only at the corner itself. On a clean wall the full disc stays (the ratio
 		 * is noise over length, smallest for the longest stretch).
 		 */
-		for (unsigned tries = 0; ratio > ICP_SHRINK_RATIO && tries < ICP_SHRINK_TRIES;
+		for (unsigned tries = 0;
+		     c->p->corner_lines && ratio > ICP_SHRINK_RATIO && tries < ICP_SHRINK_TRIES;
 		     tries++) {
 			r *= 0.5;
 			size_t k2 = pmap_radius(c->ref, q->x, q->y, r, ws->neigh, ICP_NORMAL_NEIGH);
@@ -725,7 +727,7 @@ static uint8_t map_normal(struct map_ctx *c, uint32_t j, double *nx, double *ny)
 static void pair_normal(struct map_ctx *c, struct icp_pair *pr)
 {
 	pr->kind = map_normal(c, pr->ref, &pr->nx, &pr->ny);
-	if (pr->kind != ICP_REF_POINT)
+	if (pr->kind != ICP_REF_POINT || !c->p->corner_lines)
 		return;
 	double d2;
 	int32_t k = pmap_nearest(c->ref, pr->px, pr->py, c->p->normal_radius_m, pr->ref, &d2);

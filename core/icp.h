@@ -11,9 +11,10 @@
  *   the line through its reference point (the reference's local PCA normal), solved as a
  *   linearized 3x3 least-squares (Gauss-Newton) step. Reference points without a line
  *   (corners, poles: enum icp_ref_kind) give the two point-to-point rows; with a map
- *   reference such a point first tries smaller normal discs, then the line through it and
- *   the reference point next nearest to the data point (icp.c: pair_normal; point rows
- *   at a corner carry the offset between two scans' samples along the wall). On the
+ *   reference and corner_lines such a point first tries smaller normal discs, then the
+ *   line through it and the reference point next nearest to the data point (icp.c:
+ *   pair_normal; point rows at a corner carry the offset between two scans' samples
+ *   along the wall). On the
  *   benchmark (tests/bench/bench_icp.c) it is 3x more accurate and 1.6x faster.
  *
  * Schedule (both metrics): point-to-point steps on every 4th data point until a step is
@@ -141,6 +142,10 @@ struct icp_params {
 				    * 4 helps the real logs a little but cost a mission test
 				    * its coverage: the mapper has its own guards) */
 	double restart_theta_rad;  /* heading step of the restarts (5 deg) */
+	bool corner_lines;         /* map reference: no point rows on wall samples near a
+				    * corner (smaller discs, then the two-point line; icp.c
+				    * pair_normal). false: off (a mission test's single seeds
+				    * regress with it on; README "Systematic error") */
 	bool prior;                /* MAP estimate: every point-to-line step also pulls
 				    * towards prior_mean with prior_info (false) */
 	struct pose2 prior_mean;   /* the prior's mean (usually the guess) */

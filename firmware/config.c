@@ -181,6 +181,8 @@ const struct cfg_entry cfg_table[] = {
 	 "neighbourhood of a map point's PCA normal, 0: r_max_m/32", NULL},
 	{"icp_jump_m", "icp", CFG_DOUBLE, OFF(icp_jump_m), "0", 0, 10.0, "m",
 	 "neighbouring beams farther apart give no line, 0: r_max_m/20", NULL},
+	{"icp_corner_lines", "icp", CFG_BOOL, OFF(icp_corner_lines), "false", 0, 0, "",
+	 "map ICP: wall samples near a corner get lines, not point rows (issue 14 bias)", NULL},
 	/* [motion] */
 	{"v_max_mps", "motion", CFG_DOUBLE, OFF(v_max_mps), "0.5", 0.01, 3.0, "m/s",
 	 "forward speed limit", NULL},
@@ -1350,6 +1352,7 @@ int cfg_mapper_params(const struct nbv_config *c, struct mapper_params *p, char 
 		p->icp.normal_radius_m = c->icp_normal_radius_m;
 	if (c->icp_jump_m > 0)
 		p->icp.jump_m = c->icp_jump_m;
+	p->icp.corner_lines = c->icp_corner_lines;
 	const char *bad = NULL;
 	if (mapper_params_check(p, &bad) != NBV_OK) {
 		errf(err, err_len, "configuration: the mapper rejects its parameter '%s'",

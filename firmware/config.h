@@ -116,9 +116,9 @@ struct nbv_config {
 	double odo_xy_mprad;     /* ... position error per radian turned */
 	double odo_theta_radprad; /* ... heading error per radian turned */
 	bool corr_init;           /* localization: correlative retry after a failed ICP */
-	bool loop;               /* observation graph: loop closure and map rebuild */
-	long loop_min_hops;      /* a loop closure spans at least this many graph edges */
-	long loop_inject;        /* fault test: a wrong loop closure at this step, 0: off */
+	bool loop;                /* observation graph: loop closure and map rebuild */
+	long loop_min_hops;       /* a loop closure spans at least this many graph edges */
+	long loop_inject;         /* fault test: a wrong loop closure at this step, 0: off */
 	/* [icp] (0 for a length: derived from r_max_m / sigma_m as icp_params_default) */
 	int icp_metric;                /* enum icp_metric */
 	double icp_d_max_m;            /* initial correspondence gate, 0: r_max/10 */
@@ -133,6 +133,7 @@ struct nbv_config {
 	double icp_degen_min;          /* smallest normalised information eigenvalue */
 	double icp_normal_radius_m;    /* PCA normal neighbourhood, 0: r_max/32 */
 	double icp_jump_m;             /* scan neighbours farther apart give no line, 0: r_max/20 */
+	bool icp_corner_lines;         /* map ICP: lines, not point rows, near corners */
 	/* [motion] */
 	double v_max_mps;         /* forward speed limit */
 	double omega_max_radps;   /* turn rate limit */

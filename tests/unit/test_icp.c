@@ -606,6 +606,7 @@ static void test_corner_sampling_bias(void **s)
 			}
 			struct icp_params p;
 			icp_params_default(&p, R_MAX_M, SIGMA_M);
+			p.corner_lines = true;
 			size_t n = scan_to_points(&sa, NULL, pts, SCAN_MAX_BEAMS, NULL);
 			struct icp_result res;
 			assert_int_equal(icp_align(&map, pts, n, a[k], &p, &mws, &res), NBV_OK);
