@@ -9,7 +9,7 @@ static const char *const gen_names[] = {"circle", "rim"};
 static const char *const strat_names[] = {"j", "gb", "frontier", "random"};
 static const char *const end_names[] = {"none",       "no_candidate", "cannot_turn", "low_gain",
 					"step_limit", "map_full",     "error"};
-static const char *const nmodel_names[] = {"count", "raster"};
+static const char *const nmodel_names[] = {"count", "raster", "hit"};
 
 const char *explore_generator_name(enum explore_generator g)
 {
@@ -28,7 +28,7 @@ const char *explore_end_name(enum explore_end e)
 
 const char *explore_nmodel_name(enum explore_nmodel m)
 {
-	return (unsigned)m < 2u ? nmodel_names[m] : "?";
+	return (unsigned)m < (unsigned)EXPLORE_NMODELS ? nmodel_names[m] : "?";
 }
 
 static int parse_name(const char *name, const char *const *names, int n)
@@ -61,7 +61,7 @@ int explore_generator_parse(const char *name, enum explore_generator *out)
 
 int explore_nmodel_parse(const char *name, enum explore_nmodel *out)
 {
-	int i = parse_name(name, nmodel_names, 2);
+	int i = parse_name(name, nmodel_names, EXPLORE_NMODELS);
 	if (i < 0)
 		return NBV_EINVAL;
 	*out = (enum explore_nmodel)i;
@@ -111,6 +111,17 @@ size_t explore_candidates(enum explore_generator gen, uint32_t k, double r_max_m
 	return n;
 }
 
+double explore_free_path(const struct raster *ras, struct vec2 p, double r_max_m, uint32_t n_rays)
+{
+	if (!ras || n_rays == 0 || !(r_max_m > 0.0))
+		return r_max_m;
+	struct raster_view v;
+	raster_view(ras, p, r_max_m, n_rays, 0.0, &v);
+	if (v.rays_hit == 0)
+		return r_max_m;
+	return fmin(v.reach_sum_m / (double)v.rays_hit, r_max_m);
+}
+
 double explore_entropy_h(double p_m, double s_m)
 {
 	return log(p_m / s_m) - 0.5 * log(2.0 * GEOM_PI * exp(1.0));
@@ -146,7 +157,10 @@ int explore_eval_j(const struct pmap *map, const struct raster *ras,
 	struct seen_ctx sc = {1.0 / s2, 0.0};
 	c->n_a = (uint32_t)pmap_visit_radius(map, c->q.x, c->q.y, prm->r_max_m, seen_cb, &sc);
 	c->gain_seen_nats = sc.sum;
-	if (prm->n_model == EXPLORE_N_RASTER && ras && c->viewed && c->rays_unknown > 0) {
+	if (prm->n_model == EXPLORE_N_HIT && ras && c->viewed) {
+		double rays = prm->view_rays > 0 ? (double)prm->view_rays : 1.0;
+		c->n_new = (double)sit->n_k * c->unknown_hits / rays;
+	} else if (prm->n_model == EXPLORE_N_RASTER && ras && c->viewed && c->rays_unknown > 0) {
 		double rays = prm->view_rays > 0 ? (double)prm->view_rays : 1.0;
 		c->n_new = (double)sit->n_k * (double)c->rays_unknown / rays;
 	} else if (prm->n_model == EXPLORE_N_RASTER && ras && c->viewed) {
@@ -166,7 +180,7 @@ int explore_eval_j(const struct pmap *map, const struct raster *ras,
 
 static bool needs_view(const struct explore_params *prm, enum explore_strategy s)
 {
-	return s != EXPLORE_STRAT_J || prm->n_model == EXPLORE_N_RASTER;
+	return s != EXPLORE_STRAT_J || prm->n_model != EXPLORE_N_COUNT;
 }
 
 size_t explore_score(const struct pmap *map, const struct raster *ras,
@@ -181,7 +195,11 @@ size_t explore_score(const struct pmap *map, const struct raster *ras,
 			continue;
 		if (ras && needs_view(prm, strat)) {
 			struct raster_view v;
-			raster_view(ras, c[i].q, prm->r_max_m, prm->view_rays, &v);
+			double fp = 0.0;
+			if (prm->n_model == EXPLORE_N_HIT)
+				fp = sit->free_path_m > 0.0 ? sit->free_path_m : prm->r_max_m;
+			raster_view(ras, c[i].q, prm->r_max_m, prm->view_rays, fp, &v);
+			c[i].unknown_hits = v.unknown_hits;
 			c[i].unknown_m2 = v.unknown_m2;
 			c[i].rays_unknown = v.rays_unknown;
 			c[i].rays_frontier = v.rays_frontier;

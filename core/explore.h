@@ -63,7 +63,10 @@ enum explore_end {
 enum explore_nmodel {
 	EXPLORE_N_COUNT = 0,  /* SPEC/paper: max(0, N_k - |A(q)|) */
 	EXPLORE_N_RASTER = 1, /* N_k times the fraction of virtual rays from q reaching unknown */
+	EXPLORE_N_HIT = 2,    /* N_k times the expected fraction of virtual rays from q that meet
+				 a surface in unknown space (1 - exp(-L_u / free path) each) */
 };
+#define EXPLORE_NMODELS 3
 
 /* Stable lower-case names ("circle", "j", "no_candidate", ...) and their parsers. */
 const char *explore_generator_name(enum explore_generator g);
@@ -98,6 +101,8 @@ struct explore_situation {
 	double a_m;          /* map length one observation covers (m), >= r_max */
 	double v0_theta_rad; /* current rotational pose error estimate (rad) */
 	double v0_xy_m;      /* current translational pose error estimate (m) */
+	double free_path_m;  /* n_model hit: mean free path of a ray in the map (m), see
+				explore_free_path(); <= 0: r_max */
 };
 
 /* One candidate with every term of its evaluation, for the run log. */
@@ -123,6 +128,8 @@ struct explore_cand {
 	double unknown_m2;                /* raster view: unexplored area visible (m^2) */
 	uint32_t rays_unknown;            /* raster view: rays reaching unknown */
 	uint32_t rays_frontier;           /* raster view: rays crossing a frontier */
+	double unknown_hits;              /* raster view: expected rays meeting a surface in
+					     unknown space (n_model hit) */
 	bool viewed;                      /* raster view computed */
 	bool far;                         /* a far-frontier goal (mapper's fallback), not a
 					     generated local candidate */
@@ -137,6 +144,15 @@ struct explore_cand {
  */
 size_t explore_candidates(enum explore_generator gen, uint32_t k, double r_max_m, struct vec2 p,
 			  struct rng *rng, struct explore_cand *out, size_t cap);
+
+/*
+ * The mean free path of a ray in the known map around p (n_model hit): n_rays rays of
+ * length r_max from p on the raster, each ending at its first occupied cell or at r_max;
+ * the estimate of an exponential distance to the first surface, censored at r_max (total
+ * length travelled over the number of rays that met a surface), capped at r_max (what
+ * lies beyond is not observed: no evidence for a longer one). r_max when ras is NULL.
+ */
+double explore_free_path(const struct raster *ras, struct vec2 p, double r_max_m, uint32_t n_rays);
 
 /* h(s) = ln(P / s) - 0.5 ln(2 pi e): relative entropy of a Gaussian of deviation s (nats). */
 double explore_entropy_h(double p_m, double s_m);

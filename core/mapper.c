@@ -151,7 +151,7 @@ int mapper_params_check(const struct mapper_params *p, const char **bad_name)
 	CHECK(isfinite(p->gain_min_nats), "gain_min");
 	CHECK(p->gb_area_min_m2 >= 0.0, "gb_area_min");
 	CHECK(p->view_rays >= 8 && p->view_rays <= 4096, "view_rays");
-	CHECK((unsigned)p->n_model < 2u, "n_model");
+	CHECK((unsigned)p->n_model < (unsigned)EXPLORE_NMODELS, "n_model");
 	CHECK(p->chain_gap_m > 0.0, "chain_gap");
 	CHECK(p->robot_radius_m > 0.0 && p->robot_radius_m < 5.0, "robot_radius");
 	CHECK(p->margin_m >= 0.0 && p->margin_m < 5.0, "margin");
@@ -1022,7 +1022,9 @@ int mapper_score(struct mapper *m, struct mapper_step_result *res)
 		c->reachable = c->verdict == REACH_OK;
 		res->n_reachable += c->reachable ? 1u : 0u;
 	}
-	struct explore_situation sit = {p, m->n_k, m->a_m, m->v_theta_rad, m->v_xy_m};
+	struct explore_situation sit = {p, m->n_k, m->a_m, m->v_theta_rad, m->v_xy_m, 0.0};
+	if (m->prm.n_model == EXPLORE_N_HIT)
+		sit.free_path_m = explore_free_path(&m->ras, p, m->prm.r_max_m, m->xprm.view_rays);
 	res->n_eligible = (uint32_t)explore_score(&m->global, &m->ras, &m->xprm, &sit,
 						  m->prm.strategy, m->cands, m->n_cands);
 	res->n_cands = m->n_cands;

@@ -295,8 +295,10 @@ struct view_ctx {
 	const struct raster *r;
 	double len_m;          /* ray length */
 	double unknown_m2;     /* accumulated polar area / dtheta */
+	double unknown_len_m;  /* length of the ray's path through unknown cells */
+	double reach_m;        /* where the ray ends: the first occupied cell, or len_m */
 	enum raster_cell prev; /* state of the previous cell */
-	bool first, unknown, frontier;
+	bool first, unknown, frontier, hit;
 };
 
 static int view_cb(void *ctx, int32_t cx, int32_t cy, double t0, double t1)
@@ -305,11 +307,15 @@ static int view_cb(void *ctx, int32_t cx, int32_t cy, double t0, double t1)
 	if (!inside(cx, cy))
 		return 1; /* beyond the extent nothing can be mapped: no gain */
 	enum raster_cell s = raster_get(v->r, cx, cy);
-	if (s == RASTER_OCCUPIED)
+	if (s == RASTER_OCCUPIED) {
+		v->reach_m = t0 * v->len_m;
+		v->hit = true;
 		return 1;
+	}
 	if (s == RASTER_UNKNOWN) {
 		double r0 = t0 * v->len_m, r1 = t1 * v->len_m;
 		v->unknown_m2 += 0.5 * (r1 * r1 - r0 * r0);
+		v->unknown_len_m += r1 - r0;
 		v->unknown = true;
 		if (!v->first && v->prev == RASTER_FREE)
 			v->frontier = true;
@@ -320,7 +326,7 @@ static int view_cb(void *ctx, int32_t cx, int32_t cy, double t0, double t1)
 }
 
 void raster_view(const struct raster *r, struct vec2 p, double range_m, uint32_t n_rays,
-		 struct raster_view *out)
+		 double free_path_m, struct raster_view *out)
 {
 	memset(out, 0, sizeof(*out));
 	if (n_rays == 0 || !(range_m > 0.0))
@@ -329,11 +335,16 @@ void raster_view(const struct raster *r, struct vec2 p, double range_m, uint32_t
 	for (uint32_t k = 0; k < n_rays; k++) {
 		double a = (double)k * dth;
 		struct vec2 e = {p.x + range_m * cos(a), p.y + range_m * sin(a)};
-		struct view_ctx v = {r, range_m, 0.0, RASTER_UNKNOWN, true, false, false};
+		struct view_ctx v = {r,    range_m, 0.0,   0.0,  range_m, RASTER_UNKNOWN,
+				     true, false,   false, false};
 		dda(r, p, e, view_cb, &v);
 		out->unknown_m2 += v.unknown_m2 * dth;
 		out->rays++;
 		out->rays_unknown += v.unknown ? 1u : 0u;
 		out->rays_frontier += v.frontier ? 1u : 0u;
+		out->rays_hit += v.hit ? 1u : 0u;
+		out->reach_sum_m += v.reach_m;
+		if (free_path_m > 0.0)
+			out->unknown_hits += -expm1(-v.unknown_len_m / free_path_m);
 	}
 }

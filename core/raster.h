@@ -140,15 +140,22 @@ double raster_free_area_m2(const struct raster *r);
  * a ray (they may well be free: the optimistic assumption of Gonzalez-Banos and
  * Latombe). For each ray the unknown part of its path is integrated in polar
  * coordinates, so unknown_m2 estimates the unexplored area visible from p without a
- * per-cell visited mark.
+ * per-cell visited mark. With free_path_m > 0 each ray's length L_u in unknown cells is
+ * also weighed by the chance that a surface lies there, 1 - exp(-L_u / free_path_m)
+ * (surfaces met at a constant rate along a ray: free_path_m is their mean distance).
  */
 struct raster_view {
 	double unknown_m2;      /* unexplored area visible from p (m^2) */
 	uint32_t rays;          /* rays cast */
 	uint32_t rays_unknown;  /* rays that reach at least one unknown cell */
 	uint32_t rays_frontier; /* rays that pass from a free cell into an unknown one */
+	uint32_t rays_hit;      /* rays stopped by an occupied cell within range_m */
+	double reach_sum_m;     /* sum over rays of where they end (occupied cell or range_m) */
+	double unknown_hits;    /* sum over rays of 1 - exp(-L_u / free_path_m), L_u the ray's
+				   length in unknown cells: the expected number of rays that
+				   meet a surface there (0 unless free_path_m > 0) */
 };
 void raster_view(const struct raster *r, struct vec2 p, double range_m, uint32_t n_rays,
-		 struct raster_view *out);
+		 double free_path_m, struct raster_view *out);
 
 #endif

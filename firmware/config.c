@@ -24,7 +24,7 @@
 static const char *const strategy_names[] = {"j", "gb", "frontier", "random", NULL};
 static const char *const generator_names[] = {"circle", "rim", NULL};
 static const char *const motion_names[] = {"straight", "planned", NULL};
-static const char *const nmodel_names[] = {"count", "raster", NULL};
+static const char *const nmodel_names[] = {"count", "raster", "hit", NULL};
 static const char *const unit_names[] = {"mm", "cm", NULL};
 static const char *const metric_names[] = {"point_to_point", "point_to_line", NULL};
 static const char *const blocked_names[] = {"continue", "abort", NULL};
@@ -105,7 +105,7 @@ const struct cfg_entry cfg_table[] = {
 	{"view_rays", "mission", CFG_INT, OFF(view_rays), "180", 8, 4096, "",
 	 "rays of a candidate's raster view (gb, frontier, n_model raster)", NULL},
 	{"n_model", "mission", CFG_ENUM, OFF(n_model), "raster", 0, 0, "",
-	 "N(q) estimate: count (paper, N_k - |A|) or raster (virtual beams)", nmodel_names},
+	 "N(q) estimate: count (paper, N_k - |A|), raster (virtual beams reaching unknown) or hit (beams meeting a surface in unknown space)", nmodel_names},
 	{"chain_gap_m", "mission", CFG_DOUBLE, OFF(chain_gap_m), "0.3", 0.01, 10.0, "m",
 	 "neighbours farther apart break a point chain when measuring a", NULL},
 	{"robot_radius_m", "mission", CFG_DOUBLE, OFF(robot_radius_m), "0.3", 0.05, 4.99, "m",

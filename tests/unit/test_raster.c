@@ -71,7 +71,7 @@ static void test_extent_capacity(void **state)
 	assert_false(raster_is_frontier(&ras, 0, 0));
 	/* a view from the edge cell looking out sees no unknown space beyond the edge */
 	struct raster_view v;
-	raster_view(&ras, raster_cell_centre(&ras, cx, cy), 5.0, 1, &v); /* ray at angle 0 */
+	raster_view(&ras, raster_cell_centre(&ras, cx, cy), 5.0, 1, 0.0, &v); /* ray at angle 0 */
 	assert_int_equal(v.rays, 1);
 	assert_int_equal(v.rays_unknown, 0);
 	assert_true(v.unknown_m2 == 0.0);
@@ -207,7 +207,7 @@ static void test_view(void **state)
 	/* all unknown: a disc of radius 2 m, pi r^2 = 12.566 m^2 */
 	raster_init(&ras, 0.1, 0.0, 0.0);
 	struct raster_view v;
-	raster_view(&ras, (struct vec2){0, 0}, 2.0, 360, &v);
+	raster_view(&ras, (struct vec2){0, 0}, 2.0, 360, 0.0, &v);
 	assert_true(fabs(v.unknown_m2 - 12.566) < 0.05);
 	assert_int_equal(v.rays, 360);
 	assert_int_equal(v.rays_unknown, 360);
@@ -215,18 +215,18 @@ static void test_view(void **state)
 
 	/* closed room: nothing unknown is visible */
 	make_room(false);
-	raster_view(&ras, (struct vec2){0, 0}, 4.0, 360, &v);
+	raster_view(&ras, (struct vec2){0, 0}, 4.0, 360, 0.0, &v);
 	assert_true(v.unknown_m2 == 0.0);
 	assert_int_equal(v.rays_frontier, 0);
 	/* with a door: some rays pass through it into the unknown */
 	make_room(true);
-	raster_view(&ras, (struct vec2){0, 0}, 4.0, 360, &v);
+	raster_view(&ras, (struct vec2){0, 0}, 4.0, 360, 0.0, &v);
 	assert_true(v.rays_frontier > 0);
 	assert_true(v.rays_frontier < 30); /* 0.4 m at 1 m: ~23 degrees */
 	assert_true(v.unknown_m2 > 0.5 && v.unknown_m2 < 4.0);
 	/* seen from the far corner the door is at a grazing angle: fewer rays */
 	struct raster_view w;
-	raster_view(&ras, (struct vec2){-0.9, 0.9}, 4.0, 360, &w);
+	raster_view(&ras, (struct vec2){-0.9, 0.9}, 4.0, 360, 0.0, &w);
 	assert_true(w.rays_frontier < v.rays_frontier);
 }
 

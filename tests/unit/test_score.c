@@ -3,6 +3,7 @@
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include <cmocka.h>
@@ -49,7 +50,7 @@ static void test_j_hand_case1(void **state)
 	pmap_add(&map, 3.0, 0.0, 0.01);
 	pmap_add(&map, 2.0, 5.0, 0.01);
 	pmap_add(&map, 30.0, 0.0, 0.01); /* beyond r_max of q */
-	struct explore_situation sit = {{0, 0}, 10, 8.0, 0.0, 0.0};
+	struct explore_situation sit = {{0, 0}, 10, 8.0, 0.0, 0.0, 0.0};
 	struct explore_cand c;
 	memset(&c, 0, sizeof(c));
 	c.q = (struct vec2){2.0, 0.0};
@@ -82,7 +83,7 @@ static void test_j_hand_case2(void **state)
 	pmap_add(&map, 0.0, 3.0, 0.005);
 	pmap_add(&map, 4.0, 0.0, 0.01);
 	pmap_add(&map, 0.0, -4.0, 0.02);
-	struct explore_situation sit = {{0, 0}, 100, 10.0, 0.01, 0.005};
+	struct explore_situation sit = {{0, 0}, 100, 10.0, 0.01, 0.005, 0.0};
 	struct explore_cand c;
 	memset(&c, 0, sizeof(c));
 	c.q = (struct vec2){0.0, -3.0};
@@ -107,7 +108,7 @@ static void test_j_qualitative(void **state)
 	(void)state;
 	struct explore_params p = defaults();
 	pmap_init(&map, 0.25);
-	struct explore_situation sit = {{0, 0}, 300, 12.0, 0.0, 0.0};
+	struct explore_situation sit = {{0, 0}, 300, 12.0, 0.0, 0.0, 0.0};
 	/* equal information (empty map around both, pose error model off): nearer wins */
 	p.k_theta_radpm = 0.0;
 	p.k_xy_mpm = 0.0;
@@ -200,7 +201,7 @@ static void test_baselines(void **state)
 	p.r_max_m = 8.0;
 	pmap_init(&map, 0.25);
 	make_room();
-	struct explore_situation sit = {{0, 0}, 300, 8.0, 0.0, 0.0};
+	struct explore_situation sit = {{0, 0}, 300, 8.0, 0.0, 0.0, 0.0};
 	struct explore_cand c[3];
 	memset(c, 0, sizeof(c));
 	c[0].q = (struct vec2){-3.0, 0.0}; /* far from the open east side */
@@ -246,7 +247,7 @@ static void test_random_and_ends(void **state)
 	struct explore_params p = defaults();
 	pmap_init(&map, 0.25);
 	make_room();
-	struct explore_situation sit = {{0, 0}, 300, 8.0, 0.0, 0.0};
+	struct explore_situation sit = {{0, 0}, 300, 8.0, 0.0, 0.0, 0.0};
 	struct explore_cand c[8];
 	memset(c, 0, sizeof(c));
 	for (int i = 0; i < 8; i++) {
@@ -291,7 +292,7 @@ static void test_nmodel_raster(void **state)
 	p.n_model = EXPLORE_N_RASTER;
 	pmap_init(&map, 0.25);
 	make_room();
-	struct explore_situation sit = {{0, 0}, 360, 8.0, 0.0, 0.0};
+	struct explore_situation sit = {{0, 0}, 360, 8.0, 0.0, 0.0, 0.0};
 	struct explore_cand c[1];
 	memset(c, 0, sizeof(c));
 	c[0].q = (struct vec2){3.5, 0.0};
@@ -302,6 +303,91 @@ static void test_nmodel_raster(void **state)
 	/* N = N_k * rays reaching unknown / rays */
 	NEAR(c[0].n_new, 360.0 * c[0].rays_unknown / 180.0, 1e-9);
 	assert_true(c[0].rays_unknown > 0 && c[0].rays_unknown < 180);
+}
+
+/*
+ * Two views around centres 20 m apart, each with free space to 2 m and a wall at 2 m on
+ * its west half; on the east half the first has a one-cell sliver of unknown cells
+ * in front of a wall (a gap of a wall line, a shadow: nothing new behind it), the second
+ * open unknown space to r_max. Both have the same rays reaching unknown, so the raster
+ * model gives them the same N(q); the hit model must give the sliver much less (a ray
+ * meets a surface in 0.1 m of unknown with probability 1 - exp(-0.1 / 2)), and the
+ * candidate facing open unknown space must win.
+ */
+static void make_views(void)
+{
+	raster_init(&ras, 0.1, 10.0, 0.0);
+	for (int k = 0; k < 2; k++) {
+		double px = 20.0 * k;
+		int32_t ox, oy;
+		raster_cell_of(&ras, px, 0.0, &ox, &oy);
+		for (int32_t y = -45; y <= 45; y++)
+			for (int32_t x = -45; x <= 45; x++) {
+				struct vec2 c = raster_cell_centre(&ras, ox + x, oy + y);
+				double r = hypot(c.x - px, c.y);
+				bool east = c.x > px;
+				if (r < 2.0)
+					raster_set(&ras, ox + x, oy + y, RASTER_FREE);
+				else if (!east && r < 2.3)
+					raster_set(&ras, ox + x, oy + y, RASTER_OCCUPIED);
+				else if (east && k == 0 && r >= 2.1 && r < 2.4)
+					raster_set(&ras, ox + x, oy + y, RASTER_OCCUPIED);
+			}
+	}
+}
+
+static void test_nmodel_hit(void **state)
+{
+	(void)state;
+	struct explore_params p = defaults();
+	p.r_max_m = 4.0;
+	pmap_init(&map, 0.25);
+	make_views();
+	struct explore_situation sit = {{10, 0}, 360, 8.0, 0.0, 0.0, 2.0};
+	struct explore_cand c[2];
+	for (int m = 0; m < 2; m++) {
+		p.n_model = m == 0 ? EXPLORE_N_RASTER : EXPLORE_N_HIT;
+		memset(c, 0, sizeof(c));
+		for (int k = 0; k < 2; k++) {
+			c[k].q = (struct vec2){20.0 * k, 0.0};
+			c[k].c_m = 10.0;
+			c[k].reachable = true;
+		}
+		assert_int_equal(explore_score(&map, &ras, &p, &sit, EXPLORE_STRAT_J, c, 2), 2);
+		/* the same rays reach unknown from both (the east half, within a ray or two) */
+		assert_true(c[0].rays_unknown > 80 && c[0].rays_unknown < 100);
+		assert_true(abs((int)c[0].rays_unknown - (int)c[1].rays_unknown) <= 2);
+		if (m == 0) {
+			/* the raster model cannot tell them apart */
+			NEAR(c[0].n_new / c[1].n_new, 1.0, 0.03);
+			continue;
+		}
+		/* hit: about 1 - exp(-L/2) a ray, L ~0.1 m against ~2 m */
+		NEAR(c[0].n_new, 360.0 * c[0].unknown_hits / 180.0, 1e-9);
+		assert_true(c[0].n_new < 0.15 * c[1].n_new);
+		assert_true(c[1].n_new > 0.5 * 360.0 * 0.5 * 0.6);
+		int best = -1;
+		enum explore_end end;
+		best = explore_select(&p, EXPLORE_STRAT_J, c, 2, NULL, &end);
+		assert_int_equal(best, 1);
+	}
+}
+
+/* The free path from the centre of a round room of radius 2 m is about 2 m; with no
+ * surface within r_max it is r_max (no evidence for more). */
+static void test_free_path(void **state)
+{
+	(void)state;
+	make_views();
+	/* west half: walls at 2 m; east half of the second view open to r_max 4: censored */
+	double fp0 = explore_free_path(&ras, (struct vec2){0, 0}, 4.0, 180);
+	NEAR(fp0, 2.05, 0.1);
+	double fp1 = explore_free_path(&ras, (struct vec2){20, 0}, 4.0, 180);
+	/* (90 rays x ~2 m + 90 x 4 m) / 90 hits = 6 m, capped at r_max */
+	NEAR(fp1, 4.0, 1e-9);
+	raster_init(&ras, 0.1, 0.0, 0.0);
+	NEAR(explore_free_path(&ras, (struct vec2){0, 0}, 4.0, 180), 4.0, 1e-12);
+	NEAR(explore_free_path(NULL, (struct vec2){0, 0}, 3.0, 180), 3.0, 1e-12);
 }
 
 static void test_names(void **state)
@@ -321,6 +407,9 @@ static void test_names(void **state)
 	enum explore_nmodel m;
 	assert_int_equal(explore_nmodel_parse("raster", &m), NBV_OK);
 	assert_int_equal(m, EXPLORE_N_RASTER);
+	assert_int_equal(explore_nmodel_parse("hit", &m), NBV_OK);
+	assert_int_equal(m, EXPLORE_N_HIT);
+	assert_string_equal(explore_nmodel_name(EXPLORE_N_HIT), "hit");
 	assert_string_equal(explore_end_name(EXPLORE_END_CANNOT_TURN), "cannot_turn");
 	assert_string_equal(explore_end_name(EXPLORE_END_STEP_LIMIT), "step_limit");
 	assert_string_equal(explore_end_name((enum explore_end)99), "?");
@@ -333,6 +422,7 @@ int main(void)
 		cmocka_unit_test(test_j_hand_case2),    cmocka_unit_test(test_j_qualitative),
 		cmocka_unit_test(test_generators),      cmocka_unit_test(test_baselines),
 		cmocka_unit_test(test_random_and_ends), cmocka_unit_test(test_nmodel_raster),
+		cmocka_unit_test(test_nmodel_hit),      cmocka_unit_test(test_free_path),
 		cmocka_unit_test(test_names),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
