@@ -111,15 +111,20 @@ size_t explore_candidates(enum explore_generator gen, uint32_t k, double r_max_m
 	return n;
 }
 
-double explore_free_path(const struct raster *ras, struct vec2 p, double r_max_m, uint32_t n_rays)
+void explore_here(const struct raster *ras, double r_max_m, uint32_t n_rays,
+		  struct explore_situation *sit)
 {
+	double rays = n_rays > 0 ? (double)n_rays : 1.0;
+	sit->free_path_m = r_max_m;
+	sit->hit_share = 1.0 / rays;
 	if (!ras || n_rays == 0 || !(r_max_m > 0.0))
-		return r_max_m;
+		return;
 	struct raster_view v;
-	raster_view(ras, p, r_max_m, n_rays, 0.0, &v);
+	raster_view(ras, sit->p, r_max_m, n_rays, 0.0, &v);
 	if (v.rays_hit == 0)
-		return r_max_m;
-	return fmin(v.reach_sum_m / (double)v.rays_hit, r_max_m);
+		return;
+	sit->free_path_m = fmin(v.reach_sum_m / (double)v.rays_hit, r_max_m);
+	sit->hit_share = (double)v.rays_hit / rays;
 }
 
 double explore_entropy_h(double p_m, double s_m)
@@ -158,8 +163,11 @@ int explore_eval_j(const struct pmap *map, const struct raster *ras,
 	c->n_a = (uint32_t)pmap_visit_radius(map, c->q.x, c->q.y, prm->r_max_m, seen_cb, &sc);
 	c->gain_seen_nats = sc.sum;
 	if (prm->n_model == EXPLORE_N_HIT && ras && c->viewed) {
+		/* N_k points came from the rays from p that met a surface: each ray from q
+		 * expected to meet one in unknown space brings as many (README) */
 		double rays = prm->view_rays > 0 ? (double)prm->view_rays : 1.0;
-		c->n_new = (double)sit->n_k * c->unknown_hits / rays;
+		double share = sit->hit_share > 0.0 ? sit->hit_share : 1.0;
+		c->n_new = (double)sit->n_k * c->unknown_hits / (rays * share);
 	} else if (prm->n_model == EXPLORE_N_RASTER && ras && c->viewed && c->rays_unknown > 0) {
 		double rays = prm->view_rays > 0 ? (double)prm->view_rays : 1.0;
 		c->n_new = (double)sit->n_k * (double)c->rays_unknown / rays;

@@ -102,7 +102,10 @@ struct explore_situation {
 	double v0_theta_rad; /* current rotational pose error estimate (rad) */
 	double v0_xy_m;      /* current translational pose error estimate (m) */
 	double free_path_m;  /* n_model hit: mean free path of a ray in the map (m), see
-				explore_free_path(); <= 0: r_max */
+				explore_here(); <= 0: r_max */
+	double hit_share;    /* n_model hit: share of the rays from p that meet a surface within
+				r_max (the rays N_k's points came from), see explore_here();
+				<= 0: 1 */
 };
 
 /* One candidate with every term of its evaluation, for the run log. */
@@ -146,13 +149,16 @@ size_t explore_candidates(enum explore_generator gen, uint32_t k, double r_max_m
 			  struct rng *rng, struct explore_cand *out, size_t cap);
 
 /*
- * The mean free path of a ray in the known map around p (n_model hit): n_rays rays of
- * length r_max from p on the raster, each ending at its first occupied cell or at r_max;
- * the estimate of an exponential distance to the first surface, censored at r_max (total
- * length travelled over the number of rays that met a surface), capped at r_max (what
- * lies beyond is not observed: no evidence for a longer one). r_max when ras is NULL.
+ * What the hit model needs from the current position sit->p: n_rays rays of length r_max
+ * on the raster, each ending at its first occupied cell or at r_max. sit->free_path_m:
+ * the mean free path, the estimate of an exponential distance to the first surface
+ * censored at r_max (total length travelled over the number of rays that met a surface),
+ * capped at r_max (what lies beyond is not observed: no evidence for a longer one);
+ * sit->hit_share: the share of the rays that met a surface. Without a raster, or with no
+ * ray meeting a surface: r_max and one ray's share (1 / n_rays).
  */
-double explore_free_path(const struct raster *ras, struct vec2 p, double r_max_m, uint32_t n_rays);
+void explore_here(const struct raster *ras, double r_max_m, uint32_t n_rays,
+		  struct explore_situation *sit);
 
 /* h(s) = ln(P / s) - 0.5 ln(2 pi e): relative entropy of a Gaussian of deviation s (nats). */
 double explore_entropy_h(double p_m, double s_m);

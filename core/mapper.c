@@ -1022,9 +1022,9 @@ int mapper_score(struct mapper *m, struct mapper_step_result *res)
 		c->reachable = c->verdict == REACH_OK;
 		res->n_reachable += c->reachable ? 1u : 0u;
 	}
-	struct explore_situation sit = {p, m->n_k, m->a_m, m->v_theta_rad, m->v_xy_m, 0.0};
+	struct explore_situation sit = {p, m->n_k, m->a_m, m->v_theta_rad, m->v_xy_m, 0.0, 0.0};
 	if (m->prm.n_model == EXPLORE_N_HIT)
-		sit.free_path_m = explore_free_path(&m->ras, p, m->prm.r_max_m, m->xprm.view_rays);
+		explore_here(&m->ras, m->prm.r_max_m, m->xprm.view_rays, &sit);
 	res->n_eligible = (uint32_t)explore_score(&m->global, &m->ras, &m->xprm, &sit,
 						  m->prm.strategy, m->cands, m->n_cands);
 	res->n_cands = m->n_cands;

@@ -50,7 +50,7 @@ static void test_j_hand_case1(void **state)
 	pmap_add(&map, 3.0, 0.0, 0.01);
 	pmap_add(&map, 2.0, 5.0, 0.01);
 	pmap_add(&map, 30.0, 0.0, 0.01); /* beyond r_max of q */
-	struct explore_situation sit = {{0, 0}, 10, 8.0, 0.0, 0.0, 0.0};
+	struct explore_situation sit = {{0, 0}, 10, 8.0, 0.0, 0.0, 0.0, 0.0};
 	struct explore_cand c;
 	memset(&c, 0, sizeof(c));
 	c.q = (struct vec2){2.0, 0.0};
@@ -83,7 +83,7 @@ static void test_j_hand_case2(void **state)
 	pmap_add(&map, 0.0, 3.0, 0.005);
 	pmap_add(&map, 4.0, 0.0, 0.01);
 	pmap_add(&map, 0.0, -4.0, 0.02);
-	struct explore_situation sit = {{0, 0}, 100, 10.0, 0.01, 0.005, 0.0};
+	struct explore_situation sit = {{0, 0}, 100, 10.0, 0.01, 0.005, 0.0, 0.0};
 	struct explore_cand c;
 	memset(&c, 0, sizeof(c));
 	c.q = (struct vec2){0.0, -3.0};
@@ -108,7 +108,7 @@ static void test_j_qualitative(void **state)
 	(void)state;
 	struct explore_params p = defaults();
 	pmap_init(&map, 0.25);
-	struct explore_situation sit = {{0, 0}, 300, 12.0, 0.0, 0.0, 0.0};
+	struct explore_situation sit = {{0, 0}, 300, 12.0, 0.0, 0.0, 0.0, 0.0};
 	/* equal information (empty map around both, pose error model off): nearer wins */
 	p.k_theta_radpm = 0.0;
 	p.k_xy_mpm = 0.0;
@@ -201,7 +201,7 @@ static void test_baselines(void **state)
 	p.r_max_m = 8.0;
 	pmap_init(&map, 0.25);
 	make_room();
-	struct explore_situation sit = {{0, 0}, 300, 8.0, 0.0, 0.0, 0.0};
+	struct explore_situation sit = {{0, 0}, 300, 8.0, 0.0, 0.0, 0.0, 0.0};
 	struct explore_cand c[3];
 	memset(c, 0, sizeof(c));
 	c[0].q = (struct vec2){-3.0, 0.0}; /* far from the open east side */
@@ -247,7 +247,7 @@ static void test_random_and_ends(void **state)
 	struct explore_params p = defaults();
 	pmap_init(&map, 0.25);
 	make_room();
-	struct explore_situation sit = {{0, 0}, 300, 8.0, 0.0, 0.0, 0.0};
+	struct explore_situation sit = {{0, 0}, 300, 8.0, 0.0, 0.0, 0.0, 0.0};
 	struct explore_cand c[8];
 	memset(c, 0, sizeof(c));
 	for (int i = 0; i < 8; i++) {
@@ -292,7 +292,7 @@ static void test_nmodel_raster(void **state)
 	p.n_model = EXPLORE_N_RASTER;
 	pmap_init(&map, 0.25);
 	make_room();
-	struct explore_situation sit = {{0, 0}, 360, 8.0, 0.0, 0.0, 0.0};
+	struct explore_situation sit = {{0, 0}, 360, 8.0, 0.0, 0.0, 0.0, 0.0};
 	struct explore_cand c[1];
 	memset(c, 0, sizeof(c));
 	c[0].q = (struct vec2){3.5, 0.0};
@@ -343,7 +343,7 @@ static void test_nmodel_hit(void **state)
 	p.r_max_m = 4.0;
 	pmap_init(&map, 0.25);
 	make_views();
-	struct explore_situation sit = {{10, 0}, 360, 8.0, 0.0, 0.0, 2.0};
+	struct explore_situation sit = {{10, 0}, 360, 8.0, 0.0, 0.0, 2.0, 1.0};
 	struct explore_cand c[2];
 	for (int m = 0; m < 2; m++) {
 		p.n_model = m == 0 ? EXPLORE_N_RASTER : EXPLORE_N_HIT;
@@ -373,21 +373,55 @@ static void test_nmodel_hit(void **state)
 	}
 }
 
-/* The free path from the centre of a round room of radius 2 m is about 2 m; with no
- * surface within r_max it is r_max (no evidence for more). */
-static void test_free_path(void **state)
+/* The free path from the centre of a round room of radius 2 m is about 2 m, every ray
+ * meets a surface; where half the rays meet none within r_max it is capped at r_max and
+ * the share is a half; with no surface at all r_max and one ray's share. */
+static void test_here(void **state)
 {
 	(void)state;
 	make_views();
-	/* west half: walls at 2 m; east half of the second view open to r_max 4: censored */
-	double fp0 = explore_free_path(&ras, (struct vec2){0, 0}, 4.0, 180);
-	NEAR(fp0, 2.05, 0.1);
-	double fp1 = explore_free_path(&ras, (struct vec2){20, 0}, 4.0, 180);
-	/* (90 rays x ~2 m + 90 x 4 m) / 90 hits = 6 m, capped at r_max */
-	NEAR(fp1, 4.0, 1e-9);
+	struct explore_situation s = {{0, 0}, 100, 8.0, 0.0, 0.0, 0.0, 0.0};
+	explore_here(&ras, 4.0, 180, &s);
+	NEAR(s.free_path_m, 2.05, 0.1);
+	NEAR(s.hit_share, 1.0, 1e-12);
+	/* west half: walls at 2 m; east half open to r_max 4: (90 x ~2 m + 90 x 4 m) / 90
+	 * hits = 6 m, capped at r_max */
+	s.p = (struct vec2){20, 0};
+	explore_here(&ras, 4.0, 180, &s);
+	NEAR(s.free_path_m, 4.0, 1e-9);
+	NEAR(s.hit_share, 0.5, 0.02);
 	raster_init(&ras, 0.1, 0.0, 0.0);
-	NEAR(explore_free_path(&ras, (struct vec2){0, 0}, 4.0, 180), 4.0, 1e-12);
-	NEAR(explore_free_path(NULL, (struct vec2){0, 0}, 3.0, 180), 3.0, 1e-12);
+	s.p = (struct vec2){0, 0};
+	explore_here(&ras, 4.0, 180, &s);
+	NEAR(s.free_path_m, 4.0, 1e-12);
+	NEAR(s.hit_share, 1.0 / 180.0, 1e-12);
+	explore_here(NULL, 3.0, 180, &s);
+	NEAR(s.free_path_m, 3.0, 1e-12);
+}
+
+/* Few points seen from where the robot stands, because few rays met a surface (an open
+ * hall): N(q) counts new points per ray that meets a surface, so N_k scaled by that share
+ * is not taken for "nothing to see" (the raster model's N_k x the share of rays). */
+static void test_nmodel_hit_sparse(void **state)
+{
+	(void)state;
+	struct explore_params p = defaults();
+	p.r_max_m = 4.0;
+	p.n_model = EXPLORE_N_HIT;
+	pmap_init(&map, 0.25);
+	make_views();
+	struct explore_cand c[1];
+	memset(c, 0, sizeof(c));
+	c[0].q = (struct vec2){20.0, 0.0};
+	c[0].c_m = 10.0;
+	c[0].reachable = true;
+	struct explore_situation dense = {{10, 0}, 40, 8.0, 0.0, 0.0, 2.0, 1.0};
+	explore_score(&map, &ras, &p, &dense, EXPLORE_STRAT_J, c, 1);
+	double n_dense = c[0].n_new;
+	struct explore_situation sparse = dense;
+	sparse.hit_share = 0.1; /* the same 40 points from a tenth of the rays */
+	explore_score(&map, &ras, &p, &sparse, EXPLORE_STRAT_J, c, 1);
+	NEAR(c[0].n_new, 10.0 * n_dense, 1e-9 * n_dense);
 }
 
 static void test_names(void **state)
@@ -418,12 +452,12 @@ static void test_names(void **state)
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
-		cmocka_unit_test(test_entropy),         cmocka_unit_test(test_j_hand_case1),
-		cmocka_unit_test(test_j_hand_case2),    cmocka_unit_test(test_j_qualitative),
-		cmocka_unit_test(test_generators),      cmocka_unit_test(test_baselines),
-		cmocka_unit_test(test_random_and_ends), cmocka_unit_test(test_nmodel_raster),
-		cmocka_unit_test(test_nmodel_hit),      cmocka_unit_test(test_free_path),
-		cmocka_unit_test(test_names),
+		cmocka_unit_test(test_entropy),           cmocka_unit_test(test_j_hand_case1),
+		cmocka_unit_test(test_j_hand_case2),      cmocka_unit_test(test_j_qualitative),
+		cmocka_unit_test(test_generators),        cmocka_unit_test(test_baselines),
+		cmocka_unit_test(test_random_and_ends),   cmocka_unit_test(test_nmodel_raster),
+		cmocka_unit_test(test_nmodel_hit),        cmocka_unit_test(test_here),
+		cmocka_unit_test(test_nmodel_hit_sparse), cmocka_unit_test(test_names),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
