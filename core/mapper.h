@@ -132,7 +132,7 @@ struct mapper_params {
 	double gain_min_nats;  /* "gain_min": j ends below this best E[dH] (nats), 10 */
 	double gb_area_min_m2; /* "gb_area_min": gb ends below this A_u (m^2), 1 */
 	uint32_t view_rays;    /* "view_rays": rays of a candidate's raster view, 180 */
-	enum explore_nmodel n_model; /* "n_model": count (paper) | raster, raster
+	enum explore_nmodel n_model; /* "n_model": count (paper) | raster | hit, raster
 					(raster explores much further: README) */
 	double chain_gap_m; /* "chain_gap": neighbours farther apart break a point chain when
 			       measuring a (m), default 0.3 (tuning: ~ 2 beam gaps at r_max) */
