@@ -2,6 +2,9 @@
 
 #include <math.h>
 #include <string.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "core/nbv_err.h"
 
@@ -985,6 +988,98 @@ static int scan_nearest(const struct icp_scan_workspace *ws, double px, double p
 }
 
 /*
+ * The window of ICP_WIN rays from lo (lo >= 1, lo + ICP_WIN < n) and the rays lo - 1
+ * and hi = lo + ICP_WIN just outside it, for the point (px, py): false unless the
+ * bracket lies inside the window (ray lo - 1 at or below the bearing, ray hi above it).
+ * Else *bracket, the window's nearest (*key: its squared distance as a bit pattern with
+ * the window index in the two lowest bits, see d2_key()) and the distance bounds *lh,
+ * *ll of the rays from hi up and from lo - 1 down (ray_lb2()). With SSE2 (every x86-64)
+ * two rays per instruction; elsewhere the same arithmetic one ray at a time. Both give
+ * the same bits: the same products and sums in the same order, and the minimum of
+ * non-negative doubles is the minimum of their bit patterns.
+ */
+#if defined(__SSE2__)
+static inline __attribute__((always_inline)) bool scan_window(const struct icp_scan_workspace *ws,
+							      double px, double py, unsigned lo,
+							      unsigned *bracket, uint64_t *key,
+							      double *lh, double *ll)
+{
+	static const uint8_t bits[16] = {0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4};
+	unsigned hi = lo + ICP_WIN;
+	__m128d vx = _mm_set1_pd(px), vy = _mm_set1_pd(py), zero = _mm_setzero_pd();
+	/* lane 0: ray lo - 1, lane 1: ray hi */
+	__m128d bx = _mm_loadh_pd(_mm_load_sd(&ws->ux[lo - 1u]), &ws->ux[hi]);
+	__m128d by = _mm_loadh_pd(_mm_load_sd(&ws->uy[lo - 1u]), &ws->uy[hi]);
+	__m128d ba = _mm_add_pd(_mm_mul_pd(bx, vx), _mm_mul_pd(by, vy));
+	__m128d bc = _mm_sub_pd(_mm_mul_pd(bx, vy), _mm_mul_pd(by, vx));
+	/* cl >= 0 and ch < 0: mask bits 0 (cl >= 0) and 1 (ch >= 0) are 1, 0 */
+	if (_mm_movemask_pd(_mm_cmpge_pd(bc, zero)) != 1)
+		return false;
+	__m128d ux0 = _mm_loadu_pd(&ws->ux[lo]), ux1 = _mm_loadu_pd(&ws->ux[lo + 2u]);
+	__m128d uy0 = _mm_loadu_pd(&ws->uy[lo]), uy1 = _mm_loadu_pd(&ws->uy[lo + 2u]);
+	__m128d a0 = _mm_add_pd(_mm_mul_pd(ux0, vx), _mm_mul_pd(uy0, vy));
+	__m128d a1 = _mm_add_pd(_mm_mul_pd(ux1, vx), _mm_mul_pd(uy1, vy));
+	__m128d c0 = _mm_sub_pd(_mm_mul_pd(ux0, vy), _mm_mul_pd(uy0, vx));
+	__m128d c1 = _mm_sub_pd(_mm_mul_pd(ux1, vy), _mm_mul_pd(uy1, vx));
+	__m128d e0 = _mm_sub_pd(a0, _mm_loadu_pd(&ws->rr[lo]));
+	__m128d e1 = _mm_sub_pd(a1, _mm_loadu_pd(&ws->rr[lo + 2u]));
+	__m128d d0 = _mm_add_pd(_mm_mul_pd(e0, e0), _mm_mul_pd(c0, c0));
+	__m128d d1 = _mm_add_pd(_mm_mul_pd(e1, e1), _mm_mul_pd(c1, c1));
+	unsigned below = (unsigned)_mm_movemask_pd(_mm_cmpge_pd(c0, zero)) |
+			 (unsigned)_mm_movemask_pd(_mm_cmpge_pd(c1, zero)) << 2;
+	*bracket = lo + bits[below];
+	/* keys: the bit patterns with the window index in the two lowest bits */
+	__m128i mask = _mm_set1_epi64x(~(long long)3);
+	__m128d k0 = _mm_castsi128_pd(
+		_mm_or_si128(_mm_and_si128(_mm_castpd_si128(d0), mask), _mm_set_epi64x(1, 0)));
+	__m128d k1 = _mm_castsi128_pd(
+		_mm_or_si128(_mm_and_si128(_mm_castpd_si128(d1), mask), _mm_set_epi64x(3, 2)));
+	__m128d km = _mm_min_pd(k0, k1);
+	km = _mm_min_sd(km, _mm_unpackhi_pd(km, km));
+	double kd = _mm_cvtsd_f64(km);
+	memcpy(key, &kd, sizeof(*key));
+	/* bounds beyond the window: c^2 while a > 0, else |p|^2 */
+	__m128d pn2 = _mm_set1_pd(px * px + py * py);
+	__m128d pos = _mm_cmpgt_pd(ba, zero);
+	__m128d lb = _mm_or_pd(_mm_and_pd(pos, _mm_mul_pd(bc, bc)), _mm_andnot_pd(pos, pn2));
+	*ll = _mm_cvtsd_f64(lb);
+	*lh = _mm_cvtsd_f64(_mm_unpackhi_pd(lb, lb));
+	return true;
+}
+#else
+static inline __attribute__((always_inline)) bool scan_window(const struct icp_scan_workspace *ws,
+							      double px, double py, unsigned lo,
+							      unsigned *bracket, uint64_t *key,
+							      double *lh, double *ll)
+{
+	unsigned hi = lo + ICP_WIN;
+	double ah = ws->ux[hi] * px + ws->uy[hi] * py, ch = ws->ux[hi] * py - ws->uy[hi] * px;
+	double al = ws->ux[lo - 1u] * px + ws->uy[lo - 1u] * py;
+	double cl = ws->ux[lo - 1u] * py - ws->uy[lo - 1u] * px;
+	if (!(cl >= 0.0 && ch < 0.0))
+		return false;
+	double pn2 = px * px + py * py;
+	unsigned below = 0;
+	uint64_t kk[ICP_WIN];
+	for (unsigned j = 0; j < ICP_WIN; j++) {
+		unsigned k = lo + j;
+		double a = ws->ux[k] * px + ws->uy[k] * py;
+		double cr = ws->ux[k] * py - ws->uy[k] * px;
+		double e = a - ws->rr[k];
+		below += (unsigned)(cr >= 0.0);
+		kk[j] = d2_key(e * e + cr * cr, j);
+	}
+	*bracket = lo + below;
+	uint64_t k0 = kk[1] < kk[0] ? kk[1] : kk[0];
+	uint64_t k2 = kk[3] < kk[2] ? kk[3] : kk[2];
+	*key = k2 < k0 ? k2 : k0;
+	*lh = ah > 0.0 ? ch * ch : pn2;
+	*ll = al > 0.0 ? cl * cl : pn2;
+	return true;
+}
+#endif
+
+/*
  * scan_nearest() without the bracket walk, for a point whose bracket is about g (the
  * previous point's plus the stride): the window of ICP_WIN rays around g, then the rays
  * just outside it show whether the bracket lies inside the window (ray lo-1 at or below
@@ -1004,32 +1099,15 @@ scan_nearest_from(const struct icp_scan_workspace *ws, double px, double py, uns
 		unsigned lo = g >= ICP_WIN / 2u + 1u ? g - ICP_WIN / 2u : 1u;
 		lo = lo < n - ICP_WIN - 1u ? lo : n - ICP_WIN - 1u;
 		unsigned hi = lo + ICP_WIN;
-		double ah = ws->ux[hi] * px + ws->uy[hi] * py,
-		       ch = ws->ux[hi] * py - ws->uy[hi] * px;
-		double al = ws->ux[lo - 1u] * px + ws->uy[lo - 1u] * py;
-		double cl = ws->ux[lo - 1u] * py - ws->uy[lo - 1u] * px;
-		if (cl >= 0.0 && ch < 0.0) {
+		uint64_t k0;
+		double lh, ll;
+		if (scan_window(ws, px, py, lo, bracket, &k0, &lh, &ll)) {
 			double pn2 = px * px + py * py, bd = *best;
-			unsigned below = 0;
-			uint64_t kk[ICP_WIN];
-			for (unsigned j = 0; j < ICP_WIN; j++) {
-				unsigned k = lo + j;
-				double a = ws->ux[k] * px + ws->uy[k] * py;
-				double cr = ws->ux[k] * py - ws->uy[k] * px;
-				double e = a - ws->rr[k];
-				below += (unsigned)(cr >= 0.0);
-				kk[j] = d2_key(e * e + cr * cr, j);
-			}
-			*bracket = lo + below;
-			uint64_t k0 = kk[1] < kk[0] ? kk[1] : kk[0];
-			uint64_t k2 = kk[3] < kk[2] ? kk[3] : kk[2];
-			k0 = k2 < k0 ? k2 : k0;
 			double dw = key_d2(k0);
 			int bi = -1;
 			unsigned sw = 0u - (unsigned)(dw < bd);
 			bi = (int)(((lo + (unsigned)(k0 & 3u)) & sw) | ((unsigned)bi & ~sw));
 			bd = dw < bd ? dw : bd;
-			double lh = ah > 0.0 ? ch * ch : pn2, ll = al > 0.0 ? cl * cl : pn2;
 			if (lh <= bd) {
 				for (unsigned k = hi; k < n && ray_lb2(ws, k, px, py, pn2) <= bd;
 				     k++) {
