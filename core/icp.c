@@ -1145,11 +1145,20 @@ static unsigned scan_find(void *vctx, struct pose2 t, double dmax, bool normals,
 	double co = cos(t.theta), si = sin(t.theta), d2max = dmax * dmax, sd2 = 0.0;
 	unsigned m = 0, br = 0, n = ws->n_data;
 	(void)normals; /* precomputed for every reference point, both metrics */
+	/* Where to look for each point's bracket: after a search of every point, its bracket
+	 * then (the estimate moves little between searches); else the previous point's plus
+	 * the stride. The former keeps the search of one point independent of the previous
+	 * one's: the chain of bracket, loads, products and sign tests from point to point
+	 * is what the loop waited for (see README "Scan matching"). Taking a subsampled
+	 * search's brackets for the points near those it searched was not faster. */
+	bool prev = ws->dbr_ok && stride == 1u;
 	for (unsigned i = 0; i < n; i += stride) {
 		double px = co * ws->dx[i] - si * ws->dy[i] + t.x;
 		double py = si * ws->dx[i] + co * ws->dy[i] + t.y;
 		double d2 = d2max;
-		int k = scan_nearest_from(ws, px, py, br + stride, &br, &d2);
+		unsigned g = prev ? ws->dbr[i] : br + stride;
+		int k = scan_nearest_from(ws, px, py, g, &br, &d2);
+		ws->dbr[i] = (uint16_t)br;
 		/* written whether found or not (kept only if found: no branch) */
 		unsigned found = (unsigned)(k >= 0);
 		k = k >= 0 ? k : 0;
@@ -1167,6 +1176,7 @@ static unsigned scan_find(void *vctx, struct pose2 t, double dmax, bool normals,
 		pr->ref = (uint32_t)k;
 		sd2 += (double)found * d2;
 	}
+	ws->dbr_ok = stride == 1u;
 	*sum_d2 = sd2;
 	return m;
 }
@@ -1203,6 +1213,7 @@ int icp_match_scans(const struct scan *ref, const struct scan *data, struct pose
 	if (ws->n_ref == 0 || ws->n_data == 0)
 		return fail(out, NBV_EDEGEN, ICP_EMPTY);
 	scan_normals(ws, p, ref->step_rad);
+	ws->dbr_ok = false; /* brackets of another reference */
 	struct scan_ctx c = {ws, p};
 	return icp_solve(p, guess, scan_find, NULL, &c, ws->pairs, out);
 }

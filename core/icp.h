@@ -43,7 +43,8 @@
  *   The reference scan's end points are ordered by angle, so the exact nearest
  *   neighbour of a data point is found by walking the beams outward from its bearing
  *   until the distance to the next beam's ray exceeds the best distance so far; the
- *   bearing is bracketed with cross products from the previous data point's, no atan2.
+ *   bearing is bracketed with cross products from the previous data point's (after a
+ *   search of every point: from the point's own bracket in that search), no atan2.
  *   Normals: PCA over the neighbouring beams within normal_radius_m (not across a
  *   depth jump above jump_m), from prefix sums.
  *
@@ -234,6 +235,8 @@ struct icp_scan_workspace {
 	double ps[5][SCAN_MAX_BEAMS + 1];              /* prefix sums x y xx xy yy */
 	double dx[SCAN_MAX_BEAMS], dy[SCAN_MAX_BEAMS]; /* data points, data frame */
 	uint16_t dbeam[SCAN_MAX_BEAMS];                /* beam of each data point */
+	uint16_t dbr[SCAN_MAX_BEAMS];                  /* its bracket in the last search */
+	bool dbr_ok;                                   /* dbr holds a search of every point */
 	unsigned n_ref, n_data;
 	struct icp_dir_table dirs[2]; /* beam directions of the last two geometries seen */
 	unsigned dir_last;            /* entry filled last */
