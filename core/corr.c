@@ -273,7 +273,7 @@ static struct pose2 pose_of(const struct search *s, int ai, int dx, int dy)
 
 /* Weighted covariance of the exact score over the lattice around the best pose (steps of
  * CORR_COV_STEP cells and one rotation step). */
-static void surface_cov(struct search *s, double cov[3][3], double cov_points)
+static void surface_cov(struct search *s, double cov[3][3], double spread[3][3], double cov_points)
 {
 	double scale = cov_points / (double)s->best;
 	double sw = 0, m[3] = {0, 0, 0}, mm[3][3] = {{0}};
@@ -310,6 +310,7 @@ static void surface_cov(struct search *s, double cov[3][3], double cov_points)
 	for (int i = 0; i < 3; i++)
 		for (int j = 0; j < 3; j++) {
 			double c = sw > 0 ? mm[i][j] / sw - (m[i] / sw) * (m[j] / sw) : 0.0;
+			spread[i][j] = c;
 			cov[i][j] = c + (i == j ? floor_v[i] : 0.0);
 		}
 }
@@ -410,11 +411,37 @@ int corr_match(struct corr_workspace *ws, const struct vec2 *pts, size_t n, stru
 	out->second = (double)sec / norm;
 	out->t_second = pose_of(&s, sa, sx, sy);
 	out->ambiguous = sec >= target && s.best > 0;
-	surface_cov(&s, out->cov, p->cov_points);
+	surface_cov(&s, out->cov, out->spread, p->cov_points);
 	out->points = np;
 	out->angles = (unsigned)(2 * s.na + 1);
 	out->expanded = expanded;
 	out->valid = s.best > 0;
 	out->reason = out->valid ? NBV_OK : NBV_EDEGEN;
 	return out->reason;
+}
+
+double corr_score_at(const struct corr_workspace *ws, const struct vec2 *pts, size_t n,
+		     struct pose2 t, const struct corr_params *p)
+{
+	if (!ws || !p || !pts || n == 0 || !ws->ready || p->max_points == 0 ||
+	    p->max_points > CORR_MAX_POINTS || p->res_m != ws->res_m || !isfinite(t.x) ||
+	    !isfinite(t.y) || !isfinite(t.theta))
+		return -1.0;
+	size_t stride = (n + p->max_points - 1) / p->max_points;
+	stride = stride ? stride : 1;
+	double c = cos(t.theta), sn = sin(t.theta), inv = 1.0 / ws->res_m;
+	uint32_t sum = 0;
+	unsigned np = 0;
+	for (size_t i = 0; i < n && np < p->max_points; i += stride) {
+		if (!isfinite(pts[i].x) || !isfinite(pts[i].y))
+			continue;
+		np++;
+		double qx = c * pts[i].x - sn * pts[i].y + t.x;
+		double qy = sn * pts[i].x + c * pts[i].y + t.y;
+		double fx = floor((qx - ws->ox) * inv), fy = floor((qy - ws->oy) * inv);
+		if (!(fx >= 0.0 && fx < (double)ws->w && fy >= 0.0 && fy < (double)ws->h))
+			continue;
+		sum += ws->fine[(size_t)fy * ws->w + (size_t)fx];
+	}
+	return np > 0 ? (double)sum / (255.0 * (double)np) : -1.0;
 }

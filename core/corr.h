@@ -81,6 +81,9 @@ struct corr_result {
 				* true second peak when the search stopped early) */
 	struct pose2 t_second; /* where it was found */
 	double cov[3][3];      /* covariance of (x m, y m, theta rad) from the score surface */
+	double spread[3][3];   /* its weighted part alone, without the lattice's quantisation
+				* floor: ~0 where one lattice step already loses most of the
+				* score, wide along a direction few points constrain */
 	unsigned points;       /* data points scored */
 	unsigned angles;       /* rotations searched */
 	unsigned expanded;     /* coarse blocks expanded into fine candidates */
@@ -128,5 +131,15 @@ int corr_set_reference(struct corr_workspace *ws, const struct vec2 *ref, size_t
  */
 int corr_match(struct corr_workspace *ws, const struct vec2 *pts, size_t n, struct pose2 guess,
 	       const struct corr_params *p, struct corr_result *out);
+
+/*
+ * The score of the n data points pts at the transform t (any pose, not only a lattice
+ * one), on corr_result.score's scale: the same points (decimated as corr_match() with p)
+ * against the fine grid, each at the cell it falls in, divided by 255 x points. A point
+ * outside the grid scores 0. Returns -1 for bad arguments (no reference set, NULL, no
+ * finite point, p's resolution not the grid's).
+ */
+double corr_score_at(const struct corr_workspace *ws, const struct vec2 *pts, size_t n,
+		     struct pose2 t, const struct corr_params *p);
 
 #endif

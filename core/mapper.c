@@ -67,6 +67,8 @@ void mapper_params_default(struct mapper_params *p)
 	p->max_dtheta_rad = 0.2;
 	p->chi2_max = 16.27;
 	p->corr_init = true;
+	p->corr_check = true;
+	p->corr_spread = true;
 	p->odo_xy_mpm = 0.02;
 	p->odo_theta_radpm = 0.005;
 	p->odo_theta_radprad = 0.02;
@@ -384,24 +386,23 @@ static bool icp_once(struct mapper *m, const struct pmap *ref, const struct vec2
 }
 
 /*
- * The correlative matcher (core/corr.h) as initializer, for a prior too wide for ICP's
- * basin or an ICP start that failed: the reference is M_k's points within r_max + the
- * window of the guess (every MAPPER_CORR_REF-th beyond that many), the window 3 prior
- * sigmas (clamped). True with *start when the search found an unambiguous peak.
+ * The correlative matcher (core/corr.h) over the prior's window: the reference is M_k's
+ * points within r_max + the window of the guess (every k-th beyond MAPPER_CORR_REF),
+ * the window 3 prior sigmas (clamped). True with *cr (valid) and the parameters used.
  */
 #define MAPPER_CORR_WIN_MIN_M  0.1  /* tuning */
 #define MAPPER_CORR_WIN_MAX_M  1.0  /* tuning: beyond, the prior is lost anyway */
 #define MAPPER_CORR_TH_MIN_RAD 0.05 /* tuning */
 #define MAPPER_CORR_TH_MAX_RAD 0.35 /* 20 degrees */
-static bool corr_start(struct mapper *m, const struct pmap *ref, const struct vec2 *pts, size_t n,
-		       struct pose2 guess, double prior[3][3], struct pose2 *start)
+static bool corr_search(struct mapper *m, const struct pmap *ref, const struct vec2 *pts, size_t n,
+			struct pose2 guess, double prior[3][3], struct corr_params *cp,
+			struct corr_result *cr)
 {
-	struct corr_params cp;
-	corr_params_default(&cp);
+	corr_params_default(cp);
 	double sxy = sqrt(fmax(prior[0][0], prior[1][1])), sth = sqrt(prior[2][2]);
-	cp.win_xy_m = fmin(fmax(3.0 * sxy, MAPPER_CORR_WIN_MIN_M), MAPPER_CORR_WIN_MAX_M);
-	cp.win_theta_rad = fmin(fmax(3.0 * sth, MAPPER_CORR_TH_MIN_RAD), MAPPER_CORR_TH_MAX_RAD);
-	double reach = m->prm.r_max_m + cp.win_xy_m + 0.5;
+	cp->win_xy_m = fmin(fmax(3.0 * sxy, MAPPER_CORR_WIN_MIN_M), MAPPER_CORR_WIN_MAX_M);
+	cp->win_theta_rad = fmin(fmax(3.0 * sth, MAPPER_CORR_TH_MIN_RAD), MAPPER_CORR_TH_MAX_RAD);
+	double reach = m->prm.r_max_m + cp->win_xy_m + 0.5;
 	size_t k = 0, seen = 0;
 	uint32_t stride = 1;
 	for (int pass = 0; pass < 2; pass++) {
@@ -417,13 +418,35 @@ static bool corr_start(struct mapper *m, const struct pmap *ref, const struct ve
 			break;
 		stride = (uint32_t)(seen / MAPPER_CORR_REF + 1u);
 	}
-	if (k == 0 || corr_set_reference(&m->corrws, m->cref, k, &cp) != NBV_OK)
+	if (k == 0 || corr_set_reference(&m->corrws, m->cref, k, cp) != NBV_OK)
 		return false;
-	struct corr_result cr;
-	if (corr_match(&m->corrws, pts, n, guess, &cp, &cr) != NBV_OK || !cr.valid || cr.ambiguous)
-		return false;
-	*start = cr.t;
-	return true;
+	return corr_match(&m->corrws, pts, n, guess, cp, cr) == NBV_OK && cr->valid &&
+	       cr->score > 0.0;
+}
+
+/*
+ * ICP's information h is the curvature at the minimum it found: along a direction only a
+ * few points constrain (a door frame at the end of a corridor, a pillar's edge) it claims
+ * millimetres although another pose a few centimetres along it fits as well. The
+ * correlative matcher's score surface (core/corr.h, corr_result.spread: the weighted
+ * spread without the lattice's floor) sees that: h becomes (h^-1 + spread)^-1, unchanged
+ * where one lattice step loses most of the score (spread ~0), widened where it does not.
+ * A singular h (a corridor's axis: nothing to widen there) is left as it is.
+ */
+static void info_spread(double h[3][3], double (*spread)[3])
+{
+	double hc[3][3], s[3][3], out[3][3];
+	if (!geom_inv3(h, hc))
+		return;
+	for (int i = 0; i < 3; i++)
+		for (int k = 0; k < 3; k++)
+			s[i][k] = 0.5 * (hc[i][k] + hc[k][i]) +
+				  (i < 2 && k < 2 ? 0.5 * (spread[i][k] + spread[k][i]) : 0.0);
+	if (!geom_inv3(s, out))
+		return;
+	for (int i = 0; i < 3; i++)
+		for (int k = 0; k < 3; k++)
+			h[i][k] = 0.5 * (out[i][k] + out[k][i]);
 }
 
 /* Record the estimate into out (diagonal of the covariance, the pose). */
@@ -457,32 +480,85 @@ static void match_set(struct mapper_match *out, struct pose2 x, double post[3][3
  */
 static struct pose2 align_from(struct mapper *m, const struct pmap *ref, const struct vec2 *pts,
 			       size_t n, struct pose2 guess, struct pose2 start, double prior[3][3],
-			       double max_dxy, double max_dth, struct mapper_match *out,
-			       double post[3][3]);
+			       double max_dxy, double max_dth, double (*spread)[3],
+			       struct mapper_match *out, double post[3][3]);
+
+/*
+ * The consistency check of an accepted ICP estimate (prm.corr_check). The chi-square
+ * test only sees a wrong minimum that is farther from the guess than the prior is wide,
+ * and ICP's information claims the same millimetres at a wrong minimum as at the right
+ * one (it is the curvature at the minimum it found: a few pillar faces paired with the
+ * wrong faces fit as well as with the right ones). The correlative matcher searches the
+ * whole prior window exhaustively: at a pose that scores below MAPPER_CORR_CONSIST x the
+ * best score in the window, the points sit measurably farther from the reference than at
+ * another pose the motion allows, so that minimum is not the estimate. ICP then runs
+ * again from the correlative peak; when that result does not score as well either, the
+ * observation is rejected as by the chi-square test (not fused, covariance raised).
+ */
+#define MAPPER_CORR_CONSIST 0.85 /* tuning: ICP's pose / best score in the window */
+
+static double corr_ratio(struct mapper *m, const struct vec2 *pts, size_t n, struct pose2 x,
+			 const struct corr_params *cp, const struct corr_result *cr)
+{
+	double s = corr_score_at(&m->corrws, pts, n, x, cp);
+	return s >= 0.0 ? s / cr->score : 0.0;
+}
 
 static struct pose2 align(struct mapper *m, const struct pmap *ref, const struct vec2 *pts,
 			  size_t n, struct pose2 guess, double prior[3][3], double max_dxy,
 			  double max_dth, bool use_corr, struct mapper_match *out,
 			  double post[3][3])
 {
-	struct pose2 x =
-		align_from(m, ref, pts, n, guess, guess, prior, max_dxy, max_dth, out, post);
-	struct pose2 start;
-	if (!use_corr || out->ok || !out->ran || n == 0 ||
-	    !corr_start(m, ref, pts, n, guess, prior, &start))
+	struct corr_params cp;
+	struct corr_result cr;
+	/* the check's search comes first: its score surface also weighs ICP's information */
+	bool have = use_corr && m->prm.corr_check && m->prm.icp_enable && ref->n > 0 && n > 0 &&
+		    corr_search(m, ref, pts, n, guess, prior, &cp, &cr);
+	double(*spread)[3] = have && m->prm.corr_spread ? cr.spread : NULL;
+	struct pose2 x = align_from(m, ref, pts, n, guess, guess, prior, max_dxy, max_dth, spread,
+				    out, post);
+	if (!use_corr || !out->ran || n == 0 || (out->ok && !m->prm.corr_check))
 		return x;
+	if (!have && !corr_search(m, ref, pts, n, guess, prior, &cp, &cr))
+		return x;
+	for (int i = 0; i < 3; i++)
+		out->corr_cov[i] = cr.cov[i][i];
+	if (out->ok) {
+		out->corr_checked = true;
+		out->corr_ratio = corr_ratio(m, pts, n, x, &cp, &cr);
+		if (out->corr_ratio >= MAPPER_CORR_CONSIST)
+			return x;
+	} else if (cr.ambiguous) {
+		/* a failed ICP is retried only from an unambiguous peak */
+		return x;
+	}
 	/* ICP again from the correlative peak (the prior stays the motion's) */
 	struct mapper_match first = *out;
-	x = align_from(m, ref, pts, n, guess, start, prior, max_dxy, max_dth, out, post);
+	x = align_from(m, ref, pts, n, guess, cr.t, prior, max_dxy, max_dth, spread, out, post);
 	out->iterations += first.iterations;
 	out->corr = true;
-	return x;
+	for (int i = 0; i < 3; i++)
+		out->corr_cov[i] = cr.cov[i][i];
+	if (!first.ok)
+		return x;
+	out->corr_checked = true;
+	out->corr_ratio = out->ok ? corr_ratio(m, pts, n, x, &cp, &cr) : 0.0;
+	if (out->ok && out->corr_ratio >= MAPPER_CORR_CONSIST)
+		return x;
+	/* neither minimum is the window's best: the scans cannot tell, nothing is fused */
+	out->ok = false;
+	out->rejected = true;
+	out->inconsistent = true;
+	out->rejected_t = first.result;
+	memcpy(post, prior, sizeof(double[3][3]));
+	match_set(out, guess, prior);
+	return guess;
 }
 
 static struct pose2 align_from(struct mapper *m, const struct pmap *ref, const struct vec2 *pts,
 			       size_t n, struct pose2 guess, struct pose2 start, double prior[3][3],
-			       double max_dxy, double max_dth, struct mapper_match *out,
-			       double post[3][3])
+			       double max_dxy, double max_dth, double (*spread)[3],
+			       struct mapper_match *out, double post[3][3])
 {
 	memset(out, 0, sizeof(*out));
 	out->guess = guess;
@@ -548,6 +624,8 @@ static struct pose2 align_from(struct mapper *m, const struct pmap *ref, const s
 			return guess;
 	}
 	struct pose2 x = r.t;
+	if (spread)
+		info_spread(r.info, spread);
 	if (!estimate(guess, prior, x, r.info, post, &chi2)) {
 		memcpy(post, prior, sizeof(double[3][3]));
 		return guess;

@@ -105,6 +105,11 @@ struct mapper_params {
 	bool corr_init;           /* "corr_init": when the localization's ICP fails or is
 				     rejected, retry from the correlative matcher's peak
 				     (core/corr.h) within 3 prior sigmas, true */
+	bool corr_check;          /* "corr_check": an accepted localization must also score
+				     near the correlative matcher's best in the prior window,
+				     or ICP reruns from that peak (mapper.c align()), true */
+	bool corr_spread;         /* "corr_spread": with corr_check, ICP's information is
+				     widened by the score surface's spread (info_spread()), true */
 	double chi2_max;          /* "chi2_max": an alignment whose correction is inconsistent
 				     with the prior beyond this chi-square (3 dof) is rejected
 				     and not fused, 16.27 (p = 0.001) */
@@ -184,6 +189,10 @@ struct mapper_match {
 	uint8_t status;                   /* enum icp_status of the attempt */
 	uint32_t used;                    /* points that took part (trimmed: after the trim) */
 	bool corr;                        /* ICP ran again from the correlative matcher's peak */
+	bool corr_checked;                /* the correlative check ran (prm.corr_check) */
+	double corr_ratio;                /* its score of the result / the window's best */
+	double corr_cov[3];               /* the score surface's covariance diagonal (core/corr.h) */
+	bool inconsistent;                /* rejected by that check (rejected is set too) */
 };
 
 /* The plan for reaching the selected candidate, from the pose after the last scan. */

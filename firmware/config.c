@@ -148,6 +148,14 @@ const struct cfg_entry cfg_table[] = {
 	{"corr_init", "mission", CFG_BOOL, OFF(corr_init), "true", 0, 0, "",
 	 "localization: when ICP fails or is rejected, retry from the correlative matcher's peak",
 	 NULL},
+	{"corr_check", "mission", CFG_BOOL, OFF(corr_check), "true", 0, 0, "",
+	 "localization: an accepted ICP pose must score near the correlative matcher's best in "
+	 "the prior window, else ICP reruns from that peak or the observation is not fused",
+	 NULL},
+	{"corr_spread", "mission", CFG_BOOL, OFF(corr_spread), "true", 0, 0, "",
+	 "localization, with corr_check: ICP's information is widened by the correlative score "
+	 "surface's spread (a direction few points constrain)",
+	 NULL},
 	{"loop", "mission", CFG_BOOL, OFF(loop), "false", 0, 0, "",
 	 "pose graph of the observation positions: loop closure, map rebuild", NULL},
 	{"loop_min_hops", "mission", CFG_INT, OFF(loop_min_hops), "6", 2, 512, "",
@@ -1320,6 +1328,8 @@ int cfg_mapper_params(const struct nbv_config *c, struct mapper_params *p, char 
 	p->odo_xy_mprad = c->odo_xy_mprad;
 	p->odo_theta_radprad = c->odo_theta_radprad;
 	p->corr_init = c->corr_init;
+	p->corr_check = c->corr_check;
+	p->corr_spread = c->corr_spread;
 	p->loop_enable = c->loop;
 	p->loop_min_hops = (uint32_t)c->loop_min_hops;
 	p->loop_inject = (uint32_t)c->loop_inject;

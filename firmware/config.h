@@ -116,6 +116,8 @@ struct nbv_config {
 	double odo_xy_mprad;     /* ... position error per radian turned */
 	double odo_theta_radprad; /* ... heading error per radian turned */
 	bool corr_init;           /* localization: correlative retry after a failed ICP */
+	bool corr_check;          /* localization: correlative check of an accepted ICP */
+	bool corr_spread;         /* localization: ICP information widened by its spread */
 	bool loop;               /* observation graph: loop closure and map rebuild */
 	long loop_min_hops;      /* a loop closure spans at least this many graph edges */
 	long loop_inject;        /* fault test: a wrong loop closure at this step, 0: off */

@@ -290,6 +290,14 @@ static void match_json(struct jsonw *w, const char *key, const struct mapper_mat
 	jw_bool(w, "rejected", m->rejected);
 	jw_num(w, "chi2", m->chi2);
 	jw_bool(w, "corr", m->corr);
+	if (m->corr_checked) {
+		jw_num(w, "corr_ratio", m->corr_ratio);
+		jw_arr(w, "corr_cov");
+		for (int i = 0; i < 3; i++)
+			jw_num(w, NULL, m->corr_cov[i]);
+		jw_end(w);
+	}
+	jw_bool(w, "inconsistent", m->inconsistent);
 	jw_int(w, "iterations", m->iterations);
 	jw_int(w, "pairs", m->pairs);
 	jw_num(w, "residual_m", m->residual_m);

@@ -122,6 +122,47 @@ static void test_recovers_large_error(void **state)
 	assert_true(icp_fail >= 4);
 }
 
+/*
+ * corr_score_at(): at the search's best pose it gives the search's own score (the same
+ * points, the same cells); at the truth about as much; 15 cm off on the pillars, far
+ * less (the consistency check of the mapper's localization reads this ratio).
+ */
+static void test_score_at(void **state)
+{
+	(void)state;
+	struct rng r;
+	rng_seed(&r, 11);
+	world_pillars(&world);
+	assert_int_equal(scan_init_lms(&sa, 180, 1.0, R_SHORT_M), NBV_OK);
+	assert_int_equal(scan_init_lms(&sb, 180, 1.0, R_SHORT_M), NBV_OK);
+	struct pose2 a = pose_make(3.0, 0.5, 0.3), d = pose_make(0.2, -0.1, 0.05);
+	synth_scan(&world, a, SIGMA_M, &r, &sa);
+	synth_scan(&world, pose_compose(a, d), SIGMA_M, &r, &sb);
+	size_t na = scan_to_points(&sa, NULL, ra, SCAN_MAX_BEAMS, NULL);
+	size_t nb = scan_to_points(&sb, NULL, rb, SCAN_MAX_BEAMS, NULL);
+	struct corr_params cp;
+	corr_params_default(&cp);
+	assert_int_equal(corr_set_reference(&cws, ra, na, &cp), NBV_OK);
+	struct corr_result cr;
+	assert_int_equal(corr_match(&cws, rb, nb, pose_identity(), &cp, &cr), NBV_OK);
+	double at_best = corr_score_at(&cws, rb, nb, cr.t, &cp);
+	double at_truth = corr_score_at(&cws, rb, nb, d, &cp);
+	double off = corr_score_at(&cws, rb, nb, pose_make(d.x + 0.15, d.y, d.theta), &cp);
+	if (getenv("NBV_VERBOSE"))
+		printf("   score %.3f, at best %.3f, at truth %.3f, 15 cm off %.3f\n", cr.score,
+		       at_best, at_truth, off);
+	assert_true(fabs(at_best - cr.score) < 1e-12);
+	assert_true(at_truth > 0.85 * cr.score); /* (off the lattice: may be above it) */
+	assert_true(off < 0.6 * cr.score);
+	/* bad arguments */
+	assert_true(corr_score_at(NULL, rb, nb, d, &cp) < 0.0);
+	assert_true(corr_score_at(&cws, NULL, nb, d, &cp) < 0.0);
+	assert_true(corr_score_at(&cws, rb, 0, d, &cp) < 0.0);
+	struct corr_params bad = cp;
+	bad.res_m = 0.05;
+	assert_true(corr_score_at(&cws, rb, nb, d, &bad) < 0.0);
+}
+
 /* Two parallel walls with no end in sight: every shift along them scores the same. */
 static void test_corridor_ambiguous(void **state)
 {
@@ -255,6 +296,7 @@ int main(void)
 		cmocka_unit_test(test_room_unambiguous),
 		cmocka_unit_test(test_bad_args),
 		cmocka_unit_test(test_clipped),
+		cmocka_unit_test(test_score_at),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -659,6 +659,98 @@ static void test_no_echo_at_all(void **state)
 	assert_true(res.n_cands > 0);
 }
 
+/*
+ * Sparse pillars (0.4 m squares, nothing else within range): ICP's information on the
+ * few faces it sees is millimetres whether the pairing is right or not.
+ */
+static const struct seg pillars[] = {
+	{{-2.2, 2.3}, {-1.8, 2.3}},   {{-1.8, 2.3}, {-1.8, 2.7}},   {{-1.8, 2.7}, {-2.2, 2.7}},
+	{{-2.2, 2.7}, {-2.2, 2.3}},   {{1.8, 2.3}, {2.2, 2.3}},     {{2.2, 2.3}, {2.2, 2.7}},
+	{{2.2, 2.7}, {1.8, 2.7}},     {{1.8, 2.7}, {1.8, 2.3}},     {{4.8, -2.2}, {5.2, -2.2}},
+	{{5.2, -2.2}, {5.2, -1.8}},   {{5.2, -1.8}, {4.8, -1.8}},   {{4.8, -1.8}, {4.8, -2.2}},
+	{{-1.2, -3.2}, {-0.8, -3.2}}, {{-0.8, -3.2}, {-0.8, -2.8}}, {{-0.8, -2.8}, {-1.2, -2.8}},
+	{{-1.2, -2.8}, {-1.2, -3.2}}, {{3.3, 0.8}, {3.7, 0.8}},     {{3.7, 0.8}, {3.7, 1.2}},
+	{{3.7, 1.2}, {3.3, 1.2}},     {{3.3, 1.2}, {3.3, 0.8}},
+};
+
+static void pillar_two_steps(struct pose2 truth, struct pose2 err, bool check,
+			     struct mapper_step_result *res)
+{
+	setup_world(pillars, sizeof(pillars) / sizeof(pillars[0]));
+	noise_m = 0.01;
+	struct mapper_params p;
+	mapper_params_default(&p);
+	p.corr_check = check;
+	p.odo_xy_mpm = 0.06;
+	assert_int_equal(mapper_init(&mp, &p, pose_identity()), NBV_OK);
+	struct pose2 odom[MAPPER_SCANS];
+	observe(pose_identity(), pose_identity(), odom);
+	assert_int_equal(mapper_step(&mp, scan_ptrs, odom, res), NBV_OK);
+	observe(truth, pose_identity(), odom);
+	for (unsigned i = 0; i < MAPPER_SCANS; i++)
+		odom[i] = pose_compose(err, odom[i]);
+	assert_int_equal(mapper_build_partial(&mp, scan_ptrs, odom, res), NBV_OK);
+	assert_int_equal(mapper_localize(&mp, res), NBV_OK);
+}
+
+/*
+ * A wrong minimum the chi-square test cannot see: odometry is 0.40, 0.40 m and 0.04 rad
+ * off after a 1.5 m move, and the prior (6 cm per metre) is wide. ICP from the guess pairs
+ * the few pillar faces it sees with the wrong ones, 15 cm from the truth, claims
+ * millimetres and passes the test (chi2 13.8 < 16.27): without the check it is fused.
+ * With it, that pose scores well below the best pose the correlative matcher finds in the
+ * prior window, ICP from that peak finds no consistent pose, and nothing is fused.
+ */
+static void test_sparse_pillars_wrong_minimum(void **state)
+{
+	(void)state;
+	struct mapper_step_result res;
+	struct pose2 truth = pose_make(1.5, 0.3, 0.0), err = pose_make(0.40, 0.40, 0.04);
+	pillar_two_steps(truth, err, false, &res);
+	double off = hypot(mp.obs_pose.x - truth.x, mp.obs_pose.y - truth.y);
+	print_message("pillars, no check: ok %d chi2 %.1f, %.3f m off\n", res.global.ok,
+		      res.global.chi2, off);
+	assert_true(res.global.ok);
+	assert_true(res.global.chi2 <= mp.prm.chi2_max);
+	assert_true(off > 0.1);
+	assert_false(res.fuse_skipped);
+	pillar_two_steps(truth, err, true, &res);
+	print_message("pillars, check: ok %d rejected %d inconsistent %d ratio %.2f\n",
+		      res.global.ok, res.global.rejected, res.global.inconsistent,
+		      res.global.corr_ratio);
+	assert_false(res.global.ok);
+	assert_true(res.global.rejected);
+	assert_true(res.global.inconsistent);
+	assert_true(res.global.corr_checked);
+	assert_true(res.global.corr_ratio < 0.85);
+	assert_true(res.fuse_skipped);
+	uint32_t n0 = mp.global.n;
+	assert_int_equal(mapper_fuse(&mp, &res), NBV_OK);
+	assert_int_equal(mp.global.n, n0);
+	assert_int_equal(res.fused + res.added, 0);
+}
+
+/* The check leaves a right minimum alone: a 5 cm / 0.02 rad error is corrected, to the
+ * same pose as without the check. */
+static void test_sparse_pillars_right_minimum(void **state)
+{
+	(void)state;
+	struct mapper_step_result res;
+	struct pose2 truth = pose_make(1.5, 0.3, 0.0), err = pose_make(0.05, -0.05, 0.02);
+	pillar_two_steps(truth, err, false, &res);
+	struct pose2 plain = mp.obs_pose;
+	pillar_two_steps(truth, err, true, &res);
+	double off = hypot(mp.obs_pose.x - truth.x, mp.obs_pose.y - truth.y);
+	print_message("pillars, small error: ok %d ratio %.2f, %.3f m off\n", res.global.ok,
+		      res.global.corr_ratio, off);
+	assert_true(res.global.ok);
+	assert_true(res.global.corr_checked);
+	assert_true(res.global.corr_ratio >= 0.85);
+	assert_true(off < 0.03);
+	assert_memory_equal(&mp.obs_pose, &plain, sizeof(plain));
+	assert_false(res.fuse_skipped);
+}
+
 int main(void)
 {
 	const struct CMUnitTest tests[] = {
@@ -676,6 +768,8 @@ int main(void)
 		cmocka_unit_test(test_far_frontiers),
 		cmocka_unit_test(test_step_limit_and_turn),
 		cmocka_unit_test(test_no_echo_at_all),
+		cmocka_unit_test(test_sparse_pillars_wrong_minimum),
+		cmocka_unit_test(test_sparse_pillars_right_minimum),
 	};
 	return cmocka_run_group_tests(tests, NULL, NULL);
 }
