@@ -390,20 +390,32 @@ static bool icp_once(struct mapper *m, const struct pmap *ref, const struct vec2
  * points within r_max + the window of the guess (every k-th beyond MAPPER_CORR_REF),
  * the window 3 prior sigmas (clamped). True with *cr (valid) and the parameters used.
  */
-#define MAPPER_CORR_WIN_MIN_M  0.1  /* tuning */
-#define MAPPER_CORR_WIN_MAX_M  1.0  /* tuning: beyond, the prior is lost anyway */
-#define MAPPER_CORR_TH_MIN_RAD 0.05 /* tuning */
-#define MAPPER_CORR_TH_MAX_RAD 0.35 /* 20 degrees */
+#define MAPPER_CORR_WIN_MIN_M  0.1   /* tuning */
+#define MAPPER_CORR_WIN_MAX_M  1.0   /* tuning: beyond, the prior is lost anyway */
+#define MAPPER_CORR_TH_MIN_RAD 0.05  /* tuning */
+#define MAPPER_CORR_TH_MAX_RAD 0.35  /* 20 degrees */
+#define MAPPER_CHECK_RES_M     0.05  /* tuning: the check's cells (the initializer: 0.03) */
+#define MAPPER_CHECK_KERNEL_M  0.08  /* tuning: its kernel (>= res + noise) */
+#define MAPPER_CHECK_POINTS    200u  /* tuning: its data points */
+#define MAPPER_CHECK_REF       2048u /* tuning: its reference points (every k-th beyond) */
 static bool corr_search(struct mapper *m, const struct pmap *ref, const struct vec2 *pts, size_t n,
-			struct pose2 guess, double prior[3][3], struct corr_params *cp,
+			struct pose2 guess, double prior[3][3], bool check, struct corr_params *cp,
 			struct corr_result *cr)
 {
 	corr_params_default(cp);
+	if (check) {
+		/* the check of every step on a coarser grid (a third of the cells, of the
+		 * rotations and of the points): it tells a wrong minimum >= ~2 kernels off
+		 * and a direction few points fix, not the last centimetre */
+		cp->res_m = MAPPER_CHECK_RES_M;
+		cp->kernel_sigma_m = MAPPER_CHECK_KERNEL_M;
+		cp->max_points = MAPPER_CHECK_POINTS;
+	}
 	double sxy = sqrt(fmax(prior[0][0], prior[1][1])), sth = sqrt(prior[2][2]);
 	cp->win_xy_m = fmin(fmax(3.0 * sxy, MAPPER_CORR_WIN_MIN_M), MAPPER_CORR_WIN_MAX_M);
 	cp->win_theta_rad = fmin(fmax(3.0 * sth, MAPPER_CORR_TH_MIN_RAD), MAPPER_CORR_TH_MAX_RAD);
 	double reach = m->prm.r_max_m + cp->win_xy_m + 0.5;
-	size_t k = 0, seen = 0;
+	size_t k = 0, seen = 0, cap = check ? MAPPER_CHECK_REF : MAPPER_CORR_REF;
 	uint32_t stride = 1;
 	for (int pass = 0; pass < 2; pass++) {
 		k = seen = 0;
@@ -411,12 +423,12 @@ static bool corr_search(struct mapper *m, const struct pmap *ref, const struct v
 			const struct pmap_point *q = &ref->pts[i];
 			if (fabs(q->x - guess.x) > reach || fabs(q->y - guess.y) > reach)
 				continue;
-			if (seen++ % stride == 0 && k < MAPPER_CORR_REF)
+			if (seen++ % stride == 0 && k < cap)
 				m->cref[k++] = (struct vec2){q->x, q->y};
 		}
-		if (seen <= MAPPER_CORR_REF)
+		if (seen <= cap)
 			break;
-		stride = (uint32_t)(seen / MAPPER_CORR_REF + 1u);
+		stride = (uint32_t)(seen / cap + 1u);
 	}
 	if (k == 0 || corr_set_reference(&m->corrws, m->cref, k, cp) != NBV_OK)
 		return false;
@@ -513,13 +525,13 @@ static struct pose2 align(struct mapper *m, const struct pmap *ref, const struct
 	struct corr_result cr;
 	/* the check's search comes first: its score surface also weighs ICP's information */
 	bool have = use_corr && m->prm.corr_check && m->prm.icp_enable && ref->n > 0 && n > 0 &&
-		    corr_search(m, ref, pts, n, guess, prior, &cp, &cr);
+		    corr_search(m, ref, pts, n, guess, prior, true, &cp, &cr);
 	double(*spread)[3] = have && m->prm.corr_spread ? cr.spread : NULL;
 	struct pose2 x = align_from(m, ref, pts, n, guess, guess, prior, max_dxy, max_dth, spread,
 				    out, post);
 	if (!use_corr || !out->ran || n == 0 || (out->ok && !m->prm.corr_check))
 		return x;
-	if (!have && !corr_search(m, ref, pts, n, guess, prior, &cp, &cr))
+	if (!have && !corr_search(m, ref, pts, n, guess, prior, false, &cp, &cr))
 		return x;
 	for (int i = 0; i < 3; i++)
 		out->corr_cov[i] = cr.cov[i][i];

@@ -191,8 +191,8 @@ struct mapper_match {
 	bool corr;                        /* ICP ran again from the correlative matcher's peak */
 	bool corr_checked;                /* the correlative check ran (prm.corr_check) */
 	double corr_ratio;                /* its score of the result / the window's best */
-	double corr_cov[3];               /* the score surface's covariance diagonal (core/corr.h) */
-	bool inconsistent;                /* rejected by that check (rejected is set too) */
+	double corr_cov[3]; /* the score surface's covariance diagonal (core/corr.h) */
+	bool inconsistent;  /* rejected by that check (rejected is set too) */
 };
 
 /* The plan for reaching the selected candidate, from the pose after the last scan. */
