@@ -67,8 +67,8 @@ void mapper_params_default(struct mapper_params *p)
 	p->max_dtheta_rad = 0.2;
 	p->chi2_max = 16.27;
 	p->corr_init = true;
-	p->corr_check = true;
-	p->corr_spread = true;
+	p->corr_check = false;
+	p->corr_spread = false;
 	p->odo_xy_mpm = 0.02;
 	p->odo_theta_radpm = 0.005;
 	p->odo_theta_radprad = 0.02;

@@ -107,9 +107,9 @@ struct mapper_params {
 				     (core/corr.h) within 3 prior sigmas, true */
 	bool corr_check;          /* "corr_check": an accepted localization must also score
 				     near the correlative matcher's best in the prior window,
-				     or ICP reruns from that peak (mapper.c align()), true */
+				     or ICP reruns from that peak (mapper.c align()), false */
 	bool corr_spread;         /* "corr_spread": with corr_check, ICP's information is
-				     widened by the score surface's spread (info_spread()), true */
+				     widened by the score surface's spread (info_spread()), false */
 	double chi2_max;          /* "chi2_max": an alignment whose correction is inconsistent
 				     with the prior beyond this chi-square (3 dof) is rejected
 				     and not fused, 16.27 (p = 0.001) */

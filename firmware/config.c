@@ -148,11 +148,11 @@ const struct cfg_entry cfg_table[] = {
 	{"corr_init", "mission", CFG_BOOL, OFF(corr_init), "true", 0, 0, "",
 	 "localization: when ICP fails or is rejected, retry from the correlative matcher's peak",
 	 NULL},
-	{"corr_check", "mission", CFG_BOOL, OFF(corr_check), "true", 0, 0, "",
+	{"corr_check", "mission", CFG_BOOL, OFF(corr_check), "false", 0, 0, "",
 	 "localization: an accepted ICP pose must score near the correlative matcher's best in "
 	 "the prior window, else ICP reruns from that peak or the observation is not fused",
 	 NULL},
-	{"corr_spread", "mission", CFG_BOOL, OFF(corr_spread), "true", 0, 0, "",
+	{"corr_spread", "mission", CFG_BOOL, OFF(corr_spread), "false", 0, 0, "",
 	 "localization, with corr_check: ICP's information is widened by the correlative score "
 	 "surface's spread (a direction few points constrain)",
 	 NULL},
