@@ -118,9 +118,9 @@ struct nbv_config {
 	bool corr_init;           /* localization: correlative retry after a failed ICP */
 	bool corr_check;          /* localization: correlative check of an accepted ICP */
 	bool corr_spread;         /* localization: ICP information widened by its spread */
-	bool loop;               /* observation graph: loop closure and map rebuild */
-	long loop_min_hops;      /* a loop closure spans at least this many graph edges */
-	long loop_inject;        /* fault test: a wrong loop closure at this step, 0: off */
+	bool loop;                /* observation graph: loop closure and map rebuild */
+	long loop_min_hops;       /* a loop closure spans at least this many graph edges */
+	long loop_inject;         /* fault test: a wrong loop closure at this step, 0: off */
 	/* [icp] (0 for a length: derived from r_max_m / sigma_m as icp_params_default) */
 	int icp_metric;                /* enum icp_metric */
 	double icp_d_max_m;            /* initial correspondence gate, 0: r_max/10 */
