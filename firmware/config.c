@@ -105,7 +105,9 @@ const struct cfg_entry cfg_table[] = {
 	{"view_rays", "mission", CFG_INT, OFF(view_rays), "180", 8, 4096, "",
 	 "rays of a candidate's raster view (gb, frontier, n_model raster)", NULL},
 	{"n_model", "mission", CFG_ENUM, OFF(n_model), "raster", 0, 0, "",
-	 "N(q) estimate: count (paper, N_k - |A|), raster (virtual beams reaching unknown) or hit (beams meeting a surface in unknown space)", nmodel_names},
+	 "N(q) estimate: count (paper, N_k - |A|), raster (virtual beams reaching unknown) or hit "
+	 "(beams meeting a surface in unknown space)",
+	 nmodel_names},
 	{"chain_gap_m", "mission", CFG_DOUBLE, OFF(chain_gap_m), "0.3", 0.01, 10.0, "m",
 	 "neighbours farther apart break a point chain when measuring a", NULL},
 	{"robot_radius_m", "mission", CFG_DOUBLE, OFF(robot_radius_m), "0.3", 0.05, 4.99, "m",

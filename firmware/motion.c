@@ -272,8 +272,8 @@ int motion_rotate_by(const struct base *b, const struct motion_limits *lim, doub
 }
 
 /* One odometry sample between moves; on failure stop the base and say why in st. */
-static int read_or_stop(const struct base *b, const struct motion_limits *lim,
-			struct base_odom *od, struct motion_stats *st)
+static int read_or_stop(const struct base *b, const struct motion_limits *lim, struct base_odom *od,
+			struct motion_stats *st)
 {
 	int rc = base_read_odom(b, od, lim->odom_timeout_ms);
 	if (rc != NBV_OK) {
