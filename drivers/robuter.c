@@ -73,6 +73,11 @@ int robuter_check_config(const struct robuter_config *c, char *why, size_t why_l
 		bad = "speed and acceleration limits must be > 0";
 	else if (c->sdo_timeout_ms == 0 || c->enable_timeout_ms == 0)
 		bad = "timeouts must be > 0";
+	else if (c->controller_hb_ms == 0 || c->drive_hb_ms == 0 || c->drive_hb_ms > 0xFFFFu)
+		bad = "heartbeat producer times must be 1..65535 ms";
+	else if ((c->drive_consumer_ms && c->controller_hb_ms >= c->drive_consumer_ms) ||
+		 (c->controller_consumer_ms && c->drive_hb_ms >= c->controller_consumer_ms))
+		bad = "a heartbeat producer time must be shorter than its consumer time";
 	if (bad) {
 		if (why && why_len)
 			snprintf(why, why_len, "robuter: %s", bad);

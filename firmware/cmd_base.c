@@ -77,6 +77,8 @@ static void usage(FILE *fp)
 		"                      silent this long quick-stops the base)\n"
 		"  --drive-hb-timeout-ms MS  the drives quick-stop when the controller is silent\n"
 		"                      this long (0x1016; 250)\n"
+		"  --hb-period-ms MS --drive-hb-period-ms MS   heartbeat producer times of the\n"
+		"                      controller and the drives (0x1017; 100, 100)\n"
 		"  --rt-cycle-prio N   drive: SCHED_FIFO priority of the cycling thread (0 = "
 		"normal\n"
 		"                      scheduling; the robot's configuration: 80)\n"
@@ -125,6 +127,8 @@ static int apply_config_file(struct base_opts *o, const char *path)
 	o->rc.sdo_timeout_ms = (uint32_t)c.can_sdo_timeout_ms;
 	o->rc.controller_consumer_ms = (uint32_t)c.can_hb_timeout_ms;
 	o->rc.drive_consumer_ms = (uint32_t)c.can_drive_hb_timeout_ms;
+	o->rc.controller_hb_ms = (uint32_t)c.can_hb_period_ms;
+	o->rc.drive_hb_ms = (uint32_t)c.can_drive_hb_period_ms;
 	o->rt_prio = (unsigned)c.rt_cycle_prio;
 	return NBV_OK;
 }
@@ -173,6 +177,9 @@ static int parse(struct base_opts *o, int argc, char **argv)
 		 10000},
 		{"can_drive_hb_timeout_ms", "drive_hb_timeout_ms", CMD_U32, &rc->drive_consumer_ms,
 		 50, 10000},
+		{"can_hb_period_ms", "hb_period_ms", CMD_U32, &rc->controller_hb_ms, 10, 5000},
+		{"can_drive_hb_period_ms", "drive_hb_period_ms", CMD_U32, &rc->drive_hb_ms, 10,
+		 5000},
 		{"rt_cycle_prio", NULL, CMD_UINT, &o->rt_prio, 0, 99},
 	};
 	int pr = cmd_parse("base", argc, argv, opts, sizeof opts / sizeof opts[0], NULL, usage);

@@ -265,6 +265,15 @@ const struct cfg_entry cfg_table[] = {
 	 "a drive silent this long (heartbeat lost) quick-stops the base", NULL},
 	{"can_drive_hb_timeout_ms", "can", CFG_INT, OFF(can_drive_hb_timeout_ms), "250", 50, 10000,
 	 "ms", "the drives quick-stop when the controller is silent this long (0x1016)", NULL},
+	{"can_hb_period_ms", "can", CFG_INT, OFF(can_hb_period_ms), "100", 10, 5000, "ms",
+	 "the controller's heartbeat producer time; a heartbeat may come up to "
+	 "can_drive_hb_timeout_ms minus this late at the drives",
+	 NULL},
+	{"can_drive_hb_period_ms", "can", CFG_INT, OFF(can_drive_hb_period_ms), "100", 10, 5000,
+	 "ms",
+	 "the drives' heartbeat producer time (written to their 0x1017); a heartbeat may come "
+	 "up to can_hb_timeout_ms minus this late at the controller",
+	 NULL},
 	{"can_stale_cycles", "can", CFG_INT, OFF(can_stale_cycles), "5", 1, 1000, "",
 	 "control cycles without drive feedback (TPDOs) before the base is quick-stopped", NULL},
 	{"rt_cycle_prio", "can", CFG_INT, OFF(rt_cycle_prio), "0", 0, 99, "",

@@ -162,6 +162,9 @@ struct nbv_config {
 	long can_sdo_timeout_ms;
 	long can_hb_timeout_ms;
 	long can_drive_hb_timeout_ms;
+	/* heartbeat producer times (ms): the controller's (0x700 + id) and the drives' (0x1017) */
+	long can_hb_period_ms;
+	long can_drive_hb_period_ms;
 	char can[CFG_STR_MAX];     /* CAN interface, "" for the simulator */
 	long can_left_node;        /* CiA 402 node id of the left drive */
 	long can_right_node;       /* node id of the right drive */

@@ -915,6 +915,8 @@ int hwdev_base_open(const struct nbv_config *c, struct hwdev_lms *guard, struct 
 	rc.sdo_timeout_ms = (uint32_t)c->can_sdo_timeout_ms;
 	rc.controller_consumer_ms = (uint32_t)c->can_hb_timeout_ms;
 	rc.drive_consumer_ms = (uint32_t)c->can_drive_hb_timeout_ms;
+	rc.controller_hb_ms = (uint32_t)c->can_hb_period_ms;
+	rc.drive_hb_ms = (uint32_t)c->can_drive_hb_period_ms;
 	/* The drives' ramps and wheel speed limit must not be tighter than the controller's
 	 * own (motion limits): the closed loop assumes the base follows its commands. */
 	double half = c->track_m / 2.0;

@@ -139,6 +139,8 @@ static void test_command_watchdog(void **state)
 	 * default 0 the cycle thread competes with every CPU hog and its heartbeat lapsed
 	 * past the drives' 250 ms consumer (EMCY 0x8130) in the loaded soak. */
 	c.rt_cycle_prio = 80;
+	c.can_hb_period_ms = WIRE_HB_PERIOD_MS; /* as WIRE_OPTS (wire_rig.h: the margin) */
+	c.can_drive_hb_period_ms = WIRE_HB_PERIOD_MS;
 	struct hwdev_base *hb;
 	struct base b;
 	char err[512];

@@ -35,12 +35,28 @@
  * threads run with the robot's real-time priorities (firmware/deploy/robot.conf), as
  * the emulators run SCHED_FIFO (sim/emu_thread.h); where that is not permitted the
  * controller says so on stderr and runs them at normal priority.
+ *
+ * Heartbeats every control cycle (WIRE_HB_PERIOD_MS) with the consumer times left at
+ * their defaults (300 ms at the controller, 250 ms at the drives): a consumer sees a
+ * lapse when one heartbeat arrives more than (consumer time - producer time) later
+ * than the one before it did. Between the emulators and the controller every byte
+ * crosses a pseudo-terminal, and the kernel moves pty bytes in a workqueue
+ * (flush_to_ldisc) whose worker runs at normal priority, below every SCHED_FIFO thread
+ * of the rig and beside the CPU hogs (README, "Running on the wire": traced in the
+ * loaded soak, the worker started up to 85 ms after the write; a probe between two
+ * SCHED_FIFO threads saw 164 ms). At the default 100 ms producer time the margin for
+ * that delay is 200 / 150 ms; at 20 ms it is 280 / 230 ms. The safety bounds (the
+ * consumer times, what a lapse means, the reaction) are the same as on the robot.
  */
+#define WIRE_HB_PERIOD_MS 20
+#define WIRE_STR_(x)      #x
+#define WIRE_STR(x)       WIRE_STR_(x)
 #define WIRE_OPTS                                                                                  \
 	"--r_max_m 4 --step_limit 2 --v_max_mps 1.0 --omega_max_radps 3 --acc_max_mps2 2 "         \
 	"--alpha_max_radps2 6 --heading_tol_rad 0.02 --pos_tol_m 0.02 --lms_baud 500000 "          \
 	"--can_stale_cycles 25 --odom_timeout_ms 800 --rt_cycle_prio 80 --rt_reader_prio 70 "      \
-	"--seed 1 --quiet"
+	"--can_hb_period_ms " WIRE_STR(WIRE_HB_PERIOD_MS) " --can_drive_hb_period_ms " WIRE_STR(   \
+		WIRE_HB_PERIOD_MS) " --seed 1 --quiet"
 
 #define WIRE_SYNC_HZ 50.0 /* the controller's cycle (the [can] sync_hz default) */
 
