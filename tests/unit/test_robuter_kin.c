@@ -146,10 +146,25 @@ static void test_config_checks(void **state)
 	c = C;
 	c.controller_node = 1;
 	assert_int_equal(robuter_check_config(&c, why, sizeof why), NBV_EINVAL);
+	/* A heartbeat producer time must be shorter than the consumer time judging it. */
+	c = C;
+	c.controller_hb_ms = c.drive_consumer_ms;
+	assert_int_equal(robuter_check_config(&c, why, sizeof why), NBV_EINVAL);
+	assert_non_null(strstr(why, "producer time"));
+	c = C;
+	c.drive_hb_ms = c.controller_consumer_ms;
+	assert_int_equal(robuter_check_config(&c, why, sizeof why), NBV_EINVAL);
+	c = C;
+	c.drive_hb_ms = 0;
+	assert_int_equal(robuter_check_config(&c, why, sizeof why), NBV_EINVAL);
+	c = C;
+	c.controller_hb_ms = c.drive_hb_ms = 20; /* the wire rig's (every cycle) */
+	assert_int_equal(robuter_check_config(&c, why, sizeof why), NBV_OK);
 	/* Documented defaults. */
 	assert_int_equal(C.node_left, 1);
 	assert_int_equal(C.node_right, 2);
 	assert_true(C.wheel_radius_m == 0.12 && C.track_m == 0.60 && C.sync_hz == 50);
+	assert_true(C.controller_hb_ms == 100 && C.drive_hb_ms == 100);
 }
 
 int main(void)
