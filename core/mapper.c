@@ -210,6 +210,8 @@ int mapper_init(struct mapper *m, const struct mapper_params *prm, struct pose2 
 	op.inject_wrong_at = prm->loop_inject;
 	if (obsg_init(&m->og, &op, (struct vec2){start.x, start.y}) != NBV_OK)
 		return NBV_EINVAL;
+	m->og_intra = pose_identity();
+	m3_zero(m->og_intra_cov);
 	rng_seed(&m->rng, prm->seed);
 	m->step = 0;
 	m->have_partial = false;
@@ -788,11 +790,47 @@ int mapper_localize(struct mapper *m, struct mapper_step_result *res)
  */
 static int graph_step(struct mapper *m, struct mapper_step_result *res)
 {
-	if (m->og.n_nodes != m->step)
+	if (m->og.n_nodes != m->step || !m->og.prm.enable)
 		return NBV_OK;
 	const struct mapper_match *gl = &res->global;
-	struct obsg_obs o = {&m->partial, m->sig, m->scans,    m->rel,      m->odom[0], m->obs_pose,
-			     gl->ok,      false,  gl->meas_xx, gl->meas_yy, gl->meas_tt};
+	/* the scans of m_k (a scan left out of it is not stored: a rebuild traces nothing
+	 * of it, as the mapper did not) */
+	const struct scan *sp[MAPPER_SCANS];
+	for (unsigned i = 0; i < MAPPER_SCANS; i++)
+		sp[i] = m->scan_used[i] ? m->scans[i] : NULL;
+	struct obsg_obs o = {
+		.partial = &m->partial,
+		.sigma = m->sig,
+		.scans = sp,
+		.rel = m->rel,
+		.odom = m->odom[0],
+		.pose = m->obs_pose,
+		.loc_ok = gl->ok,
+		.loc_rot_only = false,
+		.cov_xx = gl->meas_xx,
+		.cov_yy = gl->meas_yy,
+		.cov_tt = gl->meas_tt,
+		.fused = m->fuse_ok,
+	};
+	/* the odometry edge's covariance: the base's motion model (motion_cov) over the last
+	 * node's scans and the travel since, composed leg by leg */
+	if (m->og.n_nodes > 0) {
+		struct pose2 mv = pose_between(m->odom_last, m->odom[0]);
+		double q[3][3];
+		motion_cov(&m->prm, hypot(mv.x, mv.y), fabs(mv.theta), q);
+		cov_compose(m->og_intra, m->og_intra_cov, mv, q, o.odo_cov);
+	}
+	m->og_intra = pose_identity();
+	m3_zero(m->og_intra_cov);
+	for (unsigned i = 1; i < MAPPER_SCANS; i++) {
+		struct pose2 st = pose_between(m->odom[i - 1u], m->odom[i]), next;
+		double q[3][3], c[3][3];
+		motion_cov(&m->prm, hypot(st.x, st.y), fabs(st.theta), q);
+		cov_compose(m->og_intra, m->og_intra_cov, st, q, c);
+		next = pose_compose(m->og_intra, st);
+		m->og_intra = next;
+		memcpy(m->og_intra_cov, c, sizeof c);
+	}
 	struct obsg_maps mp = {&m->global, &m->ras,   &m->fprm,
 			       &m->fusews, &m->icpws, m->prm.noecho_free_m};
 	int rc = obsg_add(&m->og, &o, &mp, &res->loop);

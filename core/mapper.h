@@ -266,6 +266,10 @@ struct mapper {
 	uint32_t n_cands;
 	struct fuse_params fprm; /* derived from prm */
 	struct obsg og;          /* observation graph (holds every step's m_k and scans) */
+	/* the odometry of the last node's own scans (first to last, in its first scan's
+	 * frame) and its covariance: the start of the next node's odometry edge */
+	struct pose2 og_intra;
+	double og_intra_cov[3][3];
 	/* workspaces */
 	struct icp_workspace icpws;
 	struct corr_workspace corrws;      /* correlative initializer (2.3 MB) */

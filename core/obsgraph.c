@@ -115,9 +115,21 @@ int obsg_rebuild(struct obsg *g, const struct obsg_maps *mp)
 	if (!g || !mp || !mp->global || !mp->ras || !mp->fprm || !mp->fusews)
 		return NBV_EINVAL;
 	int rc = NBV_OK;
+	/* a node the mapper did not merge (its localization failed) is placed only once a
+	 * loop closure the optimization kept (DCS weight >= 0.5) ties it to the map: else it
+	 * stands where odometry put it and would bring that error into the map (hop: scratch) */
+	for (uint32_t k = 0; k < g->n_nodes; k++)
+		g->hop[k] = g->node[k].fused;
+	for (uint32_t e = 0; e < g->g.n_edges; e++) {
+		const struct graph_edge *ed = &g->g.edge[e];
+		if (ed->kind == GRAPH_EDGE_LOOP && ed->scale >= 0.5)
+			g->hop[ed->i] = g->hop[ed->j] = 1u;
+	}
 	pmap_clear(mp->global);
 	raster_init(mp->ras, mp->ras->cell_m, g->centre.x, g->centre.y);
 	for (uint32_t k = 0; k < g->n_nodes; k++) {
+		if (!g->hop[k])
+			continue;
 		struct pose2 pk = g->g.node[k].pose;
 		size_t n = node_points(g, k, pk, g->dbuf, g->sbuf, OBSG_REF_POINTS);
 		struct fuse_stats fst;
@@ -453,6 +465,7 @@ int obsg_add(struct obsg *g, const struct obsg_obs *o, const struct obsg_maps *m
 	struct obsg_node *nd = &g->node[uk];
 	nd->first = g->n_points;
 	nd->n = n;
+	nd->fused = o->fused;
 	nd->odom = o->odom;
 	for (uint32_t i = 0; i < n; i++) {
 		const struct pmap_point *q = &o->partial->pts[i];
@@ -475,43 +488,74 @@ int obsg_add(struct obsg *g, const struct obsg_obs *o, const struct obsg_maps *m
 	if (uk == 0)
 		return NBV_OK;
 	const struct obsg_params *p = &g->prm;
-	/* odometry from the previous node */
+	/* odometry from the previous node: the caller's covariance of the whole path (four
+	 * scans' turns and the legs: the net motion's turn, a quarter of it, would make the
+	 * edge several times overconfident), else the graph's own model on the net motion */
 	uint32_t e_first = g->g.n_edges;
 	struct pose2 zo = pose_between(g->node[uk - 1u].odom, o->odom);
 	double d = hypot(zo.x, zo.y);
 	double sxy = p->odo_xy_floor_m + p->odo_k_xy_mpm * d;
 	double sth = p->odo_th_floor_rad + p->odo_k_th_radpm * d + p->odo_k_turn * fabs(zo.theta);
-	double vxy = sxy * sxy, vth = sth * sth;
-	if (add_edge_diag(g, uk - 1u, uk, zo, vxy, vxy, vth, GRAPH_EDGE_ODOM, false) < 0) {
-		g->full = true;
-		return NBV_OK;
+	double vxy = sxy * sxy;
+	double oc[3][3], oinfo[3][3],
+		oi[9] = {1.0 / vxy, 0, 0, 0, 1.0 / vxy, 0, 0, 0, 1.0 / (sth * sth)};
+	memcpy(oc, o->odo_cov, sizeof oc);
+	if (oc[0][0] > 0.0 && oc[1][1] > 0.0 && oc[2][2] > 0.0 && geom_inv3(oc, oinfo)) {
+		vxy = 0.5 * (oc[0][0] + oc[1][1]);
+		for (int r = 0; r < 3; r++)
+			for (int c = 0; c < 3; c++)
+				oi[3 * r + c] = 0.5 * (oinfo[r][c] + oinfo[c][r]);
 	}
-	/* the sequential match: m_k against the partial maps of the last nodes (k - 1's
-	 * frame) from the odometry guess */
-	out->seq_ok = seq_match(g, uk, zo, mp) == 1;
+	/*
+	 * The mapper's localization against the global map, as an edge from the node whose
+	 * partial map it mostly matched. Its estimate is the posterior of the scans and the
+	 * odometry prior: the edge carries both (the scans' information plus the odometry's),
+	 * and there is no separate odometry edge. (With one, the optimizer reshaped the chain
+	 * by the odometry's systematic error, the same sign at every step, 0.15-0.3 m a node
+	 * across the ring's corridor, against the localization's loose heading floor: 0.1 m to
+	 * 0.3 m of bending from a closure that agreed with the estimates within 5 mm.)
+	 * Near an old part of the map the anchor is an old node: when it is far along the
+	 * graph the localization has closed a loop; that edge is robust, and the chain k - 1 -> k
+	 * gets the odometry and the sequential match (else the drift the closure corrects
+	 * could not reach the older nodes). Heading-only: from k - 1 with odometry's
+	 * translation.
+	 */
 	int loc_loops = 0;
+	bool chain = true; /* k - 1 -> k needs the odometry edge */
 	if (o->loc_ok) {
-		/* the mapper's localization against the global map, as an edge from the node
-		 * whose partial map it mostly matched (near an old part of the map that is an
-		 * old node: the localization closed a loop, and written into the chain as a
-		 * relative motion that could never be undone); heading-only: from k - 1, with
-		 * odometry's translation */
 		uint32_t a = o->loc_rot_only ? uk - 1u : anchor(g, uk);
 		out->anchor = a;
-		/* an anchor far along the graph: the localization closed a loop */
-		hops_from(g, uk, p->loop_min_hops);
+		/* (k has no edge yet: hops from k - 1, one fewer) */
+		hops_from(g, uk - 1u, p->loop_min_hops - 1u);
 		bool closes = g->hop[a] == UINT32_MAX;
 		struct pose2 zl = pose_between(g->g.node[a].pose, o->pose);
 		double fx = p->match_xy_floor_m * p->match_xy_floor_m;
 		double ft = p->match_th_floor_rad * p->match_th_floor_rad;
 		double lv = o->loc_rot_only ? vxy : fmax(fmax(o->cov_xx, o->cov_yy), 0.0) + fx;
-		if (add_edge_diag(g, a, uk, zl, lv, lv, fmax(o->cov_tt, 0.0) + ft,
-				  closes ? GRAPH_EDGE_LOOP : GRAPH_EDGE_MATCH, closes) >= 0 &&
-		    closes) {
+		double li[9] = {
+			1.0 / lv, 0, 0, 0, 1.0 / lv, 0, 0, 0, 1.0 / (fmax(o->cov_tt, 0.0) + ft)};
+		if (!closes)
+			for (int q = 0; q < 9; q++)
+				li[q] += oi[q];
+		int32_t e = graph_add_edge(&g->g, a, uk, zl, li,
+					   closes ? GRAPH_EDGE_LOOP : GRAPH_EDGE_MATCH, closes);
+		if (e >= 0 && closes) {
 			out->loc_closed = true;
 			loc_loops = 1;
 		}
+		chain = e < 0 || closes;
 	}
+	if (chain && graph_add_edge(&g->g, uk - 1u, uk, zo, oi, GRAPH_EDGE_ODOM, false) < 0) {
+		g->full = true;
+		return NBV_OK;
+	}
+	/* the sequential match: m_k against the partial maps of the last nodes (k - 1's
+	 * frame) from the odometry guess; only where the localization gave no chain edge:
+	 * where it did, both measure k against the same points (k - 1's are in the map it
+	 * matched), and the two edges would count that information twice (a corridor's
+	 * sequential ICP along its axis, 0.13 m off at a 1 cm sigma, bent the ring by 0.1 m) */
+	if (chain)
+		out->seq_ok = seq_match(g, uk, zo, mp) == 1;
 	int loops = loc_loops + try_loop(g, uk, mp, out);
 	if (p->inject_wrong_at > 0 && uk == p->inject_wrong_at) {
 		/* fault test: a closure to node 0 one metre and ten degrees off the truth as
@@ -524,14 +568,18 @@ int obsg_add(struct obsg *g, const struct obsg_obs *o, const struct obsg_maps *m
 		else if (add_edge_diag(g, 0, uk, z, 1e-4, 1e-4, 2.5e-5, GRAPH_EDGE_LOOP, true) >= 0)
 			loops++;
 	}
-	/* optimize only when the node's new edges disagree with the estimates: a closure
+	/* optimize only when the node's new scan-matching edges disagree with the estimates
+	 * (an odometry edge alone contradicting the chain is no reason: the optimizer would
+	 * trade its error, systematic and often 0.3 m across a long drive, against the
+	 * chain, and bend a chain the localization had right): a closure
 	 * that agrees with them, or a localization that closed a loop without a jump, would
 	 * only let the graph's other edges reshape a map the mapper's localization built
 	 * better; a localization that jumped onto an old part of the map leaves its
 	 * sequential and odometry edges far off, and a loop closure the drift it corrects */
 	double chi2 = 0.0;
 	for (uint32_t e = e_first; loops > 0 && e < g->g.n_edges; e++)
-		chi2 = fmax(chi2, graph_edge_chi2(&g->g, e));
+		if (g->g.edge[e].kind != GRAPH_EDGE_ODOM)
+			chi2 = fmax(chi2, graph_edge_chi2(&g->g, e));
 	int rc = NBV_OK;
 	if (loops > 0 && chi2 > p->opt_min_chi2)
 		rc = optimize(g, mp, out);

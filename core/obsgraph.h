@@ -116,6 +116,12 @@ struct obsg_obs {
 	bool loc_ok;                     /* the localization against the map was used */
 	bool loc_rot_only;               /* ... and gave the heading only */
 	double cov_xx, cov_yy, cov_tt;   /* its covariance diagonal */
+	bool fused; /* the mapper merged m_k into the global map (else it waits, unmerged, until
+		       a loop closure settles the node: obsg_rebuild()) */
+	/* covariance of the odometry from the previous node's first scan to this one's, in
+	 * the previous node's frame (the base's motion model over every leg and turn driven
+	 * between them); all zero: the graph's own odo_* model on the net motion */
+	double odo_cov[3][3];
 };
 
 /* The maps the graph rebuilds and the mapper's tools to do it with. */
@@ -164,6 +170,7 @@ struct obsg_step {
 
 struct obsg_node {
 	uint32_t first, n;            /* its points: pool[first .. first + n) */
+	bool fused;                   /* merged into the map when added (obsg_obs.fused) */
 	struct pose2 odom;            /* odometry pose of its first scan */
 	struct pose2 rel[OBSG_SCANS]; /* sensor poses of its scans, node frame */
 	uint16_t n_beams[OBSG_SCANS]; /* geometry of each scan */

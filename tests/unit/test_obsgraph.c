@@ -87,8 +87,17 @@ static void run_ring(struct run_out *out)
 		struct fuse_stats fst;
 		(void)fuse_insert(&global, w, sig, partial.n, &fprm, &fusews, &fst);
 		double err = hypot(est.x - t.x, est.y - t.y), rms = ring_map_rms(&global);
-		struct obsg_obs o = {&partial, sig,   sp,   rel,  est, est,
-				     true,     false, 1e-4, 1e-4, 1e-5};
+		struct obsg_obs o = {.partial = &partial,
+				     .sigma = sig,
+				     .scans = sp,
+				     .rel = rel,
+				     .odom = est,
+				     .pose = est,
+				     .loc_ok = true,
+				     .cov_xx = 1e-4,
+				     .cov_yy = 1e-4,
+				     .cov_tt = 1e-5,
+				     .fused = true};
 		struct obsg_step st;
 		assert_int_equal(obsg_add(&og, &o, &maps, &st), NBV_OK);
 		assert_true(st.added);
