@@ -102,6 +102,7 @@ int main(void)
 	       og.n_nodes, og.g.n_edges, og.loops, og.n_points, global.n, ring_map_rms(&global),
 	       t_add);
 	double opt[REPS], reb[REPS];
+	unsigned its[REPS], cgs[REPS];
 	for (int r = 0; r < REPS; r++) {
 		/* move every node a little so the optimization has work and moves nodes */
 		for (uint32_t k = 1; k < og.n_nodes; k++)
@@ -115,6 +116,8 @@ int main(void)
 			return 1;
 		double t2 = now_ms();
 		opt[r] = t1 - t0;
+		its[r] = gr.iterations;
+		cgs[r] = gr.cg_total;
 		reb[r] = t2 - t1;
 	}
 	double omin = opt[0], omax = opt[0], rmin = reb[0], rmax = reb[0], tmin = 1e9, tmax = 0;
@@ -126,5 +129,10 @@ int main(void)
 	printf("obsgraph at %u nodes: optimize %.1f .. %.1f ms, rebuild (map + raster) %.1f .. "
 	       "%.1f ms, together %.1f .. %.1f ms (target <= 50 ms), %d runs\n",
 	       og.n_nodes, omin, omax, rmin, rmax, tmin, tmax, REPS);
+	printf("map rms after the last rebuild %.4f m; LM iterations / CG iterations per run:",
+	       ring_map_rms(&global));
+	for (int r = 0; r < REPS; r++)
+		printf(" %u / %u", its[r], cgs[r]);
+	printf("\n");
 	return 0;
 }
