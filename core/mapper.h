@@ -152,8 +152,8 @@ struct mapper_params {
 	double far_sep_m; /* "far_sep": frontier goals at least this far apart (m), 2 */
 	/* observation graph (core/obsgraph.h, issue 14 item 3) */
 	bool loop_enable;       /* "loop": graph of the observation positions, loop closure and
-				   map rebuild, false (on, it makes long_corridor and
-				   the mission tests' office, maze and cluttered_hall worse: README) */
+				   map rebuild, false (on, not better in every world and seed yet:
+				   README, "Loop closure in the mission") */
 	uint32_t loop_min_hops; /* "loop_min_hops": a closure spans at least this many edges, 6 */
 	uint32_t loop_inject; /* "loop_inject": fault test: a wrong closure at this step, 0: off */
 	/* mission */
