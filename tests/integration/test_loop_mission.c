@@ -44,8 +44,9 @@ static void run(const char *loop, const char *inject, struct mission_summary *s)
 		cfg_set(&c, "loop_inject", inject, "test", CFG_FROM_FILE, 0, err, sizeof err),
 		NBV_OK);
 	(void)mission_case_run_config(&c, s);
-	printf("loop %s, inject %s: %u steps, map rms %.1f mm, pose error %.1f mm, %u closures\n",
-	       loop, inject, s->steps, s->tm.map_err_rms_m * 1e3, s->pose_err_m * 1e3,
+	printf("loop %s, inject %s: %s, %u steps, map rms %.1f mm, pose error %.1f mm, %u "
+	       "closures\n",
+	       loop, inject, s->message, s->steps, s->tm.map_err_rms_m * 1e3, s->pose_err_m * 1e3,
 	       mission_mapper()->og.loops);
 }
 
