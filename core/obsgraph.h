@@ -5,21 +5,22 @@
  * rebuilt from the nodes at any set of node poses.
  *
  * Edges (core/graph.h, SE(2)):
- * - odometry between consecutive nodes (first scan to first scan), covariance grown with
- *   the travel: (odo_xy_floor + k_xy d)^2 per axis, (odo_th_floor + k_theta d +
- *   k_turn |turn|)^2 in heading;
- * - a sequential match: m_k against the partial maps of the last OBSG_SEQ_NODES nodes (in
- *   k - 1's frame) from the odometry guess, by ICP guarded against partial overlap
- *   (refine() in obsgraph.c: overlap filter, coarse pass, points near the reference, fine
- *   pass), its covariance plus floors; none when ICP fails (a corridor: degenerate);
  * - the mapper's localization of node k against the global map, as an edge from the older
  *   node whose partial map overlaps k's most at the estimates (anchor() in obsgraph.c:
- *   the map the localization matched); near an old part of the map that is an old node,
- *   and when it is far along the graph the localization has closed a loop: the edge is
- *   then a robust closure and the graph is optimized (written into the chain as a
- *   relative motion from k - 1, such a closure could never be undone). The ICP
- *   covariance plus floors; a heading-only localization is an edge from k - 1 with
- *   odometry's translation covariance; a failed one adds no edge.
+ *   the map the localization matched), with the scans' covariance plus floors and the
+ *   odometry's information added (the estimate is the posterior of both: no separate
+ *   odometry edge, whose systematic error would bend the chain, and no sequential match,
+ *   which would count the same points twice). Near an old part of the map the anchor is
+ *   an old node; when it is far along the graph the localization has closed a loop: that
+ *   edge is a robust closure, without the odometry's information. A heading-only
+ *   localization is an edge from k - 1 with odometry's translation covariance.
+ * - where the localization failed or closed a loop, the chain k - 1 -> k gets odometry
+ *   (first scan to first scan; covariance obsg_obs.odo_cov, the mapper's motion model over
+ *   every scan's turn and the travel, else (odo_xy_floor + k_xy d)^2 per axis and
+ *   (odo_th_floor + k_theta d + k_turn |turn|)^2 in heading) and a sequential match: m_k
+ *   against the partial maps of the last OBSG_SEQ_NODES nodes (in k - 1's frame) from the
+ *   odometry guess, by ICP guarded against partial overlap (refine() in obsgraph.c), its
+ *   covariance plus floors; none when ICP fails.
  * - loop closures: when node k stands within loop_radius_m (2 r_max) of an older node j
  *   that is at least loop_min_hops edges away in the graph (breadth-first, so a closed loop
  *   is not closed again at the next node), k's partial map is matched against the partial
@@ -30,11 +31,13 @@
  *   is robust (dynamic covariance scaling), so a wrong closure the rest of the graph
  *   contradicts loses its weight instead of bending the map.
  *
- * After a closure the graph is optimized (Levenberg-Marquardt, core/graph.h); when a node
- * moved by more than rebuild_min_move_m the global point map is rebuilt (cleared, every
- * node's partial map inserted at its new pose by fuse_insert(), in node order: at
- * unchanged poses this is the map the incremental fusion built) and so is the raster
- * (cleared, every node's four scans traced again from their new sensor poses).
+ * After a closure whose scan edge disagrees with the estimates (opt_min_chi2; an odometry
+ * edge alone is no reason) the graph is optimized (Levenberg-Marquardt, core/graph.h);
+ * when a node moved by more than rebuild_min_move_m the global point map is rebuilt
+ * (cleared, every merged or settled node's partial map inserted at its new pose by
+ * fuse_insert(), in node order: at unchanged poses this is the map the incremental fusion
+ * built) and so is the raster (cleared, those nodes' stored scans traced again from their
+ * new sensor poses).
  *
  * Free space: the nodes keep their scans, compactly (one uint16 a beam: range in mm, or a
  * no-echo / skip code; SCAN_MAX_BEAMS beams a scan), not a per-node raster: 3.2 KB a node,
