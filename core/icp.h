@@ -10,7 +10,11 @@
  * - ICP_POINT_TO_LINE (default): Censi's PL-ICP error, the distance of the data point to
  *   the line through its reference point (the reference's local PCA normal), solved as a
  *   linearized 3x3 least-squares (Gauss-Newton) step. Reference points without a line
- *   (corners, poles: enum icp_ref_kind) give the two point-to-point rows. On the
+ *   (corners, poles: enum icp_ref_kind) give the two point-to-point rows; with a map
+ *   reference and corner_lines such a point first tries smaller normal discs, then the
+ *   line through it and the reference point next nearest to the data point (icp.c:
+ *   pair_normal; point rows at a corner carry the offset between two scans' samples
+ *   along the wall). On the
  *   benchmark (tests/bench/bench_icp.c) it is 3x more accurate and 1.6x faster.
  *
  * Schedule (both metrics): point-to-point steps on every 4th data point until a step is
@@ -43,7 +47,8 @@
  *   The reference scan's end points are ordered by angle, so the exact nearest
  *   neighbour of a data point is found by walking the beams outward from its bearing
  *   until the distance to the next beam's ray exceeds the best distance so far; the
- *   bearing is bracketed with cross products from the previous data point's, no atan2.
+ *   bearing is bracketed with cross products from the previous data point's (after a
+ *   search of every point: from the point's own bracket in that search), no atan2.
  *   Normals: PCA over the neighbouring beams within normal_radius_m (not across a
  *   depth jump above jump_m), from prefix sums.
  *
@@ -138,6 +143,10 @@ struct icp_params {
 				    * 4 helps the real logs a little but cost a mission test
 				    * its coverage: the mapper has its own guards) */
 	double restart_theta_rad;  /* heading step of the restarts (5 deg) */
+	bool corner_lines;         /* map reference: no point rows on wall samples near a
+				    * corner (smaller discs, then the two-point line; icp.c
+				    * pair_normal). false: off (a mission test's single seeds
+				    * regress with it on; README "Systematic error") */
 	bool prior;                /* MAP estimate: every point-to-line step also pulls
 				    * towards prior_mean with prior_info (false) */
 	struct pose2 prior_mean;   /* the prior's mean (usually the guess) */
@@ -234,6 +243,8 @@ struct icp_scan_workspace {
 	double ps[5][SCAN_MAX_BEAMS + 1];              /* prefix sums x y xx xy yy */
 	double dx[SCAN_MAX_BEAMS], dy[SCAN_MAX_BEAMS]; /* data points, data frame */
 	uint16_t dbeam[SCAN_MAX_BEAMS];                /* beam of each data point */
+	uint16_t dbr[SCAN_MAX_BEAMS];                  /* its bracket in the last search */
+	bool dbr_ok;                                   /* dbr holds a search of every point */
 	unsigned n_ref, n_data;
 	struct icp_dir_table dirs[2]; /* beam directions of the last two geometries seen */
 	unsigned dir_last;            /* entry filled last */

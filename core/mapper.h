@@ -105,6 +105,11 @@ struct mapper_params {
 	bool corr_init;           /* "corr_init": when the localization's ICP fails or is
 				     rejected, retry from the correlative matcher's peak
 				     (core/corr.h) within 3 prior sigmas, true */
+	bool corr_check;          /* "corr_check": an accepted localization must also score
+				     near the correlative matcher's best in the prior window,
+				     or ICP reruns from that peak (mapper.c align()), false */
+	bool corr_spread;         /* "corr_spread": with corr_check, ICP's information is
+				     widened by the score surface's spread (info_spread()), false */
 	double chi2_max;          /* "chi2_max": an alignment whose correction is inconsistent
 				     with the prior beyond this chi-square (3 dof) is rejected
 				     and not fused, 16.27 (p = 0.001) */
@@ -132,7 +137,7 @@ struct mapper_params {
 	double gain_min_nats;  /* "gain_min": j ends below this best E[dH] (nats), 10 */
 	double gb_area_min_m2; /* "gb_area_min": gb ends below this A_u (m^2), 1 */
 	uint32_t view_rays;    /* "view_rays": rays of a candidate's raster view, 180 */
-	enum explore_nmodel n_model; /* "n_model": count (paper) | raster, raster
+	enum explore_nmodel n_model; /* "n_model": count (paper) | raster | hit, raster
 					(raster explores much further: README) */
 	double chain_gap_m; /* "chain_gap": neighbours farther apart break a point chain when
 			       measuring a (m), default 0.3 (tuning: ~ 2 beam gaps at r_max) */
@@ -184,6 +189,10 @@ struct mapper_match {
 	uint8_t status;                   /* enum icp_status of the attempt */
 	uint32_t used;                    /* points that took part (trimmed: after the trim) */
 	bool corr;                        /* ICP ran again from the correlative matcher's peak */
+	bool corr_checked;                /* the correlative check ran (prm.corr_check) */
+	double corr_ratio;                /* its score of the result / the window's best */
+	double corr_cov[3]; /* the score surface's covariance diagonal (core/corr.h) */
+	bool inconsistent;  /* rejected by that check (rejected is set too) */
 };
 
 /* The plan for reaching the selected candidate, from the pose after the last scan. */

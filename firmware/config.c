@@ -24,7 +24,7 @@
 static const char *const strategy_names[] = {"j", "gb", "frontier", "random", NULL};
 static const char *const generator_names[] = {"circle", "rim", NULL};
 static const char *const motion_names[] = {"straight", "planned", NULL};
-static const char *const nmodel_names[] = {"count", "raster", NULL};
+static const char *const nmodel_names[] = {"count", "raster", "hit", NULL};
 static const char *const unit_names[] = {"mm", "cm", NULL};
 static const char *const metric_names[] = {"point_to_point", "point_to_line", NULL};
 static const char *const blocked_names[] = {"continue", "abort", NULL};
@@ -105,7 +105,9 @@ const struct cfg_entry cfg_table[] = {
 	{"view_rays", "mission", CFG_INT, OFF(view_rays), "180", 8, 4096, "",
 	 "rays of a candidate's raster view (gb, frontier, n_model raster)", NULL},
 	{"n_model", "mission", CFG_ENUM, OFF(n_model), "raster", 0, 0, "",
-	 "N(q) estimate: count (paper, N_k - |A|) or raster (virtual beams)", nmodel_names},
+	 "N(q) estimate: count (paper, N_k - |A|), raster (virtual beams reaching unknown) or hit "
+	 "(beams meeting a surface in unknown space)",
+	 nmodel_names},
 	{"chain_gap_m", "mission", CFG_DOUBLE, OFF(chain_gap_m), "0.3", 0.01, 10.0, "m",
 	 "neighbours farther apart break a point chain when measuring a", NULL},
 	{"robot_radius_m", "mission", CFG_DOUBLE, OFF(robot_radius_m), "0.3", 0.05, 4.99, "m",
@@ -148,6 +150,14 @@ const struct cfg_entry cfg_table[] = {
 	{"corr_init", "mission", CFG_BOOL, OFF(corr_init), "true", 0, 0, "",
 	 "localization: when ICP fails or is rejected, retry from the correlative matcher's peak",
 	 NULL},
+	{"corr_check", "mission", CFG_BOOL, OFF(corr_check), "false", 0, 0, "",
+	 "localization: an accepted ICP pose must score near the correlative matcher's best in "
+	 "the prior window, else ICP reruns from that peak or the observation is not fused",
+	 NULL},
+	{"corr_spread", "mission", CFG_BOOL, OFF(corr_spread), "false", 0, 0, "",
+	 "localization, with corr_check: ICP's information is widened by the correlative score "
+	 "surface's spread (a direction few points constrain)",
+	 NULL},
 	{"loop", "mission", CFG_BOOL, OFF(loop), "false", 0, 0, "",
 	 "pose graph of the observation positions: loop closure, map rebuild", NULL},
 	{"loop_min_hops", "mission", CFG_INT, OFF(loop_min_hops), "6", 2, 512, "",
@@ -181,6 +191,8 @@ const struct cfg_entry cfg_table[] = {
 	 "neighbourhood of a map point's PCA normal, 0: r_max_m/32", NULL},
 	{"icp_jump_m", "icp", CFG_DOUBLE, OFF(icp_jump_m), "0", 0, 10.0, "m",
 	 "neighbouring beams farther apart give no line, 0: r_max_m/20", NULL},
+	{"icp_corner_lines", "icp", CFG_BOOL, OFF(icp_corner_lines), "false", 0, 0, "",
+	 "map ICP: wall samples near a corner get lines, not point rows (issue 14 bias)", NULL},
 	/* [motion] */
 	{"v_max_mps", "motion", CFG_DOUBLE, OFF(v_max_mps), "0.5", 0.01, 3.0, "m/s",
 	 "forward speed limit", NULL},
@@ -1320,6 +1332,8 @@ int cfg_mapper_params(const struct nbv_config *c, struct mapper_params *p, char 
 	p->odo_xy_mprad = c->odo_xy_mprad;
 	p->odo_theta_radprad = c->odo_theta_radprad;
 	p->corr_init = c->corr_init;
+	p->corr_check = c->corr_check;
+	p->corr_spread = c->corr_spread;
 	p->loop_enable = c->loop;
 	p->loop_min_hops = (uint32_t)c->loop_min_hops;
 	p->loop_inject = (uint32_t)c->loop_inject;
@@ -1350,6 +1364,7 @@ int cfg_mapper_params(const struct nbv_config *c, struct mapper_params *p, char 
 		p->icp.normal_radius_m = c->icp_normal_radius_m;
 	if (c->icp_jump_m > 0)
 		p->icp.jump_m = c->icp_jump_m;
+	p->icp.corner_lines = c->icp_corner_lines;
 	const char *bad = NULL;
 	if (mapper_params_check(p, &bad) != NBV_OK) {
 		errf(err, err_len, "configuration: the mapper rejects its parameter '%s'",
