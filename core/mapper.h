@@ -157,8 +157,8 @@ struct mapper_params {
 	double far_sep_m; /* "far_sep": frontier goals at least this far apart (m), 2 */
 	/* observation graph (core/obsgraph.h, issue 14 item 3) */
 	bool loop_enable;       /* "loop": graph of the observation positions, loop closure and
-				   map rebuild, false (on, it makes long_corridor and
-				   the mission tests' office, maze and cluttered_hall worse: README) */
+				   map rebuild, false (on, not better in every world and seed yet:
+				   README, "Loop closure in the mission") */
 	uint32_t loop_min_hops; /* "loop_min_hops": a closure spans at least this many edges, 6 */
 	uint32_t loop_inject; /* "loop_inject": fault test: a wrong closure at this step, 0: off */
 	/* mission */
@@ -275,6 +275,10 @@ struct mapper {
 	uint32_t n_cands;
 	struct fuse_params fprm; /* derived from prm */
 	struct obsg og;          /* observation graph (holds every step's m_k and scans) */
+	/* the odometry of the last node's own scans (first to last, in its first scan's
+	 * frame) and its covariance: the start of the next node's odometry edge */
+	struct pose2 og_intra;
+	double og_intra_cov[3][3];
 	/* workspaces */
 	struct icp_workspace icpws;
 	struct corr_workspace corrws;      /* correlative initializer (2.3 MB) */
